@@ -1,0 +1,41 @@
+# Two commands a new user types: `make test` and `make demo`. Everything else follows.
+SHELL := /bin/bash
+.SHELLFLAGS := -eu -o pipefail -c
+PYTHON ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+PIP := $(BIN)/pip install --disable-pip-version-check --quiet
+COLCON := $(BIN)/colcon --log-base log
+# Sourcing the venv and the colcon install gives the same environment `ros2 run` would see.
+ROS_ENV := source $(BIN)/activate && source install/setup.bash
+SOURCES := $(shell find cfs_planner config resource -type f ! -name '*.pyc' ! -path '*/__pycache__/*') \
+	package.xml setup.py setup.cfg
+
+.PHONY: all setup build test demo bench lint clean
+
+all: test
+
+$(STAMP): requirements.txt requirements-test.txt constraints.txt
+	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	@# The venv's share/ holds package.xml files of its own: keep colcon and the linters out.
+	@touch $(VENV)/COLCON_IGNORE $(VENV)/AMENT_IGNORE
+	@echo "Installing pinned dependencies into $(VENV) (first run only)..."
+	$(PIP) -r requirements-test.txt -c constraints.txt
+	@touch $@
+
+setup: $(STAMP)
+
+install/.built: $(STAMP) $(SOURCES)
+	source $(BIN)/activate && $(COLCON) build --paths . --merge-install \
+		--build-base build --install-base install \
+		--event-handlers console_direct-
+	@touch $@
+
+build: install/.built
+
+test: install/.built
+	$(ROS_ENV) && python -m pytest
+
+clean:
+	rm -rf build install log out bench-out .pytest_cache .hypothesis

@@ -1,0 +1,187 @@
+"""The planning problem: a closed rectangle, polygon obstacles, a start, a goal, a disc robot.
+
+Every :class:`Scene` is valid once built: bad numbers and bad polygons raise
+:class:`SceneError` with a message that names the obstacle (or field) and the problem.
+No ROS here; the node, the command line and the scene files all build scenes through
+:func:`make_obstacle` and :class:`Scene`.
+"""
+from dataclasses import dataclass, field, replace
+import math
+from typing import Iterable, Optional, Sequence, Tuple, Union
+
+import numpy as np
+import shapely
+from shapely.geometry import MultiPolygon, Polygon
+from shapely.validation import explain_validity
+
+# Coordinates beyond this magnitude (metres) are refused: squares of them would overflow
+# the solver's arithmetic long before any real map is that large.
+MAX_COORDINATE = 1e6
+
+Point = Tuple[float, float]
+Geometry = Union[Polygon, MultiPolygon]
+
+
+class SceneError(ValueError):
+    """A scene, obstacle or pose that cannot be planned on; the message says which and why."""
+
+
+def _finite_point(value, what: str) -> Point:
+    try:
+        x, y = (float(v) for v in value)
+    except (TypeError, ValueError):
+        raise SceneError(f'{what}: expected two numbers [x, y], got {value!r}') from None
+    if not (math.isfinite(x) and math.isfinite(y)):
+        raise SceneError(f'{what}: coordinates must be finite, got [{x}, {y}]')
+    if abs(x) > MAX_COORDINATE or abs(y) > MAX_COORDINATE:
+        raise SceneError(f'{what}: coordinates beyond ±{MAX_COORDINATE:g} are not supported, '
+                         f'got [{x:g}, {y:g}]')
+    return (x, y)
+
+
+@dataclass(frozen=True)
+class Bounds:
+    """The closed rectangle the robot stays in (the seed's assumption 2)."""
+
+    min_x: float
+    min_y: float
+    max_x: float
+    max_y: float
+
+    def __post_init__(self):
+        lo = _finite_point((self.min_x, self.min_y), 'bounds min')
+        hi = _finite_point((self.max_x, self.max_y), 'bounds max')
+        if not (lo[0] < hi[0] and lo[1] < hi[1]):
+            raise SceneError(f'bounds: min must be below max on both axes, got min '
+                             f'[{lo[0]:g}, {lo[1]:g}] and max [{hi[0]:g}, {hi[1]:g}]')
+        object.__setattr__(self, 'min_x', lo[0])
+        object.__setattr__(self, 'min_y', lo[1])
+        object.__setattr__(self, 'max_x', hi[0])
+        object.__setattr__(self, 'max_y', hi[1])
+
+    def as_list(self):
+        """``[min_x, min_y, max_x, max_y]``, the node's parameter form."""
+        return [self.min_x, self.min_y, self.max_x, self.max_y]
+
+    def contains(self, point: Sequence[float]) -> bool:
+        """True when the point lies in the closed rectangle."""
+        return (self.min_x <= point[0] <= self.max_x) and (self.min_y <= point[1] <= self.max_y)
+
+    @property
+    def polygon(self) -> Polygon:
+        """The rectangle as a shapely polygon."""
+        return shapely.box(self.min_x, self.min_y, self.max_x, self.max_y)
+
+
+@dataclass(frozen=True)
+class Obstacle:
+    """One obstacle: an id and a valid polygonal region of positive area.
+
+    Build it with :func:`make_obstacle`, which accepts raw vertex lists.
+    ``repaired`` is True when a self-intersecting ring was made valid.
+    """
+
+    id: int
+    polygon: Geometry
+    repaired: bool = False
+
+    def __post_init__(self):
+        if not isinstance(self.polygon, (Polygon, MultiPolygon)):
+            raise SceneError(f'obstacle {self.id}: expected a polygon, '
+                             f'got {type(self.polygon).__name__}')
+        if self.polygon.is_empty or not self.polygon.is_valid or self.polygon.area <= 0:
+            raise SceneError(f'obstacle {self.id}: polygon must be valid with positive area')
+
+    def rings(self):
+        """The exterior rings as (k, 2) arrays without the closing point."""
+        parts = self.polygon.geoms if isinstance(self.polygon, MultiPolygon) else [self.polygon]
+        return [np.asarray(p.exterior.coords)[:-1] for p in parts]
+
+
+def make_obstacle(obstacle_id, points: Iterable, repair: bool = False) -> Obstacle:
+    """Validate raw vertices (either orientation, closed or open ring) into an Obstacle.
+
+    Raises SceneError for fewer than 3 distinct vertices, non-finite or huge coordinates,
+    zero area and, unless ``repair`` is set, self-intersection. With ``repair`` a
+    self-intersecting ring is made valid with shapely's ``make_valid`` (its polygonal parts).
+    """
+    try:
+        oid = int(obstacle_id)
+    except (TypeError, ValueError):
+        raise SceneError(f'obstacle id must be an integer, got {obstacle_id!r}') from None
+    name = f'obstacle {oid}'
+    try:
+        raw = list(points)
+    except TypeError:
+        raise SceneError(f'{name}: points must be a list of [x, y] pairs') from None
+    pts = [_finite_point(p, f'{name} vertex {i}') for i, p in enumerate(raw)]
+    distinct = []
+    for p in pts:  # drop repeated consecutive points and the closing point
+        if not distinct or p != distinct[-1]:
+            distinct.append(p)
+    if len(distinct) > 1 and distinct[0] == distinct[-1]:
+        distinct.pop()
+    if len(set(distinct)) < 3:
+        raise SceneError(f'{name}: needs at least 3 distinct vertices, got {len(set(distinct))}')
+    poly = Polygon(distinct)
+    if poly.convex_hull.area <= 0.0:
+        raise SceneError(f'{name}: polygon has zero area (its vertices are collinear)')
+    repaired = False
+    if not poly.is_valid:
+        if not repair:
+            raise SceneError(f'{name}: polygon is not simple ({explain_validity(poly)})')
+        fixed = shapely.make_valid(poly)
+        parts = [g for g in getattr(fixed, 'geoms', [fixed])
+                 if isinstance(g, (Polygon, MultiPolygon)) and g.area > 0]
+        if not parts:
+            raise SceneError(f'{name}: polygon has zero area after repair')
+        poly = shapely.union_all(parts)
+        repaired = True
+    if poly.area <= 0.0 or not math.isfinite(poly.area):
+        raise SceneError(f'{name}: polygon has zero area (its parts cancel out)')
+    return Obstacle(oid, shapely.normalize(poly), repaired)
+
+
+@dataclass(frozen=True)
+class Scene:
+    """A planning problem. Construction validates it (raises SceneError)."""
+
+    bounds: Bounds
+    start: Point
+    goal: Point
+    obstacles: Tuple[Obstacle, ...] = ()
+    robot_radius: float = 0.0
+    frame_id: str = 'map'
+    name: Optional[str] = field(default=None, compare=False)
+
+    def __post_init__(self):
+        if not isinstance(self.bounds, Bounds):
+            raise SceneError('bounds: expected a Bounds')
+        start = _finite_point(self.start, 'start')
+        goal = _finite_point(self.goal, 'goal')
+        for what, p in (('start', start), ('goal', goal)):
+            if not self.bounds.contains(p):
+                raise SceneError(f'{what}: [{p[0]:g}, {p[1]:g}] lies outside the bounds '
+                                 f'{self.bounds.as_list()}')
+        try:
+            radius = float(self.robot_radius)
+        except (TypeError, ValueError):
+            raise SceneError(f'robot_radius: expected a number, got {self.robot_radius!r}') from None
+        if not math.isfinite(radius) or radius < 0:
+            raise SceneError(f'robot_radius: must be a finite number >= 0, got {radius}')
+        obstacles = tuple(self.obstacles)
+        seen = set()
+        for ob in obstacles:
+            if not isinstance(ob, Obstacle):
+                raise SceneError(f'obstacles: expected Obstacle, got {type(ob).__name__}')
+            if ob.id in seen:
+                raise SceneError(f'obstacle {ob.id}: id appears more than once')
+            seen.add(ob.id)
+        object.__setattr__(self, 'start', start)
+        object.__setattr__(self, 'goal', goal)
+        object.__setattr__(self, 'robot_radius', radius)
+        object.__setattr__(self, 'obstacles', obstacles)
+
+    def replace(self, **changes) -> 'Scene':
+        """A validated copy with some fields changed."""
+        return replace(self, **changes)
