@@ -39,3 +39,11 @@ test: install/.built
 
 clean:
 	rm -rf build install log out bench-out .pytest_cache .hypothesis
+
+# The demo: the installed planner_node and scenario_publisher as two processes (see README).
+demo: install/.built
+	$(ROS_ENV) && python -m cfs_planner.demo
+
+# The benchmark lives in its own environment (its baselines pin numpy<2); see README.
+bench: install/.built
+	@echo "benchmark target not written yet" && false
