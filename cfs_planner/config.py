@@ -9,7 +9,8 @@ INITIALIZATIONS = ('global', 'straight')
 
 @dataclass(frozen=True)
 class PlannerConfig:
-    """How to plan.
+    """
+    How to plan.
 
     The objective is ``a * sum ||x_i - x_{i-1}||^2 + b * ||x - x_ref||^2
     + c * sum ||x_{i+1} - 2 x_i + x_{i-1}||^2`` with ``a = weight_length``,
@@ -56,7 +57,8 @@ class PlannerConfig:
         if self.time_budget is not None and (
                 not isinstance(self.time_budget, (int, float))
                 or not math.isfinite(self.time_budget) or self.time_budget <= 0):
-            raise ValueError(f'time_budget: must be a number > 0 or None, got {self.time_budget!r}')
+            raise ValueError(
+                f'time_budget: must be a number > 0 or None, got {self.time_budget!r}')
         return self
 
     @classmethod

@@ -22,7 +22,8 @@ class Status(str, enum.Enum):
 
 @dataclass
 class PlanResult:
-    """What :func:`cfs_planner.planner.plan` returns.
+    """
+    What :func:`cfs_planner.planner.plan` returns.
 
     ``path`` is an (M, 2) array from start to goal (start, interior points, goal) when
     ``status`` is OK, and an empty (0, 2) array otherwise. An OK path has passed the exact
@@ -42,5 +43,5 @@ class PlanResult:
 
     @property
     def ok(self) -> bool:
-        """True when the result carries a collision-free path."""
+        """Tell whether the result carries a collision-free path."""
         return self.status is Status.OK

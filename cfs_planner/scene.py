@@ -1,4 +1,5 @@
-"""The planning problem: a closed rectangle, polygon obstacles, a start, a goal, a disc robot.
+"""
+The planning problem: a closed rectangle, polygon obstacles, a start, a goal, a disc robot.
 
 Every :class:`Scene` is valid once built: bad numbers and bad polygons raise
 :class:`SceneError` with a message that names the obstacle (or field) and the problem.
@@ -64,24 +65,25 @@ class Bounds:
         return [self.min_x, self.min_y, self.max_x, self.max_y]
 
     def contains(self, point: Sequence[float]) -> bool:
-        """True when the point lies in the closed rectangle."""
+        """Tell whether the point lies in the closed rectangle."""
         return (self.min_x <= point[0] <= self.max_x) and (self.min_y <= point[1] <= self.max_y)
 
     @property
     def polygon(self) -> Polygon:
-        """The rectangle as a shapely polygon."""
+        """Return the rectangle as a shapely polygon."""
         return shapely.box(self.min_x, self.min_y, self.max_x, self.max_y)
 
 
 @dataclass(frozen=True)
 class Obstacle:
-    """One obstacle: an id and a valid polygonal region of positive area.
+    """
+    One obstacle: an id and a valid polygonal region of positive area.
 
     Build it with :func:`make_obstacle`, which accepts raw vertex lists.
     ``repaired`` is True when a self-intersecting ring was made valid.
     """
 
-    id: int
+    id: int  # noqa: A003 (the message field is called id too)
     polygon: Geometry
     repaired: bool = False
 
@@ -93,13 +95,14 @@ class Obstacle:
             raise SceneError(f'obstacle {self.id}: polygon must be valid with positive area')
 
     def rings(self):
-        """The exterior rings as (k, 2) arrays without the closing point."""
+        """Return the exterior rings as (k, 2) arrays without the closing point."""
         parts = self.polygon.geoms if isinstance(self.polygon, MultiPolygon) else [self.polygon]
         return [np.asarray(p.exterior.coords)[:-1] for p in parts]
 
 
 def make_obstacle(obstacle_id, points: Iterable, repair: bool = False) -> Obstacle:
-    """Validate raw vertices (either orientation, closed or open ring) into an Obstacle.
+    """
+    Validate raw vertices (either orientation, closed or open ring) into an Obstacle.
 
     Raises SceneError for fewer than 3 distinct vertices, non-finite or huge coordinates,
     zero area and, unless ``repair`` is set, self-intersection. With ``repair`` a
@@ -183,5 +186,5 @@ class Scene:
         object.__setattr__(self, 'obstacles', obstacles)
 
     def replace(self, **changes) -> 'Scene':
-        """A validated copy with some fields changed."""
+        """Return a validated copy with some fields changed."""
         return replace(self, **changes)
