@@ -1,0 +1,157 @@
+"""
+The exact final check of a path against the original obstacles, with shapely.
+
+A path (M, 2) is free when every point lies in the bounds shrunk by the robot radius and
+every segment keeps a distance of at least the radius from every original obstacle
+polygon. For a point robot (radius 0) a segment may touch a corner or run along an edge,
+but must not enter an obstacle's interior. The only tolerance is ``TOLERANCE`` (1e-9 m),
+for float noise: nothing that the check accepts penetrates by more than that.
+"""
+from typing import Optional
+
+import numpy as np
+import shapely
+from shapely.geometry import Polygon
+
+# Float-noise tolerance of every test, in metres.
+TOLERANCE = 1e-9
+
+
+def _fmt(p) -> str:
+    return f'[{p[0]:.6g}, {p[1]:.6g}]'
+
+
+class CollisionChecker:
+    """
+    Exact collision checks of points and paths in one scene.
+
+    Build once per scene (it holds an STRtree of the obstacles); every query is vectorised.
+    """
+
+    def __init__(self, scene):
+        self.scene = scene
+        self.radius = float(scene.robot_radius)
+        b = scene.bounds
+        r = self.radius
+        self.inner = (b.min_x + r, b.min_y + r, b.max_x - r, b.max_y - r)
+        self.ids = [ob.id for ob in scene.obstacles]
+        self.polygons = np.array([ob.polygon for ob in scene.obstacles], dtype=object)
+        if self.radius > TOLERANCE:
+            # Collision when closer than radius - TOLERANCE to the original polygon.
+            self._targets = self.polygons
+            self._predicate = 'dwithin'
+            self._distance = self.radius - TOLERANCE
+        else:
+            # Collision when meeting the polygon shrunk by TOLERANCE (its interior, robustly).
+            shrunk = shapely.buffer(self.polygons, -TOLERANCE, join_style='mitre',
+                                    mitre_limit=10.0) if len(self.polygons) else self.polygons
+            self._targets = shrunk
+            self._predicate = 'intersects'
+            self._distance = None
+        self.tree = shapely.STRtree(self._targets)
+
+    # ---- points ---------------------------------------------------------------------
+
+    def _bounds_problem(self, index: Optional[int], p) -> Optional[str]:
+        lo_x, lo_y, hi_x, hi_y = self.inner
+        t = TOLERANCE
+        if lo_x - t <= p[0] <= hi_x + t and lo_y - t <= p[1] <= hi_y + t:
+            return None
+        what = 'point' if index is None else f'point {index}'
+        b = self.scene.bounds
+        if not b.contains(p):
+            return f'{what} {_fmt(p)} lies outside the bounds {b.as_list()}'
+        return (f'{what} {_fmt(p)} lies within the robot radius {self.radius:g} of the '
+                f'bounds {b.as_list()}')
+
+    def point_collision(self, p) -> Optional[str]:
+        """Return why the robot cannot stand at ``p`` (bounds or an obstacle), or None."""
+        p = np.asarray(p, dtype=float).reshape(-1)
+        if p.shape != (2,) or not np.all(np.isfinite(p)):
+            return f'point {p.tolist()} is not a finite [x, y]'
+        problem = self._bounds_problem(None, p)
+        if problem:
+            return problem
+        hits = self._query(np.array([shapely.Point(p)], dtype=object))[1]
+        if hits.size == 0:
+            return None
+        k = int(hits.min())
+        poly = self.polygons[k]
+        d = float(shapely.distance(poly, shapely.Point(p)))
+        if d <= TOLERANCE:
+            return f'point {_fmt(p)} lies inside obstacle {self.ids[k]}'
+        return (f'point {_fmt(p)} lies within the robot radius {self.radius:g} of '
+                f'obstacle {self.ids[k]} (distance {d:.6g})')
+
+    def point_is_free(self, p) -> bool:
+        """Tell whether the robot can stand at ``p``."""
+        return self.point_collision(p) is None
+
+    # ---- paths ----------------------------------------------------------------------
+
+    def _query(self, geoms):
+        if len(self._targets) == 0 or len(geoms) == 0:
+            return np.zeros((2, 0), dtype=np.int64)
+        if self._predicate == 'dwithin':
+            return self.tree.query(geoms, predicate='dwithin', distance=self._distance)
+        return self.tree.query(geoms, predicate='intersects')
+
+    def first_collision(self, path) -> Optional[str]:
+        """
+        Return a readable reason why ``path`` (M, 2) is not free, or None when it is.
+
+        Names the first offending point or segment (by index) and the obstacle id.
+        """
+        try:
+            path = np.asarray(path, dtype=float)
+        except (TypeError, ValueError):
+            return 'path is not an array of numbers'
+        if path.ndim != 2 or path.shape[1] != 2 or path.shape[0] == 0:
+            return f'path must be a non-empty (M, 2) array, got shape {path.shape}'
+        bad = ~np.all(np.isfinite(path), axis=1)
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            return f'point {i} {path[i].tolist()} is not finite'
+        lo_x, lo_y, hi_x, hi_y = self.inner
+        t = TOLERANCE
+        out = ((path[:, 0] < lo_x - t) | (path[:, 0] > hi_x + t)
+               | (path[:, 1] < lo_y - t) | (path[:, 1] > hi_y + t))
+        if out.any():
+            i = int(np.flatnonzero(out)[0])
+            return self._bounds_problem(i, path[i])
+        if len(path) == 1:
+            problem = self.point_collision(path[0])
+            return None if problem is None else 'point 0: ' + problem
+        seg = np.stack([path[:-1], path[1:]], axis=1)
+        degenerate = np.all(seg[:, 0] == seg[:, 1], axis=1)
+        geoms = np.empty(len(seg), dtype=object)
+        if (~degenerate).any():
+            geoms[~degenerate] = shapely.linestrings(seg[~degenerate])
+        if degenerate.any():
+            geoms[degenerate] = shapely.points(seg[degenerate, 0])
+        seg_idx, ob_idx = self._query(geoms)
+        if seg_idx.size == 0:
+            return None
+        order = np.lexsort((ob_idx, seg_idx))
+        i, k = int(seg_idx[order[0]]), int(ob_idx[order[0]])
+        d = float(shapely.distance(geoms[i], self.polygons[k]))
+        where = f'segment {i} ({_fmt(seg[i, 0])} -> {_fmt(seg[i, 1])})'
+        if d <= TOLERANCE:
+            return f'{where} enters obstacle {self.ids[k]}'
+        return (f'{where} passes within the robot radius {self.radius:g} of obstacle '
+                f'{self.ids[k]} (distance {d:.6g})')
+
+    def path_is_free(self, path) -> bool:
+        """Tell whether every point and segment of ``path`` is free."""
+        return self.first_collision(path) is None
+
+    def free_space(self) -> Polygon:
+        """Return the region the robot centre may occupy (for pictures and tests)."""
+        lo_x, lo_y, hi_x, hi_y = self.inner
+        if lo_x > hi_x or lo_y > hi_y:
+            return Polygon()
+        box = shapely.box(lo_x, lo_y, hi_x, hi_y)
+        if not len(self.polygons):
+            return box
+        grown = shapely.buffer(self.polygons, self.radius) if self.radius > 0 else self.polygons
+        return box.difference(shapely.union_all(grown))
