@@ -4,8 +4,8 @@
 # a poor one, the global initialisation the shortest.
 frame_id: map
 bounds: {min: [0, 0], max: [20, 12]}
-start: [0.5, 6]
-goal: [19.5, 6]
+start: [0.5, 0.5]
+goal: [19.5, 11.5]
 robot_radius: 0.0
 obstacles:
   - {id: 1, points: [[1.747, 1.515], [1.714, 0.653], [2.444, 0.194], [3.206, 0.597], [3.239, 1.458], [2.509, 1.917]]}
