@@ -7,6 +7,7 @@ polygon. For a point robot (radius 0) a segment may touch a corner or run along 
 but must not enter an obstacle's interior. The only tolerance is ``TOLERANCE`` (1e-9 m),
 for float noise: nothing that the check accepts penetrates by more than that.
 """
+import math
 from typing import Optional
 
 import numpy as np
@@ -49,6 +50,8 @@ class CollisionChecker:
             self._predicate = 'intersects'
             self._distance = None
         self.tree = shapely.STRtree(self._targets)
+        self.tree_exact = shapely.STRtree(self.polygons) if self._targets is not self.polygons \
+            else self.tree
 
     # ---- points ---------------------------------------------------------------------
 
@@ -144,6 +147,40 @@ class CollisionChecker:
     def path_is_free(self, path) -> bool:
         """Tell whether every point and segment of ``path`` is free."""
         return self.first_collision(path) is None
+
+    def clearance(self, p) -> float:
+        """Return the distance from ``p`` to the nearest obstacle minus the radius (or inf)."""
+        if not len(self.polygons):
+            return math.inf
+        d = shapely.distance(self.polygons, shapely.Point(float(p[0]), float(p[1])))
+        return float(np.min(d)) - self.radius
+
+    def segments_clear(self, a, b, extra: float = 0.0) -> np.ndarray:
+        """
+        Tell for each segment a[i] -> b[i] whether it keeps radius + ``extra`` from obstacles.
+
+        Only the obstacles are checked (not the bounds), vectorised; with radius + extra at
+        most the tolerance, a segment is clear when it does not enter any obstacle interior.
+        """
+        a = np.asarray(a, dtype=float).reshape(-1, 2)
+        b = np.asarray(b, dtype=float).reshape(-1, 2)
+        out = np.all(np.isfinite(a), axis=1) & np.all(np.isfinite(b), axis=1)
+        if not len(self.polygons) or not out.any():
+            return out
+        same = np.all(a == b, axis=1) & out
+        line = ~same & out
+        geoms = np.full(len(a), None, dtype=object)
+        if same.any():
+            geoms[same] = shapely.points(a[same])
+        if line.any():
+            geoms[line] = shapely.linestrings(np.stack([a[line], b[line]], axis=1))
+        d = self.radius + max(float(extra), 0.0) - TOLERANCE
+        if d > 0:
+            hits = self.tree_exact.query(geoms, predicate='dwithin', distance=d)[0]
+        else:
+            hits = self._query(geoms)[0]
+        out[hits] = False
+        return out
 
     def free_space(self) -> Polygon:
         """Return the region the robot centre may occupy (for pictures and tests)."""

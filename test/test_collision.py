@@ -119,3 +119,14 @@ def test_agrees_with_buffered_shapely(x0, y0, x1, y1, radius):
             seg.distance(ob.polygon) < radius + 1e-8 if radius
             else seg.intersects(ob.polygon.buffer(1e-8)) for ob in sc.obstacles)
         assert blocked
+
+
+def test_clearance_and_segments_clear():
+    checker = CollisionChecker(scene(radius=0.5))
+    assert checker.clearance((3, 5)) == 0.5  # 1.0 from the box, minus the radius
+    ok = checker.segments_clear([[0, 5], [0, 5], [0, 1.2], [np.nan, 0]],
+                                [[9, 5], [9, 5], [9, 1.2], [1, 1]], extra=0.2)
+    assert ok.tolist() == [True, True, True, False]
+    assert checker.segments_clear([[0, 5]], [[9, 5]], extra=0.6).tolist() == [False]
+    assert checker.segments_clear([[3, 1.6]], [[3, 1.6]]).tolist() == [False]
+    assert CollisionChecker(scene(obstacles=())).clearance((1, 1)) == float('inf')
