@@ -1,0 +1,121 @@
+"""Pictures: what is drawn (pieces, circles, radius band, paths) and that files are written."""
+import pathlib
+import struct
+
+from cfs_planner.config import PlannerConfig
+from cfs_planner.obstacle_model import assemble, build_obstacle_model
+from cfs_planner.plotting import Panel, plot_plan, plot_plans
+from cfs_planner.result import PlanResult, Status
+from cfs_planner.scene_file import load_scene
+from matplotlib.patches import Circle, PathPatch
+import numpy as np
+import pytest
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+SCENES = ROOT / 'config' / 'scenes'
+PNG_SIGNATURE = b'\x89PNG\r\n\x1a\n'
+
+# A collision-free path over the seed's obstacles (over o1's top, then above o3 and o4).
+SEED_PATH = np.array([[0, 0], [3, 4], [4, 4], [8, 2], [10, 0]], dtype=float)
+
+
+def seed_result(path=SEED_PATH, **changes):
+    length = float(np.sum(np.hypot(*np.diff(path, axis=0).T)))
+    fields = {'status': Status.OK, 'path': path, 'length': length, 'iterations': 4,
+              'costs': [3.0, 2.0, 1.5, 1.4], 'time_s': 0.0021, 'reason': 'Planned.',
+              'converged': True, 'initial_path': np.linspace([0, 0], [10, 0], 12)}
+    fields.update(changes)
+    return PlanResult(**fields)
+
+
+def png_size(path):
+    data = pathlib.Path(path).read_bytes()
+    assert data.startswith(PNG_SIGNATURE)
+    return struct.unpack('>II', data[16:24])
+
+
+def labels(fig):
+    return [text.get_text() for text in fig.axes[0].get_legend().get_texts()]
+
+
+def test_plot_plan_writes_png_with_pieces_reference_and_path(tmp_path):
+    scene = load_scene(SCENES / 'seed.yaml')
+    model = build_obstacle_model(scene, PlannerConfig())
+    out = tmp_path / 'seed.png'
+    fig = plot_plan(scene, seed_result(), model=model, out_path=out, dpi=50)
+    width, height = png_size(out)
+    assert (width, height) == tuple(round(v * 50) for v in fig.get_size_inches())
+    assert out.stat().st_size > 5000
+    names = labels(fig)
+    assert f'{model.num_pieces} convex pieces' in names
+    assert 'initial reference' in names and 'path (5 points)' in names
+    assert {'bounds', 'obstacles', 'start', 'goal'} <= set(names)
+    title = fig.axes[0].get_title()
+    assert 'seed: ok' in title and 'length 13.' in title and '4 iterations' in title
+    assert '2.1 ms' in title
+    # The drawn lines are the reference and the path, point for point.
+    lines = {line.get_label(): line.get_xydata() for line in fig.axes[0].get_lines()}
+    np.testing.assert_allclose(lines['path (5 points)'], SEED_PATH)
+    np.testing.assert_allclose(lines['initial reference'][[0, -1]], [[0, 0], [10, 0]])
+
+
+def test_circle_model_draws_one_disc_per_circle():
+    scene = load_scene(SCENES / 'seed.yaml')
+    centres = [np.array([[3.5, 2.0]]), np.array([[5.5, 1.5]]), np.array([[7.5, 1.5]])]
+    model = assemble('circle', centres, [2.2, 0.71, 0.71], [1, 3, 4])
+    fig = plot_plan(scene, seed_result(), model=model)
+    discs = [p for p in fig.axes[0].patches if isinstance(p, Circle)]
+    assert sorted(round(d.get_radius(), 2) for d in discs) == [0.71, 0.71, 2.2]
+    assert '3 enclosing circles' in labels(fig)
+
+
+def test_robot_radius_band_and_grown_obstacles():
+    scene = load_scene(SCENES / 'disc_robot.yaml')
+    path = np.array([[1, 1], [2.5, 5.5], [4.5, 5.5], [5.5, 2.4], [9, 1]], dtype=float)
+    fig = plot_plan(scene, seed_result(path=path), config=PlannerConfig())
+    names = labels(fig)
+    assert 'robot (radius 0.4 m)' in names
+    assert 'obstacles and bounds grown by 0.4 m' in names
+    # The band is the path buffered by the radius: it contains a point 0.39 m off the path.
+    band = [p for p in fig.axes[0].patches if isinstance(p, PathPatch)
+            and 0 < p.get_facecolor()[3] < 0.5 and p.get_path().contains_point((1.0, 1.39))]
+    assert band
+
+
+def test_failed_plan_shows_status_and_reason_and_no_path():
+    scene = load_scene(SCENES / 'u_trap.yaml')
+    result = PlanResult(Status.NO_PATH, reason='Start and goal lie in different free regions.',
+                        time_s=0.001)
+    fig = plot_plan(scene, result, config=PlannerConfig(obstacle_model='polygon'))
+    title = fig.axes[0].get_title()
+    assert 'u_trap: no_path' in title and 'different free regions' in title
+    assert 'length' not in title
+    assert not [n for n in labels(fig) if n.startswith('path')]
+
+
+def test_scene_only_and_custom_title():
+    scene = load_scene(SCENES / 'nonconvex.yaml')
+    fig = plot_plan(scene, None, title='just the scene')
+    assert fig.axes[0].get_title() == 'just the scene'
+    assert [n for n in labels(fig) if n.endswith('convex pieces')]
+
+
+def test_plot_plans_draws_a_grid_of_panels(tmp_path):
+    seed = load_scene(SCENES / 'seed.yaml')
+    trap = load_scene(SCENES / 'u_trap.yaml')
+    out = tmp_path / 'all.png'
+    fig = plot_plans([(seed, seed_result()), Panel(trap, None, title='trap'),
+                      {'scene': seed, 'result': None, 'title': 'seed again'},
+                      (seed, seed_result(), None, 'fourth')],
+                     out_path=out, columns=2, title='four panels', dpi=40)
+    assert len(fig.axes) == 4
+    assert [ax.get_title() for ax in fig.axes][1:] == ['trap', 'seed again', 'fourth']
+    assert png_size(out)[0] > png_size(out)[1] * 0.5 and out.stat().st_size > 5000
+    with pytest.raises(ValueError, match='no panels'):
+        plot_plans([])
+
+
+def test_missing_directory_is_an_error(tmp_path):
+    scene = load_scene(SCENES / 'seed.yaml')
+    with pytest.raises(OSError, match='does not exist'):
+        plot_plan(scene, seed_result(), out_path=tmp_path / 'no' / 'x.png')
