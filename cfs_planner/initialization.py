@@ -1,0 +1,394 @@
+"""
+The first reference path of the CFS loop.
+
+``global`` (:func:`global_init`): the shortest path of a visibility graph over the
+obstacles inflated by the robot radius plus a search margin, resampled to the waypoint
+count with every corner kept, so it is collision-free and in the right homotopy class
+(a U-shaped trap or a maze cannot hold the CFS loop in a local minimum).
+
+``straight`` (:func:`straight_init`): the seed's line from start to goal, with points that
+fall inside an obstacle piece moved vertically out.
+
+The inflated free space and its visibility graph are cached per obstacle set; edges are
+tested lazily (only those an A* search needs) and memoised, so a replan with unchanged
+obstacles costs little more than connecting the new start.
+"""
+from collections import OrderedDict
+import heapq
+import math
+import threading
+from typing import Optional
+
+from cfs_planner.collision import CollisionChecker
+import numpy as np
+import shapely
+
+# The search inflates obstacles by robot_radius + SEARCH_MARGIN_FACTOR * safety_margin, so
+# the initial path is strictly inside the CFS constraints (radius + safety_margin).
+SEARCH_MARGIN_FACTOR = 3.0
+MIN_SEARCH_MARGIN = 1e-6
+# Cap on the quadrant segments of the round inflation.
+MAX_QUAD_SEGS = 8
+ROADMAP_CACHE_SIZE = 16
+
+
+class _Roadmap:
+    """
+    Free space of one scene at one inflation, with the visibility graph nodes.
+
+    Free space is the bounds shrunk by ``inflation`` minus the union of the inflated
+    obstacles (touching obstacles leave no gap); its reflex vertices are the graph nodes.
+    Visibility is one vectorised ``covers`` of the prepared free space (grown by a float
+    tolerance) over line segments, so touching or running along its boundary is allowed.
+    """
+
+    def __init__(self, scene, inflation: float, max_excess: float):
+        b = scene.bounds
+        self.inflation = inflation
+        lo_x, lo_y = b.min_x + inflation, b.min_y + inflation
+        hi_x, hi_y = b.max_x - inflation, b.max_y - inflation
+        scale = max(b.max_x - b.min_x, b.max_y - b.min_y, 1.0)
+        self.eps = 1e-9 * scale
+        if lo_x > hi_x or lo_y > hi_y:
+            self.free = shapely.Polygon()
+        else:
+            box = shapely.box(lo_x, lo_y, hi_x, hi_y)
+            polys = [ob.polygon for ob in scene.obstacles]
+            if polys:
+                grown = inflate(polys, inflation, max_excess)
+                self.free = box.difference(shapely.union_all(grown))
+            else:
+                self.free = box
+        self.free_tol = self.free.buffer(self.eps, join_style='mitre') \
+            if not self.free.is_empty else self.free
+        shapely.prepare(self.free_tol)
+        self._nodes()
+        self.lock = threading.Lock()
+
+    def _nodes(self):
+        """Reflex vertices of free space, with their ring neighbours for the tangent test."""
+        if self.free.is_empty:
+            self.nodes = self.prev = self.next = np.zeros((0, 2))
+        else:
+            oriented = shapely.orient_polygons(self.free)  # exterior CCW, holes CW
+            rings = shapely.get_rings(shapely.get_parts(oriented))
+            coords, ring_id = shapely.get_coordinates(rings, return_index=True)
+            keep = np.r_[ring_id[1:] == ring_id[:-1], False]  # drop each closing point
+            c, rid = coords[keep], ring_id[keep]
+            starts = np.flatnonzero(np.r_[True, rid[1:] != rid[:-1]])
+            lengths = np.diff(np.r_[starts, len(c)])
+            first = np.repeat(starts, lengths)
+            size = np.repeat(lengths, lengths)
+            idx = np.arange(len(c))
+            p = c[first + (idx - first - 1) % size]
+            n = c[first + (idx - first + 1) % size]
+            e1, e2 = c - p, n - c
+            turn = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
+            norm = np.hypot(*e1.T) * np.hypot(*e2.T)
+            reflex = (turn < -1e-12 * norm) & (size >= 3)  # right turn, free space on the left
+            self.nodes, self.prev, self.next = c[reflex], p[reflex], n[reflex]
+        k = len(self.nodes)
+        self.vis = np.zeros((k, k), dtype=np.int8)  # 0 unknown, 1 visible, 2 blocked
+
+    def covers_point(self, p) -> bool:
+        return bool(self.free_tol.covers(shapely.Point(float(p[0]), float(p[1]))))
+
+    def segments_visible(self, a, b) -> np.ndarray:
+        """Tell for each segment a[i] -> b[i] whether it stays in free space."""
+        a = np.asarray(a, dtype=float).reshape(-1, 2)
+        b = np.asarray(b, dtype=float).reshape(-1, 2)
+        if len(a) == 0 or self.free.is_empty:
+            return np.zeros(len(a), dtype=bool)
+        same = np.all(a == b, axis=1)
+        out = np.empty(len(a), dtype=bool)
+        if same.any():
+            out[same] = shapely.covers(self.free_tol, shapely.points(a[same]))
+        if (~same).any():
+            lines = shapely.linestrings(np.stack([a[~same], b[~same]], axis=1))
+            out[~same] = shapely.covers(self.free_tol, lines)
+        return out
+
+
+def inflate(polygons, distance: float, max_excess: float):
+    """
+    Grow polygons by ``distance`` with polygonal arcs that circumscribe the true arcs.
+
+    The result contains the Minkowski sum of each polygon with a disc of radius
+    ``distance`` and exceeds it by at most ``max_excess`` (mitre corners when that allows,
+    else round corners of the needed number of segments, at a slightly larger distance).
+    """
+    polys = np.asarray(polygons, dtype=object)
+    if distance <= 0:
+        return polys
+    if distance * (math.sqrt(2.0) - 1.0) <= max_excess:
+        out = shapely.buffer(polys, distance, join_style='mitre', mitre_limit=math.sqrt(2.0))
+        # GEOS mitres of (near) zero-area slivers can come out non-finite: round those.
+        bad = ~np.all(np.isfinite(shapely.bounds(out)), axis=1) | ~shapely.is_valid(out)
+        if bad.any():
+            out[bad] = _round_inflate(polys[bad], distance, distance * (math.sqrt(2.0) - 1.0))
+        return out
+    return _round_inflate(polys, distance, max_excess)
+
+
+def _round_inflate(polys, distance, max_excess):
+    # GEOS splits a corner of angle A into round(A / quantum) chords (quantum = pi / 2q),
+    # none when A < quantum / 2, so a chord spans at most 1.5 quanta: growing by
+    # distance / cos(0.75 quantum) puts every chord outside the true arc.
+    ratio = 1.0 / (1.0 + max_excess / distance)
+    q = int(math.ceil(3.0 * math.pi / (8.0 * math.acos(ratio))))
+    q = max(1, min(q, MAX_QUAD_SEGS))
+    return shapely.buffer(polys, distance / math.cos(3.0 * math.pi / (8.0 * q)), quad_segs=q)
+
+
+class _LRU:
+    def __init__(self, size):
+        self.size = size
+        self.data = OrderedDict()
+        self.lock = threading.Lock()
+
+    def get_or_build(self, key, build):
+        with self.lock:
+            value = self.data.get(key)
+            if value is not None:
+                self.data.move_to_end(key)
+                return value
+        value = build()
+        with self.lock:
+            self.data[key] = value
+            while len(self.data) > self.size:
+                self.data.popitem(last=False)
+        return value
+
+
+_roadmaps = _LRU(ROADMAP_CACHE_SIZE)
+
+
+def _roadmap(scene, inflation: float, max_excess: float) -> _Roadmap:
+    wkb = tuple(bytes(w) for w in shapely.to_wkb([ob.polygon for ob in scene.obstacles])) \
+        if scene.obstacles else ()
+    key = (tuple(scene.bounds.as_list()), float(scene.robot_radius), inflation, max_excess, wkb)
+    return _roadmaps.get_or_build(key, lambda: _Roadmap(scene, inflation, max_excess))
+
+
+def search_margin(config) -> float:
+    """Return the clearance beyond the radius that the global search keeps."""
+    sm = float(getattr(config, 'safety_margin', 1e-3)) if config is not None else 1e-3
+    return max(SEARCH_MARGIN_FACTOR * sm, MIN_SEARCH_MARGIN)
+
+
+def _tangent_ok(nodes, prev, nxt, i, others) -> np.ndarray:
+    """Tell for each point in ``others`` whether the line i -> other is tangent at node i."""
+    d = others - nodes[i]
+    a = prev[i] - nodes[i]
+    b = nxt[i] - nodes[i]
+    ca = d[:, 0] * a[1] - d[:, 1] * a[0]
+    cb = d[:, 0] * b[1] - d[:, 1] * b[0]
+    return ca * cb >= 0
+
+
+def _tangent_ok_at_others(nodes, prev, nxt, idx, point) -> np.ndarray:
+    """Tell for each node in ``idx`` whether the line node -> point is tangent there."""
+    d = point - nodes[idx]
+    a = prev[idx] - nodes[idx]
+    b = nxt[idx] - nodes[idx]
+    ca = d[:, 0] * a[:, 1] - d[:, 1] * a[:, 0]
+    cb = d[:, 0] * b[:, 1] - d[:, 1] * b[:, 0]
+    return ca * cb >= 0
+
+
+def shortest_polyline(scene, config=None, checker: Optional[CollisionChecker] = None,
+                      margin: Optional[float] = None, max_excess: Optional[float] = None):
+    """
+    Return the shortest start -> goal polyline around the inflated obstacles, or None.
+
+    Obstacles are grown by ``robot_radius + margin`` (``margin`` defaults to
+    :func:`search_margin` of ``config``) with circumscribing polygonal arcs (at most
+    ``max_excess`` too large, default ``margin``), the bounds shrunk by the same amount.
+    The result is the exact optimum of the visibility graph of that free space: with
+    ``margin=0`` and a point robot it is the true shortest path. Returns a (K, 2) array
+    from start to goal, or None when no path exists. A start or goal that is free for the
+    robot but closer than the margin to an obstacle is connected with legs that are
+    checked exactly (``checker``) instead.
+    """
+    if margin is None:
+        margin = search_margin(config)
+    margin = max(float(margin), 0.0)
+    if max_excess is None:
+        max_excess = max(margin, MIN_SEARCH_MARGIN)
+    r = float(scene.robot_radius)
+    start = np.asarray(scene.start, dtype=float)
+    goal = np.asarray(scene.goal, dtype=float)
+    if checker is None:
+        checker = CollisionChecker(scene)
+    if not (checker.point_is_free(start) and checker.point_is_free(goal)):
+        return None
+    if np.array_equal(start, goal):
+        return np.vstack([start, goal])
+    rm = _roadmap(scene, r + margin, max_excess)
+    return _astar(rm, start, goal, checker, margin)
+
+
+def _leg_checker(rm: _Roadmap, point, checker: CollisionChecker, margin: float):
+    """
+    Return a function telling which legs point -> b[i] are free, and the clearance it keeps.
+
+    A point inside the search free space uses it; a point closer than the margin to an
+    obstacle (but free for the robot) has its legs checked exactly against the original
+    obstacles, keeping half its own clearance (so legs never come closer than it is).
+    """
+    if rm.covers_point(point):
+        return (lambda b: rm.segments_visible(np.repeat(point[None], len(b), 0), b)), margin
+    extra = min(max(checker.clearance(point), 0.0) / 2.0, margin)
+    return (lambda b: checker.segments_clear(np.repeat(point[None], len(b), 0), b,
+                                             extra)), extra
+
+
+def _astar(rm: _Roadmap, start, goal, checker, margin):
+    nodes, prev, nxt = rm.nodes, rm.prev, rm.next
+    n = len(nodes)
+    start_legs, s_extra = _leg_checker(rm, start, checker, margin)
+    goal_legs, g_extra = _leg_checker(rm, goal, checker, margin)
+    if s_extra >= margin and g_extra >= margin:
+        direct = start_legs(goal[None])[0]
+    else:
+        direct = checker.segments_clear(start[None], goal[None], min(s_extra, g_extra))[0]
+    if direct:
+        return np.vstack([start, goal])
+    if n == 0:
+        return None
+    # Goal legs: which nodes see the goal (computed once, vectorised).
+    goal_cand = np.flatnonzero(_tangent_ok_at_others(nodes, prev, nxt, np.arange(n), goal))
+    goal_vis = np.zeros(n, dtype=bool)
+    if goal_cand.size:
+        goal_vis[goal_cand] = goal_legs(nodes[goal_cand])
+    if not goal_vis.any():
+        return None
+    h = np.hypot(*(nodes - goal).T)
+    g = np.full(n, np.inf)
+    parent = np.full(n, -1, dtype=np.int64)
+    closed = np.zeros(n, dtype=bool)
+    heap = []
+    # Start legs.
+    cand = np.flatnonzero(_tangent_ok_at_others(nodes, prev, nxt, np.arange(n), start))
+    if cand.size:
+        ok = start_legs(nodes[cand])
+        cand = cand[ok]
+        d = np.hypot(*(nodes[cand] - start).T)
+        g[cand] = d
+        parent[cand] = -2  # the start
+        for k in cand:
+            heapq.heappush(heap, (g[k] + h[k], int(k)))
+    best = math.inf
+    best_last = -1
+    vis = rm.vis
+    while heap:
+        f, u = heapq.heappop(heap)
+        if closed[u] or f > g[u] + h[u] + 1e-12:
+            continue
+        if f >= best:
+            break
+        closed[u] = True
+        if goal_vis[u]:
+            total = g[u] + h[u]  # h is the straight distance to the goal
+            if total < best:
+                best, best_last = total, u
+        # Candidates: open nodes whose line from u is tangent at both ends and improves g.
+        idx = np.flatnonzero(~closed)
+        if idx.size == 0:
+            continue
+        pts = nodes[idx]
+        keep = _tangent_ok(nodes, prev, nxt, u, pts) & \
+            _tangent_ok_at_others(nodes, prev, nxt, idx, nodes[u])
+        idx = idx[keep]
+        if idx.size == 0:
+            continue
+        dist = np.hypot(*(nodes[idx] - nodes[u]).T)
+        newg = g[u] + dist
+        keep = (newg < g[idx] - 1e-12) & (newg + h[idx] < best)
+        idx, newg = idx[keep], newg[keep]
+        if idx.size == 0:
+            continue
+        with rm.lock:
+            known = vis[u, idx]
+            unknown = idx[known == 0]
+            if unknown.size:
+                ok = rm.segments_visible(np.repeat(nodes[u][None], unknown.size, 0),
+                                         nodes[unknown])
+                vals = np.where(ok, 1, 2).astype(np.int8)
+                vis[u, unknown] = vals
+                vis[unknown, u] = vals
+            visible = vis[u, idx] == 1
+        idx, newg = idx[visible], newg[visible]
+        g[idx] = newg
+        parent[idx] = u
+        for k, gk in zip(idx.tolist(), newg.tolist()):
+            heapq.heappush(heap, (gk + h[k], k))
+    if best_last < 0:
+        return None
+    chain = [goal]
+    u = best_last
+    while u >= 0:
+        chain.append(nodes[u])
+        u = parent[u]
+    chain.append(start)
+    return np.asarray(chain[::-1], dtype=float)
+
+
+def resample_keep_corners(polyline, n: int) -> np.ndarray:
+    """
+    Resample a polyline to ``n`` interior points, keeping every corner as a waypoint.
+
+    Returns an (m + 2, 2) array from the first to the last vertex of ``polyline``. The
+    corners (interior vertices) are always kept and the remaining ``n - corners`` points
+    are spread over the legs in proportion to their lengths, evenly within each leg, so
+    m = n; when the polyline has more corners than ``n``, all of them are kept and the
+    result has more than ``n`` interior points (m = corners). Repeated vertices are
+    merged; a zero-length polyline gives ``n`` copies of its point.
+    """
+    pts = np.asarray(polyline, dtype=float).reshape(-1, 2)
+    if len(pts) == 0:
+        raise ValueError('polyline: needs at least one point')
+    if n < 0:
+        raise ValueError(f'n: must be >= 0, got {n}')
+    keep = np.ones(len(pts), dtype=bool)
+    keep[1:] = np.any(pts[1:] != pts[:-1], axis=1)
+    pts = pts[keep]
+    if len(pts) == 1:
+        return np.repeat(pts, n + 2, axis=0)
+    legs = np.hypot(*np.diff(pts, axis=0).T)
+    corners = len(pts) - 2
+    extra = max(n - corners, 0)
+    # Largest-remainder allocation of the extra points over the legs.
+    share = legs / legs.sum() * extra
+    alloc = np.floor(share).astype(int)
+    rest = extra - alloc.sum()
+    if rest > 0:
+        order = np.argsort(-(share - alloc), kind='stable')
+        alloc[order[:rest]] += 1
+    out = [pts[:1]]
+    for k in range(len(legs)):
+        m = alloc[k]
+        if m:
+            t = (np.arange(1, m + 1) / (m + 1))[:, None]
+            out.append(pts[k] + t * (pts[k + 1] - pts[k]))
+        out.append(pts[k + 1:k + 2])
+    return np.vstack(out)
+
+
+def global_init(scene, num_waypoints: int, config=None,
+                checker: Optional[CollisionChecker] = None) -> Optional[np.ndarray]:
+    """
+    Return the global initial path (start, interior points, goal), or None.
+
+    None means no path exists at the search inflation (start and goal lie in different
+    free components, or the start or goal is not free). The result has
+    ``num_waypoints + 2`` rows unless the shortest polyline has more corners than
+    ``num_waypoints``: then every corner is kept and the path is longer (see
+    :func:`resample_keep_corners`). Its segments keep ``robot_radius + search_margin``
+    from every obstacle, except legs to a start or goal that is itself closer than that
+    (those are checked exactly).
+    """
+    poly = shortest_polyline(scene, config, checker)
+    if poly is None:
+        return None
+    return resample_keep_corners(poly, num_waypoints)

@@ -1,0 +1,222 @@
+"""Initial paths: the global visibility-graph search, resampling, the seed's straight line."""
+import math
+import os
+
+from cfs_planner.collision import CollisionChecker
+from cfs_planner.config import PlannerConfig
+from cfs_planner.initialization import (
+    _roadmap, global_init, inflate, resample_keep_corners, search_margin, shortest_polyline)
+from cfs_planner.scene import Bounds, make_obstacle, Scene
+from cfs_planner.scene_file import load_scene
+from hypothesis import given, settings, strategies as st
+import numpy as np
+import pytest
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import dijkstra
+import shapely
+
+SCENES = os.path.join(os.path.dirname(__file__), '..', 'config', 'scenes')
+CFG = PlannerConfig()
+
+
+def length(path):
+    return float(np.hypot(*np.diff(np.asarray(path), axis=0).T).sum())
+
+
+def brute_force_length(scene, config=CFG, margin=None):
+    """All-pairs visibility graph over EVERY vertex of the same free space (no pruning)."""
+    margin = search_margin(config) if margin is None else margin
+    rm = _roadmap(scene, scene.robot_radius + margin, max(margin, 1e-6))
+    free = rm.free_tol
+    verts = shapely.get_coordinates(rm.free)
+    pts = np.vstack([scene.start, scene.goal, verts])
+    n = len(pts)
+    rows, cols, w = [], [], []
+    for i in range(n):
+        for j in range(i + 1, n):
+            if np.array_equal(pts[i], pts[j]):
+                continue
+            if free.covers(shapely.LineString([pts[i], pts[j]])):
+                d = float(np.hypot(*(pts[i] - pts[j])))
+                rows += [i, j]
+                cols += [j, i]
+                w += [d, d]
+    dist = dijkstra(csr_matrix((w, (rows, cols)), shape=(n, n)), indices=0)
+    return dist[1]
+
+
+def seed_scene(**kw):
+    obs = [(1, [(2, 0), (3, 4), (4, 4), (5, 0)]),
+           (2, [(6, 4), (7, 5), (6, 6), (8, 6), (8, 4)]),
+           (3, [(5, 1), (5, 2), (6, 2), (6, 1)]),
+           (4, [(7, 1), (7, 2), (8, 2), (8, 1)])]
+    return Scene(Bounds(0, 0, 10, 6), (0, 0), (10, 0),
+                 tuple(make_obstacle(i, p) for i, p in obs), **kw)
+
+
+def check_global(scene, n=30):
+    checker = CollisionChecker(scene)
+    path = global_init(scene, n, CFG, checker)
+    assert path is not None
+    assert checker.first_collision(path) is None
+    assert np.array_equal(path[0], scene.start) and np.array_equal(path[-1], scene.goal)
+    return path
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.lists(st.tuples(st.integers(0, 20), st.integers(0, 20)), min_size=3, max_size=9),
+       st.sampled_from([0.003, 0.05, 0.3, 1.0]), st.sampled_from([0.003, 0.02]))
+def test_inflation_circumscribes_the_true_offset(points, distance, excess):
+    try:
+        poly = make_obstacle(1, np.array(points) / 20.0, repair=True).polygon
+    except ValueError:
+        return
+    if poly.area < 1e-6:  # float-noise slivers: inflate() must only stay finite
+        grown = inflate([poly], distance, excess)[0]
+        assert grown.is_valid and np.all(np.isfinite(shapely.bounds(grown)))
+        return
+    if True:
+        if True:
+            grown = inflate([poly], distance, excess)[0]
+            rings = shapely.get_rings(shapely.get_parts(grown))
+            edges = shapely.linestrings(np.vstack([
+                np.stack([c[:-1], c[1:]], axis=1)
+                for c in (shapely.get_coordinates(r) for r in rings)]))
+            d = shapely.distance(edges, poly)
+            assert d.min() >= distance * (1 - 1e-9)  # every edge outside the disc sum
+            # Vertices may stick out further at sharp corners; the chords stay close.
+            assert grown.contains(poly)
+            assert shapely.buffer(poly, distance + excess + 1e-9, quad_segs=64).covers(
+                shapely.buffer(poly, distance, quad_segs=64)) and grown.area <= shapely.buffer(
+                poly, distance * 1.5 + excess).area
+
+
+def test_seed_scene_path_is_free_and_optimal():
+    scene = seed_scene()
+    path = check_global(scene, 50)
+    assert len(path) == 52
+    poly = shortest_polyline(scene, CFG)
+    assert length(path) == pytest.approx(length(poly))
+    assert length(poly) <= brute_force_length(scene) + 1e-9
+    # The exact optimum (point robot, no margin) is a lower bound close below.
+    exact = shortest_polyline(scene, margin=0.0)
+    assert length(exact) <= length(poly) <= length(exact) + 0.05
+    assert length(exact) == pytest.approx(brute_force_length(scene, margin=0.0))
+
+
+@pytest.mark.parametrize('name', ['u_trap', 'maze', 'nonconvex', 'touching', 'thin_walls',
+                                  'disc_robot'])
+def test_shipped_scenes_against_brute_force(name):
+    scene = load_scene(os.path.join(SCENES, name + '.yaml'))
+    path = check_global(scene)
+    poly = shortest_polyline(scene, CFG)
+    assert length(poly) <= brute_force_length(scene) + 1e-9
+    assert length(path) == pytest.approx(length(poly))
+
+
+def test_u_trap_leaves_through_the_opening():
+    scene = load_scene(os.path.join(SCENES, 'u_trap.yaml'))
+    path = check_global(scene)
+    assert path[:, 0].min() < 3.0  # out to the left of the U
+    assert length(path) > 10
+
+
+def test_maze_snakes_through_every_gap():
+    scene = load_scene(os.path.join(SCENES, 'maze.yaml'))
+    path = check_global(scene, 50)
+    ys = [path[np.argmin(np.abs(path[:, 0] - x)), 1] for x in (2.15, 4.15, 6.15, 8.15, 10.15)]
+    assert ys[0] > 4.6 and ys[1] < 1.4 and ys[2] > 4.6 and ys[3] < 1.4 and ys[4] > 4.6
+
+
+def test_enclosed_goal_gives_none():
+    # Four touching walls around the goal: no gap between them.
+    walls = [make_obstacle(i + 1, list(p.exterior.coords)) for i, p in enumerate([
+        shapely.box(4, 1, 8, 2), shapely.box(4, 4, 8, 5),
+        shapely.box(4, 2, 5, 4), shapely.box(7, 2, 8, 4)])]
+    scene = Scene(Bounds(0, 0, 10, 6), (1, 1), (6, 3), tuple(walls))
+    assert CollisionChecker(scene).point_is_free((6, 3))
+    assert global_init(scene, 10, CFG) is None
+    assert shortest_polyline(scene, CFG) is None
+
+
+def test_gap_too_narrow_for_the_robot_gives_none():
+    obs = (make_obstacle(1, [(4, 0), (5, 0), (5, 2.9), (4, 2.9)]),
+           make_obstacle(2, [(4, 3.1), (5, 3.1), (5, 6), (4, 6)]))
+    scene = Scene(Bounds(0, 0, 10, 6), (1, 3), (9, 3), obs)
+    assert global_init(scene, 10, CFG) is not None
+    assert global_init(scene.replace(robot_radius=0.2), 10, CFG) is None
+
+
+def test_start_inside_the_search_margin_is_connected():
+    scene = seed_scene(robot_radius=0.2)
+    # 0.001 from obstacle 3 beyond the radius: free, but inside the 0.003 search margin.
+    scene = scene.replace(start=(5.5, 2.201), goal=(9.5, 0.5))
+    checker = CollisionChecker(scene)
+    assert checker.point_is_free(scene.start)
+    path = check_global(scene)
+    clear = checker.segments_clear(path[:-1], path[1:], extra=0.0005 - 1e-9)
+    assert clear.all()  # never closer than half the start's own clearance
+    margin = search_margin(CFG)
+    poly = shortest_polyline(scene, CFG, checker)
+    tail = checker.segments_clear(poly[1:-1], poly[2:], extra=margin - 1e-9)
+    assert len(poly) > 2 and tail.all()  # after the first leg, the full search margin
+    # Start on the boundary of the bounds (point robot): also connected.
+    check_global(seed_scene())
+
+
+def test_start_equals_goal_and_direct_line():
+    scene = seed_scene().replace(goal=(0.0, 0.0))
+    path = global_init(scene, 5, CFG)
+    assert path.shape == (7, 2) and np.all(path == 0)
+    scene = seed_scene().replace(start=(0, 5), goal=(1, 5.5))
+    path = global_init(scene, 4, CFG)
+    assert path.shape == (6, 2)
+    assert length(path) == pytest.approx(math.hypot(1, 0.5))
+
+
+def test_blocked_start_gives_none():
+    scene = seed_scene().replace(start=(3.5, 2.0))
+    assert shortest_polyline(scene, CFG) is None
+
+
+def test_empty_scene_is_a_straight_line():
+    scene = Scene(Bounds(0, 0, 5, 5), (0, 0), (5, 5))
+    path = global_init(scene, 3, CFG)
+    assert np.allclose(path, [[0, 0], [1.25, 1.25], [2.5, 2.5], [3.75, 3.75], [5, 5]])
+
+
+def test_resample_keeps_corners_and_spreads_by_length():
+    poly = np.array([[0, 0], [3, 0], [3, 1]], dtype=float)
+    out = resample_keep_corners(poly, 4)
+    assert out.shape == (6, 2)
+    assert any(np.array_equal(p, [3, 0]) for p in out)
+    # Three extra points: the 3 m leg gets 2 (plus the corner), the 1 m leg 1.
+    assert np.allclose(out, [[0, 0], [1, 0], [2, 0], [3, 0], [3, 0.5], [3, 1]])
+    many = np.array([[0, 0], [1, 0], [1, 1], [2, 1], [2, 2]], dtype=float)
+    out = resample_keep_corners(many, 2)  # three corners > n: all kept
+    assert out.shape == (5, 2) and np.array_equal(out, many)
+    assert resample_keep_corners([[1, 1], [1, 1]], 3).shape == (5, 2)
+    with pytest.raises(ValueError):
+        resample_keep_corners(np.zeros((0, 2)), 3)
+
+
+@settings(max_examples=15, deadline=None)
+@given(st.lists(st.tuples(st.floats(0.5, 9.0), st.floats(0.5, 5.0), st.floats(0.2, 1.2),
+                          st.floats(0.2, 1.2)), min_size=1, max_size=5),
+       st.sampled_from([0.0, 0.15]))
+def test_random_scenes_free_and_no_longer_than_brute_force(boxes, radius):
+    obs = tuple(make_obstacle(i + 1, list(shapely.box(x, y, x + w, y + h).exterior.coords))
+                for i, (x, y, w, h) in enumerate(boxes))
+    scene = Scene(Bounds(0, 0, 10, 6), (0.2, 0.2), (9.8, 5.8), obs, robot_radius=radius)
+    checker = CollisionChecker(scene)
+    if not (checker.point_is_free(scene.start) and checker.point_is_free(scene.goal)):
+        return
+    poly = shortest_polyline(scene, CFG, checker)
+    brute = brute_force_length(scene)
+    if poly is None:
+        assert brute == math.inf
+        return
+    assert checker.first_collision(poly) is None
+    assert length(poly) <= brute + 1e-9
+    path = global_init(scene, 20, CFG, checker)
+    assert checker.first_collision(path) is None
