@@ -8,6 +8,7 @@ each scene and prints one line (or one JSON object) per scene. ``bench`` hands o
 No ROS here.
 """
 import argparse
+import contextlib
 import importlib
 import json
 import math
@@ -281,7 +282,9 @@ def run_plan(args) -> int:
     status = EXIT_OK
     for path, scene, picture in zip(args.scenes, scenes, pictures):
         try:
-            result = plan(scene, config)
+            # Library chatter (OSQP writes through sys.stdout) must not corrupt --json lines.
+            with contextlib.redirect_stdout(sys.stderr):
+                result = plan(scene, config)
         except SceneError as err:  # anything else is a bug and keeps its traceback
             raise UsageError(f'{path}: {err}') from None
         if args.json:

@@ -16,12 +16,14 @@ from typing import Iterable, Optional, Sequence
 
 from cfs_planner.config import PlannerConfig
 from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.collections import PolyCollection
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Circle, PathPatch, Polygon as PolygonPatch, Rectangle
 from matplotlib.path import Path
 import numpy as np
 import shapely
+from shapely.geometry.polygon import orient
 
 OBSTACLE_FACE = '#8d99a6'
 OBSTACLE_EDGE = '#2f3b48'
@@ -45,12 +47,14 @@ class Panel:
     config: Optional[PlannerConfig] = None
 
 
-def _geometry_path(geom) -> Optional[Path]:
-    """Return a matplotlib Path of a (Multi)Polygon, holes included."""
+def _geometry_path(*geoms) -> Optional[Path]:
+    """Return one matplotlib Path of (Multi)Polygons, holes included (drawn as holes)."""
     vertices, codes = [], []
-    for poly in getattr(geom, 'geoms', [geom]):
+    polygons = [p for g in geoms for p in getattr(g, 'geoms', [g])]
+    for poly in polygons:
         if poly.is_empty or poly.geom_type != 'Polygon':
             continue
+        poly = orient(poly, 1.0)  # exterior CCW, holes CW: the nonzero rule leaves holes empty
         for ring in [poly.exterior, *poly.interiors]:
             xy = np.asarray(ring.coords)
             if len(xy) < 3:
@@ -118,12 +122,10 @@ def draw_plan(ax, scene, result=None, model=None, title=None, config=None, legen
                                b.max_y - b.min_y - 2 * r, facecolor='none', edgecolor='black',
                                linewidth=0.8, linestyle=':', zorder=2))
 
-    for ob in scene.obstacles:
-        path = _geometry_path(ob.polygon)
-        if path is not None:
-            ax.add_patch(PathPatch(path, facecolor=OBSTACLE_FACE, edgecolor=OBSTACLE_EDGE,
-                                   linewidth=1.0, alpha=0.85, zorder=2))
     if scene.obstacles:
+        path = _geometry_path(*(ob.polygon for ob in scene.obstacles))
+        ax.add_patch(PathPatch(path, facecolor=OBSTACLE_FACE, edgecolor=OBSTACLE_EDGE,
+                               linewidth=1.0, alpha=0.85, zorder=2))
         handles.append(PolygonPatch([[0, 0]], closed=True, facecolor=OBSTACLE_FACE,
                                     edgecolor=OBSTACLE_EDGE, label='obstacles'))
 
@@ -146,12 +148,10 @@ def draw_plan(ax, scene, result=None, model=None, title=None, config=None, legen
                                         edgecolor=PIECE_EDGE, alpha=0.5,
                                         label=f'{model.num_pieces} enclosing circles'))
         else:
-            for p in range(model.num_pieces):
-                ring = model.piece(p)
-                if len(ring) >= 3:
-                    ax.add_patch(PolygonPatch(ring, closed=True, facecolor='none',
-                                              edgecolor=PIECE_EDGE, linewidth=0.7,
-                                              linestyle='--', zorder=3))
+            rings = [model.piece(p) for p in range(model.num_pieces)]
+            ax.add_collection(PolyCollection([r for r in rings if len(r) >= 3],
+                                             facecolors='none', edgecolors=PIECE_EDGE,
+                                             linewidths=0.7, linestyles='--', zorder=3))
             handles.append(Line2D([], [], color=PIECE_EDGE, linewidth=0.7, linestyle='--',
                                   label=f'{model.num_pieces} convex pieces'))
 

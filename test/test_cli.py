@@ -202,3 +202,19 @@ def test_bench_hands_over_arguments_and_exit_status(monkeypatch):
     monkeypatch.setitem(sys.modules, 'cfs_planner.benchmark', module)
     assert cli.main(['bench', '--rounds', '7']) == 3
     assert seen == {'rounds': 7}
+
+
+def test_library_chatter_on_stdout_does_not_corrupt_json(monkeypatch, capsys):
+    import cfs_planner.planner as planner
+    real_plan = planner.plan
+
+    def chatty_plan(scene, config=None, warm_start=None):
+        print('Polishing not needed - no active set detected at optimal point')
+        return real_plan(scene, config)
+
+    monkeypatch.setattr(planner, 'plan', chatty_plan)
+    assert cli.main(['plan', str(SEED), str(SCENES / 'maze.yaml'), '--json']) == 0
+    captured = capsys.readouterr()
+    records = [json.loads(line) for line in captured.out.splitlines()]
+    assert [r['status'] for r in records] == ['ok', 'ok']
+    assert captured.err.count('Polishing not needed') == 2
