@@ -2,8 +2,31 @@
 import os
 import random
 
+import pytest
+
 # Set before any test imports rclpy, so in-process contexts and child processes inherit it.
 # A random domain per pytest process keeps parallel runs (two clones, CI and a developer) apart.
 os.environ.setdefault('ROS_DOMAIN_ID', str(random.SystemRandom().randint(1, 100)))
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 os.environ.pop('ROS_LOCALHOST_ONLY', None)
+
+
+@pytest.fixture
+def ros_harness():
+    """
+    Make a fresh rclpy context with a node under test and a probe node, torn down after.
+
+    ``ros_harness(node_factory, **parameters)`` returns a :class:`ros_fixtures.Harness`;
+    several may be made in one test (each has its own context).
+    """
+    from ros_fixtures import Harness  # rclpy is imported only by the tests that need it
+    made = []
+
+    def make(node_factory=None, **parameters):
+        harness = Harness(node_factory, parameters)
+        made.append(harness)
+        return harness
+
+    yield make
+    for harness in made:
+        harness.close()

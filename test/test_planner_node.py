@@ -1,0 +1,367 @@
+"""The planner node in-process: topics, services, parameters, failures, bad input, bursts."""
+import math
+
+from cfs_planner.planner_node import PlannerNode
+from cfs_planner.scene_file import load_scene
+from diagnostic_msgs.msg import DiagnosticStatus
+from geometry_msgs.msg import Quaternion
+from nav_msgs.msg import Path
+import numpy as np
+import pytest
+from rcl_interfaces.msg import Log
+from rcl_interfaces.srv import SetParameters
+import rclpy
+from rclpy.parameter import Parameter
+import ros_fixtures
+from ros_fixtures import crossing, LATCHED, points_of, square, yaw_of
+from visualization_msgs.msg import Marker
+
+pytestmark = pytest.mark.ros
+
+SEED = load_scene(ros_fixtures.SEED_SCENE)
+SEED_POLYGONS = [ob.polygon for ob in SEED.obstacles]
+SEED_BOUNDS = SEED.bounds.as_list()
+
+
+def send_seed(h, goal_yaw=0.0):
+    """Send the seed's obstacles, start and goal; return the seed plan (points, msg, diag)."""
+    h.connect()
+    for ob in SEED.obstacles:
+        h.probe.send_obstacle(ob.id, ob.rings()[0])
+    h.probe.send_start(*SEED.start)
+    h.probe.send_goal(*SEED.goal, yaw=goal_yaw)
+    return h.next_plan(0, lambda p, d: len(p) > 0 and d['obstacle_count'] == '4',
+                       'the seed plan')
+
+
+def test_seed_plan_arrives_collision_free_with_orientations_markers_and_diagnostics(
+        ros_harness):
+    h = ros_harness(PlannerNode)
+    points, msg, diag = send_seed(h, goal_yaw=0.7)
+    assert msg.header.frame_id == 'map'
+    assert np.allclose(points[0], SEED.start) and np.allclose(points[-1], SEED.goal)
+    assert crossing(points, SEED_POLYGONS, bounds=SEED_BOUNDS) is None
+    # orientation: the yaw of the segment ahead; the goal keeps the goal's orientation
+    for i in range(len(points) - 1):
+        d = points[i + 1] - points[i]
+        if np.hypot(*d) > 1e-9:
+            assert yaw_of(msg.poses[i].pose.orientation) == pytest.approx(
+                math.atan2(d[1], d[0]), abs=1e-9)
+    assert yaw_of(msg.poses[-1].pose.orientation) == pytest.approx(0.7, abs=1e-9)
+    assert diag['_level'] in (DiagnosticStatus.OK, DiagnosticStatus.WARN)
+    assert diag['status'] == 'ok'
+    assert int(diag['num_points']) == len(points)
+    assert float(diag['path_length']) == pytest.approx(
+        np.sum(np.linalg.norm(np.diff(points, axis=0), axis=1)), rel=1e-3)
+    assert float(diag['planning_time_ms']) > 0 and int(diag['iterations']) >= 0
+    markers = h.wait_for(lambda: h.probe.markers, 'markers')[-1].markers
+    assert markers[0].action == Marker.DELETEALL
+    spaces = {m.ns for m in markers[1:]}
+    assert {'obstacles', 'pieces', 'path', 'start', 'goal'} <= spaces
+    assert sum(m.ns == 'obstacles' for m in markers) == 4
+
+
+def test_new_obstacle_across_the_plan_replans_from_the_current_pose(ros_harness):
+    h = ros_harness(PlannerNode)
+    points, _, _ = send_seed(h)
+    before = len(h.probe.paths)
+    # the robot has moved a quarter of the way along the plan
+    here = points[len(points) // 4]
+    h.probe.send_odom(*here)
+    h.wait_for(lambda: h.planner._start == tuple(here), 'the odometry to arrive')
+    # then a small square lands across the middle of the remaining plan
+    middle = points[(len(points) * 5) // 8]
+    blocker = square(middle[0], middle[1], 0.2)
+    assert crossing(points, [blocker]) is not None
+    h.probe.send_obstacle(50, blocker)
+    new, _, diag = h.next_plan(before, lambda p, d: len(p) > 0 and d['obstacle_count'] == '5',
+                               'the replan around obstacle 50')
+    assert np.allclose(new[0], here), 'the replan starts at the current pose (odometry)'
+    assert np.allclose(new[-1], SEED.goal)
+    assert crossing(new, SEED_POLYGONS + [blocker], bounds=SEED_BOUNDS) is None
+    assert diag['status'] == 'ok'
+    # no path published after the obstacle arrived crosses it
+    for msg in h.probe.paths[before:]:
+        if msg.poses:
+            assert crossing(points_of(msg), [blocker]) is None
+
+
+def test_obstacles_are_replaced_and_removed_by_id(ros_harness):
+    h = ros_harness(PlannerNode)
+    h.connect()
+    h.probe.send_start(1.0, 3.0)
+    h.probe.send_goal(9.0, 3.0)
+    h.next_plan(0, lambda p, d: len(p) > 0, 'the first plan')
+    first = square(5.0, 3.0, 0.5)
+    h.probe.send_obstacle(7, first)
+    n = len(h.probe.paths)
+    p1, _, d1 = h.next_plan(n, lambda p, d: len(p) > 0 and d['obstacle_count'] == '1',
+                            'the plan around obstacle 7')
+    assert crossing(p1, [first]) is None
+    # the same id again, elsewhere: a replacement, not a second obstacle
+    second = square(3.0, 3.0, 0.5)
+    h.probe.send_obstacle(7, second)
+    n = len(h.probe.paths)
+    p2, _, d2 = h.next_plan(n, lambda p, d: len(p) > 0 and crossing(p, [second]) is None,
+                            'the plan around the replaced obstacle 7')
+    assert d2['obstacle_count'] == '1'
+    assert [ob.polygon.centroid.x for ob in h.planner._dynamic.values()] == \
+        pytest.approx([3.0])
+    # removal: an empty polygon with the id; a removal of an unknown id changes nothing
+    h.probe.send_obstacle(12345, [])
+    h.probe.send_obstacle(7, [])
+    n = len(h.probe.paths)
+    p3, _, d3 = h.next_plan(n, lambda p, d: d['obstacle_count'] == '0', 'the plan after removal')
+    assert len(p3) > 0 and d3['status'] == 'ok'
+    assert h.planner._dynamic == {}
+
+
+def test_odometry_moves_the_start_of_the_next_replan_without_planning(ros_harness):
+    h = ros_harness(PlannerNode)
+    h.connect()
+    h.probe.send_start(1.0, 1.0)
+    h.probe.send_goal(9.0, 5.0)
+    h.next_plan(0, lambda p, d: len(p) > 0, 'the first plan')
+    plans = len(h.probe.paths)
+    h.probe.send_odom(2.0, 4.0)
+    h.wait_for(lambda: h.planner._start == (2.0, 4.0), 'the odometry to arrive')
+    # give the planning timer many ticks: odometry alone must not plan
+    count = h.planner.plan_count
+    for _ in range(5):  # round trips to the node while its planning timer ticks
+        response = h.call(h.probe.clear)  # nothing to clear: no change
+        assert 'cleared 0' in response.message
+    assert h.planner.plan_count == count and len(h.probe.paths) == plans
+    response = h.call(h.probe.replan)
+    assert response.success, response.message
+    points, _, diag = h.next_plan(plans, what='the replan from the odometry pose')
+    assert np.allclose(points[0], (2.0, 4.0)) and np.allclose(points[-1], (9.0, 5.0))
+    assert diag['trigger'] == '~/replan'
+    # initialpose (RViz's 2D Pose Estimate) sets the start and plans
+    h.probe.send_initialpose(3.0, 1.0)
+    points, _, _ = h.next_plan(plans + 1, lambda p, d: len(p) > 0 and np.allclose(p[0], (3, 1)),
+                               'the plan from initialpose')
+
+
+def test_a_late_subscriber_receives_the_current_plan(ros_harness):
+    h = ros_harness(PlannerNode)
+    points, _, _ = send_seed(h)
+    late = []
+    node = rclpy.create_node('late_listener', context=h.context)
+    h.add(node)
+    node.create_subscription(Path, 'plan', late.append, LATCHED)
+    h.wait_for(lambda: late, 'the latched plan at a late subscriber')
+    assert np.array_equal(points_of(late[-1]), points_of(h.probe.paths[-1]))
+    assert len(late[-1].poses) == len(points)
+
+
+def test_goal_in_collision_gives_an_empty_path_and_error_then_a_valid_goal_plans(
+        ros_harness):
+    h = ros_harness(PlannerNode)
+    send_seed(h)
+    n = len(h.probe.paths)
+    h.probe.send_goal(5.5, 1.5)  # inside obstacle 3
+    points, _, diag = h.next_plan(n, lambda p, d: d['status'] != 'ok', 'the failed plan')
+    assert len(points) == 0, 'a failed plan publishes an empty Path'
+    assert diag['_level'] == DiagnosticStatus.ERROR
+    assert diag['status'] == 'goal_in_collision'
+    assert diag['reason'] and 'empty path' in diag['_message']
+    logged = h.wait_for(lambda: [m for m in h.probe.logs if 'goal_in_collision' in m.msg],
+                        'the error in the log')
+    assert logged[0].level == Log.ERROR
+    n = len(h.probe.paths)
+    h.probe.send_goal(9.0, 3.0)
+    points, _, diag = h.next_plan(n, lambda p, d: len(p) > 0, 'the plan to a valid goal')
+    assert diag['status'] == 'ok' and np.allclose(points[-1], (9.0, 3.0))
+    assert crossing(points, SEED_POLYGONS, bounds=SEED_BOUNDS) is None
+
+
+def test_start_in_collision_after_a_new_obstacle_publishes_no_path(ros_harness):
+    h = ros_harness(PlannerNode)
+    points, _, _ = send_seed(h)
+    n = len(h.probe.paths)
+    h.probe.send_obstacle(60, square(SEED.start[0] + 0.2, SEED.start[1] + 0.2, 0.5))
+    pts, _, diag = h.next_plan(n, lambda p, d: d['status'] not in ('ok', 'withdrawn'),
+                               'the failed replan')
+    assert len(pts) == 0 and diag['status'] == 'start_in_collision'
+    assert len(h.probe.paths[-1].poses) == 0
+
+
+def test_out_of_range_and_inconsistent_parameters_are_refused_and_the_old_value_kept(
+        ros_harness):
+    h = ros_harness(PlannerNode)
+    node = h.planner
+    for name, value, words in (
+            ('num_waypoints', 0, 'num_waypoints'),
+            ('robot_radius', -1.0, 'robot_radius'),
+            ('bounds', [5.0, 0.0, 1.0, 6.0], 'min'),
+            ('bounds', [0.0, 1.0, 2.0], 'bounds'),
+            ('obstacle_model', 'square', 'obstacle_model'),
+            ('initialization', 'random', 'initialization'),
+            ('scene_file', '/no/such/scene.yaml', 'scene.yaml'),
+            ('frame_id', '', 'frame_id')):
+        old = node.get_parameter(name).value
+        result = node.set_parameters([Parameter(name, value=value)])[0]
+        assert not result.successful, f'{name}={value!r} was accepted'
+        assert words in result.reason, result.reason
+        assert node.get_parameter(name).value == old
+    # read-only parameters are refused too
+    result = node.set_parameters([Parameter('obstacles_qos_depth', value=5)])[0]
+    assert not result.successful
+    # and through the parameter service, as `ros2 param set` does
+    client = h.probe_node.create_client(SetParameters, '/cfs_planner/set_parameters')
+    h.wait_for(client.service_is_ready, 'the parameter service')
+    future = client.call_async(SetParameters.Request(
+        parameters=[Parameter('max_iterations', value=0).to_parameter_msg()]))
+    h.wait_for(future.done, 'the parameter service response')
+    assert not future.result().results[0].successful
+    assert node.get_parameter('max_iterations').value == 50
+
+
+def test_a_valid_parameter_change_applies_from_the_next_plan(ros_harness):
+    h = ros_harness(PlannerNode)
+    h.connect()
+    h.probe.send_start(1.0, 3.0)
+    h.probe.send_goal(9.0, 3.0)
+    first, _, _ = h.next_plan(0, lambda p, d: len(p) > 0, 'the first plan')
+    n = len(h.probe.paths)
+    result = h.planner.set_parameters([Parameter('num_waypoints', value=10)])[0]
+    assert result.successful, result.reason
+    points, _, _ = h.next_plan(n, lambda p, d: len(p) > 0, 'the replan after the change')
+    assert len(points) == 12 and len(first) == 52
+
+
+def test_replan_and_clear_obstacles_services_keep_the_static_map(ros_harness, tmp_path):
+    scene = tmp_path / 'static.yaml'
+    scene.write_text('bounds: {min: [0.0, 0.0], max: [10.0, 6.0]}\n'
+                     'obstacles:\n  - {id: 1, points: [[4, 2], [6, 2], [6, 4], [4, 4]]}\n')
+    h = ros_harness(PlannerNode, scene_file=str(scene))
+    h.connect()
+    response = h.call(h.probe.replan)
+    assert not response.success and 'start' in response.message
+    h.probe.send_start(1.0, 3.0)
+    h.wait_for(lambda: h.planner._start is not None, 'the start')
+    response = h.call(h.probe.replan)
+    assert not response.success and 'goal' in response.message
+    h.probe.send_goal(9.0, 3.0)
+    h.next_plan(0, lambda p, d: len(p) > 0, 'the first plan')
+    wall = square(2.5, 1.0, 0.5)
+    h.probe.send_obstacle(2, wall)
+    n = len(h.probe.paths)
+    h.next_plan(n, lambda p, d: d['obstacle_count'] == '2', 'the plan with obstacle 2')
+    n = len(h.probe.paths)
+    response = h.call(h.probe.replan)
+    assert response.success and 'plan ok' in response.message
+    points, _, diag = h.next_plan(n, lambda p, d: d['trigger'] == '~/replan', 'the replan')
+    assert crossing(points, [square(5, 3, 1), wall]) is None
+    response = h.call(h.probe.clear)
+    assert response.success and 'cleared 1' in response.message
+    n = len(h.probe.paths)
+    points, _, diag = h.next_plan(n, lambda p, d: d['obstacle_count'] == '1',
+                                  'the plan after clearing')
+    assert len(points) > 0 and crossing(points, [square(5, 3, 1)]) is None
+    # a topic obstacle may not take a static obstacle's id
+    h.probe.send_obstacle(1, square(8, 1, 0.2))
+    h.wait_for(lambda: h.planner.rejected.get('obstacles'), 'the refusal of id 1')
+
+
+def test_a_burst_of_obstacles_coalesces_and_the_last_plan_has_them_all(ros_harness):
+    h = ros_harness(PlannerNode, obstacles_qos_depth=1000, plan_quiet_period=0.05,
+                    plan_max_delay=0.5)
+    h.connect()
+    h.probe.send_start(0.5, 3.0)
+    h.probe.send_goal(9.5, 3.0)
+    h.next_plan(0, lambda p, d: len(p) > 0, 'the first plan')
+    before = h.planner.plan_count
+    n = len(h.probe.paths)
+    polygons = {}
+    for k in range(300):
+        # tiny squares in two bands away from the corridor, some ids replaced twice
+        oid = k % 280
+        x = 0.3 + 0.3 * (oid % 30)
+        y = (5.2 if oid // 30 % 2 else 0.6) + 0.05 * (oid // 60)
+        polygons[oid] = square(x + 0.01 * (k // 280), y, 0.05)
+        h.probe.send_obstacle(oid, polygons[oid])
+    polygons[999] = square(5.0, 3.0, 0.4)  # the last one lands across the straight path
+    h.probe.send_obstacle(999, polygons[999])
+    points, _, diag = h.next_plan(
+        n, lambda p, d: d['obstacle_count'] == str(len(polygons)) and d['status'] != 'withdrawn',
+        'the plan with all 281 obstacles', timeout=60)
+    assert diag['status'] == 'ok'
+    assert crossing(points, list(polygons.values()), bounds=[0, 0, 10, 6]) is None
+    plans = h.planner.plan_count - before
+    assert 1 <= plans <= 30, f'{plans} plans for a burst of 301 messages'
+    assert len(h.planner._dynamic) == 281
+
+
+def test_malformed_messages_are_dropped_with_a_warning_and_obstacles_kept(ros_harness):
+    h = ros_harness(PlannerNode)
+    send_seed(h)
+    nan = float('nan')
+    bad = [
+        (10, [(0, 0), (1, nan), (1, 1)]),
+        (11, [(1, 1), (2, 2)]),                   # fewer than 3 points
+        (12, [(1, 1), (1, 1), (1, 1), (2, 2)]),   # 2 distinct points
+        (13, [(1, 1), (2, 2), (3, 3)]),           # collinear: zero area
+        (14, [(0, 0), (1e300, 0), (0, 1e300)]),   # huge coordinates
+    ]
+    for oid, pts in bad:
+        h.probe.send_obstacle(oid, pts)
+    h.probe.send_obstacle(15, square(1, 5, 0.2), frame_id='odom')
+    h.probe.send_goal(nan, 1.0)
+    h.probe.send_goal(20.0, 1.0)
+    h.probe.send_goal(9.0, 5.0, frame_id='base_link')
+    h.probe.send_start(1.0, float('inf'))
+    h.probe.send_odom(float('inf'), 0.0)
+    h.probe.send_goal(9.5, 0.5, orientation=Quaternion(x=0.0, y=0.0, z=0.0, w=nan))
+    h.wait_for(lambda: h.planner.rejected.get('obstacles', 0) >= 6
+               and h.planner.rejected.get('goal_pose', 0) >= 4
+               and h.planner.rejected.get('start_pose', 0) >= 1
+               and h.planner.rejected.get('odom', 0) >= 1, 'every bad message to be counted')
+    # a bow-tie is repaired (and said so); the seed obstacles are all still held
+    h.probe.send_obstacle(16, [(1, 5), (1.5, 5.5), (1.5, 5), (1, 5.5)])
+    n = len(h.probe.paths)
+    points, _, diag = h.next_plan(n, lambda p, d: d['obstacle_count'] == '5',
+                                  'the plan with the repaired bow-tie')
+    assert sorted(h.planner._dynamic) == [1, 2, 3, 4, 16]
+    assert h.planner._dynamic[16].repaired
+    assert np.allclose(points[-1], SEED.goal), 'the bad goals did not replace the goal'
+    assert crossing(points, SEED_POLYGONS, bounds=SEED_BOUNDS) is None
+    h.wait_for(lambda: h.probe.warnings('obstacles: dropped a message: obstacle 10')
+               and h.probe.warnings('repaired'), 'the warnings on /rosout')
+    text = ' '.join(m.msg for m in h.probe.logs)
+    assert 'goal_pose: dropped a message' in text and 'finite' in text
+
+
+def test_a_zero_quaternion_goal_is_accepted_with_identity_and_a_warning(ros_harness):
+    h = ros_harness(PlannerNode)
+    h.connect()
+    h.probe.send_start(1.0, 1.0)
+    h.probe.send_goal(9.0, 1.0, orientation=Quaternion(x=0.0, y=0.0, z=0.0, w=0.0))
+    points, msg, _ = h.next_plan(0, lambda p, d: len(p) > 0, 'the plan')
+    q = msg.poses[-1].pose.orientation
+    assert (q.x, q.y, q.z, q.w) == (0.0, 0.0, 0.0, 1.0)
+    h.wait_for(lambda: h.probe.warnings('zero quaternion'), 'the warning')
+    # a non-normalised one is normalised
+    n = len(h.probe.paths)
+    h.probe.send_goal(9.0, 2.0, orientation=Quaternion(x=0.0, y=0.0, z=2.0, w=2.0))
+    points, msg, _ = h.next_plan(n, lambda p, d: len(p) > 0 and np.allclose(p[-1], (9, 2)),
+                                 'the plan to the second goal')
+    assert yaw_of(msg.poses[-1].pose.orientation) == pytest.approx(math.pi / 2)
+    q = msg.poses[-1].pose.orientation
+    assert math.hypot(q.z, q.w) == pytest.approx(1.0)
+
+
+def test_rapid_goals_the_last_goal_wins(ros_harness):
+    h = ros_harness(PlannerNode)
+    send_seed(h)
+    n = len(h.probe.paths)
+    goals = [(9.0 - 0.2 * k, 0.5 + 0.2 * k) for k in range(20)]
+    for g in goals:
+        h.probe.send_goal(*g)
+    h.next_plan(n, lambda p, d: len(p) > 0 and np.allclose(p[-1], goals[-1]),
+                'the plan to the last goal')
+    # keep the node busy a little longer: nothing for an older goal may follow
+    h.call(h.probe.replan)
+    ends = [points_of(m)[-1] for m in h.probe.paths[n:] if m.poses]
+    first_last = next(i for i, e in enumerate(ends) if np.allclose(e, goals[-1]))
+    assert all(np.allclose(e, goals[-1]) for e in ends[first_last:])
