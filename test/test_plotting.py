@@ -6,10 +6,12 @@ from cfs_planner.config import PlannerConfig
 from cfs_planner.obstacle_model import assemble, build_obstacle_model
 from cfs_planner.plotting import Panel, plot_plan, plot_plans
 from cfs_planner.result import PlanResult, Status
+from cfs_planner.scene import make_obstacle, Obstacle, Scene
 from cfs_planner.scene_file import load_scene
 from matplotlib.patches import Circle, PathPatch
 import numpy as np
 import pytest
+from shapely.geometry import Polygon
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 SCENES = ROOT / 'config' / 'scenes'
@@ -119,3 +121,24 @@ def test_missing_directory_is_an_error(tmp_path):
     scene = load_scene(SCENES / 'seed.yaml')
     with pytest.raises(OSError, match='does not exist'):
         plot_plan(scene, seed_result(), out_path=tmp_path / 'no' / 'x.png')
+
+
+def test_repaired_and_holed_obstacles_are_drawn_as_they_are():
+    base = load_scene(SCENES / 'seed.yaml')
+    bowtie = make_obstacle(1, [[2, 2], [4, 4], [4, 2], [2, 4]], repair=True)
+    ring = Obstacle(2, Polygon([(6, 1), (9, 1), (9, 4), (6, 4)],
+                               [[(7, 2), (8, 2), (8, 3), (7, 3)]]))  # hole CCW like the shell
+    scene = Scene(base.bounds, (0, 0), (10, 0), (bowtie, ring))
+    fig = plot_plan(scene, None, dpi=60)
+    fig.canvas.draw()
+    image = np.asarray(fig.canvas.buffer_rgba())
+    ax = fig.axes[0]
+
+    def is_white(x, y):
+        px, py = ax.transData.transform((x, y))
+        return bool(np.all(image[int(round(image.shape[0] - py)), int(round(px)), :3] > 245))
+
+    assert not is_white(2.3, 3.0) and not is_white(3.7, 3.0)   # the bow tie's two triangles
+    assert is_white(3.0, 2.3)                                   # between them
+    assert not is_white(6.5, 2.5)                               # the ring
+    assert is_white(7.5, 2.5)                                   # its hole
