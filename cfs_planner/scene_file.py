@@ -171,6 +171,9 @@ class _Reader:
         if isinstance(oid, bool) or not isinstance(oid, int):
             raise self.error(f'{where}.id', f'expected an integer, got {_type_name(oid)} '
                                             f'{_short(oid)}')
+        if not -2 ** 31 <= oid < 2 ** 31:
+            raise self.error(f'{where}.id', f'must fit in 32 bits (as ROS message ids do), '
+                                            f'got {oid}')
         if 'points' not in data:
             raise self.error(f'{where}.points', 'missing field (expected points: '
                                                 '[[x, y], [x, y], [x, y], ...])')

@@ -197,6 +197,8 @@ BAD_DOCUMENTS = {
     'unknown bounds key': (_set(['bounds', 'mid'], [1, 1]), 'bounds.mid', 'unknown key'),
     'id not an integer': (_set(['obstacles', 1, 'id'], 'two'), r'obstacles\[1\]\.id',
                           'expected an integer'),
+    'id too large': (_set(['obstacles', 1, 'id'], 2 ** 40), r'obstacles\[1\]\.id',
+                     'must fit in 32 bits'),
     'duplicate id': (_set(['obstacles', 3, 'id'], 1), r'obstacles\[3\]\.id',
                      r'already used by obstacles\[0\]'),
     'obstacles a mapping': (_set(['obstacles'], {'a': 1}), 'obstacles', 'expected a list'),
