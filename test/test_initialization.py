@@ -5,7 +5,9 @@ import os
 from cfs_planner.collision import CollisionChecker
 from cfs_planner.config import PlannerConfig
 from cfs_planner.initialization import (
-    _roadmap, global_init, inflate, resample_keep_corners, search_margin, shortest_polyline)
+    _roadmap, global_init, inflate, inflated_pieces, resample_keep_corners, search_margin,
+    shortest_polyline, straight_init)
+from cfs_planner.obstacle_model import build_obstacle_model
 from cfs_planner.scene import Bounds, make_obstacle, Scene
 from cfs_planner.scene_file import load_scene
 from hypothesis import given, settings, strategies as st
@@ -220,3 +222,44 @@ def test_random_scenes_free_and_no_longer_than_brute_force(boxes, radius):
     assert length(poly) <= brute + 1e-9
     path = global_init(scene, 20, CFG, checker)
     assert checker.first_collision(path) is None
+
+
+@pytest.mark.parametrize('kind', ['polygon', 'circle'])
+def test_straight_init_moves_points_vertically_out(kind):
+    scene = seed_scene()
+    model = build_obstacle_model(scene, PlannerConfig(obstacle_model=kind))
+    path = straight_init(scene, model, 10)
+    assert path.shape == (12, 2)
+    line = np.linspace(0, 1, 12)[:, None] * np.array([10.0, 0.0])
+    assert np.allclose(path[:, 0], line[:, 0])  # only vertical moves
+    grown = shapely.union_all(inflated_pieces(model, search_margin(CFG)))
+    assert not shapely.intersects(grown, shapely.points(path[1:-1])).any()
+    moved = path[:, 1] != 0
+    assert moved.any()
+    # Moved points sit just on the edge of the grown pieces (the shortest vertical move).
+    d = shapely.distance(shapely.points(path[moved]), grown.boundary)
+    assert np.all(d < 1e-6)
+    assert np.all((path[:, 1] >= 0) & (path[:, 1] <= 6))
+
+
+def test_straight_init_chooses_the_shorter_way_and_gives_up_gracefully():
+    low = make_obstacle(1, [(4, 1), (6, 1), (6, 2.5), (4, 2.5)])
+    scene = Scene(Bounds(0, 0, 10, 6), (0, 2), (10, 2), (low,))
+    path = straight_init(scene, build_obstacle_model(scene, CFG), 9)
+    assert np.allclose(path[4:7, 1], 2.5 + search_margin(CFG), atol=1e-6)  # up: 0.5 < 1.0
+    wall = make_obstacle(2, [(4, 0), (6, 0), (6, 6), (4, 6)])  # floor to ceiling
+    scene = Scene(Bounds(0, 0, 10, 6), (0, 2), (10, 2), (wall,))
+    path = straight_init(scene, build_obstacle_model(scene, CFG), 9)
+    assert path.shape == (11, 2) and np.allclose(path[:, 1], 2)  # nowhere to go: unchanged
+
+
+def test_straight_init_without_obstacles_and_with_radius():
+    scene = Scene(Bounds(0, 0, 4, 4), (0, 0), (4, 4))
+    path = straight_init(scene, build_obstacle_model(scene, CFG), 3)
+    assert np.allclose(path, [[0, 0], [1, 1], [2, 2], [3, 3], [4, 4]])
+    ob = make_obstacle(1, [(1.5, 1.5), (2.5, 1.5), (2.5, 2.5), (1.5, 2.5)])
+    scene = Scene(Bounds(0, 0, 4, 4), (0.5, 2), (3.5, 2), (ob,), robot_radius=0.3)
+    path = straight_init(scene, build_obstacle_model(scene, CFG), 5)
+    checker = CollisionChecker(scene)
+    for p in path:
+        assert checker.point_is_free(p)
