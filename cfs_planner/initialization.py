@@ -20,6 +20,8 @@ import threading
 from typing import Optional
 
 from cfs_planner.collision import CollisionChecker
+from cfs_planner.config import PlannerConfig
+from cfs_planner.obstacle_model import build_obstacle_model
 import numpy as np
 import shapely
 
@@ -434,12 +436,13 @@ def inflated_pieces(model, extra: float, max_excess: Optional[float] = None):
     return polys
 
 
-def straight_init(scene, model, num_waypoints: int, config=None) -> np.ndarray:
+def straight_init(scene, num_waypoints: int, config=None, model=None) -> np.ndarray:
     """
     Return the seed's initial path: the straight line, with blocked points moved vertically.
 
     ``num_waypoints`` interior points are spread evenly on the segment start -> goal. A
-    point inside a piece of ``model`` grown by ``robot_radius + search margin`` moves
+    point inside a piece of ``model`` (default: built from ``config``) grown by
+    ``robot_radius + search margin`` moves
     straight up or down, whichever is shorter, to the nearest height at its x that is out
     of every grown piece and inside the bounds shrunk by the radius. A point with no such
     height stays where it is (the CFS loop recovers from an infeasible reference). The
@@ -450,6 +453,8 @@ def straight_init(scene, model, num_waypoints: int, config=None) -> np.ndarray:
     n = int(num_waypoints)
     t = (np.arange(1, n + 1) / (n + 1))[:, None]
     path = np.vstack([start, start + t * (goal - start), goal])
+    if model is None:
+        model = build_obstacle_model(scene, config if config is not None else PlannerConfig())
     if model.num_pieces == 0 or n == 0:
         return path
     r = float(scene.robot_radius)

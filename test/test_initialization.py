@@ -228,7 +228,7 @@ def test_random_scenes_free_and_no_longer_than_brute_force(boxes, radius):
 def test_straight_init_moves_points_vertically_out(kind):
     scene = seed_scene()
     model = build_obstacle_model(scene, PlannerConfig(obstacle_model=kind))
-    path = straight_init(scene, model, 10)
+    path = straight_init(scene, 10, model=model)
     assert path.shape == (12, 2)
     line = np.linspace(0, 1, 12)[:, None] * np.array([10.0, 0.0])
     assert np.allclose(path[:, 0], line[:, 0])  # only vertical moves
@@ -245,21 +245,21 @@ def test_straight_init_moves_points_vertically_out(kind):
 def test_straight_init_chooses_the_shorter_way_and_gives_up_gracefully():
     low = make_obstacle(1, [(4, 1), (6, 1), (6, 2.5), (4, 2.5)])
     scene = Scene(Bounds(0, 0, 10, 6), (0, 2), (10, 2), (low,))
-    path = straight_init(scene, build_obstacle_model(scene, CFG), 9)
+    path = straight_init(scene, 9, CFG)
     assert np.allclose(path[4:7, 1], 2.5 + search_margin(CFG), atol=1e-6)  # up: 0.5 < 1.0
     wall = make_obstacle(2, [(4, 0), (6, 0), (6, 6), (4, 6)])  # floor to ceiling
     scene = Scene(Bounds(0, 0, 10, 6), (0, 2), (10, 2), (wall,))
-    path = straight_init(scene, build_obstacle_model(scene, CFG), 9)
+    path = straight_init(scene, 9, CFG)
     assert path.shape == (11, 2) and np.allclose(path[:, 1], 2)  # nowhere to go: unchanged
 
 
 def test_straight_init_without_obstacles_and_with_radius():
     scene = Scene(Bounds(0, 0, 4, 4), (0, 0), (4, 4))
-    path = straight_init(scene, build_obstacle_model(scene, CFG), 3)
+    path = straight_init(scene, 3)
     assert np.allclose(path, [[0, 0], [1, 1], [2, 2], [3, 3], [4, 4]])
     ob = make_obstacle(1, [(1.5, 1.5), (2.5, 1.5), (2.5, 2.5), (1.5, 2.5)])
     scene = Scene(Bounds(0, 0, 4, 4), (0.5, 2), (3.5, 2), (ob,), robot_radius=0.3)
-    path = straight_init(scene, build_obstacle_model(scene, CFG), 5)
+    path = straight_init(scene, 5, CFG, model=build_obstacle_model(scene, CFG))
     checker = CollisionChecker(scene)
     for p in path:
         assert checker.point_is_free(p)
