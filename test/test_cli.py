@@ -218,3 +218,11 @@ def test_library_chatter_on_stdout_does_not_corrupt_json(monkeypatch, capsys):
     records = [json.loads(line) for line in captured.out.splitlines()]
     assert [r['status'] for r in records] == ['ok', 'ok']
     assert captured.err.count('Polishing not needed') == 2
+
+
+def test_json_record_of_a_failed_plan(tmp_path, capsys):
+    enclosed = enclosed_goal_scene(tmp_path)
+    assert cli.main(['plan', str(enclosed), '--json']) == 1
+    record = json.loads(capsys.readouterr().out)
+    assert record['status'] == 'no_path' and record['path'] == []
+    assert record['length'] is None and record['reason'] and record['name'] == 'enclosed'
