@@ -37,8 +37,10 @@ from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescr
                                 SetParametersResult)
 import rclpy
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
@@ -123,6 +125,11 @@ class Settings:
     static: Tuple[Obstacle, ...] = ()
     scene_file: str = ''
 
+    @property
+    def static_ids(self) -> frozenset:
+        """Ids of the static obstacles (topic obstacles may not take them)."""
+        return frozenset(ob.id for ob in self.static)
+
 
 def settings_from(values: Dict[str, object]) -> Settings:
     """Build Settings from parameter values; raise ValueError naming the parameter."""
@@ -174,6 +181,24 @@ def settings_from(values: Dict[str, object]) -> Settings:
                     bool(values['publish_markers']), static, scene_file)
 
 
+def coerce_parameters(params):
+    """
+    Return ``params`` with integers given to double parameters turned into doubles.
+
+    ``ros2 param set /cfs_planner robot_radius 1`` and ``robot_radius: 1`` in a params file
+    give integers; the declared type is double, and rclpy alone would refuse them.
+    """
+    out = []
+    for p in params:
+        default = PARAMETERS.get(p.name, (None,))[0]
+        if isinstance(default, float) and p.type_ == Parameter.Type.INTEGER:
+            p = Parameter(p.name, Parameter.Type.DOUBLE, float(p.value))
+        elif isinstance(default, list) and p.type_ == Parameter.Type.INTEGER_ARRAY:
+            p = Parameter(p.name, Parameter.Type.DOUBLE_ARRAY, [float(v) for v in p.value])
+        out.append(p)
+    return out
+
+
 @dataclass(frozen=True)
 class _Snapshot:
     """What one plan was made from."""
@@ -193,11 +218,17 @@ class PlannerNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__(NODE_NAME, **kwargs)
+        # Integers for double parameters (launch files, params files, -p x:=1) are doubles.
+        overrides = getattr(self, '_parameter_overrides', None)
+        if isinstance(overrides, dict):
+            for p in coerce_parameters([overrides[n] for n in PARAMETERS if n in overrides]):
+                overrides[p.name] = p
         for name, (default, description, extras) in PARAMETERS.items():
             self.declare_parameter(name, default, ParameterDescriptor(
                 name=name, description=description, **extras))
         values = {name: self.get_parameter(name).value for name in PARAMETERS}
         self._settings = settings_from(values)  # invalid start-up values raise here
+        self._static_ids = self._settings.static_ids
         self._log_static(self._settings)
 
         self._lock = threading.Lock()
@@ -248,6 +279,7 @@ class PlannerNode(Node):
         self.create_service(Trigger, '~/clear_obstacles', self._on_clear, **group)
         self._timer = self.create_timer(TICK_PERIOD, self._on_tick,
                                         callback_group=self._plan_group)
+        self.add_pre_set_parameters_callback(coerce_parameters)
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
         self.get_logger().info(
@@ -279,6 +311,7 @@ class PlannerNode(Node):
             self._log_static(settings)
         with self._lock:
             self._settings = settings
+            self._static_ids = settings.static_ids
             self._warm = None  # a different problem: do not warm-start from the old plan
             self._touch()
         names = ', '.join(p.name for p in params)
@@ -329,7 +362,7 @@ class PlannerNode(Node):
         if not self._frame_ok(msg.header, topic):
             return
         oid = int(msg.polygon.id)
-        if any(ob.id == oid for ob in self._settings.static):
+        if oid in self._static_ids:
             self._warn(topic, f'obstacle {oid}: the id belongs to a static obstacle of '
                        f'scene_file {self._settings.scene_file}')
             return
@@ -600,25 +633,23 @@ class PlannerNode(Node):
 
 
 def main(args=None):
-    """Run the node until Ctrl-C (SIGINT) or an external shutdown."""
+    """Run the node until Ctrl-C (SIGINT) or an external shutdown; return the exit code."""
     rclpy.init(args=args)
     node = None
     try:
         node = PlannerNode()
+    except (ValueError, ParameterException) as err:  # invalid start-up parameters
+        rclpy.logging.get_logger(NODE_NAME).fatal(f'cannot start: {err}')
+        rclpy.try_shutdown()
+        return 2
+    try:
         executor = MultiThreadedExecutor(num_threads=4)
         executor.add_node(node)
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except ValueError as err:  # invalid start-up parameters
-        if node is None:
-            rclpy.logging.get_logger(NODE_NAME).fatal(f'cannot start: {err}')
-            rclpy.try_shutdown()
-            return 2
-        raise
     finally:
-        if node is not None:
-            node.destroy_node()
+        node.destroy_node()
         rclpy.try_shutdown()
     return 0
 

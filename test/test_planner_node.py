@@ -228,6 +228,29 @@ def test_a_valid_parameter_change_applies_from_the_next_plan(ros_harness):
     assert result.successful, result.reason
     points, _, _ = h.next_plan(n, lambda p, d: len(p) > 0, 'the replan after the change')
     assert len(points) == 12 and len(first) == 52
+    # an integer for a double parameter (as `ros2 param set ... robot_radius 1` sends) is
+    # taken as a double; the radius applies to the next plan
+    result = h.planner.set_parameters([Parameter('robot_radius', value=1)])[0]
+    assert result.successful, result.reason
+    assert h.planner.get_parameter('robot_radius').value == 1.0
+    n = len(h.probe.paths)
+    points, _, _ = h.next_plan(n, lambda p, d: len(p) > 0, 'the replan with a radius')
+    assert np.all(points[:, 1] >= 1.0 - 1e-9) and np.all(points[:, 1] <= 5.0 + 1e-9)
+
+
+def test_a_goal_equal_to_the_start_is_answered_and_the_node_keeps_going(ros_harness):
+    h = ros_harness(PlannerNode)
+    h.connect()
+    h.probe.send_start(2.0, 2.0)
+    h.probe.send_goal(2.0, 2.0)
+    points, _, diag = h.next_plan(0, what='the answer to goal == start')
+    assert diag['status'] == 'ok' or (len(points) == 0 and diag['_level'] ==
+                                      DiagnosticStatus.ERROR)
+    assert len(points) == 0 or np.allclose(points, (2.0, 2.0))
+    n = len(h.probe.paths)
+    h.probe.send_goal(8.0, 4.0)
+    points, _, diag = h.next_plan(n, lambda p, d: len(p) > 0, 'the next plan')
+    assert np.allclose(points[-1], (8.0, 4.0))
 
 
 def test_replan_and_clear_obstacles_services_keep_the_static_map(ros_harness, tmp_path):
