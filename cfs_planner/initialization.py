@@ -32,6 +32,8 @@ MIN_SEARCH_MARGIN = 1e-6
 # Cap on the quadrant segments of the round inflation.
 MAX_QUAD_SEGS = 8
 ROADMAP_CACHE_SIZE = 16
+# The least search margin, in float tolerances (1e-9 of the scene size).
+ZERO_WIDTH_FACTOR = 4.0
 
 
 class _Roadmap:
@@ -40,8 +42,8 @@ class _Roadmap:
 
     Free space is the bounds shrunk by ``inflation`` minus the union of the inflated
     obstacles (touching obstacles leave no gap); its reflex vertices are the graph nodes.
-    Visibility is one vectorised ``covers`` of the prepared free space (grown by a float
-    tolerance) over line segments, so touching or running along its boundary is allowed.
+    Visibility is one vectorised ``covers`` over line segments of the prepared free space
+    grown by a float tolerance, so touching or running along its boundary is allowed.
     """
 
     def __init__(self, scene, inflation: float, max_excess: float):
@@ -50,19 +52,22 @@ class _Roadmap:
         lo_x, lo_y = b.min_x + inflation, b.min_y + inflation
         hi_x, hi_y = b.max_x - inflation, b.max_y - inflation
         scale = max(b.max_x - b.min_x, b.max_y - b.min_y, 1.0)
-        self.eps = 1e-9 * scale
+        eps = 1e-9 * scale
         if lo_x > hi_x or lo_y > hi_y:
-            self.free = shapely.Polygon()
+            self.free = self.free_tol = shapely.Polygon()
         else:
             box = shapely.box(lo_x, lo_y, hi_x, hi_y)
+            box_tol = shapely.box(lo_x - eps, lo_y - eps, hi_x + eps, hi_y + eps)
             polys = [ob.polygon for ob in scene.obstacles]
             if polys:
-                grown = inflate(polys, inflation, max_excess)
-                self.free = box.difference(shapely.union_all(grown))
+                self.free = free_space(box, inflate(polys, inflation, max_excess))
+                # The same free space grown by a float tolerance: visibility is tested
+                # against it, so segments between nodes (vertices of ``free``) never meet
+                # its boundary (exact and, in GEOS, much faster than boundary contact).
+                self.free_tol = free_space(box_tol, inflate(polys, inflation, max_excess,
+                                                            shrink=eps))
             else:
-                self.free = box
-        self.free_tol = self.free.buffer(self.eps, join_style='mitre') \
-            if not self.free.is_empty else self.free
+                self.free, self.free_tol = box, box_tol
         shapely.prepare(self.free_tol)
         self._nodes()
         self.lock = threading.Lock()
@@ -71,6 +76,7 @@ class _Roadmap:
         """Reflex vertices of free space, with their ring neighbours for the tangent test."""
         if self.free.is_empty:
             self.nodes = self.prev = self.next = np.zeros((0, 2))
+            self.rel_a = self.rel_b = self.nodes
         else:
             oriented = shapely.orient_polygons(self.free)  # exterior CCW, holes CW
             rings = shapely.get_rings(shapely.get_parts(oriented))
@@ -89,6 +95,8 @@ class _Roadmap:
             norm = np.hypot(*e1.T) * np.hypot(*e2.T)
             reflex = (turn < -1e-12 * norm) & (size >= 3)  # right turn, free space on the left
             self.nodes, self.prev, self.next = c[reflex], p[reflex], n[reflex]
+        self.rel_a = self.prev - self.nodes
+        self.rel_b = self.next - self.nodes
         k = len(self.nodes)
         self.vis = np.zeros((k, k), dtype=np.int8)  # 0 unknown, 1 visible, 2 blocked
 
@@ -111,35 +119,90 @@ class _Roadmap:
         return out
 
 
-def inflate(polygons, distance: float, max_excess: float):
+def free_space(box, grown):
+    """
+    Return ``box`` minus the union of the ``grown`` polygons (a shapely geometry).
+
+    Only groups of grown polygons that touch each other or the box boundary go through
+    boolean overlay; an isolated polygon strictly inside the box becomes a hole directly
+    (the common case in a field of separate obstacles, and much faster).
+    """
+    grown = np.asarray(grown, dtype=object)
+    if len(grown) == 0:
+        return box
+    tree = shapely.STRtree(grown)
+    a, b = tree.query(grown, predicate='intersects')
+    n = len(grown)
+    inside = shapely.contains_properly(box, grown)
+    simple = inside & (shapely.get_num_interior_rings(grown) == 0) \
+        & (shapely.get_type_id(grown) == 3)
+    alone = np.bincount(a, minlength=n) == 1  # intersects only itself
+    holes_ok = simple & alone
+    rest = grown[~holes_ok]
+    free = box.difference(shapely.union_all(rest)) if len(rest) else box
+    if not holes_ok.any():
+        return free
+    holes = grown[holes_ok]
+    parts = list(shapely.get_parts(free))
+    if not parts:
+        return free
+    if len(parts) == 1:
+        owner = np.zeros(len(holes), dtype=np.int64)
+    else:
+        probe = shapely.get_point(shapely.get_exterior_ring(holes), 0)
+        h_idx, p_idx = shapely.STRtree(parts).query(probe, predicate='intersects')
+        owner = np.full(len(holes), -1, dtype=np.int64)
+        owner[h_idx] = p_idx
+        if np.any(owner < 0):  # a hole outside every part: should not happen; be exact
+            return box.difference(shapely.union_all(grown))
+    exteriors = shapely.get_exterior_ring(holes)
+    out = []
+    for k, part in enumerate(parts):
+        mine = exteriors[owner == k]
+        if len(mine) == 0:
+            out.append(part)
+            continue
+        rings = [part.exterior] + list(part.interiors) + list(mine)
+        out.append(shapely.polygons(rings[0], holes=rings[1:]))
+    return out[0] if len(out) == 1 else shapely.MultiPolygon(out)
+
+
+def inflate(polygons, distance: float, max_excess: float, shrink: float = 0.0):
     """
     Grow polygons by ``distance`` with polygonal arcs that circumscribe the true arcs.
 
     The result contains the Minkowski sum of each polygon with a disc of radius
     ``distance`` and exceeds it by at most ``max_excess`` (mitre corners when that allows,
     else round corners of the needed number of segments, at a slightly larger distance).
+    ``shrink`` > 0 gives the same shape offset inwards by that much (a strictly smaller
+    polygon, for a tolerance band); a negative total distance erodes the polygons.
     """
     polys = np.asarray(polygons, dtype=object)
     if distance <= 0:
+        if shrink > 0:
+            return shapely.buffer(polys, distance - shrink, join_style='mitre')
         return polys
-    if distance * (math.sqrt(2.0) - 1.0) <= max_excess:
-        out = shapely.buffer(polys, distance, join_style='mitre', mitre_limit=math.sqrt(2.0))
+    mitre_excess = distance * (math.sqrt(2.0) - 1.0)
+    if mitre_excess <= max_excess:
+        out = shapely.buffer(polys, distance - shrink, join_style='mitre',
+                             mitre_limit=math.sqrt(2.0))
         # GEOS mitres of (near) zero-area slivers can come out non-finite: round those.
-        bad = ~np.all(np.isfinite(shapely.bounds(out)), axis=1) | ~shapely.is_valid(out)
+        bad = ~np.all(np.isfinite(shapely.bounds(out)), axis=1) | shapely.is_empty(out)
         if bad.any():
-            out[bad] = _round_inflate(polys[bad], distance, distance * (math.sqrt(2.0) - 1.0))
+            out[bad] = _round_inflate(polys[bad], distance, mitre_excess, shrink)
         return out
-    return _round_inflate(polys, distance, max_excess)
+    return _round_inflate(polys, distance, max_excess, shrink)
 
 
-def _round_inflate(polys, distance, max_excess):
+def _round_inflate(polys, distance, max_excess, shrink=0.0):
     # GEOS splits a corner of angle A into round(A / quantum) chords (quantum = pi / 2q),
     # none when A < quantum / 2, so a chord spans at most 1.5 quanta: growing by
     # distance / cos(0.75 quantum) puts every chord outside the true arc.
     ratio = 1.0 / (1.0 + max_excess / distance)
     q = int(math.ceil(3.0 * math.pi / (8.0 * math.acos(ratio))))
     q = max(1, min(q, MAX_QUAD_SEGS))
-    return shapely.buffer(polys, distance / math.cos(3.0 * math.pi / (8.0 * q)), quad_segs=q)
+    grow = distance / math.cos(3.0 * math.pi / (8.0 * q)) - shrink
+    return shapely.buffer(polys, grow, quad_segs=q)
 
 
 class _LRU:
@@ -186,24 +249,20 @@ def search_margin(config) -> float:
     return max(SEARCH_MARGIN_FACTOR * sm, MIN_SEARCH_MARGIN)
 
 
-def _tangent_ok(nodes, prev, nxt, i, others) -> np.ndarray:
-    """Tell for each point in ``others`` whether the line i -> other is tangent at node i."""
-    d = others - nodes[i]
-    a = prev[i] - nodes[i]
-    b = nxt[i] - nodes[i]
-    ca = d[:, 0] * a[1] - d[:, 1] * a[0]
-    cb = d[:, 0] * b[1] - d[:, 1] * b[0]
-    return ca * cb >= 0
+def _cross(d, e):
+    """Return the z components of d x e (broadcasting over rows)."""
+    return d[..., 0] * e[..., 1] - d[..., 1] * e[..., 0]
 
 
-def _tangent_ok_at_others(nodes, prev, nxt, idx, point) -> np.ndarray:
-    """Tell for each node in ``idx`` whether the line node -> point is tangent there."""
-    d = point - nodes[idx]
-    a = prev[idx] - nodes[idx]
-    b = nxt[idx] - nodes[idx]
-    ca = d[:, 0] * a[:, 1] - d[:, 1] * a[:, 0]
-    cb = d[:, 0] * b[:, 1] - d[:, 1] * b[:, 0]
-    return ca * cb >= 0
+def _tangent_at(rel_a, rel_b, d) -> np.ndarray:
+    """
+    Tell whether lines leaving nodes along ``d`` are tangent to the obstacle there.
+
+    ``rel_a``/``rel_b`` are the ring neighbours of the nodes relative to them; a line
+    through a convex corner is tangent when both neighbours lie on one side of it (a
+    shortest path never enters an obstacle at a corner).
+    """
+    return _cross(d, rel_a) * _cross(d, rel_b) >= 0
 
 
 def shortest_polyline(scene, config=None, checker: Optional[CollisionChecker] = None,
@@ -215,14 +274,20 @@ def shortest_polyline(scene, config=None, checker: Optional[CollisionChecker] = 
     :func:`search_margin` of ``config``) with circumscribing polygonal arcs (at most
     ``max_excess`` too large, default ``margin``), the bounds shrunk by the same amount.
     The result is the exact optimum of the visibility graph of that free space: with
-    ``margin=0`` and a point robot it is the true shortest path. Returns a (K, 2) array
+    ``margin=0`` and a point robot it is the true shortest path (``margin`` is raised to
+    a few float tolerances, so zero-width passages, which the exact collision rule would
+    allow along an obstacle that touches the bounds, are not used). Returns a (K, 2) array
     from start to goal, or None when no path exists. A start or goal that is free for the
     robot but closer than the margin to an obstacle is connected with legs that are
     checked exactly (``checker``) instead.
     """
     if margin is None:
         margin = search_margin(config)
-    margin = max(float(margin), 0.0)
+    b = scene.bounds
+    # A few float tolerances at least: zero-width passages (along an obstacle touching the
+    # bounds, between touching obstacles) are closed rather than half open.
+    floor = ZERO_WIDTH_FACTOR * 1e-9 * max(b.max_x - b.min_x, b.max_y - b.min_y, 1.0)
+    margin = max(float(margin), floor)
     if max_excess is None:
         max_excess = max(margin, MIN_SEARCH_MARGIN)
     r = float(scene.robot_radius)
@@ -253,8 +318,19 @@ def _leg_checker(rm: _Roadmap, point, checker: CollisionChecker, margin: float):
                                              extra)), extra
 
 
+_REGULAR, _FROM_START, _TO_GOAL = 0, 1, 2
+
+
 def _astar(rm: _Roadmap, start, goal, checker, margin):
-    nodes, prev, nxt = rm.nodes, rm.prev, rm.next
+    """
+    Search the visibility graph with A*, checking edges lazily and memoising them.
+
+    Edges between nodes are checked in one vectorised call per expanded node (only those
+    that are tangent at both ends, turn towards the obstacle at the expanded node and
+    improve the best known cost) and remembered in the roadmap. Legs from the start and
+    to the goal are checked one by one, only when the search reaches them in cost order.
+    """
+    nodes, rel_a, rel_b = rm.nodes, rm.rel_a, rm.rel_b
     n = len(nodes)
     start_legs, s_extra = _leg_checker(rm, start, checker, margin)
     goal_legs, g_extra = _leg_checker(rm, goal, checker, margin)
@@ -266,63 +342,55 @@ def _astar(rm: _Roadmap, start, goal, checker, margin):
         return np.vstack([start, goal])
     if n == 0:
         return None
-    # Goal legs: which nodes see the goal (computed once, vectorised).
-    goal_cand = np.flatnonzero(_tangent_ok_at_others(nodes, prev, nxt, np.arange(n), goal))
-    goal_vis = np.zeros(n, dtype=bool)
-    if goal_cand.size:
-        goal_vis[goal_cand] = goal_legs(nodes[goal_cand])
-    if not goal_vis.any():
-        return None
-    h = np.hypot(*(nodes - goal).T)
+    h = np.hypot(nodes[:, 0] - goal[0], nodes[:, 1] - goal[1])
+    to_goal = _tangent_at(rel_a, rel_b, goal - nodes)
     g = np.full(n, np.inf)
     parent = np.full(n, -1, dtype=np.int64)
     closed = np.zeros(n, dtype=bool)
-    heap = []
-    # Start legs.
-    cand = np.flatnonzero(_tangent_ok_at_others(nodes, prev, nxt, np.arange(n), start))
-    if cand.size:
-        ok = start_legs(nodes[cand])
-        cand = cand[ok]
-        d = np.hypot(*(nodes[cand] - start).T)
-        g[cand] = d
-        parent[cand] = -2  # the start
-        for k in cand:
-            heapq.heappush(heap, (g[k] + h[k], int(k)))
-    best = math.inf
-    best_last = -1
+    cand = np.flatnonzero(_tangent_at(rel_a, rel_b, start - nodes))
+    d0 = np.hypot(nodes[cand, 0] - start[0], nodes[cand, 1] - start[1])
+    heap = [(float(d + h[k]), int(k), _FROM_START, float(d)) for k, d in zip(cand, d0)]
+    heapq.heapify(heap)
     vis = rm.vis
     while heap:
-        f, u = heapq.heappop(heap)
-        if closed[u] or f > g[u] + h[u] + 1e-12:
+        f, u, kind, gu = heapq.heappop(heap)
+        if kind == _TO_GOAL:
+            if goal_legs(nodes[u][None])[0]:
+                chain = [goal]
+                while u >= 0:
+                    chain.append(nodes[u])
+                    u = parent[u]
+                chain.append(start)
+                return np.asarray(chain[::-1], dtype=float)
             continue
-        if f >= best:
-            break
+        if closed[u] or gu > g[u]:
+            continue
+        if kind == _FROM_START:
+            if not start_legs(nodes[u][None])[0]:
+                continue
+            g[u], parent[u] = gu, -2
         closed[u] = True
-        if goal_vis[u]:
-            total = g[u] + h[u]  # h is the straight distance to the goal
-            if total < best:
-                best, best_last = total, u
-        # Candidates: open nodes whose line from u is tangent at both ends and improves g.
+        here = nodes[u]
+        incoming = here - (start if parent[u] == -2 else nodes[parent[u]])
+        side = _cross(incoming, rel_a[u]) + _cross(incoming, rel_b[u])
+        if to_goal[u] and _cross(incoming, goal - here) * side >= 0:
+            heapq.heappush(heap, (gu + h[u], u, _TO_GOAL, gu))
         idx = np.flatnonzero(~closed)
+        d = nodes[idx] - here
+        keep = (_cross(incoming, d) * side >= 0) & _tangent_at(rel_a[u], rel_b[u], d) \
+            & _tangent_at(rel_a[idx], rel_b[idx], -d)
+        idx, d = idx[keep], d[keep]
         if idx.size == 0:
             continue
-        pts = nodes[idx]
-        keep = _tangent_ok(nodes, prev, nxt, u, pts) & \
-            _tangent_ok_at_others(nodes, prev, nxt, idx, nodes[u])
-        idx = idx[keep]
-        if idx.size == 0:
-            continue
-        dist = np.hypot(*(nodes[idx] - nodes[u]).T)
-        newg = g[u] + dist
-        keep = (newg < g[idx] - 1e-12) & (newg + h[idx] < best)
-        idx, newg = idx[keep], newg[keep]
+        newg = gu + np.hypot(d[:, 0], d[:, 1])
+        better = newg < g[idx]
+        idx, newg = idx[better], newg[better]
         if idx.size == 0:
             continue
         with rm.lock:
-            known = vis[u, idx]
-            unknown = idx[known == 0]
+            unknown = idx[vis[u, idx] == 0]
             if unknown.size:
-                ok = rm.segments_visible(np.repeat(nodes[u][None], unknown.size, 0),
+                ok = rm.segments_visible(np.broadcast_to(here, (unknown.size, 2)),
                                          nodes[unknown])
                 vals = np.where(ok, 1, 2).astype(np.int8)
                 vis[u, unknown] = vals
@@ -332,16 +400,8 @@ def _astar(rm: _Roadmap, start, goal, checker, margin):
         g[idx] = newg
         parent[idx] = u
         for k, gk in zip(idx.tolist(), newg.tolist()):
-            heapq.heappush(heap, (gk + h[k], k))
-    if best_last < 0:
-        return None
-    chain = [goal]
-    u = best_last
-    while u >= 0:
-        chain.append(nodes[u])
-        u = parent[u]
-    chain.append(start)
-    return np.asarray(chain[::-1], dtype=float)
+            heapq.heappush(heap, (gk + h[k], k, _REGULAR, gk))
+    return None
 
 
 def resample_keep_corners(polyline, n: int) -> np.ndarray:

@@ -5,8 +5,8 @@ import os
 from cfs_planner.collision import CollisionChecker
 from cfs_planner.config import PlannerConfig
 from cfs_planner.initialization import (
-    _roadmap, global_init, inflate, inflated_pieces, resample_keep_corners, search_margin,
-    shortest_polyline, straight_init)
+    _roadmap, free_space, global_init, inflate, inflated_pieces, resample_keep_corners,
+    search_margin, shortest_polyline, straight_init)
 from cfs_planner.obstacle_model import build_obstacle_model
 from cfs_planner.scene import Bounds, make_obstacle, Scene
 from cfs_planner.scene_file import load_scene
@@ -27,7 +27,7 @@ def length(path):
 
 def brute_force_length(scene, config=CFG, margin=None):
     """All-pairs visibility graph over EVERY vertex of the same free space (no pruning)."""
-    margin = search_margin(config) if margin is None else margin
+    margin = search_margin(config) if margin is None else max(margin, 4e-9 * 10)
     rm = _roadmap(scene, scene.robot_radius + margin, max(margin, 1e-6))
     free = rm.free_tol
     verts = shapely.get_coordinates(rm.free)
@@ -93,6 +93,21 @@ def test_inflation_circumscribes_the_true_offset(points, distance, excess):
                 poly, distance * 1.5 + excess).area
 
 
+def test_free_space_matches_the_boolean_difference():
+    box = shapely.box(0, 0, 10, 10)
+    grown = [shapely.box(1, 1, 2, 2), shapely.box(2, 2, 3, 3),  # touching at a corner
+             shapely.box(4, 4, 5, 5),  # isolated: becomes a hole directly
+             shapely.box(9.5, 5, 10.5, 6),  # crosses the bounds
+             shapely.box(6, 6, 9, 9).difference(shapely.box(7, 7, 8, 8)),  # with a pocket
+             shapely.box(7.2, 7.2, 7.8, 7.8),  # isolated, inside the pocket
+             shapely.Point(3, 7).buffer(0.5)]
+    fast = free_space(box, np.array(grown, dtype=object))
+    slow = box.difference(shapely.union_all(grown))
+    assert fast.is_valid
+    assert fast.symmetric_difference(slow).area < 1e-12
+    assert len(shapely.get_parts(fast)) == 2  # the pocket is its own component
+
+
 def test_seed_scene_path_is_free_and_optimal():
     scene = seed_scene()
     path = check_global(scene, 50)
@@ -100,10 +115,16 @@ def test_seed_scene_path_is_free_and_optimal():
     poly = shortest_polyline(scene, CFG)
     assert length(path) == pytest.approx(length(poly))
     assert length(poly) <= brute_force_length(scene) + 1e-9
-    # The exact optimum (point robot, no margin) is a lower bound close below.
+    # The exact optimum (no margin) is a lower bound close below. It does not run along
+    # the floor under obstacle 1 (a zero-width passage) but goes over it.
     exact = shortest_polyline(scene, margin=0.0)
-    assert length(exact) <= length(poly) <= length(exact) + 0.05
-    assert length(exact) == pytest.approx(brute_force_length(scene, margin=0.0))
+    assert length(exact) <= length(poly) <= length(exact) + 0.02
+    assert exact[:, 1].max() > 4.0
+    inner = scene.replace(start=(0.5, 0.5), goal=(9.5, 0.5))
+    assert length(shortest_polyline(inner, margin=0.0)) == pytest.approx(
+        brute_force_length(inner, margin=0.0))
+    assert length(exact) == pytest.approx(
+        math.hypot(3, 4) + 1 + math.hypot(4, 2) + math.hypot(2, 2), abs=1e-6)
 
 
 @pytest.mark.parametrize('name', ['u_trap', 'maze', 'nonconvex', 'touching', 'thin_walls',
