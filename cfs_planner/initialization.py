@@ -29,6 +29,8 @@ import shapely
 # the initial path is strictly inside the CFS constraints (radius + safety_margin).
 SEARCH_MARGIN_FACTOR = 3.0
 MIN_SEARCH_MARGIN = 1e-6
+# Mitre ratio limit of the inflation (corners sharper than this are inflated round).
+MITRE_LIMIT = 1.5
 # Cap on the quadrant segments of the round inflation.
 MAX_QUAD_SEGS = 8
 ROADMAP_CACHE_SIZE = 16
@@ -182,16 +184,49 @@ def inflate(polygons, distance: float, max_excess: float, shrink: float = 0.0):
         if shrink > 0:
             return shapely.buffer(polys, distance - shrink, join_style='mitre')
         return polys
-    mitre_excess = distance * (math.sqrt(2.0) - 1.0)
+    mitre_excess = distance * (MITRE_LIMIT - 1.0)
     if mitre_excess <= max_excess:
-        out = shapely.buffer(polys, distance - shrink, join_style='mitre',
-                             mitre_limit=math.sqrt(2.0))
-        # GEOS mitres of (near) zero-area slivers can come out non-finite: round those.
-        bad = ~np.all(np.isfinite(shapely.bounds(out)), axis=1) | shapely.is_empty(out)
+        # A mitre corner is exact offset lines meeting beyond the corner (circumscribing);
+        # GEOS bevels corners sharper than the limit with a chord that can cut the true
+        # offset, so polygons with such corners (or odd geometry) take the round way.
+        sharp = _has_sharp_corner(polys, MITRE_LIMIT * 0.98)
+        out = np.empty(len(polys), dtype=object)
+        if (~sharp).any():
+            out[~sharp] = shapely.buffer(polys[~sharp], distance - shrink, join_style='mitre',
+                                         mitre_limit=MITRE_LIMIT)
+        bad = sharp.copy()
+        bad[~sharp] = ~np.all(np.isfinite(shapely.bounds(out[~sharp])), axis=1) \
+            | shapely.is_empty(out[~sharp])
         if bad.any():
             out[bad] = _round_inflate(polys[bad], distance, mitre_excess, shrink)
         return out
     return _round_inflate(polys, distance, max_excess, shrink)
+
+
+def _has_sharp_corner(polys, limit: float) -> np.ndarray:
+    """Tell for each polygon whether a convex corner has a mitre ratio above ``limit``."""
+    parts, part_owner = shapely.get_parts(shapely.orient_polygons(polys), return_index=True)
+    ring_geoms, ring_owner = shapely.get_rings(parts, return_index=True)
+    owner = part_owner[ring_owner]
+    out = np.zeros(len(polys), dtype=bool)
+    coords, ring_id = shapely.get_coordinates(ring_geoms, return_index=True)
+    if len(coords) == 0:
+        return out
+    keep = np.r_[ring_id[1:] == ring_id[:-1], False]  # drop each closing point
+    c, rid = coords[keep], ring_id[keep]
+    starts = np.flatnonzero(np.r_[True, rid[1:] != rid[:-1]])
+    lengths = np.diff(np.r_[starts, len(c)])
+    first = np.repeat(starts, lengths)
+    size = np.repeat(lengths, lengths)
+    idx = np.arange(len(c))
+    e1 = c - c[first + (idx - first - 1) % size]
+    e2 = c[first + (idx - first + 1) % size] - c
+    turn = np.arctan2(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0], np.sum(e1 * e2, axis=1))
+    # Interior on the left: a left turn is a convex corner; its mitre ratio is
+    # 1 / cos(turn / 2).
+    sharp_vertex = np.cos(0.5 * np.clip(turn, 0.0, math.pi)) < 1.0 / limit
+    np.logical_or.at(out, owner[rid[sharp_vertex]], True)
+    return out
 
 
 def _round_inflate(polys, distance, max_excess, shrink=0.0):
