@@ -30,7 +30,7 @@ import shapely
 SEARCH_MARGIN_FACTOR = 3.0
 MIN_SEARCH_MARGIN = 1e-6
 # Mitre ratio limit of the inflation (corners sharper than this are inflated round).
-MITRE_LIMIT = 1.5
+MITRE_LIMIT = 2.0
 # Cap on the quadrant segments of the round inflation.
 MAX_QUAD_SEGS = 8
 ROADMAP_CACHE_SIZE = 16
@@ -101,6 +101,19 @@ class _Roadmap:
         self.rel_b = self.next - self.nodes
         k = len(self.nodes)
         self.vis = np.zeros((k, k), dtype=np.int8)  # 0 unknown, 1 visible, 2 blocked
+        self.cand = {}  # node -> nodes tangent-compatible with it
+
+    def tangent_candidates(self, u: int) -> np.ndarray:
+        """Return the nodes v whose line to node u is tangent at both ends (memoised)."""
+        cand = self.cand.get(u)
+        if cand is None:
+            d = self.nodes - self.nodes[u]
+            ok = _tangent_at(self.rel_a[u], self.rel_b[u], d) \
+                & _tangent_at(self.rel_a, self.rel_b, -d)
+            ok[u] = False
+            cand = np.flatnonzero(ok)
+            self.cand[u] = cand
+        return cand
 
     def covers_point(self, p) -> bool:
         return bool(self.free_tol.covers(shapely.Point(float(p[0]), float(p[1]))))
@@ -410,10 +423,10 @@ def _astar(rm: _Roadmap, start, goal, checker, margin):
         side = _cross(incoming, rel_a[u]) + _cross(incoming, rel_b[u])
         if to_goal[u] and _cross(incoming, goal - here) * side >= 0:
             heapq.heappush(heap, (gu + h[u], u, _TO_GOAL, gu))
-        idx = np.flatnonzero(~closed)
+        idx = rm.tangent_candidates(u)
+        idx = idx[~closed[idx]]
         d = nodes[idx] - here
-        keep = (_cross(incoming, d) * side >= 0) & _tangent_at(rel_a[u], rel_b[u], d) \
-            & _tangent_at(rel_a[idx], rel_b[idx], -d)
+        keep = _cross(incoming, d) * side >= 0
         idx, d = idx[keep], d[keep]
         if idx.size == 0:
             continue
