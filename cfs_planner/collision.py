@@ -7,7 +7,9 @@ polygon. For a point robot (radius 0) a segment may touch a corner or run along 
 but must not enter an obstacle's interior. The only tolerance is ``TOLERANCE`` (1e-9 m),
 for float noise: nothing that the check accepts penetrates by more than that.
 """
+from collections import OrderedDict
 import math
+import threading
 from typing import Optional
 
 import numpy as np
@@ -20,6 +22,38 @@ TOLERANCE = 1e-9
 
 def _fmt(p) -> str:
     return f'[{p[0]:.6g}, {p[1]:.6g}]'
+
+
+_shrunk_cache = OrderedDict()
+_shrunk_lock = threading.Lock()
+SHRUNK_CACHE_SIZE = 4096
+
+
+def _shrunk(polygons: np.ndarray) -> np.ndarray:
+    """Return the polygons shrunk by TOLERANCE, cached per geometry (replans reuse them)."""
+    if not len(polygons):
+        return polygons
+    keys = [bytes(w) for w in shapely.to_wkb(polygons)]
+    out = np.empty(len(polygons), dtype=object)
+    missing = []
+    with _shrunk_lock:
+        for k, key in enumerate(keys):
+            geom = _shrunk_cache.get(key)
+            if geom is None:
+                missing.append(k)
+            else:
+                _shrunk_cache.move_to_end(key)
+                out[k] = geom
+    if missing:
+        made = shapely.buffer(polygons[missing], -TOLERANCE, join_style='mitre',
+                              mitre_limit=10.0)
+        with _shrunk_lock:
+            for k, geom in zip(missing, made):
+                out[k] = geom
+                _shrunk_cache[keys[k]] = geom
+            while len(_shrunk_cache) > SHRUNK_CACHE_SIZE:
+                _shrunk_cache.popitem(last=False)
+    return out
 
 
 class CollisionChecker:
@@ -44,9 +78,7 @@ class CollisionChecker:
             self._distance = self.radius - TOLERANCE
         else:
             # Collision when meeting the polygon shrunk by TOLERANCE (its interior, robustly).
-            shrunk = shapely.buffer(self.polygons, -TOLERANCE, join_style='mitre',
-                                    mitre_limit=10.0) if len(self.polygons) else self.polygons
-            self._targets = shrunk
+            self._targets = _shrunk(self.polygons)
             self._predicate = 'intersects'
             self._distance = None
         self.tree = shapely.STRtree(self._targets)
