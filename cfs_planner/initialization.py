@@ -452,7 +452,7 @@ def _astar(rm: _Roadmap, start, goal, checker, margin):
     return None
 
 
-def resample_keep_corners(polyline, n: int) -> np.ndarray:
+def resample_keep_corners(polyline, n: int, exact: bool = False) -> np.ndarray:
     """
     Resample a polyline to ``n`` interior points, keeping every corner as a waypoint.
 
@@ -460,8 +460,10 @@ def resample_keep_corners(polyline, n: int) -> np.ndarray:
     corners (interior vertices) are always kept and the remaining ``n - corners`` points
     are spread over the legs in proportion to their lengths, evenly within each leg, so
     m = n; when the polyline has more corners than ``n``, all of them are kept and the
-    result has more than ``n`` interior points (m = corners). Repeated vertices are
-    merged; a zero-length polyline gives ``n`` copies of its point.
+    result has more than ``n`` interior points (m = corners). With ``exact`` the result
+    always has m = n: surplus corners with the smallest turning angles are dropped first
+    (the polyline then changes, so check it again). Repeated vertices are merged; a
+    zero-length polyline gives ``n`` copies of its point.
     """
     pts = np.asarray(polyline, dtype=float).reshape(-1, 2)
     if len(pts) == 0:
@@ -473,6 +475,13 @@ def resample_keep_corners(polyline, n: int) -> np.ndarray:
     pts = pts[keep]
     if len(pts) == 1:
         return np.repeat(pts, n + 2, axis=0)
+    if exact and len(pts) - 2 > n:
+        e = np.diff(pts, axis=0)
+        turn = np.abs(np.arctan2(e[:-1, 0] * e[1:, 1] - e[:-1, 1] * e[1:, 0],
+                                 np.sum(e[:-1] * e[1:], axis=1)))
+        keep = np.ones(len(pts), dtype=bool)
+        keep[1 + np.argsort(turn, kind='stable')[:len(pts) - 2 - n]] = False
+        pts = pts[keep]
     legs = np.hypot(*np.diff(pts, axis=0).T)
     corners = len(pts) - 2
     extra = max(n - corners, 0)

@@ -218,6 +218,10 @@ def test_resample_keeps_corners_and_spreads_by_length():
     many = np.array([[0, 0], [1, 0], [1, 1], [2, 1], [2, 2]], dtype=float)
     out = resample_keep_corners(many, 2)  # three corners > n: all kept
     assert out.shape == (5, 2) and np.array_equal(out, many)
+    exact = resample_keep_corners(many, 2, exact=True)
+    assert exact.shape == (4, 2)
+    assert resample_keep_corners([[0, 0], [1, 0.01], [2, 0], [2, 1]], 1, exact=True).tolist() \
+        == [[0, 0], [2, 0], [2, 1]]  # the flattest corner goes first
     assert resample_keep_corners([[1, 1], [1, 1]], 3).shape == (5, 2)
     with pytest.raises(ValueError):
         resample_keep_corners(np.zeros((0, 2)), 3)
