@@ -196,6 +196,17 @@ class CollisionChecker:
         """
         a = np.asarray(a, dtype=float).reshape(-1, 2)
         b = np.asarray(b, dtype=float).reshape(-1, 2)
+        d = self.radius + max(float(extra), 0.0) - TOLERANCE
+        if len(a) == 1 and len(self.polygons):  # the common single leg, without overhead
+            p, q = a[0], b[0]
+            if not (math.isfinite(p[0] + p[1] + q[0] + q[1])):
+                return np.zeros(1, dtype=bool)
+            geom = shapely.Point(p) if (p == q).all() else shapely.LineString((p, q))
+            if d > 0:
+                hits = self.tree_exact.query(geom, predicate='dwithin', distance=d)
+            else:
+                hits = self.tree.query(geom, predicate='intersects')
+            return np.array([hits.size == 0])
         out = np.all(np.isfinite(a), axis=1) & np.all(np.isfinite(b), axis=1)
         if not len(self.polygons) or not out.any():
             return out
@@ -206,7 +217,6 @@ class CollisionChecker:
             geoms[same] = shapely.points(a[same])
         if line.any():
             geoms[line] = shapely.linestrings(np.stack([a[line], b[line]], axis=1))
-        d = self.radius + max(float(extra), 0.0) - TOLERANCE
         if d > 0:
             hits = self.tree_exact.query(geoms, predicate='dwithin', distance=d)[0]
         else:

@@ -102,6 +102,7 @@ class _Roadmap:
         k = len(self.nodes)
         self.vis = np.zeros((k, k), dtype=np.int8)  # 0 unknown, 1 visible, 2 blocked
         self.cand = {}  # node -> nodes tangent-compatible with it
+        self.leg_memo = {}  # (x, y, clearance) -> leg status per node, for the goal
 
     def tangent_candidates(self, u: int) -> np.ndarray:
         """Return the nodes v whose line to node u is tangent at both ends (memoised)."""
@@ -351,19 +352,65 @@ def shortest_polyline(scene, config=None, checker: Optional[CollisionChecker] = 
     return _astar(rm, start, goal, checker, margin)
 
 
-def _leg_checker(rm: _Roadmap, point, checker: CollisionChecker, margin: float):
+class _Legs:
     """
-    Return a function telling which legs point -> b[i] are free, and the clearance it keeps.
+    Legs between one point (the start or the goal) and the graph nodes.
 
-    A point inside the search free space uses it; a point closer than the margin to an
-    obstacle (but free for the robot) has its legs checked exactly against the original
-    obstacles, keeping half its own clearance (so legs never come closer than it is).
+    A point inside the search free space has its legs tested against it; a point closer
+    than the margin to an obstacle (but free for the robot) has them checked exactly
+    against the original obstacles, keeping half its own clearance (so legs never come
+    closer than the point itself is). Legs are checked in small batches in the order the
+    search asks for them, and remembered (for the goal, across replans: see ``memo``).
     """
-    if rm.covers_point(point):
-        return (lambda b: rm.segments_visible(np.repeat(point[None], len(b), 0), b)), margin
-    extra = min(max(checker.clearance(point), 0.0) / 2.0, margin)
-    return (lambda b: checker.segments_clear(np.repeat(point[None], len(b), 0), b,
-                                             extra)), extra
+
+    BATCH = 16
+
+    def __init__(self, rm: _Roadmap, point, checker: CollisionChecker, margin: float,
+                 memo: bool = False):
+        self.rm = rm
+        self.point = point
+        self.inside = rm.covers_point(point)
+        self.extra = margin if self.inside else \
+            min(max(checker.clearance(point), 0.0) / 2.0, margin)
+        self.checker = checker
+        n = len(rm.nodes)
+        key = (float(point[0]), float(point[1]), self.extra)
+        status = rm.leg_memo.get(key) if memo else None
+        if status is None:
+            status = np.zeros(n, dtype=np.int8)  # 0 unknown, 1 free, 2 blocked
+            if memo:
+                with rm.lock:
+                    rm.leg_memo[key] = status
+                    while len(rm.leg_memo) > 8:
+                        rm.leg_memo.pop(next(iter(rm.leg_memo)))
+        self.status = status
+        self.order = np.zeros(0, dtype=np.int64)
+        self.cursor = 0
+
+    def segments(self, b) -> np.ndarray:
+        """Tell for each end b[i] whether the leg point -> b[i] is free."""
+        a = np.broadcast_to(self.point, (len(b), 2))
+        if self.inside:
+            return self.rm.segments_visible(a, b)
+        return self.checker.segments_clear(a, b, self.extra)
+
+    def free(self, u: int) -> bool:
+        """Tell whether the leg to node ``u`` is free (checking a batch around it)."""
+        st = self.status[u]
+        if st:
+            return st == 1
+        batch = [u]
+        order, k = self.order, self.cursor
+        while k < len(order) and len(batch) < self.BATCH:
+            v = order[k]
+            k += 1
+            if self.status[v] == 0 and v != u:
+                batch.append(v)
+        self.cursor = k
+        batch = np.asarray(batch, dtype=np.int64)
+        ok = self.segments(self.rm.nodes[batch])
+        self.status[batch] = np.where(ok, 1, 2)
+        return bool(ok[0])
 
 
 _REGULAR, _FROM_START, _TO_GOAL = 0, 1, 2
@@ -376,16 +423,18 @@ def _astar(rm: _Roadmap, start, goal, checker, margin):
     Edges between nodes are checked in one vectorised call per expanded node (only those
     that are tangent at both ends, turn towards the obstacle at the expanded node and
     improve the best known cost) and remembered in the roadmap. Legs from the start and
-    to the goal are checked one by one, only when the search reaches them in cost order.
+    to the goal are checked in small batches, only when the search reaches them in cost
+    order (see :class:`_Legs`).
     """
     nodes, rel_a, rel_b = rm.nodes, rm.rel_a, rm.rel_b
     n = len(nodes)
-    start_legs, s_extra = _leg_checker(rm, start, checker, margin)
-    goal_legs, g_extra = _leg_checker(rm, goal, checker, margin)
-    if s_extra >= margin and g_extra >= margin:
-        direct = start_legs(goal[None])[0]
+    start_legs = _Legs(rm, start, checker, margin)
+    goal_legs = _Legs(rm, goal, checker, margin, memo=True)
+    if start_legs.inside and goal_legs.inside:
+        direct = start_legs.segments(goal[None])[0]
     else:
-        direct = checker.segments_clear(start[None], goal[None], min(s_extra, g_extra))[0]
+        direct = checker.segments_clear(start[None], goal[None],
+                                        min(start_legs.extra, goal_legs.extra))[0]
     if direct:
         return np.vstack([start, goal])
     if n == 0:
@@ -399,11 +448,12 @@ def _astar(rm: _Roadmap, start, goal, checker, margin):
     d0 = np.hypot(nodes[cand, 0] - start[0], nodes[cand, 1] - start[1])
     heap = [(float(d + h[k]), int(k), _FROM_START, float(d)) for k, d in zip(cand, d0)]
     heapq.heapify(heap)
+    start_legs.order = cand[np.argsort(d0 + h[cand], kind='stable')]
     vis = rm.vis
     while heap:
         f, u, kind, gu = heapq.heappop(heap)
         if kind == _TO_GOAL:
-            if goal_legs(nodes[u][None])[0]:
+            if goal_legs.free(u):
                 chain = [goal]
                 while u >= 0:
                     chain.append(nodes[u])
@@ -414,7 +464,7 @@ def _astar(rm: _Roadmap, start, goal, checker, margin):
         if closed[u] or gu > g[u]:
             continue
         if kind == _FROM_START:
-            if not start_legs(nodes[u][None])[0]:
+            if not start_legs.free(u):
                 continue
             g[u], parent[u] = gu, -2
         closed[u] = True
