@@ -1,6 +1,6 @@
 # Two commands a new user types: `make test` and `make demo`. Everything else follows.
 SHELL := /bin/bash
-.SHELLFLAGS := -eu -o pipefail -c
+.SHELLFLAGS := -e -o pipefail -c
 PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
@@ -21,7 +21,8 @@ $(STAMP): requirements.txt requirements-test.txt constraints.txt
 	@# The venv's share/ holds package.xml files of its own: keep colcon and the linters out.
 	@touch $(VENV)/COLCON_IGNORE $(VENV)/AMENT_IGNORE
 	@echo "Installing pinned dependencies into $(VENV) (first run only)..."
-	$(PIP) -r requirements-test.txt -c constraints.txt
+	@# This machine's pip config names local indexes that may be absent: hide only those warnings.
+	$(PIP) -r requirements-test.txt -c constraints.txt 2> >(grep -v "^WARNING: Location 'file:" >&2)
 	@touch $@
 
 setup: $(STAMP)
