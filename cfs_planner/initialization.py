@@ -395,7 +395,7 @@ class _Legs:
         return self.checker.segments_clear(a, b, self.extra)
 
     def free(self, u: int) -> bool:
-        """Tell whether the leg to node ``u`` is free (checking a batch around it)."""
+        """Tell whether the leg to node ``u`` is clear (checking a batch around it)."""
         st = self.status[u]
         if st:
             return st == 1
