@@ -169,7 +169,8 @@ class Scene:
         try:
             radius = float(self.robot_radius)
         except (TypeError, ValueError):
-            raise SceneError(f'robot_radius: expected a number, got {self.robot_radius!r}') from None
+            raise SceneError(
+                f'robot_radius: expected a number, got {self.robot_radius!r}') from None
         if not math.isfinite(radius) or radius < 0:
             raise SceneError(f'robot_radius: must be a finite number >= 0, got {radius}')
         obstacles = tuple(self.obstacles)

@@ -36,7 +36,7 @@ def test_ament_index_resolves_the_installed_executables():
     _require_install()
     prefix = pathlib.Path(get_package_prefix('cfs_planner')).resolve()
     assert prefix == (REPO / 'install').resolve(), \
-        f'cfs_planner resolves to {prefix}, not this checkout\'s install/'
+        f'cfs_planner resolves to {prefix}, not to the install/ of this checkout'
     for name in EXECUTABLES:
         exe = prefix / 'lib' / 'cfs_planner' / name
         assert exe.is_file(), f'{exe} is missing'

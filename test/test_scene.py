@@ -1,10 +1,9 @@
 """Scene and obstacle validation: every bad input is refused with a message that says why."""
 import math
 
+from cfs_planner.scene import Bounds, make_obstacle, Scene, SceneError
 import pytest
 import shapely
-
-from cfs_planner.scene import Bounds, make_obstacle, Scene, SceneError
 
 SQUARE = [[1, 1], [2, 1], [2, 2], [1, 2]]
 
