@@ -63,11 +63,10 @@ class _Roadmap:
             polys = [ob.polygon for ob in scene.obstacles]
             if polys:
                 self.free = free_space(box, inflate(polys, inflation, max_excess))
-                # The same free space grown by a float tolerance: visibility is tested
-                # against it, so segments between nodes (vertices of ``free``) never meet
-                # its boundary (exact and, in GEOS, much faster than boundary contact).
-                self.free_tol = free_space(box_tol, inflate(polys, inflation, max_excess,
-                                                            shrink=eps))
+                # Free space grown by a float tolerance: visibility is tested against it,
+                # so segments between nodes (vertices of ``free``) never meet its boundary
+                # (robust, and in GEOS much faster than boundary contact).
+                self.free_tol = self.free.buffer(eps, join_style='mitre')
             else:
                 self.free, self.free_tol = box, box_tol
         shapely.prepare(self.free_tol)
@@ -183,20 +182,16 @@ def free_space(box, grown):
     return out[0] if len(out) == 1 else shapely.MultiPolygon(out)
 
 
-def inflate(polygons, distance: float, max_excess: float, shrink: float = 0.0):
+def inflate(polygons, distance: float, max_excess: float):
     """
     Grow polygons by ``distance`` with polygonal arcs that circumscribe the true arcs.
 
     The result contains the Minkowski sum of each polygon with a disc of radius
     ``distance`` and exceeds it by at most ``max_excess`` (mitre corners when that allows,
     else round corners of the needed number of segments, at a slightly larger distance).
-    ``shrink`` > 0 gives the same shape offset inwards by that much (a strictly smaller
-    polygon, for a tolerance band); a negative total distance erodes the polygons.
     """
     polys = np.asarray(polygons, dtype=object)
     if distance <= 0:
-        if shrink > 0:
-            return shapely.buffer(polys, distance - shrink, join_style='mitre')
         return polys
     mitre_excess = distance * (MITRE_LIMIT - 1.0)
     if mitre_excess <= max_excess:
@@ -206,15 +201,15 @@ def inflate(polygons, distance: float, max_excess: float, shrink: float = 0.0):
         sharp = _has_sharp_corner(polys, MITRE_LIMIT * 0.98)
         out = np.empty(len(polys), dtype=object)
         if (~sharp).any():
-            out[~sharp] = shapely.buffer(polys[~sharp], distance - shrink, join_style='mitre',
+            out[~sharp] = shapely.buffer(polys[~sharp], distance, join_style='mitre',
                                          mitre_limit=MITRE_LIMIT)
         bad = sharp.copy()
         bad[~sharp] = ~np.all(np.isfinite(shapely.bounds(out[~sharp])), axis=1) \
             | shapely.is_empty(out[~sharp])
         if bad.any():
-            out[bad] = _round_inflate(polys[bad], distance, mitre_excess, shrink)
+            out[bad] = _round_inflate(polys[bad], distance, mitre_excess)
         return out
-    return _round_inflate(polys, distance, max_excess, shrink)
+    return _round_inflate(polys, distance, max_excess)
 
 
 def _has_sharp_corner(polys, limit: float) -> np.ndarray:
@@ -243,14 +238,14 @@ def _has_sharp_corner(polys, limit: float) -> np.ndarray:
     return out
 
 
-def _round_inflate(polys, distance, max_excess, shrink=0.0):
+def _round_inflate(polys, distance, max_excess):
     # GEOS splits a corner of angle A into round(A / quantum) chords (quantum = pi / 2q),
     # none when A < quantum / 2, so a chord spans at most 1.5 quanta: growing by
     # distance / cos(0.75 quantum) puts every chord outside the true arc.
     ratio = 1.0 / (1.0 + max_excess / distance)
     q = int(math.ceil(3.0 * math.pi / (8.0 * math.acos(ratio))))
     q = max(1, min(q, MAX_QUAD_SEGS))
-    grow = distance / math.cos(3.0 * math.pi / (8.0 * q)) - shrink
+    grow = distance / math.cos(3.0 * math.pi / (8.0 * q))
     return shapely.buffer(polys, grow, quad_segs=q)
 
 

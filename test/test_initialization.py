@@ -108,6 +108,18 @@ def test_free_space_matches_the_boolean_difference():
     assert len(shapely.get_parts(fast)) == 2  # the pocket is its own component
 
 
+@pytest.mark.parametrize('name', ['seed', 'disc_robot', 'nonconvex', 'dense_field'])
+def test_free_space_edges_are_visible(name):
+    """Every edge of the search free space lies inside its tolerance band."""
+    scene = load_scene(os.path.join(SCENES, name + '.yaml'))
+    rm = _roadmap(scene, scene.robot_radius + search_margin(CFG), search_margin(CFG))
+    rings = shapely.get_rings(shapely.get_parts(rm.free))
+    for ring in rings:
+        c = shapely.get_coordinates(ring)
+        assert rm.segments_visible(c[:-1], c[1:]).all()
+    assert len(rm.nodes) > 0
+
+
 def test_seed_scene_path_is_free_and_optimal():
     scene = seed_scene()
     path = check_global(scene, 50)
@@ -288,3 +300,31 @@ def test_straight_init_without_obstacles_and_with_radius():
     checker = CollisionChecker(scene)
     for p in path:
         assert checker.point_is_free(p)
+
+
+@settings(max_examples=15, deadline=None)
+@given(st.lists(st.lists(st.tuples(st.integers(1, 19), st.integers(1, 11)), min_size=3,
+                         max_size=6), min_size=1, max_size=4),
+       st.sampled_from([0.0, 0.1]))
+def test_random_polygon_scenes_against_brute_force(rings, radius):
+    obs = []
+    for i, ring in enumerate(rings):
+        try:
+            obs.append(make_obstacle(i + 1, np.array(ring) / 2.0, repair=True))
+        except ValueError:
+            continue
+        if obs[-1].polygon.area < 1e-3:
+            obs.pop()
+    scene = Scene(Bounds(0, 0, 10, 6), (0.25, 3.0), (9.75, 3.0), tuple(obs),
+                  robot_radius=radius)
+    checker = CollisionChecker(scene)
+    if not (checker.point_is_free(scene.start) and checker.point_is_free(scene.goal)):
+        assert global_init(scene, 10, CFG, checker) is None
+        return
+    poly = shortest_polyline(scene, CFG, checker)
+    brute = brute_force_length(scene)
+    if poly is None:
+        assert brute == math.inf
+        return
+    assert checker.first_collision(poly) is None
+    assert length(poly) == pytest.approx(brute, abs=1e-9) or length(poly) < brute
