@@ -100,6 +100,12 @@ class Obstacle:
         return [np.asarray(p.exterior.coords)[:-1] for p in parts]
 
 
+def _area_noise(poly: Polygon) -> float:
+    # An area this small next to the polygon's extent is rounding noise of collinear points.
+    min_x, min_y, max_x, max_y = poly.bounds
+    return 1e-12 * max(max_x - min_x, max_y - min_y, 1e-300) ** 2
+
+
 def make_obstacle(obstacle_id, points: Iterable, repair: bool = False) -> Obstacle:
     """
     Validate raw vertices (either orientation, closed or open ring) into an Obstacle.
@@ -127,7 +133,7 @@ def make_obstacle(obstacle_id, points: Iterable, repair: bool = False) -> Obstac
     if len(set(distinct)) < 3:
         raise SceneError(f'{name}: needs at least 3 distinct vertices, got {len(set(distinct))}')
     poly = Polygon(distinct)
-    if poly.convex_hull.area <= 0.0:
+    if poly.convex_hull.area <= _area_noise(poly):
         raise SceneError(f'{name}: polygon has zero area (its vertices are collinear)')
     repaired = False
     if not poly.is_valid:
@@ -140,7 +146,7 @@ def make_obstacle(obstacle_id, points: Iterable, repair: bool = False) -> Obstac
             raise SceneError(f'{name}: polygon has zero area after repair')
         poly = shapely.union_all(parts)
         repaired = True
-    if poly.area <= 0.0 or not math.isfinite(poly.area):
+    if poly.area <= _area_noise(poly) or not math.isfinite(poly.area):
         raise SceneError(f'{name}: polygon has zero area (its parts cancel out)')
     return Obstacle(oid, shapely.normalize(poly), repaired)
 
