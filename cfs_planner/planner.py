@@ -25,11 +25,15 @@ from cfs_planner.result import PlanResult, Status
 import numpy as np
 
 # Trust region half-width (per axis, per iteration) in waypoint spacings of the initial path.
-TRUST_SPACINGS = 3.0
+TRUST_SPACINGS = 1.5
 # The straight initialisation starts far from a solution: a wider trust region.
-TRUST_SPACINGS_STRAIGHT = 10.0
-# How often an infeasible QP is retried with a doubled trust region.
-INFEASIBLE_RETRIES = 3
+TRUST_SPACINGS_STRAIGHT = 3.0
+# A point that must move farther than the trust region to reach its half-planes gets a wider
+# one, up to this fraction of the scene size.
+MAX_TRUST_FRACTION = 0.25
+# A point whose reference misses a half-plane by more than this many waypoint spacings gets
+# a slack (an infeasible start); smaller misses are corrected exactly.
+SOFT_SPACINGS = 0.1
 # Points "stop moving" below this fraction of the scene size per iteration.
 MOVE_TOLERANCE = 1e-7
 # Relative slack of the reach test beyond the trust region (QP tolerance).
@@ -166,6 +170,9 @@ class _Loop:
         factor = TRUST_SPACINGS_STRAIGHT if how == 'straight line' else TRUST_SPACINGS
         self.delta = factor * spacing
         self.qp_settings = qp_settings
+        # Points that miss their half-planes by less than this stay hard (a slack would
+        # keep them a slack's width short of the half-plane for ever).
+        self.soft_above = max(0.5 * float(config.safety_margin), SOFT_SPACINGS * spacing)
 
     def _reach(self, lo, hi, ref):
         """Per segment: how far the next segment may be from the reference segment."""
@@ -186,7 +193,7 @@ class _Loop:
             need = np.zeros(self.n + 2)
             np.maximum.at(need, hp.segment, viol)
             np.maximum.at(need, hp.segment + 1, viol)
-            need = 1.2 * need[1:-1]
+            need = np.minimum(1.2 * need[1:-1], MAX_TRUST_FRACTION * self.scale)
             if np.any(need > delta):
                 delta = np.maximum(delta, need)
                 lo, hi = qp.move_limits(ref[1:-1], delta)
@@ -224,18 +231,13 @@ class _Loop:
                 return self._finish(candidates, iterations, costs,
                                     f'the time budget ({config.time_budget:g} s) ran out')
             hp, delta = self._halfplanes(qp, ref, base)
-            sol = qp.solve(ref[1:-1], hp, delta)
-            retries = 0
-            while (not sol.ok and sol.status == 'primal infeasible'
-                   and retries < INFEASIBLE_RETRIES):
-                retries += 1
-                hp, delta = self._halfplanes(qp, ref, delta * 2.0)
-                sol = qp.solve(ref[1:-1], hp, delta)
-            iterations += 1
+            sol = qp.solve(ref[1:-1], hp, delta, soft_above=self.soft_above)
             if not sol.ok and sol.status == 'primal infeasible':
-                return self._finish(candidates, iterations, costs,
-                                    f'the convex subproblem of iteration {iterations} is '
-                                    f'infeasible')
+                # Small misses that conflict: soften every miss from now on (detecting
+                # infeasibility costs OSQP many iterations, so do not try again).
+                self.soft_above = 0.0
+                sol = qp.solve(ref[1:-1], hp, delta, soft_above=0.0)
+            iterations += 1
             if not sol.ok:
                 return PlanResult(
                     status=Status.SOLVER_FAILED, iterations=iterations, costs=costs,

@@ -29,7 +29,7 @@ _DEFAULT_SETTINGS = {
     'verbose': False,
     'eps_abs': 1e-5,
     'eps_rel': 1e-5,
-    'max_iter': 10000,
+    'max_iter': 4000,
     'polishing': True,
     'warm_starting': True,
 }
@@ -125,23 +125,46 @@ class PathQP:
     ``lower`` / ``upper`` (2,) are the box every interior point must stay in. Call
     :meth:`solve` once per CFS iteration with the reference, its half-planes and the trust
     region size.
+
+    Each interior point ``i`` also has a slack ``s_i >= 0`` that relaxes all its half-planes
+    (``n . x_i + s_i >= h``) at a cost ``penalty * s_i + penalty_quadratic / 2 * s_i^2``
+    (defaults ``a`` and ``1000 a``: the quadratic part keeps ADMM well conditioned, a
+    purely linear exact penalty needed thousands of ADMM iterations). The slack is fixed
+    to 0 (the half-planes are hard) at every point whose reference satisfies its
+    half-planes (or misses them by at most ``soft_above``), and free only where the
+    reference violates them more (an infeasible start such as the straight line): then the
+    problem stays feasible and the penalty pushes the path out, while a feasible reference
+    keeps every constraint exact.
     """
 
     def __init__(self, start, goal, num_points: int, a: float, b: float, c: float,
-                 lower, upper, slots: int = 4, settings=None):
+                 lower, upper, slots: int = 4, settings=None, penalty: float = None,
+                 penalty_quadratic: float = None):
         self.n = int(num_points)
         self.a, self.b, self.c = float(a), float(b), float(c)
         self.lower = np.asarray(lower, dtype=float).reshape(2)
         self.upper = np.asarray(upper, dtype=float).reshape(2)
+        self.penalty = self.a if penalty is None else float(penalty)
+        self.penalty_quadratic = (1e3 * self.a if penalty_quadratic is None
+                                  else float(penalty_quadratic))
         self.settings = dict(_DEFAULT_SETTINGS)
         if settings:
             self.settings.update(settings)
         bands = quadratic_bands(self.n, self.a, self.b, self.c)
         self._bands = bands
-        self.P = _upper_hessian(bands)
+        hessian = _upper_hessian(bands)
+        # The slacks have a diagonal quadratic term (it keeps ADMM well conditioned).
+        cols = 3 * self.n
+        end = hessian.indptr[-1]
+        indptr = np.concatenate([hessian.indptr, end + np.arange(1, self.n + 1)])
+        indices = np.concatenate([hessian.indices, np.arange(2 * self.n, cols)])
+        data = np.concatenate([hessian.data, np.full(self.n, self.penalty_quadratic)])
+        self.P = sp.csc_matrix((data, indices, indptr), shape=(cols, cols))
+        self._hessian = hessian
         self.set_ends(start, goal)
         self.slots = 0
         self.rebuilds = 0
+        self.slack = np.zeros(self.n)
         self._solver = None
         self._build(max(1, int(slots)))
 
@@ -167,26 +190,38 @@ class PathQP:
         self._fresh = True
 
     def _build(self, slots: int):
-        """Set up OSQP with ``slots`` half-plane slots per (point, side)."""
+        """
+        Set up OSQP with ``slots`` half-plane slots per (point, side).
+
+        Variables: ``[x_1, y_1, ..., x_N, y_N, s_1, ..., s_N]``. Rows: the 2N coordinate
+        boxes, the N slack bounds, then 2K half-plane rows per point. Every column holds
+        its own box row and the 2K half-plane rows of its point, so the CSC data has a
+        fixed (3N, 1 + 2K) layout.
+        """
         n, k = self.n, slots
         self.slots = k
         per_col = 1 + 2 * k
-        cols = 2 * n
-        rows = np.empty((n, 2, per_col), dtype=np.int64)
-        rows[:, :, 0] = np.arange(cols).reshape(n, 2)
-        slot_rows = cols + np.arange(n)[:, None] * (2 * k) + np.arange(2 * k)[None, :]
-        rows[:, :, 1:] = slot_rows[:, None, :]
-        self._m = cols + 2 * n * k
+        cols = 3 * n
+        first_slot = 3 * n
+        slot_rows = first_slot + np.arange(n)[:, None] * (2 * k) + np.arange(2 * k)[None, :]
+        rows = np.empty((cols, per_col), dtype=np.int64)
+        rows[:, 0] = np.arange(cols)
+        rows[:2 * n, 1:] = np.repeat(slot_rows, 2, axis=0)
+        rows[2 * n:, 1:] = slot_rows
+        self._m = first_slot + 2 * n * k
         self._indices = rows.reshape(-1)
         self._indptr = np.arange(cols + 1, dtype=np.int64) * per_col
-        self._data = np.zeros((n, 2, per_col))
-        self._data[:, :, 0] = 1.0
+        self._data = np.zeros((cols, per_col))
+        self._data[:, 0] = 1.0
+        self._data[2 * n:, 1:] = 1.0            # the slack enters each of its point's rows
         A = sp.csc_matrix((self._data.reshape(-1).copy(), self._indices, self._indptr),
                           shape=(self._m, cols))
         row_lo = np.full(self._m, -np.inf)
         row_hi = np.full(self._m, np.inf)
-        row_lo[:cols] = np.tile(self.lower, n)
-        row_hi[:cols] = np.tile(self.upper, n)
+        row_lo[:2 * n] = np.tile(self.lower, n)
+        row_hi[:2 * n] = np.tile(self.upper, n)
+        row_lo[2 * n:3 * n] = 0.0
+        row_hi[2 * n:3 * n] = 0.0
         self._solver = osqp.OSQP()
         self._solver.setup(self.P, np.zeros(cols), A, row_lo, row_hi, **self.settings)
         self._fresh = True
@@ -207,20 +242,23 @@ class PathQP:
         return lo, hi
 
     def objective(self, x: np.ndarray, ref: np.ndarray) -> float:
-        """Return the QP objective at interior points ``x`` (N, 2) for reference ``ref`` (N, 2)."""
+        """Return the path objective at interior points ``x`` (N, 2) for ``ref`` (N, 2)."""
         flat = np.asarray(x, dtype=float).reshape(-1)
+        h = self._hessian
         qv = (self._fixed_q - 2.0 * self.b * ref).reshape(-1)
-        return float(0.5 * flat @ (self.P @ flat + sp.triu(self.P, 1).T @ flat)
+        return float(0.5 * flat @ (h @ flat + sp.triu(h, 1).T @ flat)
                      + qv @ flat + self._const + self.b * np.sum(ref * ref))
 
-    def solve(self, ref: np.ndarray, halfplanes, delta) -> QPSolution:
+    def solve(self, ref: np.ndarray, halfplanes, delta, soft_above: float = 0.0) -> QPSolution:
         """
         Solve one iteration around ``ref`` (N, 2 interior points) with ``halfplanes``.
 
         ``halfplanes`` (a :class:`cfs_planner.feasible_set.HalfPlanes`) refers to segments
         of the full path (segment ``s`` joins path points ``s`` and ``s + 1``, point 0 being
-        the start). The solution's ``ok`` is False unless OSQP reports solved and every
-        number is finite.
+        the start). Points whose reference violates one of its half-planes by more than
+        ``soft_above`` get a free slack (see the class). The solution's ``ok`` is False
+        unless OSQP reports solved and every number is finite; ``self.slack`` holds the
+        slacks used (N,).
         """
         ref = np.asarray(ref, dtype=float).reshape(self.n, 2)
         n = self.n
@@ -236,13 +274,15 @@ class PathQP:
         if need > self.slots:
             self._build(max(need + 2, int(1.5 * need)))
         k = self.slots
-        data = self._data
-        data[:, :, 1:] = 0.0
+        xdata = self._data[:2 * n].reshape(n, 2, 1 + 2 * k)
+        xdata[:, :, 1:] = 0.0
         row_lo = np.full(self._m, -np.inf)
         row_hi = np.full(self._m, np.inf)
         lo, hi = self.move_limits(ref, delta)
         row_lo[:2 * n] = lo.reshape(-1)
         row_hi[:2 * n] = hi.reshape(-1)
+        row_lo[2 * n:3 * n] = 0.0
+        soft = np.zeros(n, dtype=bool)
         if num:
             normal = halfplanes.normal
             offset = halfplanes.offset
@@ -252,24 +292,33 @@ class PathQP:
                 i = point[inner] - 1                # variable point index
                 side = 1 - end                      # 1: segment starts at the point
                 col = side * k + rank[inner]        # position among the point's 2K rows
-                data[i, :, 1 + col] = normal[inner]
-                row_lo[2 * n + i * 2 * k + col] = offset[inner]
-        q = (self._fixed_q - 2.0 * self.b * ref).reshape(-1)
+                xdata[i, :, 1 + col] = normal[inner]
+                row_lo[3 * n + i * 2 * k + col] = offset[inner]
+                gap = offset[inner] - np.einsum('kd,kd->k', normal[inner], ref[i])
+                soft[i[gap > soft_above]] = True
+        row_hi[2 * n:3 * n] = np.where(soft, np.inf, 0.0)
+        q = np.concatenate([(self._fixed_q - 2.0 * self.b * ref).reshape(-1),
+                            np.full(n, self.penalty)])
         solver = self._solver
-        solver.update(q=q, l=row_lo, u=row_hi, Ax=data.reshape(-1))
+        solver.update(q=q, l=row_lo, u=row_hi, Ax=self._data.reshape(-1))
         if self._fresh:
-            solver.warm_start(x=ref.reshape(-1))
+            solver.warm_start(x=np.concatenate([ref.reshape(-1), np.zeros(n)]))
             self._fresh = False
         res = solver.solve(raise_error=False)
         status = str(res.info.status)
-        x = np.array(res.x, dtype=float)
-        ok = (res.info.status_val == osqp.SolverStatus.OSQP_SOLVED and x.shape == (2 * n,)
-              and bool(np.all(np.isfinite(x))))
-        obj = float(res.info.obj_val) if ok else float('nan')
+        z = np.array(res.x, dtype=float)
+        ok = (res.info.status_val == osqp.SolverStatus.OSQP_SOLVED and z.shape == (3 * n,)
+              and bool(np.all(np.isfinite(z))))
+        if z.shape == (3 * n,):
+            x = z[:2 * n].reshape(n, 2)
+            self.slack = np.maximum(z[2 * n:], 0.0)
+        else:
+            x = np.full((n, 2), np.nan)
+            self.slack = np.zeros(n)
+        obj = float('nan')
         if ok:
-            obj += self._const + self.b * float(np.sum(ref * ref))
-        return QPSolution(x.reshape(n, 2) if x.shape == (2 * n,) else x, status, ok, obj,
-                          int(res.info.iter))
+            obj = self.objective(x, ref)
+        return QPSolution(x, status, ok, obj, int(res.info.iter))
 
 
 class QPPool:
