@@ -180,14 +180,27 @@ def _marker(ns: str, marker_id: int, kind: int, frame_id: str, stamp) -> Marker:
     return m
 
 
-def _ring_marker(ns: str, marker_id: int, ring: np.ndarray, frame_id: str, stamp,
-                 z: float = 0.0) -> Marker:
-    m = _marker(ns, marker_id, Marker.LINE_STRIP, frame_id, stamp)
+def _edges(rings) -> np.ndarray:
+    """Return the (2E, 2) endpoints of every edge of closed ``rings`` (LINE_LIST order)."""
+    pieces = []
+    for ring in rings:
+        ring = np.asarray(ring, dtype=float).reshape(-1, 2)
+        if len(ring) >= 2:
+            nxt = np.roll(ring, -1, axis=0)
+            pieces.append(np.stack([ring, nxt], axis=1).reshape(-1, 2))
+    return np.vstack(pieces) if pieces else np.zeros((0, 2))
+
+
+def _line_list(ns: str, points: np.ndarray, frame_id: str, stamp, z: float) -> Marker:
+    m = _marker(ns, 0, Marker.LINE_LIST, frame_id, stamp)
     m.scale.x = _LINE_WIDTH
-    ring = np.asarray(ring, dtype=float)
-    closed = np.vstack([ring, ring[:1]]) if len(ring) else ring
-    m.points = [Point(x=float(x), y=float(y), z=z) for x, y in closed]
+    m.points = [Point(x=x, y=y, z=z) for x, y in points.tolist()]
     return m
+
+
+def _circle(centre, radius: float, sides: int = 16) -> np.ndarray:
+    t = np.linspace(0.0, 2.0 * np.pi, sides, endpoint=False)
+    return np.column_stack([centre[0] + radius * np.cos(t), centre[1] + radius * np.sin(t)])
 
 
 def marker_array(frame_id: str, stamp, static_obstacles: Sequence = (),
@@ -199,8 +212,9 @@ def marker_array(frame_id: str, stamp, static_obstacles: Sequence = (),
     Build the RViz markers: DELETEALL, obstacles, pieces or circles, path, start, goal.
 
     ``static_obstacles`` and ``obstacles`` are core Obstacles (grey and red outlines);
-    ``model`` an :class:`~cfs_planner.obstacle_model.ObstacleModel` (pieces as orange
-    outlines, circles as flat translucent cylinders).
+    ``model`` an :class:`~cfs_planner.obstacle_model.ObstacleModel` (convex pieces, or the
+    circle model's circles, as orange outlines). Each group of outlines is ONE LINE_LIST
+    marker, so ten thousand obstacles stay a handful of markers.
     """
     out = MarkerArray()
     clear = Marker()
@@ -209,24 +223,21 @@ def marker_array(frame_id: str, stamp, static_obstacles: Sequence = (),
     clear.action = Marker.DELETEALL
     out.markers.append(clear)
     for ns, group in (('static', static_obstacles), ('obstacles', obstacles)):
-        k = 0
-        for ob in group:
-            for ring in ob.rings():
-                out.markers.append(_ring_marker(ns, k, ring, frame_id, stamp))
-                k += 1
-    if model is not None:
+        edges = _edges(ring for ob in group for ring in ob.rings())
+        if len(edges):
+            out.markers.append(_line_list(ns, edges, frame_id, stamp, 0.0))
+    if model is not None and model.num_pieces:
+        pieces, circles = [], []
         for p in range(model.num_pieces):
             ring = model.piece(p)
             radius = float(model.radii[p])
             if len(ring) == 1 and radius > 0:
-                m = _marker('circles', p, Marker.CYLINDER, frame_id, stamp)
-                m.pose.position.x = float(ring[0][0])
-                m.pose.position.y = float(ring[0][1])
-                m.scale.x = m.scale.y = 2.0 * radius
-                m.scale.z = 0.01
-                out.markers.append(m)
+                circles.append(_circle(ring[0], radius))
             elif len(ring) >= 2:
-                out.markers.append(_ring_marker('pieces', p, ring, frame_id, stamp, z=0.01))
+                pieces.append(ring)
+        for ns, rings in (('pieces', pieces), ('circles', circles)):
+            if rings:
+                out.markers.append(_line_list(ns, _edges(rings), frame_id, stamp, 0.01))
     if path is not None and len(path):
         m = _marker('path', 0, Marker.LINE_STRIP, frame_id, stamp)
         m.scale.x = _LINE_WIDTH * 1.5

@@ -58,7 +58,10 @@ def test_seed_plan_arrives_collision_free_with_orientations_markers_and_diagnost
     assert markers[0].action == Marker.DELETEALL
     spaces = {m.ns for m in markers[1:]}
     assert {'obstacles', 'pieces', 'path', 'start', 'goal'} <= spaces
-    assert sum(m.ns == 'obstacles' for m in markers) == 4
+    outlines = [m for m in markers if m.ns == 'obstacles']
+    assert len(outlines) == 1 and outlines[0].type == Marker.LINE_LIST
+    edges = sum(len(ring) for ob in SEED.obstacles for ring in ob.rings())
+    assert len(outlines[0].points) == 2 * edges
 
 
 def test_new_obstacle_across_the_plan_replans_from_the_current_pose(ros_harness):
