@@ -1,0 +1,335 @@
+"""
+Benchmark: this planner against the seed's method (cvxpy), SLSQP and the exact visibility graph.
+
+Runs every method on the shipped scenes and a generated suite (fixed seed), judges every
+path with the same exact segment check, and writes a Markdown table (also to stdout), the
+raw results as JSON, plots and a README section into the output directory. Progress goes
+to stderr. Baselines whose packages are missing are reported as unavailable.
+"""
+import argparse
+import os
+import sys
+import time
+
+__all__ = ['add_arguments', 'run']
+
+METHOD_NAMES = ('cfs_default', 'cfs_seed', 'seed_cvxpy', 'slsqp', 'exact_vg')
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add the options of ``python -m cfs_planner bench`` to ``parser``."""
+    parser.add_argument('--quick', action='store_true',
+                        help='a small subset with short caps (under a minute)')
+    parser.add_argument('--out', default='bench-out', metavar='DIR',
+                        help='output directory (default: bench-out)')
+    parser.add_argument('--seed', type=int, default=None,
+                        help='seed of the generated suite (default: fixed)')
+    parser.add_argument('--per-kind', type=int, default=None, metavar='N',
+                        help='generated scenes per kind (default: 3, quick: 1)')
+    parser.add_argument('--kinds', default=None, metavar='K1,K2',
+                        help='only these generated kinds (see scenes.KINDS); "none" for none')
+    parser.add_argument('--no-shipped', action='store_true',
+                        help='leave out the shipped config/scenes/*.yaml')
+    parser.add_argument('--methods', default=','.join(METHOD_NAMES), metavar='M1,M2',
+                        help=f'methods to run (default: all of {",".join(METHOD_NAMES)})')
+    parser.add_argument('--no-scaling', action='store_true', help='skip the scaling plots')
+    parser.add_argument('--no-node', action='store_true',
+                        help='skip the replan latency through the ROS node')
+    parser.add_argument('--no-plots', action='store_true', help='write no PNG files')
+    parser.add_argument('--quiet', action='store_true', help='no progress lines on stderr')
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the benchmark; 0 when it ran (targets are reported, never asserted)."""
+    from cfs_planner.benchmark import report
+    from cfs_planner.benchmark import runner
+    from cfs_planner.benchmark import scenes as scene_mod
+
+    t_start = time.perf_counter()
+    settings = runner.QUICK if args.quick else runner.FULL
+    out_dir = args.out
+    os.makedirs(out_dir, exist_ok=True)
+    seed = scene_mod.DEFAULT_SEED if args.seed is None else args.seed
+    per_kind = args.per_kind or (1 if args.quick else 3)
+    if args.kinds is None:
+        kinds = scene_mod.QUICK_KINDS if args.quick else scene_mod.KINDS
+    elif args.kinds.strip().lower() == 'none':
+        kinds = ()
+    else:
+        kinds = tuple(k.strip() for k in args.kinds.split(',') if k.strip())
+        unknown = [k for k in kinds if k not in scene_mod.KINDS]
+        if unknown:
+            print(f'bench: unknown scene kind(s) {", ".join(unknown)}; known: '
+                  f'{", ".join(scene_mod.KINDS)}', file=sys.stderr)
+            return 2
+    wanted = [m.strip() for m in args.methods.split(',') if m.strip()]
+    unknown = [m for m in wanted if m not in METHOD_NAMES]
+    if unknown or runner.DEFAULT not in wanted:
+        print(f'bench: --methods must include {runner.DEFAULT} and name only '
+              f'{", ".join(METHOD_NAMES)}; got {args.methods!r}', file=sys.stderr)
+        return 2
+
+    suite = []
+    if not args.no_shipped:
+        shipped = scene_mod.shipped_scenes()
+        if args.quick:
+            shipped = [s for s in shipped if s.name in scene_mod.QUICK_SHIPPED]
+        suite.extend(shipped)
+    suite.extend(scene_mod.generate_suite(per_kind, seed, kinds))
+    if not suite:
+        print('bench: no scenes selected', file=sys.stderr)
+        return 2
+
+    def make(n):
+        return [m for m in runner.make_methods(settings, n) if m.name in wanted]
+
+    all_methods = make(50)
+    available = {m.name: m.availability() for m in all_methods}
+    methods = [m for m in all_methods if available[m.name][0]]
+    labels = {m.name: m.label for m in all_methods}
+    progress_total = len(suite) * len(methods)
+    if not args.no_scaling:
+        progress_total += len(settings.waypoints) * len([m for m in methods
+                                                        if m.name != 'exact_vg'])
+        progress_total += len(settings.obstacle_counts) * len(methods)
+    progress = runner.Progress(progress_total, quiet=args.quiet)
+    for name, (ok, why) in available.items():
+        if not ok:
+            progress.note(f'{name} unavailable: {why}')
+    progress.note(f'{len(suite)} scenes x {len(methods)} methods; '
+                  f'{"quick" if args.quick else "full"} run, output in {out_dir}')
+
+    small = next((s.scene for s in suite if s.feasible), suite[0].scene)
+    runner.warm_up(methods, small, progress)
+    records = runner.run_suite(suite, methods, settings, progress)
+    seed_replan = _seed_replan(suite, settings, progress)
+
+    scaling = None
+    if not args.no_scaling:
+        wp_scene = next((s.scene for s in suite if s.kind == 'dense'), small)
+        scaling = runner.run_scaling(
+            methods, settings, progress, wp_scene,
+            lambda c: scene_mod.scaling_scene(c, seed),
+            lambda n: [m for m in make(n) if available[m.name][0]])
+
+    node = None
+    if not args.no_node:
+        from cfs_planner.benchmark import node_latency
+        progress.note('replan latency through the ROS node ...')
+        node = node_latency.measure(replans=10 if args.quick else 20)
+        progress.note(f'node: {node.get("summary", node.get("error"))}')
+
+    progress.note('cross-checking the optimum against the core visibility graph ...')
+    refs = runner.reference_lengths(suite, records)
+    kinds_present = list(dict.fromkeys(s.kind for s in suite))
+    rows = report.aggregate(records, refs, [m.name for m in methods], kinds_present)
+    target_items = report.targets(records, rows, refs, seed_replan, available)
+    machine = report.machine_info()
+
+    files = []
+    if not args.no_plots:
+        files = _plots(report, out_dir, labels, scaling, suite, records)
+
+    elapsed = time.perf_counter() - t_start
+    text = _markdown(report, rows, labels, target_items, available, refs, settings, node,
+                     seed_replan, machine, files, suite, elapsed, args.quick)
+    with open(os.path.join(out_dir, 'results.md'), 'w', encoding='utf-8') as fh:
+        fh.write(text)
+    with open(os.path.join(out_dir, 'README-section.md'), 'w', encoding='utf-8') as fh:
+        fh.write(_readme_section(report, rows, labels, target_items, available, settings,
+                                 node, seed_replan, machine, files, suite, elapsed))
+    document = {
+        'quick': bool(args.quick), 'seed': seed, 'elapsed_s': elapsed, 'machine': machine,
+        'settings': {k: (list(v) if isinstance(v, tuple) else v)
+                     for k, v in settings.__dict__.items()},
+        'methods': {m.name: {'label': m.label, 'available': available[m.name][0],
+                             'unavailable_reason': available[m.name][1] or None,
+                             'time_cap_s': m.time_cap}
+                    for m in all_methods},
+        'scenes': [{'name': s.name, 'kind': s.kind, 'feasible': s.feasible,
+                    'robot_radius': s.scene.robot_radius,
+                    'obstacles': len(s.scene.obstacles)} for s in suite],
+        'records': records, 'references': refs, 'summary': rows, 'targets': target_items,
+        'seed_replan': seed_replan, 'scaling': scaling, 'node_latency': node, 'plots': files,
+    }
+    report.write_json(os.path.join(out_dir, 'results.json'), report.sanitize(document))
+    print(text)
+    progress.note(f'done in {elapsed:.0f} s: {out_dir}/results.md, results.json, '
+                  f'README-section.md' + (', ' + ', '.join(files) if files else ''))
+    return 0
+
+
+def _seed_replan(suite, settings, progress):
+    """Time the seed scene at 50 waypoints, default configuration: cold plan, then replans."""
+    import numpy as np
+    from cfs_planner.config import PlannerConfig
+    from cfs_planner.planner import plan
+    seed = next((s for s in suite if s.kind == 'seed'), None)
+    if seed is None:
+        return None
+    config = PlannerConfig(num_waypoints=50)
+    t0 = time.perf_counter()
+    first = plan(seed.scene, config)
+    cold = time.perf_counter() - t0
+    times, warm_times = [], []
+    previous = first.path if first.ok else None
+    for _ in range(10 if settings.repeats < 5 else 50):
+        t0 = time.perf_counter()
+        plan(seed.scene, config)
+        times.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        plan(seed.scene, config, warm_start=previous)
+        warm_times.append(time.perf_counter() - t0)
+    out = {'cold_s': cold, 'ok': first.ok, 'length': first.length,
+           'replan_median_s': float(np.median(times)), 'replan_p95_s':
+           float(np.percentile(times, 95)), 'warm_start_median_s': float(np.median(warm_times)),
+           'warm_start_p95_s': float(np.percentile(warm_times, 95)), 'replans': len(times)}
+    progress.note(f'seed scene replan: median {1e3 * out["replan_median_s"]:.2f} ms, '
+                  f'p95 {1e3 * out["replan_p95_s"]:.2f} ms (cold {1e3 * cold:.1f} ms)')
+    return out
+
+
+def _plots(report, out_dir, labels, scaling, suite, records):
+    files = []
+    if scaling:
+        if scaling['waypoints']:
+            name = 'time_vs_waypoints.png'
+            report.plot_scaling(scaling['waypoints'], 'waypoints', labels,
+                                os.path.join(out_dir, name),
+                                'Planning time vs interior waypoints (dense scene)')
+            files.append(name)
+        if scaling['obstacles']:
+            name = 'time_vs_obstacles.png'
+            report.plot_scaling(scaling['obstacles'], 'obstacles', labels,
+                                os.path.join(out_dir, name),
+                                'Planning time vs obstacles (50 waypoints)')
+            files.append(name)
+    picks = []
+    for wanted in ('seed', 'utrap', 'dense', 'maze'):
+        s = next((b for b in suite if b.kind == wanted and b.feasible), None)
+        if s is not None:
+            picks.append(s)
+    picks = picks[:3]
+    if picks:
+        cases = []
+        for bench in picks:
+            paths = {}
+            for r in records:
+                if r['scene'] == bench.name and r['run'] == 0:
+                    path = r['path']
+                    if path is None and r['extra'].get('final_iterate') is not None:
+                        path = r['extra']['final_iterate']
+                    paths[r['method']] = (path, bool(r['collision_free']))
+            cases.append((bench, paths))
+        name = 'paths_by_method.png'
+        report.plot_paths(cases, labels, os.path.join(out_dir, name))
+        files.append(name)
+    return files
+
+
+def _caps_text(settings, available):
+    return (f'Caps: the cvxpy seed method stops after {settings.cvxpy_cap:g} s per run, SLSQP '
+            f'after {settings.slsqp_cap:g} s or {settings.slsqp_iterations} iterations (both '
+            f'run {settings.slow_repeats}x per scene, caches cleared, no per-scene warm-up); '
+            f'the exact visibility graph is skipped above {settings.exact_max_vertices} '
+            f'free-space vertices. Fast methods: one cold run, then {settings.repeats} timed '
+            f'repeats (a cold run over {settings.slow_after:g} s is not repeated).')
+
+
+def _node_text(report, node):
+    if not node:
+        return 'Replan latency through the node: not measured (--no-node).'
+    if node.get('error'):
+        return f'Replan latency through the node: not measured: {node["error"]}'
+    return (f'Replan latency through the node (in-process, obstacle message published -> new '
+            f'non-empty Path received, {node["replans"]} replans on {node["scene"]}, '
+            f'plan_quiet_period 0): median {report._ms(node["median_s"])} ms, p95 '
+            f'{report._ms(node["p95_s"])} ms, max {report._ms(node["max_s"])} ms. '
+            f'{node.get("note", "")}')
+
+
+def _markdown(report, rows, labels, target_items, available, refs, settings, node,
+              seed_replan, machine, files, suite, elapsed, quick):
+    parts = [f'# cfs_planner benchmark{" (quick)" if quick else ""}', '',
+             _machine_line(machine), '', f'{len(suite)} scenes, {elapsed:.0f} s in all.', '',
+             '## Targets', '', report.targets_table(target_items), '',
+             '## Summary over all scenes', '', report.summary_table(rows, labels), '',
+             '## Per method and scene kind', '', report.markdown_table(rows, labels), '',
+             _definitions(), '', _caps_text(settings, available), '']
+    missing = [f'- {n}: unavailable ({why})' for n, (ok, why) in available.items() if not ok]
+    if missing:
+        parts += ['Unavailable methods (not run):', ''] + missing + ['']
+    parts += [_node_text(report, node), '']
+    parts += ['## Exact optimum cross-check (extremitypathfinder vs the core visibility graph)',
+              '', _crosscheck(refs), '']
+    if files:
+        parts += ['Plots: ' + ', '.join(files), '']
+    return '\n'.join(parts)
+
+
+def _definitions():
+    return ('Success: on a feasible scene, the method said it found a path and the path passes '
+            'the exact segment check (cfs_planner.collision.CollisionChecker); on an '
+            'infeasible scene, the method returned no path. Collision-free: share of returned '
+            'paths that pass the check. Length / optimum: over successful runs, against the '
+            'exact visibility graph (the core visibility graph where it was skipped). Times are '
+            'wall-clock per plan, median and p95 over the repeats after the cold run; '
+            '"time / default" is each method\'s cold time divided by the default\'s cold time on '
+            'the same scene (geometric mean and minimum over the scenes).')
+
+
+def _machine_line(m):
+    return (f'Machine: {m.get("cpu", "?")}, {m.get("cores", "?")} cores, Python '
+            f'{m.get("python")}, numpy {m.get("numpy")}, scipy {m.get("scipy")}, shapely '
+            f'{m.get("shapely")}, osqp {m.get("osqp")}, cvxpy {m.get("cvxpy")}, clarabel '
+            f'{m.get("clarabel")}, extremitypathfinder {m.get("extremitypathfinder")}, numba '
+            f'{m.get("numba")}.')
+
+
+def _crosscheck(refs):
+    lines = ['| scene | extremitypathfinder | core visibility graph | relative difference |',
+             '|---|---|---|---|']
+    worst = 0.0
+    for name, e in refs.items():
+        a, b = e.get('exact_vg'), e.get('core_visibility_graph')
+        rel = e.get('relative_difference')
+        if rel is not None:
+            worst = max(worst, abs(rel))
+        lines.append(f'| {name} | {"-" if a is None else f"{a:.6f}"} | '
+                     f'{b if not isinstance(b, float) else f"{b:.6f}"} | '
+                     f'{"-" if rel is None else f"{rel:+.2e}"} |')
+    lines.append('')
+    lines.append(f'Largest relative disagreement: {worst:.2e} (both grow disc obstacles with '
+                 f'circumscribing polygonal arcs of different resolutions, so they may differ '
+                 f'by a fraction of a percent of the radius per corner for radius > 0; for '
+                 f'radius 0 both are exact).')
+    return '\n'.join(lines)
+
+
+def _readme_section(report, rows, labels, target_items, available, settings, node,
+                    seed_replan, machine, files, suite, elapsed):
+    parts = ['## Benchmark', '',
+             'Measured with `make bench` (`python -m cfs_planner bench --out bench-out`): '
+             f'{len(suite)} scenes (the shipped ones and a generated suite with a fixed seed: '
+             'sparse, dense convex and non-convex, thin walls, U-traps, zig-zag mazes, touching '
+             'obstacles, infeasible cases, 100 and 200 obstacles; robot radius 0 and > 0), '
+             f'{elapsed:.0f} s in all.', '', _machine_line(machine), '',
+             '### Targets', '', report.targets_table(target_items), '',
+             '### Results', '', report.summary_table(rows, labels), '',
+             _definitions(), '', _caps_text(settings, available), '', _node_text(report, node),
+             '']
+    if seed_replan:
+        parts += [f'Seed scene, 50 waypoints, default configuration: first plan '
+                  f'{report._ms(seed_replan["cold_s"])} ms; replans (same obstacles, cached '
+                  f'pieces) median {report._ms(seed_replan["replan_median_s"])} ms, p95 '
+                  f'{report._ms(seed_replan["replan_p95_s"])} ms; with the previous path as '
+                  f'warm start median {report._ms(seed_replan["warm_start_median_s"])} ms.', '']
+    missed = [t for t in target_items if t['met'] is False]
+    if missed:
+        parts += ['Targets missed: ' + '; '.join(f'{t["target"]} ({t["measured"]}, goal '
+                                                 f'{t["goal"]})' for t in missed) + '.', '']
+    if files:
+        parts += ['Plots (in bench-out/): ' + ', '.join(f'`{f}`' for f in files) + '.', '']
+    parts += ['The full per-kind table is in bench-out/results.md, every run in '
+              'bench-out/results.json.', '']
+    return '\n'.join(parts)
