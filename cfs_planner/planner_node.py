@@ -382,6 +382,9 @@ class PlannerNode(Node):
         except SceneError as err:
             self._warn(topic, str(err))
             return
+        except Exception as err:  # e.g. a GEOS error on a pathological ring
+            self._warn(topic, f'obstacle {oid}: {type(err).__name__}: {err}')
+            return
         if obstacle.repaired:
             self.get_logger().warning(
                 f'obstacles: obstacle {oid} was not a simple polygon; repaired it with '
@@ -466,11 +469,22 @@ class PlannerNode(Node):
     # ---- planning -------------------------------------------------------------------
 
     def _on_replan(self, request, response):
-        response.success, response.message = self._plan_and_publish('~/replan')
+        try:
+            response.success, response.message = self._plan_and_publish('~/replan')
+        except Exception as err:
+            response.success, response.message = False, f'{type(err).__name__}: {err}'
+            self.get_logger().error(f'~/replan failed: {response.message}')
         return response
 
     def _on_tick(self) -> None:
-        self._check_published_plan()
+        try:
+            self._check_published_plan()
+            self._plan_if_due()
+        except Exception as err:  # never let one bad plan take the node down
+            self.get_logger().error(f'planning step failed: {type(err).__name__}: {err}',
+                                    throttle_duration_sec=WARN_PERIOD)
+
+    def _plan_if_due(self) -> None:
         with self._lock:
             if (self._version == self._planned_version or self._start is None
                     or self._goal is None):
@@ -616,7 +630,11 @@ class PlannerNode(Node):
         else:
             self.get_logger().info(f'{message} (trigger: {trigger})')
         if settings.publish_markers:
-            self._publish_markers(snap, scene, path)
+            try:
+                self._publish_markers(snap, scene, path)
+            except Exception as err:  # markers are for people; the plan went out
+                self.get_logger().warning(f'markers not published: {type(err).__name__}: '
+                                          f'{err}', throttle_duration_sec=WARN_PERIOD)
         return ok, message
 
     def _publish_markers(self, snap, scene, path) -> None:

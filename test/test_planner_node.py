@@ -1,7 +1,10 @@
 """The planner node in-process: topics, services, parameters, failures, bad input, bursts."""
 import math
 
+from builtin_interfaces.msg import Time
 from cfs_planner.planner_node import PlannerNode
+import cfs_planner.ros_convert as rc
+from cfs_planner.scene import SceneError
 from cfs_planner.scene_file import load_scene
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import Quaternion
@@ -391,3 +394,31 @@ def test_rapid_goals_the_last_goal_wins(ros_harness):
     ends = [points_of(m)[-1] for m in h.probe.paths[n:] if m.poses]
     first_last = next(i for i, e in enumerate(ends) if np.allclose(e, goals[-1]))
     assert all(np.allclose(e, goals[-1]) for e in ends[first_last:])
+
+
+def test_conversions_quaternions_headings_and_empty_paths():
+    q, normalised = rc.quaternion(Quaternion(x=0.0, y=0.0, z=0.0, w=0.0))
+    assert q is None and not normalised
+    q, normalised = rc.quaternion(Quaternion(x=0.0, y=0.0, z=3.0, w=4.0))
+    assert normalised and q == pytest.approx((0.0, 0.0, 0.6, 0.8))
+    q, normalised = rc.quaternion(Quaternion(x=0.0, y=0.0, z=0.0, w=1.0))
+    assert q == (0.0, 0.0, 0.0, 1.0) and not normalised
+    with pytest.raises(SceneError, match='finite'):
+        rc.quaternion(Quaternion(x=float('nan'), y=0.0, z=0.0, w=1.0))
+    with pytest.raises(SceneError, match='position.x'):
+        rc.position_xy(pose_of(1e7, 0.0).position)
+    # a repeated point keeps the heading before it; the last point takes the goal's
+    path = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 0.0], [1.0, 1.0]])
+    yaws = rc.path_yaws(path, goal_yaw=0.25)
+    assert yaws == pytest.approx([0.0, 0.0, math.pi / 2, 0.25])
+    msg = rc.path_message(np.zeros((0, 2)), 'map', Time())
+    assert msg.header.frame_id == 'map' and msg.poses == []
+    msg = rc.path_message(path, 'map', Time(), goal_orientation=(0.0, 0.0, 0.6, 0.8))
+    assert np.array_equal(rc.path_points(msg), path)
+    last = msg.poses[-1].pose.orientation
+    assert (last.z, last.w) == (0.6, 0.8)
+
+
+def pose_of(x, y):
+    """Return a geometry_msgs Pose at (x, y)."""
+    return ros_fixtures.pose_msg(x, y).pose
