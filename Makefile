@@ -46,5 +46,15 @@ demo: install/.built
 	$(ROS_ENV) && python -m cfs_planner.demo
 
 # The benchmark lives in its own environment (its baselines pin numpy<2); see README.
-bench: install/.built
-	@echo "benchmark target not written yet" && false
+BENCH_VENV := .venv-bench
+BENCH_STAMP := $(BENCH_VENV)/.installed
+$(BENCH_STAMP): requirements.txt requirements-test.txt requirements-bench.txt constraints.txt
+	@test -x $(BENCH_VENV)/bin/python || $(PYTHON) -m venv $(BENCH_VENV)
+	@touch $(BENCH_VENV)/COLCON_IGNORE $(BENCH_VENV)/AMENT_IGNORE
+	@echo "Installing the benchmark environment into $(BENCH_VENV) (first run only)..."
+	$(BENCH_VENV)/bin/pip install --disable-pip-version-check --quiet -r requirements-test.txt \
+		-r requirements-bench.txt -c constraints.txt 2> >(grep -v "^WARNING: Location 'file:" >&2)
+	@touch $@
+bench: install/.built $(BENCH_STAMP)
+	source $(BENCH_VENV)/bin/activate && source install/setup.bash && \
+		python -m cfs_planner bench --out bench-out $(BENCH_ARGS)

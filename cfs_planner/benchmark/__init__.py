@@ -28,6 +28,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='generated scenes per kind (default: 3, quick: 1)')
     parser.add_argument('--kinds', default=None, metavar='K1,K2',
                         help='only these generated kinds (see scenes.KINDS); "none" for none')
+    parser.add_argument('--scenes', default=None, metavar='S1,S2',
+                        help='only the scenes of these names (e.g. seed,dense-1)')
     parser.add_argument('--no-shipped', action='store_true',
                         help='leave out the shipped config/scenes/*.yaml')
     parser.add_argument('--methods', default=','.join(METHOD_NAMES), metavar='M1,M2',
@@ -76,6 +78,15 @@ def run(args: argparse.Namespace) -> int:
             shipped = [s for s in shipped if s.name in scene_mod.QUICK_SHIPPED]
         suite.extend(shipped)
     suite.extend(scene_mod.generate_suite(per_kind, seed, kinds))
+    if args.scenes:
+        names = [n.strip() for n in args.scenes.split(',') if n.strip()]
+        known = {s.name for s in suite}
+        unknown = [n for n in names if n not in known]
+        if unknown:
+            print(f'bench: unknown scene(s) {", ".join(unknown)}; known: '
+                  f'{", ".join(sorted(known))}', file=sys.stderr)
+            return 2
+        suite = [s for s in suite if s.name in names]
     if not suite:
         print('bench: no scenes selected', file=sys.stderr)
         return 2

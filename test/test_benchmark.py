@@ -1,0 +1,70 @@
+"""Smoke test of the benchmark: one small scene, the methods this environment has."""
+import argparse
+import importlib.util
+import json
+
+from cfs_planner.benchmark import add_arguments, run
+from cfs_planner.benchmark.baselines import MethodResult, straight_points
+from cfs_planner.benchmark.runner import judge
+from cfs_planner.benchmark.scenes import shipped_scenes
+from cfs_planner.collision import CollisionChecker
+import numpy as np
+
+
+def _args(argv):
+    parser = argparse.ArgumentParser()
+    add_arguments(parser)
+    return parser.parse_args(argv)
+
+
+def _no_nan(text):
+    raise ValueError(f'results.json holds {text}, which is not JSON')
+
+
+def test_benchmark_runs_on_the_seed_scene(tmp_path, capsys):
+    out = tmp_path / 'bench'
+    rc = run(_args(['--quick', '--scenes', 'seed', '--kinds', 'none', '--no-scaling',
+                    '--no-node', '--no-plots', '--quiet', '--out', str(out)]))
+    assert rc == 0
+    doc = json.loads((out / 'results.json').read_text(), parse_constant=_no_nan)
+    methods = doc['methods']
+    for name, module in (('seed_cvxpy', 'cvxpy'), ('exact_vg', 'extremitypathfinder')):
+        has = importlib.util.find_spec(module) is not None
+        assert methods[name]['available'] is has
+        if not has:
+            assert module in methods[name]['unavailable_reason']
+    assert methods['cfs_default']['available'] and methods['slsqp']['available']
+
+    seed = next(s for s in shipped_scenes() if s.name == 'seed').scene
+    checker = CollisionChecker(seed)
+    ran = {r['method'] for r in doc['records']}
+    assert {'cfs_default', 'cfs_seed', 'slsqp'} <= ran
+    assert all(methods[m]['available'] for m in ran)
+    for r in doc['records']:
+        assert r['scene'] == 'seed' and r['time_s'] > 0
+        if r['path'] is not None:   # the recorded verdict is the exact check's
+            assert r['collision_free'] == checker.path_is_free(np.array(r['path']))
+    default = [r for r in doc['records'] if r['method'] == 'cfs_default']
+    assert len(default) >= 2 and all(r['success'] and r['collision_free'] for r in default)
+    assert default[0]['cold'] and not default[1]['cold']
+    row = next(r for r in doc['summary']
+               if r['method'] == 'cfs_default' and r['kind'] == 'seed')
+    assert row['success_rate'] == 1.0 and row['collision_free_rate'] == 1.0
+
+    table = (out / 'results.md').read_text()
+    assert '| CFS default (polygon, global) | seed | 1 (' in table
+    assert '| SLSQP (scipy) on the non-convex problem | seed | 1 (' in table
+    if not methods['seed_cvxpy']['available']:
+        assert '- seed_cvxpy: unavailable (cvxpy is not installed' in table
+    assert table.strip() in capsys.readouterr().out
+    assert (out / 'README-section.md').read_text().startswith('## Benchmark')
+
+
+def test_a_colliding_path_is_a_failure_however_short():
+    bench = next(s for s in shipped_scenes() if s.name == 'seed')
+    checker = CollisionChecker(bench.scene)
+    line = straight_points(bench.scene, 10)
+    line[:, 1] += 1.0          # y = 1: through obstacles 1 and 3, shorter than any detour
+    verdict = judge(bench, checker, MethodResult(True, line, 'optimal'))
+    assert verdict['claimed'] and not verdict['success'] and not verdict['collision_free']
+    assert 'obstacle 1' in verdict['collision']
