@@ -89,6 +89,50 @@ def candidate_pairs(path: np.ndarray, bbox: np.ndarray, reach) -> tuple:
     return seg, piece
 
 
+class PieceArrays:
+    """
+    Per-piece arrays of a model that every iteration needs (computed once per model).
+
+    ``data`` (P, 7, V): vertex x, vertex y, edge x, edge y (edge j runs from vertex j to
+    vertex j + 1), ``1 / |e|^2`` and ``1 / |e|`` (both 0 for the zero-length edges of
+    padding and of point pieces), and 0 or -inf (a zero-length edge is no separating
+    axis); ``polygon`` (P,) True for pieces with area (3 or more vertices); ``scale`` the
+    largest coordinate magnitude (for the touching tolerance).
+    """
+
+    def __init__(self, verts: np.ndarray, counts: np.ndarray):
+        verts = np.asarray(verts, dtype=float)
+        vx, vy = verts[:, :, 0], verts[:, :, 1]
+        ex = np.roll(vx, -1, axis=1) - vx
+        ey = np.roll(vy, -1, axis=1) - vy
+        ee = ex * ex + ey * ey
+        ok = ee > 0.0
+        safe = np.where(ok, ee, 1.0)
+        inv_ee = np.where(ok, 1.0 / safe, 0.0)
+        inv_len = np.where(ok, 1.0 / np.sqrt(safe), 0.0)
+        no_axis = np.where(ok, 0.0, -np.inf)
+        self.data = np.ascontiguousarray(
+            np.stack([vx, vy, ex, ey, inv_ee, inv_len, no_axis], axis=1))
+        self.polygon = np.asarray(counts) >= 3
+        self.scale = float(np.abs(verts).max()) if verts.size else 0.0
+
+
+_piece_cache = {}
+
+
+def piece_arrays(model) -> PieceArrays:
+    """Return the :class:`PieceArrays` of ``model`` (cached while the model lives)."""
+    key = id(model)
+    hit = _piece_cache.get(key)
+    if hit is not None and hit[0] is model:
+        return hit[1]
+    arrays = PieceArrays(model.vertices, model.counts)
+    if len(_piece_cache) >= 64:
+        _piece_cache.clear()
+    _piece_cache[key] = (model, arrays)
+    return arrays
+
+
 def pair_geometry(a: np.ndarray, b: np.ndarray, verts: np.ndarray, counts: np.ndarray):
     """
     Distance and separating normal of K segment/convex-polygon pairs.
@@ -100,65 +144,74 @@ def pair_geometry(a: np.ndarray, b: np.ndarray, verts: np.ndarray, counts: np.nd
     segment (minimum-penetration axis when they intersect), the polygon's support
     ``max_v normal . v`` and whether the separating-axis normal was used.
     """
+    arrays = PieceArrays(verts, counts)
+    a = np.asarray(a, dtype=float)
+    scale = 1.0 + max(arrays.scale, float(np.abs(a).max()) if a.size else 0.0)
+    return _pair_geometry(a, np.asarray(b, dtype=float), arrays.data, arrays.polygon, scale)
+
+
+def _unit_clip(x):
+    return np.minimum(np.maximum(x, 0.0), 1.0, out=x)
+
+
+def _pair_geometry(a, b, data, polygon, scale):
+    """Kernel of :func:`pair_geometry` on gathered :class:`PieceArrays` rows."""
     k = a.shape[0]
     rows = np.arange(k)
+    vx, vy, ex, ey, inv_ee, inv_len, no_axis = (data[:, j] for j in range(7))  # (K, V)
     ax, ay = a[:, 0:1], a[:, 1:2]
     dx, dy = b[:, 0:1] - ax, b[:, 1:2] - ay                  # (K, 1)
-    vx, vy = verts[:, :, 0], verts[:, :, 1]                  # (K, V)
     avx, avy = vx - ax, vy - ay                              # vertex - a
     bvx, bvy = avx - dx, avy - dy                            # vertex - b
-    ex = np.roll(vx, -1, axis=1) - vx                        # edges v_j -> v_{j+1}
-    ey = np.roll(vy, -1, axis=1) - vy
     dd = dx * dx + dy * dy                                   # (K, 1)
-    ee = ex * ex + ey * ey                                   # (K, V)
     seg_ok = dd > 0.0
-    edge_ok = ee > 0.0
-    # Vertices against the segment: seg point - vertex.
-    t = np.clip((avx * dx + avy * dy) / np.where(seg_ok, dd, 1.0), 0.0, 1.0)
-    gx = [t * dx - avx]
-    gy = [t * dy - avy]
-    # Segment ends against the edges: end - edge point.
-    inv_ee = 1.0 / np.where(edge_ok, ee, 1.0)
-    for px, py in ((avx, avy), (bvx, bvy)):
-        s = np.clip(-(px * ex + py * ey) * inv_ee, 0.0, 1.0)
-        gx.append(-px - s * ex)
-        gy.append(-py - s * ey)
-    gx = np.concatenate(gx, axis=1)                          # (K, 3V)
-    gy = np.concatenate(gy, axis=1)
+    inv_dd = 1.0 / np.where(seg_ok, dd, 1.0)
+    v = vx.shape[1]
+    # Candidate gap vectors (segment point minus polygon point), (K, 3V) each.
+    gx = np.empty((k, 3 * v))
+    gy = np.empty((k, 3 * v))
+    # Vertices against the segment.
+    t = _unit_clip((avx * dx + avy * dy) * inv_dd)
+    np.subtract(t * dx, avx, out=gx[:, :v])
+    np.subtract(t * dy, avy, out=gy[:, :v])
+    # Segment ends against the edges.
+    for j, (px, py) in enumerate(((avx, avy), (bvx, bvy)), start=1):
+        s = _unit_clip(-(px * ex + py * ey) * inv_ee)
+        np.subtract(-px, s * ex, out=gx[:, j * v:(j + 1) * v])
+        np.subtract(-py, s * ey, out=gy[:, j * v:(j + 1) * v])
     dist2 = gx * gx + gy * gy
-    best = np.argmin(dist2, axis=1)
+    best = dist2.argmin(axis=1)
     distance = np.sqrt(dist2[rows, best])
-    scale = 1.0 + np.abs(verts).max(axis=(1, 2)) + np.abs(a).max(axis=1)
     touch = distance <= _TOUCH * scale
     inv = 1.0 / np.where(touch, 1.0, distance)
     nx = gx[rows, best] * inv
     ny = gy[rows, best] * inv
 
     # Separating-axis test. Edge j's outward normal (ey, -ex)/|e| has the edge as its
-    # supporting line, so its separation is min over the ends of n.(end - v_j).
-    elen = np.sqrt(ee)
-    inv_len = np.where(edge_ok, 1.0 / np.where(edge_ok, elen, 1.0), 0.0)
-    sep_a = (ex * avy - ey * avx) * inv_len
-    sep_b = (ex * bvy - ey * bvx) * inv_len
-    sep_edge = np.where(edge_ok, np.minimum(sep_a, sep_b), -np.inf)
+    # supporting line, so its separation is min over the ends of n.(end - v_j); padding
+    # edges have inv_len 0 and are masked out.
+    sep = np.empty((k, v + 2))
+    sep_e = sep[:, :v]
+    np.minimum((ex * avy - ey * avx) * inv_len, (ex * bvy - ey * bvx) * inv_len, out=sep_e)
+    sep_e += no_axis
     # Segment normal s = (-dy, dx)/|d|: w = s.(v - a); separation along +s is -max w,
     # along -s is min w.
-    dlen = np.sqrt(dd)
-    w = (avy * dx - avx * dy) / np.where(seg_ok, dlen, 1.0)
-    sep_seg = np.where(seg_ok, np.stack([-w.max(axis=1), w.min(axis=1)], axis=1), -np.inf)
-    sep = np.concatenate([sep_edge, sep_seg], axis=1)        # (K, V + 2)
-    best_axis = np.argmax(sep, axis=1)
+    inv_d = np.sqrt(inv_dd)
+    w = (avy * dx - avx * dy) * inv_d
+    sep[:, v] = -w.max(axis=1)
+    sep[:, v + 1] = w.min(axis=1)
+    if not seg_ok.all():
+        sep[~seg_ok[:, 0], v:] = -np.inf
+    best_axis = sep.argmax(axis=1)
     best_sep = sep[rows, best_axis]
-    inside = (counts >= 3) & (best_sep <= 0.0)
-    penetrating = touch | inside
-    if np.any(penetrating):
-        v = verts.shape[1]
+    penetrating = touch | (polygon & (best_sep <= 0.0))
+    if penetrating.any():
         on_edge = best_axis < v
         j = np.minimum(best_axis, v - 1)
         sign = np.where(best_axis == v + 1, -1.0, 1.0)
-        inv_d = 1.0 / np.where(seg_ok[:, 0], dlen[:, 0], 1.0)
-        snx = np.where(on_edge, ey[rows, j] * inv_len[rows, j], -dy[:, 0] * inv_d * sign)
-        sny = np.where(on_edge, -ex[rows, j] * inv_len[rows, j], dx[:, 0] * inv_d * sign)
+        il = inv_len[rows, j]
+        snx = np.where(on_edge, ey[rows, j] * il, -dy[:, 0] * inv_d[:, 0] * sign)
+        sny = np.where(on_edge, -ex[rows, j] * il, dx[:, 0] * inv_d[:, 0] * sign)
         none_valid = ~np.isfinite(best_sep)      # a zero-length segment on a point piece
         snx[none_valid] = 0.0
         sny[none_valid] = 1.0
@@ -166,7 +219,10 @@ def pair_geometry(a: np.ndarray, b: np.ndarray, verts: np.ndarray, counts: np.nd
         ny = np.where(penetrating, sny, ny)
         distance = np.where(penetrating, 0.0, distance)
     support = (nx[:, None] * vx + ny[:, None] * vy).max(axis=1)
-    return distance, np.stack([nx, ny], axis=1), support, penetrating
+    normal = np.empty((k, 2))
+    normal[:, 0] = nx
+    normal[:, 1] = ny
+    return distance, normal, support, penetrating
 
 
 def segment_halfplanes(path: np.ndarray, model, inflation: float, reach=np.inf) -> HalfPlanes:
@@ -187,10 +243,10 @@ def segment_halfplanes(path: np.ndarray, model, inflation: float, reach=np.inf) 
     seg, piece = candidate_pairs(path, model.bbox, float(inflation) + reach)
     if seg.size == 0:
         return _empty()
-    a = path[seg]
-    b = path[seg + 1]
-    distance, normal, support, penetrating = pair_geometry(
-        a, b, model.vertices[piece], model.counts[piece])
+    arrays = piece_arrays(model)
+    scale = 1.0 + max(arrays.scale, float(np.abs(path).max()))
+    distance, normal, support, penetrating = _pair_geometry(
+        path[seg], path[seg + 1], arrays.data[piece], arrays.polygon[piece], scale)
     radii = model.radii[piece]
     keep = distance <= radii + float(inflation) + reach[seg]
     offset = support + radii + float(inflation)

@@ -25,6 +25,7 @@ import numpy as np
 import osqp
 import scipy.sparse as sp
 
+_OSQP_INFTY = float(osqp.constant('OSQP_INFTY'))
 _DEFAULT_SETTINGS = {
     'verbose': False,
     'eps_abs': 1e-5,
@@ -32,7 +33,25 @@ _DEFAULT_SETTINGS = {
     'max_iter': 4000,
     'polishing': True,
     'warm_starting': True,
+    'scaling': 0,
 }
+
+
+def _update(solver, q, lower, upper, ax):
+    """
+    Update q, l, u (always together: osqp 1.x drops a lone l or u) and A's values.
+
+    ``OSQP.update`` looks its infinity constant up through an import on every call, which
+    costs more than the update; with the pinned osqp 1.1.3 the extension object is called
+    directly (bounds clipped to OSQP's infinity first), and the public method otherwise.
+    """
+    ext = getattr(solver, '_solver', None)
+    if ext is None or not hasattr(ext, 'update_data_vec'):
+        solver.update(q=q, l=lower, u=upper, Ax=ax)
+        return
+    ext.update_data_vec(q=q, l=np.maximum(lower, -_OSQP_INFTY),
+                        u=np.minimum(upper, _OSQP_INFTY))
+    ext.update_data_mat(P_x=None, P_i=None, A_x=ax, A_i=None)
 
 
 @dataclass
@@ -138,7 +157,7 @@ class PathQP:
     """
 
     def __init__(self, start, goal, num_points: int, a: float, b: float, c: float,
-                 lower, upper, slots: int = 4, settings=None, penalty: float = None,
+                 lower, upper, slots: int = 1, settings=None, penalty: float = None,
                  penalty_quadratic: float = None):
         self.n = int(num_points)
         self.a, self.b, self.c = float(a), float(b), float(c)
@@ -160,7 +179,7 @@ class PathQP:
         indices = np.concatenate([hessian.indices, np.arange(2 * self.n, cols)])
         data = np.concatenate([hessian.data, np.full(self.n, self.penalty_quadratic)])
         self.P = sp.csc_matrix((data, indices, indptr), shape=(cols, cols))
-        self._hessian = hessian
+        self._hessian_full = sp.csr_matrix(hessian + sp.triu(hessian, 1).T)
         self.set_ends(start, goal)
         self.slots = 0
         self.rebuilds = 0
@@ -244,9 +263,8 @@ class PathQP:
     def objective(self, x: np.ndarray, ref: np.ndarray) -> float:
         """Return the path objective at interior points ``x`` (N, 2) for ``ref`` (N, 2)."""
         flat = np.asarray(x, dtype=float).reshape(-1)
-        h = self._hessian
         qv = (self._fixed_q - 2.0 * self.b * ref).reshape(-1)
-        return float(0.5 * flat @ (h @ flat + sp.triu(h, 1).T @ flat)
+        return float(0.5 * flat @ (self._hessian_full @ flat)
                      + qv @ flat + self._const + self.b * np.sum(ref * ref))
 
     def solve(self, ref: np.ndarray, halfplanes, delta, soft_above: float = 0.0) -> QPSolution:
@@ -299,8 +317,8 @@ class PathQP:
         row_hi[2 * n:3 * n] = np.where(soft, np.inf, 0.0)
         q = np.concatenate([(self._fixed_q - 2.0 * self.b * ref).reshape(-1),
                             np.full(n, self.penalty)])
+        _update(self._solver, q, row_lo, row_hi, self._data.reshape(-1))
         solver = self._solver
-        solver.update(q=q, l=row_lo, u=row_hi, Ax=self._data.reshape(-1))
         if self._fresh:
             solver.warm_start(x=np.concatenate([ref.reshape(-1), np.zeros(n)]))
             self._fresh = False
