@@ -422,3 +422,35 @@ def test_conversions_quaternions_headings_and_empty_paths():
 def pose_of(x, y):
     """Return a geometry_msgs Pose at (x, y)."""
     return ros_fixtures.pose_msg(x, y).pose
+
+
+def test_services_answer_during_a_storm_and_the_plan_after_it_has_every_obstacle(
+        ros_harness):
+    h = ros_harness(PlannerNode, obstacles_qos_depth=5000)
+    h.connect()
+    h.probe.send_start(0.5, 3.0)
+    h.probe.send_goal(9.5, 3.0)
+    h.next_plan(0, lambda p, d: len(p) > 0, 'the first plan')
+    polygons = {}
+    for k in range(2000):  # 400 ids, each replaced five times, in two bands off the corridor
+        oid = k % 400
+        x, y = 0.2 + 0.24 * (oid % 40), (0.5 if oid % 80 < 40 else 5.5) + 0.1 * (oid // 80)
+        if y > 3.0:
+            y -= 0.5
+        polygons[oid] = square(x, y + 0.01 * (k // 400), 0.04)
+        h.probe.send_obstacle(oid, polygons[oid])
+        if k % 500 == 250:
+            response = h.call(h.probe.replan)  # answered mid-storm
+            assert response.success, response.message
+    h.probe.send_obstacle(400, square(5.0, 3.0, 0.3))  # and one across the straight line
+    polygons[400] = square(5.0, 3.0, 0.3)
+    points, _, diag = h.next_plan(
+        0, lambda p, d: d['obstacle_count'] == '401' and d['status'] not in ('withdrawn',),
+        'the plan with all 401 obstacles', timeout=60)
+    assert diag['status'] == 'ok'
+    held = h.planner._dynamic
+    assert len(held) == 401
+    for oid, pts in polygons.items():  # the last version of every id is the one held
+        # (Point32 carries float32: equal to about 1e-7)
+        assert held[oid].polygon.hausdorff_distance(ros_fixtures.shapely.Polygon(pts)) < 1e-6
+    assert crossing(points, list(polygons.values()), bounds=[0, 0, 10, 6]) is None
