@@ -244,7 +244,6 @@ class PlannerNode(Node):
         self._added_during_plan: Dict[int, Obstacle] = {}
         self._added_since_check: Dict[int, Obstacle] = {}
         self._published = np.zeros((0, 2))
-        self._published_goal_seq = -1
         self._warm: Optional[np.ndarray] = None
         self._warned: Dict[str, Tuple[float, int]] = {}
         self.rejected: Dict[str, int] = {}   # dropped messages per topic (introspection)
@@ -294,7 +293,13 @@ class PlannerNode(Node):
         for p in params:
             values[p.name] = p.value
         try:
-            settings_from(values)
+            settings = settings_from(values)
+            with self._lock:
+                clash = sorted(settings.static_ids & self._dynamic.keys())
+            if clash:
+                raise ValueError(f'scene_file: static obstacle ids {clash} are held from the '
+                                 f'obstacles topic; remove them or call ~/clear_obstacles '
+                                 f'first')
         except ValueError as err:
             self.get_logger().warning(f'parameter change refused: {err}')
             return SetParametersResult(successful=False, reason=str(err))
@@ -310,10 +315,16 @@ class PlannerNode(Node):
         if settings.scene_file != self._settings.scene_file:
             self._log_static(settings)
         with self._lock:
+            clash = sorted(settings.static_ids & self._dynamic.keys())
+            for oid in clash:  # arrived between validation and now: the static map wins
+                del self._dynamic[oid]
             self._settings = settings
             self._static_ids = settings.static_ids
             self._warm = None  # a different problem: do not warm-start from the old plan
             self._touch()
+        if clash:
+            self.get_logger().warning(f'scene_file: its obstacles {clash} replace the topic '
+                                      f'obstacles with the same ids')
         names = ', '.join(p.name for p in params)
         self.get_logger().info(f'parameters changed ({names}); they apply from the next plan')
 

@@ -454,3 +454,23 @@ def test_services_answer_during_a_storm_and_the_plan_after_it_has_every_obstacle
         # (Point32 carries float32: equal to about 1e-7)
         assert held[oid].polygon.hausdorff_distance(ros_fixtures.shapely.Polygon(pts)) < 1e-6
     assert crossing(points, list(polygons.values()), bounds=[0, 0, 10, 6]) is None
+
+
+def test_a_scene_file_set_at_run_time_gives_bounds_and_static_obstacles(ros_harness, tmp_path):
+    scene = tmp_path / 'room.yaml'
+    scene.write_text('bounds: {min: [-2.0, -2.0], max: [12.0, 8.0]}\n'
+                     'obstacles:\n  - {id: 5, points: [[4, 2], [6, 2], [6, 4], [4, 4]]}\n')
+    h = ros_harness(PlannerNode)
+    h.connect()
+    h.probe.send_obstacle(5, square(1.0, 1.0, 0.2))
+    h.wait_for(lambda: 5 in h.planner._dynamic, 'obstacle 5')
+    result = h.planner.set_parameters([Parameter('scene_file', value=str(scene))])[0]
+    assert not result.successful and 'clear_obstacles' in result.reason
+    assert h.call(h.probe.clear).success
+    result = h.planner.set_parameters([Parameter('scene_file', value=str(scene))])[0]
+    assert result.successful, result.reason
+    h.probe.send_start(-1.5, 3.0)  # outside the default bounds, inside the file's
+    h.probe.send_goal(11.0, 3.0)
+    points, _, diag = h.next_plan(0, lambda p, d: len(p) > 0, 'the plan in the room')
+    assert diag['obstacle_count'] == '1'
+    assert crossing(points, [square(5, 3, 1)], bounds=[-2, -2, 12, 8]) is None
