@@ -1,7 +1,9 @@
 """The planner node in-process: topics, services, parameters, failures, bad input, bursts."""
 import math
+import threading
 
 from builtin_interfaces.msg import Time
+import cfs_planner.planner_node as planner_node
 from cfs_planner.planner_node import PlannerNode
 import cfs_planner.ros_convert as rc
 from cfs_planner.scene import SceneError
@@ -474,3 +476,56 @@ def test_a_scene_file_set_at_run_time_gives_bounds_and_static_obstacles(ros_harn
     points, _, diag = h.next_plan(0, lambda p, d: len(p) > 0, 'the plan in the room')
     assert diag['obstacle_count'] == '1'
     assert crossing(points, [square(5, 3, 1)], bounds=[-2, -2, 12, 8]) is None
+
+
+class SlowPlanner:
+    """The real planner, called after the test has had its say (to land messages mid-plan)."""
+
+    def __init__(self, real):
+        self.real = real
+        self.started = threading.Event()
+        self.release = threading.Event()
+        self.scenes = []
+
+    def __call__(self, scene, config=None, warm_start=None):
+        self.scenes.append(scene)
+        self.started.set()
+        assert self.release.wait(20.0), 'the test never released the plan'
+        return self.real(scene, config, warm_start=warm_start)
+
+
+def test_a_plan_for_a_goal_superseded_while_planning_is_never_published(
+        ros_harness, monkeypatch):
+    slow = SlowPlanner(planner_node.plan)
+    monkeypatch.setattr(planner_node, 'plan', slow)
+    h = ros_harness(PlannerNode)
+    h.connect()
+    h.probe.send_start(1.0, 1.0)
+    h.probe.send_goal(9.0, 1.0)             # goal A: its plan starts ...
+    assert slow.started.wait(20.0)
+    h.probe.send_goal(9.0, 5.0)             # ... and goal B arrives before it ends
+    h.wait_for(lambda: h.planner._goal == (9.0, 5.0), 'goal B to arrive')
+    slow.release.set()
+    points, _, _ = h.next_plan(0, lambda p, d: len(p) > 0, 'a plan')
+    assert np.allclose(points[-1], (9.0, 5.0)), 'the first plan published is for goal B'
+    assert [s.goal for s in slow.scenes[:2]] == [(9.0, 1.0), (9.0, 5.0)]
+    assert all(np.allclose(points_of(m)[-1], (9.0, 5.0)) for m in h.probe.paths if m.poses)
+
+
+def test_a_plan_crossed_by_an_obstacle_received_while_planning_is_not_published(
+        ros_harness, monkeypatch):
+    slow = SlowPlanner(planner_node.plan)
+    monkeypatch.setattr(planner_node, 'plan', slow)
+    h = ros_harness(PlannerNode)
+    h.connect()
+    h.probe.send_start(1.0, 3.0)
+    h.probe.send_goal(9.0, 3.0)
+    assert slow.started.wait(20.0)          # planning the straight line, no obstacles ...
+    blocker = square(5.0, 3.0, 0.5)
+    h.probe.send_obstacle(1, blocker)       # ... when one lands across it
+    h.wait_for(lambda: 1 in h.planner._dynamic, 'obstacle 1 to arrive')
+    slow.release.set()
+    points, _, diag = h.next_plan(0, what='the first published plan')
+    assert diag['obstacle_count'] == '1', 'the plan made without obstacle 1 was dropped'
+    assert len(points) > 0 and crossing(points, [blocker]) is None
+    assert len(slow.scenes) >= 2 and not slow.scenes[0].obstacles
