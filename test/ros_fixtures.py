@@ -256,8 +256,8 @@ class Harness:
 
     def close(self):
         self.executor.shutdown(timeout_sec=5.0)
+        self._thread.join(timeout=5.0)
         for node in self.nodes:
             self.executor.remove_node(node)
             node.destroy_node()
         rclpy.try_shutdown(context=self.context)
-        self._thread.join(timeout=5.0)
