@@ -14,7 +14,15 @@ Safety rules kept here:
 * a plan is published only for the newest goal (a plan for a superseded goal is dropped);
 * an obstacle that arrives while a plan runs, or after the plan was published, is checked
   against that plan; if it crosses it, the plan is not published, or is withdrawn (an
-  empty Path), until the replan.
+  empty Path and a WARN diagnostic with status ``withdrawn``) until the replan.
+
+Input rules: a message with a non-empty ``header.frame_id`` other than ``frame_id`` is
+refused (no TF); NaN, infinite or huge (> 1e6 m) numbers, polygons with fewer than three
+distinct points or no area, and poses outside the bounds are dropped with a warning per
+topic at most every ``WARN_PERIOD`` seconds (the count of the others is in the next one);
+a self-intersecting polygon is repaired with shapely's ``make_valid`` and the log says so.
+A goal's zero quaternion is taken as the identity, with a warning; a non-unit one is
+normalised. Obstacles already held are never disturbed by a bad message.
 """
 from dataclasses import dataclass
 import math
