@@ -239,7 +239,9 @@ def _plots(report, out_dir, labels, scaling, suite, records):
 
 
 def _caps_text(settings, available):
-    return (f'Caps: the cvxpy seed method stops after {settings.cvxpy_cap:g} s per run, SLSQP '
+    return (f'Caps: the seed-faithful CFS configuration runs with time_budget '
+            f'{settings.seed_budget:g} s; the cvxpy seed method stops after '
+            f'{settings.cvxpy_cap:g} s per run, SLSQP '
             f'after {settings.slsqp_cap:g} s or {settings.slsqp_iterations} iterations (both '
             f'run {settings.slow_repeats}x per scene, caches cleared, no per-scene warm-up); '
             f'the exact visibility graph is skipped above {settings.exact_max_vertices} '

@@ -29,6 +29,10 @@ import scipy.sparse
 import shapely
 from shapely.geometry import Point, Polygon
 
+# Added to the robot radius when growing obstacles: float noise of paths that run along
+# the grown boundary (the exact check allows 1e-9).
+GROW_NOISE = 1e-7
+
 
 @dataclass
 class MethodResult:
@@ -219,24 +223,43 @@ class SeedCvxpy(Method):
 
 # --- SLSQP on the original problem ------------------------------------------------------
 
-def padded_pieces(scene, clearance_quad_segs: int = 4):
+def grown_pieces(polygon, radius: float, sides: int = 32) -> list:
     """
-    Convex pieces of every obstacle, grown by the robot radius, as padded arrays.
+    Return convex polygons, (k, 2) CCW arrays, that cover ``polygon`` grown by ``radius``.
 
-    For a disc robot each convex piece is buffered by ``r / cos(pi / (4 q))``: the polygon
-    that circumscribes the exact rounded piece, so staying out of it is safe. Returns
-    vertices (P, V, 2) CCW padded by repeating the last vertex, the valid-edge mask (P, V),
-    outward unit edge normals (P, V, 2), their offsets (P, V) and the owner index (P,).
+    Each convex piece is grown by the regular ``sides``-gon whose inradius is the radius
+    (plus a float-noise allowance): the hull of the piece's vertices plus that polygon
+    circumscribes the exact rounded piece, so a path that stays out of it keeps the radius.
+    (Shapely's buffer simplifies its input by a fraction of the distance first, so its
+    arcs may cut slightly into the exact offset; this construction does not.)
+    """
+    pieces = convex_decomposition(polygon)
+    if radius <= 0:
+        return [np.asarray(p, dtype=float) for p in pieces]
+    big = (radius + GROW_NOISE) / math.cos(math.pi / sides)
+    angles = 2 * math.pi * np.arange(sides) / sides
+    ngon = big * np.c_[np.cos(angles), np.sin(angles)]
+    out = []
+    for p in pieces:
+        pts = (np.asarray(p)[:, None, :] + ngon[None, :, :]).reshape(-1, 2)
+        hull = shapely.MultiPoint(pts).convex_hull
+        out.append(np.asarray(shapely.orient_polygons(hull).exterior.coords)[:-1])
+    return out
+
+
+def padded_pieces(scene, sides: int = 16):
+    """
+    Return the convex pieces of every obstacle, grown by the robot radius, as padded arrays.
+
+    Pieces come from :func:`grown_pieces` (circumscribing the exact rounded pieces for a
+    disc robot). Returns vertices (P, V, 2) CCW padded by repeating the last vertex, the
+    valid-edge mask (P, V), outward unit edge normals (P, V, 2), their offsets (P, V) and
+    the owner index (P,).
     """
     r = float(scene.robot_radius)
-    q = clearance_quad_segs
-    grow = r / math.cos(math.pi / (4 * q)) if r > 0 else 0.0
     pieces, owner = [], []
     for k, ob in enumerate(scene.obstacles):
-        for piece in convex_decomposition(ob.polygon):
-            if grow > 0:
-                poly = Polygon(piece).buffer(grow, quad_segs=q)
-                piece = np.asarray(shapely.orient_polygons(poly).exterior.coords)[:-1]
+        for piece in grown_pieces(ob.polygon, r, sides):
             pieces.append(np.asarray(piece, dtype=float))
             owner.append(k)
     if not pieces:
@@ -430,22 +453,20 @@ class Slsqp(Method):
 
 # --- the exact shortest path ------------------------------------------------------------
 
-def circumscribed_free_space(scene, quad_segs: int = 8):
+def circumscribed_free_space(scene, sides: int = 32):
     """
     Return the free space, each disc-grown obstacle replaced by a circumscribing polygon.
 
-    For radius 0 this is exact. For a disc robot the polygon's edges are tangent to the
-    exact rounded obstacle, so a path around it is safe and at most a factor
-    ``1 / cos(pi / (4 quad_segs))`` (0.5 % of the radius per corner at 8) longer than optimal.
+    For radius 0 this is exact. For a disc robot the grown pieces (:func:`grown_pieces`)
+    have edges tangent to the exact rounded obstacle, so a path around them is safe and
+    at most a factor ``1 / cos(pi / sides)`` (0.5 % of the radius per corner at 32) longer
+    than optimal.
     """
     box = shapely.box(*inner_box(scene))
     if not scene.obstacles:
         return box
     r = float(scene.robot_radius)
-    polys = [ob.polygon for ob in scene.obstacles]
-    if r > 0:
-        grow = r / math.cos(math.pi / (4 * quad_segs))
-        polys = shapely.buffer(polys, grow, quad_segs=quad_segs)
+    polys = [Polygon(p) for ob in scene.obstacles for p in grown_pieces(ob.polygon, r, sides)]
     return box.difference(shapely.union_all(polys))
 
 
@@ -456,20 +477,19 @@ class ExactVisibility(Method):
     label = 'exact visibility graph (extremitypathfinder)'
     requires = ('extremitypathfinder',)
 
-    def __init__(self, max_vertices: Optional[int] = 1500, quad_segs: int = 8):
+    def __init__(self, max_vertices: Optional[int] = 1500, sides: int = 32):
         self.max_vertices = max_vertices
-        self.quad_segs = quad_segs
+        self.sides = sides
 
     def run(self, scene) -> MethodResult:
         """Build the free space, store and prepare the map, query start -> goal (all timed)."""
-        from extremitypathfinder import PolygonEnvironment
         t0 = time.perf_counter()
         checker = CollisionChecker(scene)
         for what, p in (('start', scene.start), ('goal', scene.goal)):
             problem = checker.point_collision(p)
             if problem:
                 return MethodResult(False, None, f'{what} not free: {problem}')
-        free = circumscribed_free_space(scene, self.quad_segs)
+        free = circumscribed_free_space(scene, self.sides)
         part = None
         for g in getattr(free, 'geoms', [free]):
             if isinstance(g, Polygon) and g.covers(Point(scene.start)):
@@ -480,27 +500,67 @@ class ExactVisibility(Method):
                                 extra={'geometry_s': time.perf_counter() - t0})
         # the library wants no repeated or collinear vertices: simplify by 0 drops them
         part = shapely.orient_polygons(shapely.simplify(part, 0.0))
-        boundary = np.asarray(part.exterior.coords)[:-1]
-        holes = [np.asarray(h.coords)[:-1] for h in part.interiors]
-        vertices = int(len(boundary) + sum(len(h) for h in holes))
+        vertices = _vertex_count(part)
         t1 = time.perf_counter()
         if self.max_vertices and vertices > self.max_vertices:
             return MethodResult(False, None, f'skipped: {vertices} vertices exceed the cap of '
                                 f'{self.max_vertices} (its preparation grows about as n^1.9)',
                                 timed_out=True, extra={'geometry_s': t1 - t0,
                                                        'vertices': vertices, 'skipped': True})
+        retried = None
         try:
-            env = PolygonEnvironment()
-            env.store(boundary, holes, validate=False)      # store() also prepares the graph
-            t2 = time.perf_counter()
-            path, length = env.find_shortest_path(scene.start, scene.goal, verify=False)
+            env, t2, path, length = _store_and_query(part, scene)
         except Exception as exc:  # noqa: BLE001 - a library failure is a result, not a crash
-            return MethodResult(False, None, f'library error: {type(exc).__name__}: {exc}',
-                                extra={'geometry_s': t1 - t0, 'vertices': vertices})
+            # Touching obstacles leave pinch points and zero-width slits that the library's
+            # visibility test cannot handle: retry once on the free space shrunk by a hair.
+            shrunk = _component(part.buffer(-SHRINK, join_style='mitre'), scene)
+            if shrunk is None:
+                return MethodResult(False, None, f'library error: {type(exc).__name__}: {exc}',
+                                    extra={'geometry_s': t1 - t0, 'vertices': vertices})
+            retried = f'{type(exc).__name__}: {exc}'
+            try:
+                env, t2, path, length = _store_and_query(shrunk, scene)
+            except Exception as exc2:  # noqa: BLE001
+                return MethodResult(False, None,
+                                    f'library error: {type(exc2).__name__}: {exc2} (after '
+                                    f'retrying on the free space shrunk by {SHRINK:g})',
+                                    extra={'geometry_s': t1 - t0, 'vertices': vertices})
         t3 = time.perf_counter()
         extra = {'geometry_s': t1 - t0, 'prepare_s': t2 - t1, 'query_s': t3 - t2,
                  'vertices': vertices}
+        if retried:
+            extra['retried_after'] = retried
         if not path or length is None:
             return MethodResult(False, None, 'no path found', extra=extra)
         extra['length'] = float(length)
         return MethodResult(True, np.asarray(path, dtype=float), 'ok', extra=extra)
+
+
+# Shrink of the free space for the library's second try on degenerate (touching) geometry.
+SHRINK = 1e-7
+
+
+def _vertex_count(polygon) -> int:
+    return int(len(polygon.exterior.coords) - 1
+               + sum(len(h.coords) - 1 for h in polygon.interiors))
+
+
+def _component(geometry, scene) -> Optional[Polygon]:
+    """Return the polygon of ``geometry`` that holds start and goal (within 1e-6), or None."""
+    start, goal = Point(scene.start), Point(scene.goal)
+    for g in getattr(geometry, 'geoms', [geometry]):
+        if (isinstance(g, Polygon) and g.distance(start) <= 1e-6
+                and g.distance(goal) <= 1e-6):
+            return shapely.orient_polygons(shapely.simplify(g, 0.0))
+    return None
+
+
+def _store_and_query(part, scene):
+    from extremitypathfinder import PolygonEnvironment
+    boundary = np.asarray(part.exterior.coords)[:-1]
+    holes = [np.asarray(h.coords)[:-1] for h in part.interiors]
+    env = PolygonEnvironment()
+    env.store(boundary, holes, validate=False)      # store() also prepares the graph
+    t2 = time.perf_counter()
+    path, length = env.find_shortest_path(scene.start, scene.goal, verify=False)
+    return env, t2, path, length

@@ -26,10 +26,12 @@ SEED_CONFIG = 'cfs_seed'
 class PlannerMethod(Method):
     """This project's planner, :func:`cfs_planner.planner.plan`, with one configuration."""
 
-    def __init__(self, name: str, label: str, config: PlannerConfig):
+    def __init__(self, name: str, label: str, config: PlannerConfig,
+                 time_cap: Optional[float] = None):
         self.name = name
         self.label = label
         self.config = config.validate()
+        self.time_cap = time_cap     # passed to the planner as its own time_budget
 
     def availability(self):
         """Report an import problem of the planner, if there is one."""
@@ -43,8 +45,10 @@ class PlannerMethod(Method):
         """Plan with :func:`cfs_planner.planner.plan`."""
         from cfs_planner.planner import plan
         result = plan(scene, self.config)
+        timed_out = bool(self.time_cap and 'time budget' in (result.reason or ''))
         return MethodResult(claimed=result.ok, path=result.path if result.ok else None,
                             status=str(result.status), iterations=int(result.iterations),
+                            timed_out=timed_out,
                             extra={'reason': result.reason, 'converged': bool(result.converged)})
 
 
@@ -55,8 +59,9 @@ class Settings:
     repeats: int = 5                 # timed repeats of fast methods after the cold run
     slow_repeats: int = 1            # runs of the capped baselines per scene
     slow_after: float = 0.5          # a method whose cold run took longer stops repeating
-    cvxpy_cap: float = 10.0
-    slsqp_cap: float = 8.0
+    cvxpy_cap: float = 8.0
+    slsqp_cap: float = 5.0
+    seed_budget: float = 3.0         # time_budget of the seed-faithful CFS configuration
     slsqp_iterations: int = 100
     exact_max_vertices: int = 1500
     waypoints: Sequence[int] = (25, 50, 100, 200, 400)
@@ -65,9 +70,9 @@ class Settings:
 
 
 FULL = Settings()
-QUICK = Settings(repeats=2, cvxpy_cap=2.0, slsqp_cap=2.0, slsqp_iterations=50,
-                 exact_max_vertices=400, waypoints=(25, 50, 100), obstacle_counts=(5, 25, 50),
-                 scaling_repeats=1)
+QUICK = Settings(repeats=2, cvxpy_cap=2.0, slsqp_cap=2.0, seed_budget=1.0,
+                 slsqp_iterations=50, exact_max_vertices=400, waypoints=(25, 50, 100),
+                 obstacle_counts=(5, 25, 50), scaling_repeats=1)
 
 
 def make_methods(settings: Settings, num_waypoints: int = 50) -> List[Method]:
@@ -76,13 +81,16 @@ def make_methods(settings: Settings, num_waypoints: int = 50) -> List[Method]:
     seed_cfg = PlannerConfig(num_waypoints=num_waypoints, obstacle_model='circle',
                              initialization='straight')
     cvx = SeedCvxpy(seed_cfg, time_cap=settings.cvxpy_cap)
+    seed_capped = PlannerConfig(num_waypoints=num_waypoints, obstacle_model='circle',
+                                initialization='straight', time_budget=settings.seed_budget)
     cvx.repeats = settings.slow_repeats
     sl = Slsqp(num_waypoints=num_waypoints, max_iterations=settings.slsqp_iterations,
                time_cap=settings.slsqp_cap)
     sl.repeats = settings.slow_repeats
     ex = ExactVisibility(max_vertices=settings.exact_max_vertices)
     return [PlannerMethod(DEFAULT, 'CFS default (polygon, global)', base),
-            PlannerMethod(SEED_CONFIG, 'CFS seed-faithful (circle, straight)', seed_cfg),
+            PlannerMethod(SEED_CONFIG, 'CFS seed-faithful (circle, straight)', seed_capped,
+                          time_cap=settings.seed_budget),
             cvx, sl, ex]
 
 
@@ -259,7 +267,11 @@ def run_scaling(methods: Sequence[Method], settings: Settings, progress: Progres
     stopped = set()
     for n in settings.waypoints:
         for m in make(n):
-            if m.name in stopped or m.name == 'exact_vg':
+            if m.name == 'exact_vg':
+                continue
+            if m.name in stopped:
+                progress.step(f'scaling waypoints={n:<4} {m.name:<12} not run: capped at a '
+                              f'smaller size')
                 continue
             out['waypoints'].append(_scaling_point(m, waypoint_scene, settings, n, 'waypoints',
                                                    stopped, progress))
@@ -268,6 +280,8 @@ def run_scaling(methods: Sequence[Method], settings: Settings, progress: Progres
         scene = obstacle_scene(count)
         for m in methods:
             if m.name in stopped:
+                progress.step(f'scaling obstacles={count:<4} {m.name:<12} not run: capped at '
+                              f'a smaller size')
                 continue
             out['obstacles'].append(_scaling_point(m, scene, settings, count, 'obstacles',
                                                    stopped, progress))
