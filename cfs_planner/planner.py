@@ -29,8 +29,9 @@ TRUST_SPACINGS = 1.5
 # The straight initialisation starts far from a solution: a wider trust region.
 TRUST_SPACINGS_STRAIGHT = 3.0
 # A point that must move farther than the trust region to reach its half-planes gets a wider
-# one, up to this fraction of the scene size.
-MAX_TRUST_FRACTION = 0.25
+# one, up to this many times the normal one (a wider one brings more pieces into reach and
+# makes the QP larger; the slack covers what is left).
+MAX_TRUST_FACTOR = 2.0
 # A point whose reference misses a half-plane by more than this many waypoint spacings gets
 # a slack (an infeasible start); smaller misses are corrected exactly.
 SOFT_SPACINGS = 0.1
@@ -193,7 +194,7 @@ class _Loop:
             need = np.zeros(self.n + 2)
             np.maximum.at(need, hp.segment, viol)
             np.maximum.at(need, hp.segment + 1, viol)
-            need = np.minimum(1.2 * need[1:-1], MAX_TRUST_FRACTION * self.scale)
+            need = np.minimum(1.2 * need[1:-1], MAX_TRUST_FACTOR * delta)
             if np.any(need > delta):
                 delta = np.maximum(delta, need)
                 lo, hi = qp.move_limits(ref[1:-1], delta)
@@ -238,7 +239,7 @@ class _Loop:
                 self.soft_above = 0.0
                 sol = qp.solve(ref[1:-1], hp, delta, soft_above=0.0)
             iterations += 1
-            if not sol.ok:
+            if not sol.usable:
                 return PlanResult(
                     status=Status.SOLVER_FAILED, iterations=iterations, costs=costs,
                     reason=f'The QP solver failed at iteration {iterations} '

@@ -11,11 +11,12 @@ and the constraints are, per interior point, a box (the bounds shrunk by the rob
 and margin, intersected with the trust region around the reference) and the half-planes
 of the two segments that meet at the point (:mod:`cfs_planner.feasible_set`).
 
-The OSQP problem is set up once per plan with a fixed sparsity pattern: ``K`` half-plane
-slots per (point, adjacent segment), unused slots inactive (``l = -inf``). Each iteration
-updates ``q``, ``Ax``, ``l`` and ``u`` and warm-starts. In osqp 1.x ``l`` and ``u`` must be
-updated together (one alone is silently not applied), so they always are. The problem is
-rebuilt only when a segment needs more than ``K`` half-planes.
+The OSQP problem is set up once and then only its values change (``q``, ``Ax``, ``l``,
+``u``) with a warm start: every interior point owns a fixed number of half-plane rows,
+unused rows inactive (``l = -inf``). In osqp 1.x ``l`` and ``u`` must be updated together
+(one alone is silently not applied), so they always are. The problem is set up again only
+when a point needs more rows than it has (or far fewer: inactive rows still cost in every
+factorisation).
 """
 from collections import OrderedDict
 from dataclasses import dataclass
@@ -26,6 +27,12 @@ import osqp
 import scipy.sparse as sp
 
 _OSQP_INFTY = float(osqp.constant('OSQP_INFTY'))
+# The problem is set up again, smaller, when it has this many times more half-plane rows
+# than needed (inactive rows still cost in every factorisation).
+SHRINK_FACTOR = 4.0
+# ADMM iterations allowed for a soft problem (an infeasible reference).
+SOFT_MAX_ITER = 1000
+_APPROXIMATE = (osqp.SolverStatus.OSQP_SOLVED_INACCURATE, osqp.SolverStatus.OSQP_MAX_ITER_REACHED)
 _DEFAULT_SETTINGS = {
     'verbose': False,
     'eps_abs': 1e-5,
@@ -56,13 +63,26 @@ def _update(solver, q, lower, upper, ax):
 
 @dataclass
 class QPSolution:
-    """One solve: the interior points (N, 2), OSQP's status text and whether it is usable."""
+    """
+    One solve: the interior points (N, 2), OSQP's status text and whether it is usable.
+
+    ``ok`` means OSQP reported solved and every number is finite. ``soft`` tells that some
+    slack was free (the reference violated its half-planes); ``usable`` additionally
+    accepts a finite but inaccurate answer (iteration limit, solved inaccurate) of such a
+    soft problem, good enough as the next reference of an infeasible start (it is never
+    returned without the exact check).
+    """
 
     x: np.ndarray
     status: str
     ok: bool
     objective: float
     iterations: int
+    soft: bool = False
+    usable: bool = False
+
+    def __post_init__(self):
+        self.usable = bool(self.usable or self.ok)
 
 
 def quadratic_bands(num_points: int, a: float, b: float, c: float) -> np.ndarray:
@@ -185,7 +205,7 @@ class PathQP:
         self.rebuilds = 0
         self.slack = np.zeros(self.n)
         self._solver = None
-        self._build(max(1, int(slots)))
+        self._build(np.full(self.n, 2 * max(1, int(slots))))
 
     # -- assembly ---------------------------------------------------------------------------
 
@@ -208,33 +228,44 @@ class PathQP:
                             + 2.0 * q_sg * self.start @ self.goal)
         self._fresh = True
 
-    def _build(self, slots: int):
+    def _build(self, capacity):
         """
-        Set up OSQP with ``slots`` half-plane slots per (point, side).
+        Set up OSQP with ``capacity[i]`` half-plane rows for interior point ``i``.
 
         Variables: ``[x_1, y_1, ..., x_N, y_N, s_1, ..., s_N]``. Rows: the 2N coordinate
-        boxes, the N slack bounds, then 2K half-plane rows per point. Every column holds
-        its own box row and the 2K half-plane rows of its point, so the CSC data has a
-        fixed (3N, 1 + 2K) layout.
+        boxes, the N slack bounds, then the half-plane rows of point 1, point 2, ... Every
+        column holds its own box row and the half-plane rows of its point (x and y get the
+        normal, the slack a 1), so the pattern is fixed while no point needs more rows.
+        Unused rows are inactive (``l = -inf``).
         """
-        n, k = self.n, slots
-        self.slots = k
-        per_col = 1 + 2 * k
+        n = self.n
+        cap = np.maximum(np.asarray(capacity, dtype=np.int64).reshape(n), 1)
+        self.capacity = cap
+        self.slots = int(cap.max())
         cols = 3 * n
-        first_slot = 3 * n
-        slot_rows = first_slot + np.arange(n)[:, None] * (2 * k) + np.arange(2 * k)[None, :]
-        rows = np.empty((cols, per_col), dtype=np.int64)
-        rows[:, 0] = np.arange(cols)
-        rows[:2 * n, 1:] = np.repeat(slot_rows, 2, axis=0)
-        rows[2 * n:, 1:] = slot_rows
-        self._m = first_slot + 2 * n * k
-        self._indices = rows.reshape(-1)
-        self._indptr = np.arange(cols + 1, dtype=np.int64) * per_col
-        self._data = np.zeros((cols, per_col))
-        self._data[:, 0] = 1.0
-        self._data[2 * n:, 1:] = 1.0            # the slack enters each of its point's rows
-        A = sp.csc_matrix((self._data.reshape(-1).copy(), self._indices, self._indptr),
-                          shape=(self._m, cols))
+        first = 3 * n + np.concatenate([[0], np.cumsum(cap)[:-1]])     # first row per point
+        self._first_row = first
+        self._m = 3 * n + int(cap.sum())
+        per_col = np.concatenate([np.repeat(cap, 2), cap]) + 1
+        indptr = np.concatenate([[0], np.cumsum(per_col)]).astype(np.int64)
+        point_of_col = np.concatenate([np.repeat(np.arange(n), 2), np.arange(n)])
+        # Row index of every stored entry, column by column.
+        col_of_entry = np.repeat(np.arange(cols), per_col)
+        pos = np.arange(indptr[-1]) - indptr[col_of_entry]          # 0 = the box row
+        pt = point_of_col[col_of_entry]
+        indices = np.where(pos == 0, col_of_entry, first[pt] + pos - 1)
+        self._indices = indices.astype(np.int64)
+        self._indptr = indptr
+        # Where the normal of point i's r-th row goes: x at xptr[i] + r, y at yptr[i] + r.
+        self._xptr = indptr[0:2 * n:2] + 1
+        self._yptr = indptr[1:2 * n:2] + 1
+        self._slack_entries = pos[col_of_entry >= 2 * n] > 0
+        data = np.zeros(indptr[-1])
+        data[pos == 0] = 1.0
+        data[(col_of_entry >= 2 * n) & (pos > 0)] = 1.0   # the slack enters its point's rows
+        self._data = data
+        self._data_reset = data.copy()
+        A = sp.csc_matrix((data.copy(), self._indices, self._indptr), shape=(self._m, cols))
         row_lo = np.full(self._m, -np.inf)
         row_hi = np.full(self._m, np.inf)
         row_lo[:2 * n] = np.tile(self.lower, n)
@@ -243,6 +274,7 @@ class PathQP:
         row_hi[2 * n:3 * n] = 0.0
         self._solver = osqp.OSQP()
         self._solver.setup(self.P, np.zeros(cols), A, row_lo, row_hi, **self.settings)
+        self._soft_settings = False
         self._fresh = True
         self.rebuilds += 1
 
@@ -282,18 +314,26 @@ class PathQP:
         n = self.n
         seg = halfplanes.segment
         num = len(halfplanes)
+        # Every (half-plane, interior endpoint) incidence becomes one row of that point.
         if num:
-            first = np.searchsorted(seg, np.arange(n + 1))
-            rank = np.arange(num) - first[seg]
-            need = int(rank.max()) + 1
+            both = np.concatenate([seg, seg + 1])            # path index of the endpoint
+            which = np.concatenate([np.arange(num), np.arange(num)])
+            inner = (both >= 1) & (both <= n)
+            point = both[inner] - 1
+            which = which[inner]
+            order = np.argsort(point, kind='stable')
+            point, which = point[order], which[order]
+            need = np.bincount(point, minlength=n)
+            starts = np.concatenate([[0], np.cumsum(need)[:-1]])
+            rank = np.arange(point.shape[0]) - starts[point]
         else:
-            rank = np.zeros(0, dtype=np.int64)
-            need = 0
-        if need > self.slots:
-            self._build(max(need + 2, int(1.5 * need)))
-        k = self.slots
-        xdata = self._data[:2 * n].reshape(n, 2, 1 + 2 * k)
-        xdata[:, :, 1:] = 0.0
+            point = which = rank = np.zeros(0, dtype=np.int64)
+            need = np.zeros(n, dtype=np.int64)
+        if np.any(need > self.capacity) or self.capacity.sum() > SHRINK_FACTOR * max(
+                need.sum(), 2 * n):
+            self._build(need + np.maximum(2, need // 2))
+        data = self._data
+        data[:] = self._data_reset
         row_lo = np.full(self._m, -np.inf)
         row_hi = np.full(self._m, np.inf)
         lo, hi = self.move_limits(ref, delta)
@@ -302,31 +342,34 @@ class PathQP:
         row_lo[2 * n:3 * n] = 0.0
         soft = np.zeros(n, dtype=bool)
         if num:
-            normal = halfplanes.normal
-            offset = halfplanes.offset
-            for end in (0, 1):
-                point = seg + end                   # path index
-                inner = (point >= 1) & (point <= n)
-                i = point[inner] - 1                # variable point index
-                side = 1 - end                      # 1: segment starts at the point
-                col = side * k + rank[inner]        # position among the point's 2K rows
-                xdata[i, :, 1 + col] = normal[inner]
-                row_lo[3 * n + i * 2 * k + col] = offset[inner]
-                gap = offset[inner] - np.einsum('kd,kd->k', normal[inner], ref[i])
-                soft[i[gap > soft_above]] = True
+            normal = halfplanes.normal[which]
+            offset = halfplanes.offset[which]
+            data[self._xptr[point] + rank] = normal[:, 0]
+            data[self._yptr[point] + rank] = normal[:, 1]
+            row_lo[self._first_row[point] + rank] = offset
+            gap = offset - np.einsum('kd,kd->k', normal, ref[point])
+            soft[point[gap > soft_above]] = True
         row_hi[2 * n:3 * n] = np.where(soft, np.inf, 0.0)
         q = np.concatenate([(self._fixed_q - 2.0 * self.b * ref).reshape(-1),
                             np.full(n, self.penalty)])
-        _update(self._solver, q, row_lo, row_hi, self._data.reshape(-1))
+        _update(self._solver, q, row_lo, row_hi, data)
         solver = self._solver
+        is_soft = bool(soft.any())
+        if is_soft != self._soft_settings:
+            # A soft step only has to lead the way out: no polishing, fewer iterations.
+            solver.update_settings(polishing=self.settings['polishing'] and not is_soft,
+                                   max_iter=SOFT_MAX_ITER if is_soft
+                                   else self.settings['max_iter'])
+            self._soft_settings = is_soft
         if self._fresh:
             solver.warm_start(x=np.concatenate([ref.reshape(-1), np.zeros(n)]))
             self._fresh = False
         res = solver.solve(raise_error=False)
         status = str(res.info.status)
         z = np.array(res.x, dtype=float)
-        ok = (res.info.status_val == osqp.SolverStatus.OSQP_SOLVED and z.shape == (3 * n,)
-              and bool(np.all(np.isfinite(z))))
+        finite = z.shape == (3 * n,) and bool(np.all(np.isfinite(z)))
+        ok = finite and res.info.status_val == osqp.SolverStatus.OSQP_SOLVED
+        usable = ok or (finite and is_soft and res.info.status_val in _APPROXIMATE)
         if z.shape == (3 * n,):
             x = z[:2 * n].reshape(n, 2)
             self.slack = np.maximum(z[2 * n:], 0.0)
@@ -336,7 +379,7 @@ class PathQP:
         obj = float('nan')
         if ok:
             obj = self.objective(x, ref)
-        return QPSolution(x, status, ok, obj, int(res.info.iter))
+        return QPSolution(x, status, ok, obj, int(res.info.iter), is_soft, usable)
 
 
 class QPPool:

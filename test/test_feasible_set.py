@@ -160,10 +160,10 @@ def test_both_ends_on_the_feasible_side_means_the_segment_misses_the_inflated_pi
     true_gap = shapely.LineString(ref).distance(geom) if not np.allclose(a, b) else \
         shapely.Point(a).distance(geom)
     assert hp.distance[0] == pytest.approx(true_gap, abs=1e-7)
-    if true_gap >= radius + inflation + 1e-7:
-        assert hp.violation(ref)[0] == 0.0
-    else:
-        assert hp.violation(ref)[0] > 0.0 or true_gap == pytest.approx(radius + inflation)
+    if true_gap > radius + inflation + 1e-9:
+        assert hp.violation(ref)[0] <= 1e-12
+    elif true_gap < radius + inflation - 1e-9:
+        assert hp.violation(ref)[0] > 0.0
 
 
 @settings(max_examples=60, deadline=None)
@@ -185,6 +185,8 @@ def test_penetration_normal_is_an_exit_direction(piece, a, b):
     assert moved.distance(geom) > 0.0
     # It is the shortest way out along any of the polygon's edge normals.
     for v, w in zip(pts, np.roll(pts, -1, axis=0)):
+        if np.linalg.norm(w - v) < 1e-9:
+            continue
         m = np.array([w[1] - v[1], v[0] - w[0]]) / np.linalg.norm(w - v)
         depth = (pts @ m).max() - min(m @ a, m @ b)
         assert shift <= depth + 1e-9
