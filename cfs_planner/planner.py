@@ -108,7 +108,12 @@ class Planner:
         if warm_start is not None:
             trimmed = trim_warm_start(warm_start, scene.start, scene.goal)
             if trimmed is not None and checker.path_is_free(trimmed):
-                return initialization.resample_keep_corners(trimmed, n), 'warm start'
+                # Exactly n points if that stays free (it may drop flat corners), else
+                # every corner kept (the same polyline, so still free).
+                path = initialization.resample_keep_corners(trimmed, n, exact=True)
+                if not checker.path_is_free(path):
+                    path = initialization.resample_keep_corners(trimmed, n)
+                return path, 'warm start'
         if config.initialization == 'straight':
             return initialization.straight_init(scene, n, config, model=model), 'straight line'
         path = initialization.global_init(scene, n, config, checker=checker)
