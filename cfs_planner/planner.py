@@ -6,8 +6,11 @@ benchmark and the tests all call it). Each iteration builds, from the reference 
 half-plane per (segment, nearby piece) with both endpoints of the segment constrained to it
 (:mod:`cfs_planner.feasible_set`), and a trust region that bounds how far every point may
 move; pieces out of reach of the trust region cannot be hit and are left out. The QP
-(:mod:`cfs_planner.qp`) returns the next reference. Every QP solution is therefore free of
-every piece, and the loop stops when the cost stops decreasing, the points stop moving, the
+(:mod:`cfs_planner.qp`) returns the next reference. From a collision-free reference (the
+global initialisation, a warm start) every QP solution is free of every piece by
+construction; from an infeasible one (the straight line) the points that violate their
+half-planes get a penalised slack until they are out. The loop stops when the cost stops
+decreasing or the points stop moving (and the path passes the exact check), or at the
 iteration limit or the time budget. The best iterate that passes the exact shapely check
 (:class:`cfs_planner.collision.CollisionChecker`) is returned; a path that fails it is never
 returned as OK.
@@ -138,8 +141,10 @@ class Planner:
         model = build_obstacle_model(scene, config)
         init, how = self._initial_path(scene, model, checker, warm_start)
         if init is None:
+            margin = initialization.search_margin(config)
             return _failure(Status.NO_PATH, 'No collision-free path joins the start and the '
-                            'goal: they lie in different free regions.', t0)
+                            'goal: they lie in different free regions (the global search '
+                            f'keeps the robot radius plus {margin:g} from every obstacle).', t0)
         init = np.asarray(init, dtype=float)
         init[0] = start
         init[-1] = goal
