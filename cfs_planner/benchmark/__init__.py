@@ -112,8 +112,8 @@ def run(args: argparse.Namespace) -> int:
 
     small = next((s.scene for s in suite if s.feasible), suite[0].scene)
     runner.warm_up(methods, small, progress)
-    records = runner.run_suite(suite, methods, settings, progress)
     seed_replan = _seed_replan(suite, settings, progress)
+    records = runner.run_suite(suite, methods, settings, progress)
 
     scaling = None
     if not args.no_scaling:

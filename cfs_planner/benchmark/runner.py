@@ -7,6 +7,7 @@ cold run (nothing of that scene cached); fast methods then repeat, and the repea
 per-run time cap, and say so in the table.
 """
 from dataclasses import dataclass, field
+import gc
 import math
 import sys
 import time
@@ -59,9 +60,9 @@ class Settings:
     repeats: int = 5                 # timed repeats of fast methods after the cold run
     slow_repeats: int = 1            # runs of the capped baselines per scene
     slow_after: float = 0.5          # a method whose cold run took longer stops repeating
-    cvxpy_cap: float = 8.0
-    slsqp_cap: float = 5.0
-    seed_budget: float = 3.0         # time_budget of the seed-faithful CFS configuration
+    cvxpy_cap: float = 6.0
+    slsqp_cap: float = 4.0
+    seed_budget: float = 2.0         # time_budget of the seed-faithful CFS configuration
     slsqp_iterations: int = 100
     exact_max_vertices: int = 1500
     waypoints: Sequence[int] = (25, 50, 100, 200, 400)
@@ -70,9 +71,9 @@ class Settings:
 
 
 FULL = Settings()
-QUICK = Settings(repeats=2, cvxpy_cap=2.0, slsqp_cap=2.0, seed_budget=1.0,
-                 slsqp_iterations=50, exact_max_vertices=400, waypoints=(25, 50, 100),
-                 obstacle_counts=(5, 25, 50), scaling_repeats=1)
+QUICK = Settings(repeats=2, cvxpy_cap=2.0, slsqp_cap=1.5, seed_budget=1.0,
+                 slsqp_iterations=50, exact_max_vertices=400, waypoints=(25, 100),
+                 obstacle_counts=(5, 50), scaling_repeats=1)
 
 
 def make_methods(settings: Settings, num_waypoints: int = 50) -> List[Method]:
@@ -175,6 +176,9 @@ def run_scene_method(bench: BenchScene, method: Method, settings: Settings,
     slow = method.repeats is not None
     runs = method.repeats if slow else 1 + settings.repeats
     records = []
+    # Collect now and keep the records out of later collections (no GC pause in a timing).
+    gc.collect()
+    gc.freeze()
     for i in range(runs):
         if slow:
             _clear_planner_caches()
