@@ -230,7 +230,7 @@ def _plots(report, out_dir, labels, scaling, suite, records):
                     path = r['path']
                     if path is None and r['extra'].get('final_iterate') is not None:
                         path = r['extra']['final_iterate']
-                    paths[r['method']] = (path, bool(r['collision_free']))
+                    paths[r['method']] = (path, bool(r['collision_free']) and r['claimed'])
             cases.append((bench, paths))
         name = 'paths_by_method.png'
         report.plot_paths(cases, labels, os.path.join(out_dir, name))
@@ -268,7 +268,7 @@ def _markdown(report, rows, labels, target_items, available, refs, settings, nod
              '## Targets', '', report.targets_table(target_items), '',
              '## Summary over all scenes', '', report.summary_table(rows, labels), '',
              '## Per method and scene kind', '', report.markdown_table(rows, labels), '',
-             _definitions(), '', _caps_text(settings, available), '']
+             _definitions(), '', _caps_text(settings, available), '', _method_notes(), '']
     missing = [f'- {n}: unavailable ({why})' for n, (ok, why) in available.items() if not ok]
     if missing:
         parts += ['Unavailable methods (not run):', ''] + missing + ['']
@@ -289,6 +289,34 @@ def _definitions():
             'wall-clock per plan, median and p95 over the repeats after the cold run; '
             '"time / default" is each method\'s cold time divided by the default\'s cold time on '
             'the same scene (geometric mean and minimum over the scenes).')
+
+
+def _method_notes():
+    return '\n'.join([
+        'How each method is set up:', '',
+        '- CFS default: `cfs_planner.planner.plan(scene, PlannerConfig())` (exact convex '
+        'pieces, visibility-graph initialisation).',
+        "- CFS seed-faithful: the same planner with the seed's circles "
+        '(`obstacle_model=circle`) and straight initialisation, under a time budget.',
+        "- seed method in cvxpy: the seed's problem as written, rebuilt from the reference "
+        'each iteration: `a * sum ||x_i - x_{i-1}|| + b * ||x - ref||` (a = 1, b = 0.1, '
+        "norms), one tangent half-plane per (waypoint, circle) with the project's seed "
+        'circles, the straight line with points moved vertically out of the circles, Clarabel, '
+        'stop when the optimal value decreases by less than 1e-4 (relative) or after 50 '
+        'iterations. Its constraints hold the waypoints outside the circles (which contain '
+        'the obstacles), so any collision it has is a segment cutting a corner between two '
+        'waypoints (or a start inside an obstacle).',
+        "- SLSQP: `scipy.optimize.minimize(method='SLSQP')` over the 50 interior "
+        'waypoints from the straight line, minimising the path length, one constraint per '
+        "(segment, obstacle): the separating-axis signed distance to the obstacle's convex "
+        'pieces (grown by the radius) >= 1e-3, analytic Jacobian, box bounds. It counts as '
+        'having found a path only when scipy reports success.',
+        '- exact visibility graph: extremitypathfinder (with numba) on the free space '
+        '(bounds shrunk by the radius, minus the obstacles grown by circumscribing 32-gons); '
+        'the time covers building that polygon, store/prepare and the query. Its length is '
+        "the optimum the ratios use, cross-checked against the core's own visibility graph "
+        '(`cfs_planner.initialization.shortest_polyline`, margin 0) on every scene.',
+    ])
 
 
 def _machine_line(m):
@@ -329,8 +357,8 @@ def _readme_section(report, rows, labels, target_items, available, settings, nod
              f'{elapsed:.0f} s in all.', '', _machine_line(machine), '',
              '### Targets', '', report.targets_table(target_items), '',
              '### Results', '', report.summary_table(rows, labels), '',
-             _definitions(), '', _caps_text(settings, available), '', _node_text(report, node),
-             '']
+             _definitions(), '', _caps_text(settings, available), '', _method_notes(), '',
+             _node_text(report, node), '']
     if seed_replan:
         parts += [f'Seed scene, 50 waypoints, default configuration: first plan '
                   f'{report._ms(seed_replan["cold_s"])} ms; replans (same obstacles, cached '

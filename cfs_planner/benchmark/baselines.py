@@ -326,12 +326,11 @@ def segment_gaps(a, b, verts, mask, normals, offsets, owner, num_obstacles, want
     if not want_jac:
         return gaps
     # the piece that attains the min for each (segment, obstacle)
-    order = np.argsort(owner, kind='stable')
-    best_piece = np.empty((s_count, num_obstacles), dtype=int)
-    for o in range(num_obstacles):
-        pieces = order[owner[order] == o]
-        sub = gap_piece[:, pieces]
-        best_piece[:, o] = pieces[np.argmin(sub, axis=1)]
+    p_count = gap_piece.shape[1]
+    attains = gap_piece == gaps[:, owner]                              # (S, P)
+    candidates = np.where(attains, np.arange(p_count)[None, :], p_count)
+    best_piece = np.full((s_count, num_obstacles), p_count)
+    np.minimum.at(best_piece, (slice(None), owner), candidates)
     s_idx = np.arange(s_count)[:, None]
     kind = which[s_idx, best_piece]                                    # (S, O)
     ga = np.zeros((s_count, num_obstacles, 2))

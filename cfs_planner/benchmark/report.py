@@ -339,7 +339,7 @@ def plot_paths(cases: Sequence, labels: Dict[str, str], out_path: str):
             p = np.asarray(path)
             ax.plot(p[:, 0], p[:, 1], lw=1.6 if m != 'exact_vg' else 1.0,
                     ls='-' if ok else '--',
-                    label=f'{labels.get(m, m)}' + ('' if ok else ' (collides)'))
+                    label=f'{labels.get(m, m)}' + ('' if ok else ' (failed or collides)'))
         ax.plot(*scene.start, 'go', ms=7)
         ax.plot(*scene.goal, 'r*', ms=11)
         b = scene.bounds

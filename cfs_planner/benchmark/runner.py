@@ -184,7 +184,7 @@ def run_scene_method(bench: BenchScene, method: Method, settings: Settings,
             _clear_planner_caches()
         result, elapsed = timed_run(method, bench.scene)
         verdict = judge(bench, checker, result)
-        extra = {k: v for k, v in result.extra.items() if k != 'final_iterate'}
+        extra = {k: v for k, v in result.extra.items() if i == 0 or k != 'final_iterate'}
         records.append({
             'scene': bench.name, 'kind': bench.kind, 'feasible': bench.feasible,
             'robot_radius': bench.scene.robot_radius, 'obstacles': len(bench.scene.obstacles),
