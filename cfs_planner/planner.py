@@ -35,6 +35,8 @@ TRUST_SPACINGS_STRAIGHT = 3.0
 # one, up to this many times the normal one (a wider one brings more pieces into reach and
 # makes the QP larger; the slack covers what is left).
 MAX_TRUST_FACTOR = 2.0
+# Iterations of the straight-line attempt made when the global search finds no path.
+FALLBACK_ITERATIONS = 30
 # A point whose reference misses a half-plane by more than this many waypoint spacings gets
 # a slack (an infeasible start); smaller misses are corrected exactly.
 SOFT_SPACINGS = 0.1
@@ -141,14 +143,32 @@ class Planner:
         model = build_obstacle_model(scene, config)
         init, how = self._initial_path(scene, model, checker, warm_start)
         if init is None:
+            # The search keeps a little more than the radius from obstacles: a start or
+            # goal wedged in a corner, or a gap just wider than the robot, can defeat it.
+            # The straight initialisation may still get through; if not, there is no path.
+            result = self._run(scene, model, checker, deadline, t0, how='straight line',
+                               init=initialization.straight_init(
+                                   scene, config.num_waypoints, config, model=model),
+                               max_iterations=min(config.max_iterations,
+                                                  FALLBACK_ITERATIONS))
+            if result.ok:
+                result.reason += (' The global search found no path with its extra '
+                                  'clearance; the straight initialisation did.')
+                return result
             margin = initialization.search_margin(config)
             return _failure(Status.NO_PATH, 'No collision-free path joins the start and the '
                             'goal: they lie in different free regions (the global search '
-                            f'keeps the robot radius plus {margin:g} from every obstacle).', t0)
-        init = np.asarray(init, dtype=float)
-        init[0] = start
-        init[-1] = goal
-        loop = _Loop(scene, config, model, checker, init, how, deadline, self.qp_settings)
+                            f'keeps the robot radius plus {margin:g} from every obstacle, '
+                            'and the straight initialisation found none either).', t0)
+        return self._run(scene, model, checker, deadline, t0, how, init)
+
+    def _run(self, scene, model, checker, deadline, t0, how, init, max_iterations=None):
+        init = np.asarray(init, dtype=float).copy()
+        init[0] = scene.start
+        init[-1] = scene.goal
+        loop = _Loop(scene, self.config, model, checker, init, how, deadline, self.qp_settings)
+        if max_iterations is not None:
+            loop.max_iterations = max_iterations
         result = loop.run()
         result.time_s = time.perf_counter() - t0
         return result
@@ -181,6 +201,7 @@ class _Loop:
         factor = TRUST_SPACINGS_STRAIGHT if how == 'straight line' else TRUST_SPACINGS
         self.delta = factor * spacing
         self.qp_settings = qp_settings
+        self.max_iterations = config.max_iterations
         # Points that miss their half-planes by less than this stay hard (a slack would
         # keep them a slack's width short of the half-plane for ever).
         self.soft_above = max(0.5 * float(config.safety_margin), SOFT_SPACINGS * spacing)
@@ -235,9 +256,9 @@ class _Loop:
         prev_cost = candidates[0][0]
         iterations = 0
         while True:
-            if iterations >= config.max_iterations:
+            if iterations >= self.max_iterations:
                 return self._finish(candidates, iterations, costs,
-                                    f'the iteration limit ({config.max_iterations}) was reached')
+                                    f'the iteration limit ({self.max_iterations}) was reached')
             if self.deadline is not None and time.perf_counter() > self.deadline:
                 return self._finish(candidates, iterations, costs,
                                     f'the time budget ({config.time_budget:g} s) ran out')

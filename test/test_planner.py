@@ -123,6 +123,14 @@ def test_start_within_the_radius_of_an_obstacle(seed):
     assert 'obstacle 1' in result.reason
 
 
+def test_start_wedged_in_a_corner_still_plans(seed):
+    # Free for a point robot but within the search margin of obstacle 1 and the ground.
+    scene = seed.replace(start=(1.9995, 0.0))
+    result = plan(scene)
+    assert result.status is Status.OK, result.reason
+    assert_collision_free(scene, result.path)
+
+
 def test_enclosed_goal_has_no_path():
     walls = [box(1, 6, 1, 9, 1.5), box(2, 6, 4.5, 9, 5), box(3, 6, 1, 6.5, 5),
              box(4, 8.5, 1, 9, 5)]
