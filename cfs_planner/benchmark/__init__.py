@@ -48,6 +48,7 @@ def run(args: argparse.Namespace) -> int:
     from cfs_planner.benchmark import scenes as scene_mod
 
     t_start = time.perf_counter()
+    load_start = _load()
     settings = runner.QUICK if args.quick else runner.FULL
     out_dir = args.out
     os.makedirs(out_dir, exist_ok=True)
@@ -136,6 +137,8 @@ def run(args: argparse.Namespace) -> int:
     rows = report.aggregate(records, refs, [m.name for m in methods], kinds_present)
     target_items = report.targets(records, rows, refs, seed_replan, available)
     machine = report.machine_info()
+    machine['load_average_start'] = load_start
+    machine['load_average_end'] = _load()
 
     files = []
     if not args.no_plots:
@@ -313,18 +316,31 @@ def _method_notes():
         'having found a path only when scipy reports success.',
         '- exact visibility graph: extremitypathfinder (with numba) on the free space '
         '(bounds shrunk by the radius, minus the obstacles grown by circumscribing 32-gons); '
-        'the time covers building that polygon, store/prepare and the query. Its length is '
+        'the time covers building that polygon (and finding the part that holds the start; '
+        'a goal outside it is "no path" without calling the library), store/prepare and the '
+        'query. Its length is '
         "the optimum the ratios use, cross-checked against the core's own visibility graph "
         '(`cfs_planner.initialization.shortest_polyline`, margin 0) on every scene.',
     ])
 
 
+def _load() -> str:
+    try:
+        return ' '.join(f'{v:.2f}' for v in os.getloadavg())
+    except OSError:
+        return 'unknown'
+
+
 def _machine_line(m):
+    load = (f' Load average (1, 5, 15 min) at the start {m["load_average_start"]}, at the end '
+            f'{m["load_average_end"]}: absolute times are only as quiet as the machine was; '
+            f'the ratios pair methods on the same scene in the same run.'
+            if 'load_average_start' in m else '')
     return (f'Machine: {m.get("cpu", "?")}, {m.get("cores", "?")} cores, Python '
             f'{m.get("python")}, numpy {m.get("numpy")}, scipy {m.get("scipy")}, shapely '
             f'{m.get("shapely")}, osqp {m.get("osqp")}, cvxpy {m.get("cvxpy")}, clarabel '
             f'{m.get("clarabel")}, extremitypathfinder {m.get("extremitypathfinder")}, numba '
-            f'{m.get("numba")}.')
+            f'{m.get("numba")}.' + load)
 
 
 def _crosscheck(refs):
@@ -349,6 +365,7 @@ def _crosscheck(refs):
 
 def _readme_section(report, rows, labels, target_items, available, settings, node,
                     seed_replan, machine, files, suite, elapsed):
+    from cfs_planner.benchmark.runner import DEFAULT as runner_default
     parts = ['## Benchmark', '',
              'Measured with `make bench` (`python -m cfs_planner bench --out bench-out`): '
              f'{len(suite)} scenes (the shipped ones and a generated suite with a fixed seed: '
@@ -357,6 +374,9 @@ def _readme_section(report, rows, labels, target_items, available, settings, nod
              f'{elapsed:.0f} s in all.', '', _machine_line(machine), '',
              '### Targets', '', report.targets_table(target_items), '',
              '### Results', '', report.summary_table(rows, labels), '',
+             'The default configuration per scene kind:', '',
+             report.markdown_table([r for r in rows if r['method'] == runner_default], labels),
+             '',
              _definitions(), '', _caps_text(settings, available), '', _method_notes(), '',
              _node_text(report, node), '']
     if seed_replan:
