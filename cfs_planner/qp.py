@@ -274,7 +274,7 @@ class PathQP:
         row_hi[2 * n:3 * n] = 0.0
         self._solver = osqp.OSQP()
         self._solver.setup(self.P, np.zeros(cols), A, row_lo, row_hi, **self.settings)
-        self._soft_settings = False
+        self._run_settings = (bool(self.settings['polishing']), self.settings['max_iter'])
         self._fresh = True
         self.rebuilds += 1
 
@@ -355,12 +355,13 @@ class PathQP:
         _update(self._solver, q, row_lo, row_hi, data)
         solver = self._solver
         is_soft = bool(soft.any())
-        if is_soft != self._soft_settings:
-            # A soft step only has to lead the way out: no polishing, fewer iterations.
-            solver.update_settings(polishing=self.settings['polishing'] and not is_soft,
-                                   max_iter=SOFT_MAX_ITER if is_soft
-                                   else self.settings['max_iter'])
-            self._soft_settings = is_soft
+        # A soft step only has to lead the way out: no polishing, fewer iterations. Without
+        # half-planes there is nothing to polish (OSQP would only print that it skipped).
+        wanted = (bool(self.settings['polishing'] and not is_soft and num),
+                  SOFT_MAX_ITER if is_soft else self.settings['max_iter'])
+        if wanted != self._run_settings:
+            solver.update_settings(polishing=wanted[0], max_iter=wanted[1])
+            self._run_settings = wanted
         if self._fresh:
             solver.warm_start(x=np.concatenate([ref.reshape(-1), np.zeros(n)]))
             self._fresh = False
