@@ -316,6 +316,15 @@ def plot_scaling(points: Sequence[Dict], axis: str, labels: Dict[str, str], out_
     plt.close(fig)
 
 
+PATH_STYLE = {
+    'cfs_default': {'color': 'tab:blue', 'lw': 3.0, 'alpha': 0.8},
+    'cfs_seed': {'color': 'tab:orange', 'lw': 1.8},
+    'seed_cvxpy': {'color': 'tab:green', 'lw': 1.5},
+    'slsqp': {'color': 'tab:red', 'lw': 1.5},
+    'exact_vg': {'color': 'black', 'lw': 1.0, 'ls': ':'},
+}
+
+
 def plot_paths(cases: Sequence, labels: Dict[str, str], out_path: str):
     """Paths of every method on a few scenes; cases are (bench_scene, {method: path or None})."""
     import matplotlib
@@ -337,8 +346,8 @@ def plot_paths(cases: Sequence, labels: Dict[str, str], out_path: str):
             if path is None:
                 continue
             p = np.asarray(path)
-            ax.plot(p[:, 0], p[:, 1], lw=1.6 if m != 'exact_vg' else 1.0,
-                    ls='-' if ok else '--',
+            style = PATH_STYLE.get(m, {'lw': 1.5})
+            ax.plot(p[:, 0], p[:, 1], **{**style, **({} if ok else {'ls': '--'})},
                     label=f'{labels.get(m, m)}' + ('' if ok else ' (failed or collides)'))
         ax.plot(*scene.start, 'go', ms=7)
         ax.plot(*scene.goal, 'r*', ms=11)
