@@ -111,14 +111,6 @@ def quadratic_bands(num_points: int, a: float, b: float, c: float) -> np.ndarray
     return bands
 
 
-def quadratic_form(num_points: int, a: float, b: float, c: float) -> sp.csc_matrix:
-    """Return the full symmetric ``Q`` of :func:`quadratic_bands` as a sparse matrix."""
-    bands = quadratic_bands(num_points, a, b, c)
-    n = num_points + 2
-    diags = [bands[0]] + [bands[o, :n - o] for o in (1, 2)]
-    return sp.csc_matrix(sp.diags(diags + diags[1:], [0, 1, 2, -1, -2], shape=(n, n)))
-
-
 def _upper_hessian(bands: np.ndarray) -> sp.csc_matrix:
     """Return OSQP's P (upper triangle, CSC) of the interior points, interleaved coordinates."""
     n = bands.shape[1] - 2
