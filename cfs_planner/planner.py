@@ -270,7 +270,7 @@ class _Loop:
                 self.soft_above = 0.0
                 sol = qp.solve(ref[1:-1], hp, delta, soft_above=0.0)
             iterations += 1
-            if not sol.usable:
+            if not sol.usable or not np.all(np.isfinite(sol.x)):
                 return PlanResult(
                     status=Status.SOLVER_FAILED, iterations=iterations, costs=costs,
                     reason=f'The QP solver failed at iteration {iterations} '

@@ -267,6 +267,7 @@ class PathQP:
         self._solver = osqp.OSQP()
         self._solver.setup(self.P, np.zeros(cols), A, row_lo, row_hi, **self.settings)
         self._run_settings = (bool(self.settings['polishing']), self.settings['max_iter'])
+        self._broken = False
         self._fresh = True
         self.rebuilds += 1
 
@@ -321,8 +322,8 @@ class PathQP:
         else:
             point = which = rank = np.zeros(0, dtype=np.int64)
             need = np.zeros(n, dtype=np.int64)
-        if np.any(need > self.capacity) or self.capacity.sum() > SHRINK_FACTOR * max(
-                need.sum(), 2 * n):
+        if self._broken or np.any(need > self.capacity) or self.capacity.sum() > (
+                SHRINK_FACTOR * max(need.sum(), 2 * n)):
             self._build(need + np.maximum(2, need // 2))
         data = self._data
         data[:] = self._data_reset
@@ -344,20 +345,25 @@ class PathQP:
         row_hi[2 * n:3 * n] = np.where(soft, np.inf, 0.0)
         q = np.concatenate([(self._fixed_q - 2.0 * self.b * ref).reshape(-1),
                             np.full(n, self.penalty)])
-        _update(self._solver, q, row_lo, row_hi, data)
-        solver = self._solver
         is_soft = bool(soft.any())
-        # A soft step only has to lead the way out: no polishing, fewer iterations. Without
-        # half-planes there is nothing to polish (OSQP would only print that it skipped).
-        wanted = (bool(self.settings['polishing'] and not is_soft and num),
-                  SOFT_MAX_ITER if is_soft else self.settings['max_iter'])
-        if wanted != self._run_settings:
-            solver.update_settings(polishing=wanted[0], max_iter=wanted[1])
-            self._run_settings = wanted
-        if self._fresh:
-            solver.warm_start(x=np.concatenate([ref.reshape(-1), np.zeros(n)]))
-            self._fresh = False
-        res = solver.solve(raise_error=False)
+        try:
+            _update(self._solver, q, row_lo, row_hi, data)
+            solver = self._solver
+            # A soft step only has to lead the way out: no polishing, fewer iterations.
+            # Without half-planes there is nothing to polish (OSQP would print so).
+            wanted = (bool(self.settings['polishing'] and not is_soft and num),
+                      SOFT_MAX_ITER if is_soft else self.settings['max_iter'])
+            if wanted != self._run_settings:
+                solver.update_settings(polishing=wanted[0], max_iter=wanted[1])
+                self._run_settings = wanted
+            if self._fresh:
+                solver.warm_start(x=np.concatenate([ref.reshape(-1), np.zeros(n)]))
+                self._fresh = False
+            res = solver.solve(raise_error=False)
+        except Exception as exc:  # OSQP raising is a solver failure, not a crash
+            self._broken = True
+            return QPSolution(np.full((n, 2), np.nan), f'OSQP raised {type(exc).__name__}: '
+                              f'{exc}', False, float('nan'), 0, is_soft, False)
         status = str(res.info.status)
         z = np.array(res.x, dtype=float)
         finite = z.shape == (3 * n,) and bool(np.all(np.isfinite(z)))

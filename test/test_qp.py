@@ -170,3 +170,20 @@ def test_pool_reuses_a_problem_with_new_ends_and_bounds():
     np.testing.assert_allclose(sol.x[:, 1], 0.5, atol=1e-4)
     other = pool.acquire([0, 1], [4, 1], 3, 1.0, 0.2, 0.0, [-10, -10], [10, 10])
     assert other is not qp          # different weights: a new problem
+
+
+def test_osqp_raising_is_a_failed_solution_and_the_next_solve_recovers(monkeypatch):
+    start, goal = np.array([0.0, 0.0]), np.array([4.0, 0.0])
+    ref = np.array([[1.0, 1.0], [2.0, 1.0], [3.0, 1.0]])
+    qp = PathQP(start, goal, 3, 1.0, 0.1, 0.0, [-10, -10], [10, 10])
+    real = type(qp._solver).solve
+
+    def raising(self, *args, **kwargs):
+        raise RuntimeError('workspace allocation failed')
+    monkeypatch.setattr(type(qp._solver), 'solve', raising)
+    sol = qp.solve(ref, NONE, 10.0)
+    assert not sol.ok and not sol.usable
+    assert 'workspace allocation failed' in sol.status
+    monkeypatch.setattr(type(qp._solver), 'solve', real)
+    again = qp.solve(ref, NONE, 10.0)
+    assert again.ok and np.all(np.isfinite(again.x))
