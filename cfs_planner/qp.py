@@ -352,7 +352,8 @@ class PathQP:
             # A soft step only has to lead the way out: no polishing, fewer iterations.
             # Without half-planes there is nothing to polish (OSQP would print so).
             wanted = (bool(self.settings['polishing'] and not is_soft and num),
-                      SOFT_MAX_ITER if is_soft else self.settings['max_iter'])
+                      min(SOFT_MAX_ITER, self.settings['max_iter']) if is_soft
+                      else self.settings['max_iter'])
             if wanted != self._run_settings:
                 solver.update_settings(polishing=wanted[0], max_iter=wanted[1])
                 self._run_settings = wanted
