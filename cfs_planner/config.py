@@ -19,7 +19,7 @@ class PlannerConfig:
 
     num_waypoints: int = 50            # interior points between start and goal
     weight_length: float = 1.0         # a
-    weight_reference: float = 0.1      # b
+    weight_reference: float = 0.01     # b (proximal term: small keeps iterations few)
     weight_smoothness: float = 0.0     # c
     obstacle_model: str = 'polygon'    # 'polygon' (exact convex pieces) or 'circle' (the seed's)
     initialization: str = 'global'     # 'global' (visibility graph) or 'straight' (the seed's)

@@ -70,6 +70,9 @@ def _int_range(lo, hi):
     return [IntegerRange(from_value=int(lo), to_value=int(hi), step=1)]
 
 
+# The planner's own defaults, so the node and the library cannot drift apart.
+_DEFAULT = PlannerConfig()
+
 # name: (default, description, descriptor extras). Ranges are checked by rclpy before our
 # validation callback; everything else (bounds shape, enums, files) by the callback.
 PARAMETERS = {
@@ -83,23 +86,28 @@ PARAMETERS = {
                    'goal and robot_radius are ignored. Empty: none.', {}),
     'robot_radius': (0.0, 'Radius of the disc robot (m).',
                      {'floating_point_range': _float_range(0.0, 100.0)}),
-    'num_waypoints': (50, 'Interior waypoints between start and goal.',
+    'num_waypoints': (_DEFAULT.num_waypoints, 'Interior waypoints between start and goal.',
                       {'integer_range': _int_range(1, 10000)}),
-    'weight_length': (1.0, 'Objective weight a of the path length term (> 0).',
+    'weight_length': (_DEFAULT.weight_length,
+                      'Objective weight a of the path length term (> 0).',
                       {'floating_point_range': _float_range(0.0, 1e6)}),
-    'weight_reference': (0.1, 'Objective weight b of the distance to the reference path.',
+    'weight_reference': (_DEFAULT.weight_reference,
+                         'Objective weight b of the distance to the reference path.',
                          {'floating_point_range': _float_range(0.0, 1e6)}),
-    'weight_smoothness': (0.0, 'Objective weight c of the second differences (smoothness).',
+    'weight_smoothness': (_DEFAULT.weight_smoothness,
+                          'Objective weight c of the second differences (smoothness).',
                           {'floating_point_range': _float_range(0.0, 1e6)}),
-    'obstacle_model': ('polygon', 'How obstacles enter the CFS loop: polygon (exact convex '
+    'obstacle_model': (_DEFAULT.obstacle_model,
+                       'How obstacles enter the CFS loop: polygon (exact convex '
                        "pieces) or circle (the seed paper's circles).",
                        {'additional_constraints': 'one of ' + ', '.join(OBSTACLE_MODELS)}),
-    'initialization': ('global', 'Initial path: global (visibility graph, finds the way '
+    'initialization': (_DEFAULT.initialization,
+                       'Initial path: global (visibility graph, finds the way '
                        "around obstacles) or straight (the seed paper's straight line).",
                        {'additional_constraints': 'one of ' + ', '.join(INITIALIZATIONS)}),
-    'max_iterations': (50, 'CFS iterations (one QP each) per plan.',
+    'max_iterations': (_DEFAULT.max_iterations, 'CFS iterations (one QP each) per plan.',
                        {'integer_range': _int_range(1, 10000)}),
-    'tolerance': (1e-4, 'Stop when the relative cost decrease falls below this.',
+    'tolerance': (_DEFAULT.tolerance, 'Stop when the relative cost decrease falls below this.',
                   {'floating_point_range': _float_range(0.0, 1.0)}),
     'time_budget': (0.0, 'Time budget of one plan (s); 0 means none.',
                     {'floating_point_range': _float_range(0.0, 3600.0)}),

@@ -24,7 +24,7 @@ cfs_planner:
     # Objective a*length^2 terms + b*distance to the reference + c*smoothness, each in
     # [0, 1e6]; weight_length must be > 0.
     weight_length: 1.0
-    weight_reference: 0.1
+    weight_reference: 0.01
     weight_smoothness: 0.0
     # polygon: exact convex pieces of every obstacle; circle: the seed paper's circles.
     obstacle_model: polygon
