@@ -44,6 +44,9 @@ SOFT_SPACINGS = 0.1
 MOVE_TOLERANCE = 1e-7
 # Relative slack of the reach test beyond the trust region (QP tolerance).
 REACH_SLACK = 1e-6
+# A warm start is dropped for the global search when the search is shorter by more than this
+# fraction (a new, shorter homotopy class, e.g. after an obstacle was removed).
+WARM_START_SLACK = 1e-3
 
 
 def path_length(path: np.ndarray) -> float:
@@ -118,7 +121,16 @@ class Planner:
                 path = initialization.resample_keep_corners(trimmed, n, exact=True)
                 if not checker.path_is_free(path):
                     path = initialization.resample_keep_corners(trimmed, n)
-                return path, 'warm start'
+                if config.initialization == 'straight':
+                    return path, 'warm start'
+                # A removed or moved obstacle may have opened a shorter way that the old
+                # plan's homotopy class cannot reach; the (cached, cheap) global search
+                # tells, and the warm start is kept only when it is as short.
+                searched = initialization.global_init(scene, n, config, checker=checker)
+                if (searched is None or path_length(searched)
+                        >= path_length(path) * (1.0 - WARM_START_SLACK)):
+                    return path, 'warm start'
+                return searched, 'global search'
         if config.initialization == 'straight':
             return initialization.straight_init(scene, n, config, model=model), 'straight line'
         path = initialization.global_init(scene, n, config, checker=checker)

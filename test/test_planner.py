@@ -2,7 +2,7 @@
 import math
 import pathlib
 
-from cfs_planner import initialization, planner, qp
+from cfs_planner import planner, qp
 from cfs_planner.config import PlannerConfig
 from cfs_planner.planner import plan, trim_warm_start
 from cfs_planner.result import Status
@@ -202,15 +202,11 @@ def test_time_budget_returns_the_best_collision_free_iterate(seed):
     assert_collision_free(seed, result.path)
 
 
-def test_warm_start_reuses_a_valid_previous_plan(seed, monkeypatch):
+def test_warm_start_reuses_a_valid_previous_plan(seed):
     first = plan(seed)
     assert first.ok
     new_start = tuple(first.path[15])
     moved = seed.replace(start=new_start)
-
-    def no_global(*args, **kwargs):
-        raise AssertionError('the global search must not run when the warm start is valid')
-    monkeypatch.setattr(initialization, 'global_init', no_global)
     again = plan(moved, warm_start=first.path)
     assert again.status is Status.OK, again.reason
     assert 'warm start' in again.reason
@@ -232,6 +228,20 @@ def test_warm_start_for_another_goal_or_through_a_new_obstacle_is_ignored(seed):
     result = plan(blocked, warm_start=first.path)
     assert result.ok and 'global' in result.reason
     assert_collision_free(blocked, result.path)
+
+
+def test_warm_start_gives_way_when_a_removed_obstacle_opens_a_shorter_route():
+    # A wall with gaps above and below; a gate closes the lower (shorter) gap.
+    wall = box(1, 4.5, 1.0, 5.5, 5.0)
+    gate = box(2, 4.5, 0.0, 5.5, 1.0)
+    closed = Scene(Bounds(0, 0, 10, 6), (1.0, 1.0), (9.0, 1.0), (wall, gate))
+    first = plan(closed)
+    assert first.ok and first.length > 11.0      # over the top of the wall
+    opened = closed.replace(obstacles=(wall,))
+    again = plan(opened, warm_start=first.path)
+    assert again.ok and 'global' in again.reason
+    assert again.length == pytest.approx(8.0, rel=1e-3)   # straight along y = 1
+    assert_collision_free(opened, again.path)
 
 
 def test_trim_warm_start():
