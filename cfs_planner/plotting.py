@@ -102,8 +102,14 @@ def default_title(scene, result=None, config=None) -> str:
     return '\n'.join(lines)
 
 
-def draw_plan(ax, scene, result=None, model=None, title=None, config=None, legend=True):
-    """Draw one plan on a matplotlib Axes; ``result`` None draws the scene alone."""
+def draw_plan(ax, scene, result=None, model=None, title=None, config=None, legend=True,
+              previous=None):
+    """
+    Draw one plan on a matplotlib Axes; ``result`` None draws the scene alone.
+
+    ``previous`` is an earlier plan ((M, 2) points) drawn faintly under this one, to show
+    what a replan changed.
+    """
     model = _model_for(scene, model, config)
     b = scene.bounds
     r = float(scene.robot_radius)
@@ -154,6 +160,12 @@ def draw_plan(ax, scene, result=None, model=None, title=None, config=None, legen
                                              linewidths=0.7, linestyles='--', zorder=3))
             handles.append(Line2D([], [], color=PIECE_EDGE, linewidth=0.7, linestyle='--',
                                   label=f'{model.num_pieces} convex pieces'))
+
+    before = _path_array(previous)
+    if len(before):
+        line, = ax.plot(before[:, 0], before[:, 1], color='#9a9a9a', linewidth=1.6,
+                        alpha=0.8, zorder=4, label='previous plan')
+        handles.append(line)
 
     initial = _path_array(getattr(result, 'initial_path', None))
     if len(initial):
@@ -218,16 +230,17 @@ def _save(fig: Figure, out_path, dpi: int):
 
 
 def plot_plan(scene, result=None, model=None, out_path=None, title=None, config=None,
-              dpi: int = 120) -> Figure:
+              dpi: int = 120, previous=None) -> Figure:
     """
     Draw one plan; write it to ``out_path`` (PNG, SVG or PDF by extension) when given.
 
     ``model`` is the ObstacleModel to draw; when None it is built from ``config`` (default
-    configuration when that is None too). Returns the matplotlib Figure.
+    configuration when that is None too). ``previous``: an earlier plan drawn faintly.
+    Returns the matplotlib Figure.
     """
     fig = Figure(figsize=_panel_size(scene), layout='constrained')
     FigureCanvasAgg(fig)
-    draw_plan(fig.add_subplot(), scene, result, model, title, config)
+    draw_plan(fig.add_subplot(), scene, result, model, title, config, previous=previous)
     if out_path is not None:
         _save(fig, out_path, dpi)
     return fig

@@ -1,12 +1,14 @@
 """
 The "other node" of the mission: drive a running planner_node through one replan.
 
-Publishes a scene file's obstacles, its start and its goal, waits for the plan, then
-publishes ONE new obstacle across that plan (a small square centred on the middle of the
-path, by arc length), waits for the replan, prints each plan (length, points, planning time
-from /diagnostics) and writes a picture of each to ``--out``. It exits by itself: 0 when
-both plans arrived and the replan avoids the new obstacle, 1 with a one-line reason
-otherwise (no planner, no plan in time, a failed plan), 2 for a bad scene file.
+Publishes a scene file's obstacles, its start and its goal, waits for the plan, then lets
+the robot "drive" a quarter of it (one nav_msgs/Odometry message at that point) and
+publishes ONE new obstacle across the plan ahead of the robot (a small square centred at
+60 % of the path's length), waits for the replan, prints each plan (length, points,
+planning time from /diagnostics) and writes a picture of each to ``--out``. It exits by
+itself: 0 when both plans arrived, the replan starts at the robot's pose and avoids the new
+obstacle; 1 with a one-line reason otherwise (no planner, no plan in time, a failed plan);
+2 for a bad scene file.
 
     ros2 run cfs_planner scenario_publisher [--scene FILE] [--out DIR] [--timeout S]
 """
@@ -24,7 +26,7 @@ from cfs_planner.scene import make_obstacle, SceneError
 from cfs_planner.scene_file import load_scene
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Point32, PolygonInstanceStamped, PoseStamped
-from nav_msgs.msg import Path
+from nav_msgs.msg import Odometry, Path
 import numpy as np
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -87,6 +89,7 @@ class ScenarioPublisher(Node):
         self.obstacles = self.create_publisher(PolygonInstanceStamped, 'obstacles', reliable)
         self.start = self.create_publisher(PoseStamped, 'start_pose', 10)
         self.goal = self.create_publisher(PoseStamped, 'goal_pose', 10)
+        self.odom = self.create_publisher(Odometry, 'odom', 10)
         self.plan_sub = self.create_subscription(Path, 'plan', self.paths.append, latched)
         self.diagnostics_sub = self.create_subscription(
             DiagnosticArray, '/diagnostics', self._on_diagnostics, 100)
@@ -111,6 +114,25 @@ class ScenarioPublisher(Node):
         msg.pose.position.x, msg.pose.position.y = float(xy[0]), float(xy[1])
         msg.pose.orientation = ros_convert.quaternion_from_yaw(yaw)
         publisher.publish(msg)
+
+    def send_odometry(self, xy, frame_id, yaw=0.0):
+        msg = Odometry()
+        msg.header.frame_id = frame_id
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.child_frame_id = 'base_link'
+        msg.pose.pose.position.x, msg.pose.pose.position.y = float(xy[0]), float(xy[1])
+        msg.pose.pose.orientation = ros_convert.quaternion_from_yaw(yaw)
+        self.odom.publish(msg)
+
+
+def point_along(points, fraction):
+    """Return the point at ``fraction`` of the polyline's length, and its segment index."""
+    seg = np.linalg.norm(np.diff(points, axis=0), axis=1)
+    along = np.concatenate([[0.0], np.cumsum(seg)])
+    target = fraction * along[-1]
+    k = int(np.clip(np.searchsorted(along, target) - 1, 0, len(seg) - 1))
+    t = (target - along[k]) / seg[k] if seg[k] > 0 else 0.0
+    return points[k] + t * (points[k + 1] - points[k]), k
 
 
 class Scenario:
@@ -165,7 +187,7 @@ class Scenario:
             raise ScenarioError(f'{what} failed: {message}')
         return points, values
 
-    def report(self, title, scene, points, values, picture):
+    def report(self, title, scene, points, values, picture, previous=None):
         length = float(values.get('path_length', 'nan'))
         ms = float(values.get('planning_time_ms', 'nan'))
         print(f'{title}: length {length:.3f} m, {len(points)} points, planning time '
@@ -175,8 +197,8 @@ class Scenario:
         result = PlanResult(Status.OK, path=points, length=length,
                             iterations=int(values.get('iterations', 0)), time_s=ms / 1000.0,
                             reason=values.get('reason', ''), converged=True)
-        plot_plan(scene, result, out_path=picture, title=f'{title}: {len(points)} points, '
-                  f'length {length:.3f} m, {ms:.0f} ms')
+        plot_plan(scene, result, out_path=picture, previous=previous,
+                  title=f'{title}: {len(points)} points, length {length:.3f} m, {ms:.0f} ms')
         print(f'  picture: {picture}')
 
     def run(self):
@@ -194,28 +216,37 @@ class Scenario:
         first = os.path.join(self.args.out, 'scenario_plan.png')
         self.report('plan', scene, points, values, first)
 
+        # The robot follows the plan for a while; odometry tells the planner where it is.
+        robot, k = point_along(points, 0.25)
+        yaw = float(np.arctan2(*(points[k + 1] - points[k])[::-1]))
+        n.send_odometry(robot, frame, yaw)
+        print(f'the robot drove a quarter of the plan: odometry at '
+              f'({robot[0]:.3f}, {robot[1]:.3f})')
+        settle = time.monotonic() + 0.3
+        while time.monotonic() < settle:
+            self.executor.spin_once(timeout_sec=0.05)
+
         obstacle = self.blocker(points)
         n.send_obstacle(obstacle, frame)
         c = obstacle.polygon.centroid
         print(f'sent obstacle {obstacle.id}: a {self.args.side:g} m square at '
-              f'({c.x:.3f}, {c.y:.3f}), across the plan')
+              f'({c.x:.3f}, {c.y:.3f}), across the plan ahead of the robot')
         points2, values2 = self.wait_for_plan('replan')
-        scene2 = scene.replace(obstacles=scene.obstacles + (obstacle,))
+        scene2 = scene.replace(obstacles=scene.obstacles + (obstacle,), start=tuple(robot))
         problem = CollisionChecker(scene2).first_collision(points2)
         second = os.path.join(self.args.out, 'scenario_replan.png')
-        self.report(f'replan around obstacle {obstacle.id}', scene2, points2, values2, second)
+        self.report(f'replan from the robot around obstacle {obstacle.id}', scene2, points2,
+                    values2, second, previous=points)
         if problem is not None:
             raise ScenarioError(f'the replan is not collision-free: {problem}')
-        print('replan avoids the new obstacle: yes')
+        gap = float(np.linalg.norm(points2[0] - robot))
+        if gap > 1e-6:
+            raise ScenarioError(f"the replan starts {gap:.3g} m away from the robot's pose")
+        print("replan starts at the robot's pose and avoids the new obstacle: yes")
 
     def blocker(self, points):
-        """Build a square obstacle centred on the middle (by arc length) of ``points``."""
-        seg = np.linalg.norm(np.diff(points, axis=0), axis=1)
-        along = np.concatenate([[0.0], np.cumsum(seg)])
-        half = along[-1] / 2.0
-        k = int(np.clip(np.searchsorted(along, half) - 1, 0, len(seg) - 1))
-        t = (half - along[k]) / seg[k] if seg[k] > 0 else 0.0
-        cx, cy = points[k] + t * (points[k + 1] - points[k])
+        """Build a square obstacle centred at 60 % of the length of ``points``."""
+        (cx, cy), _ = point_along(points, 0.6)
         h = self.args.side / 2.0
         oid = max((ob.id for ob in self.scene.obstacles), default=0) + 1
         return make_obstacle(oid, [(cx - h, cy - h), (cx + h, cy - h), (cx + h, cy + h),

@@ -99,7 +99,7 @@ def test_the_demo_runs_both_installed_executables_and_succeeds(tmp_path):
     done = subprocess.run([sys.executable, '-m', 'cfs_planner.demo'], capture_output=True,
                           text=True, timeout=90, cwd=tmp_path)
     assert done.returncode == 0, done.stdout + done.stderr
-    assert 'replan avoids the new obstacle: yes' in done.stdout
+    assert "replan starts at the robot's pose and avoids the new obstacle: yes" in done.stdout
     assert 'planner_node exited with 0' in done.stdout
     assert (tmp_path / 'out' / 'scenario_plan.png').stat().st_size > 0
     assert (tmp_path / 'out' / 'scenario_replan.png').stat().st_size > 0
