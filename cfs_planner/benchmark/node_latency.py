@@ -28,7 +28,7 @@ def measure(replans: int = 20, scene_path: Optional[str] = None) -> Dict:
     try:
         import rclpy
         from rclpy.context import Context
-        from rclpy.executors import MultiThreadedExecutor
+        from rclpy.executors import MultiThreadedExecutor, SingleThreadedExecutor
         from rclpy.logging import LoggingSeverity
         from rclpy.parameter import Parameter
         from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -44,6 +44,7 @@ def measure(replans: int = 20, scene_path: Optional[str] = None) -> Dict:
     context = Context()
     rclpy.init(context=context, domain_id=domain)
     executor = None
+    executors = []
     nodes = []
     try:
         node = PlannerNode(context=context, parameter_overrides=[
@@ -73,11 +74,14 @@ def measure(replans: int = 20, scene_path: Optional[str] = None) -> Dict:
         pub_ob = client.create_publisher(PolygonInstanceStamped, 'obstacles', reliable)
         pub_start = client.create_publisher(PoseStamped, 'start_pose', 10)
         pub_goal = client.create_publisher(PoseStamped, 'goal_pose', 10)
-        executor = MultiThreadedExecutor(num_threads=3, context=context)
+        # the node as it runs in production (multi-threaded); the client on its own thread
+        executor = MultiThreadedExecutor(num_threads=2, context=context)
         executor.add_node(node)
-        executor.add_node(client)
-        spinner = threading.Thread(target=executor.spin, daemon=True)
-        spinner.start()
+        client_executor = SingleThreadedExecutor(context=context)
+        client_executor.add_node(client)
+        executors.append(client_executor)
+        for ex in (executor, client_executor):
+            threading.Thread(target=ex.spin, daemon=True).start()
 
         def wait_for(pred, since, timeout):
             deadline = time.perf_counter() + timeout
@@ -144,8 +148,8 @@ def measure(replans: int = 20, scene_path: Optional[str] = None) -> Dict:
     except Exception as exc:  # noqa: BLE001 - report, do not crash the benchmark
         return {'error': f'{type(exc).__name__}: {exc}'}
     finally:
-        if executor is not None:
-            executor.shutdown(timeout_sec=2.0)
+        for ex in ([executor] if executor is not None else []) + executors:
+            ex.shutdown(timeout_sec=2.0)
         for n in nodes:
             try:
                 n.destroy_node()
