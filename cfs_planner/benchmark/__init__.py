@@ -295,6 +295,8 @@ def _definitions():
 
 
 def _method_notes():
+    from cfs_planner.config import PlannerConfig
+    cfg = PlannerConfig()
     return '\n'.join([
         'How each method is set up:', '',
         '- CFS default: `cfs_planner.planner.plan(scene, PlannerConfig())` (exact convex '
@@ -302,12 +304,13 @@ def _method_notes():
         "- CFS seed-faithful: the same planner with the seed's circles "
         '(`obstacle_model=circle`) and straight initialisation, under a time budget.',
         "- seed method in cvxpy: the seed's problem as written, rebuilt from the reference "
-        'each iteration: `a * sum ||x_i - x_{i-1}|| + b * ||x - ref||` (a = 1, b = 0.1, '
+        'each iteration: `a * sum ||x_i - x_{i-1}|| + b * ||x - ref||` '
+        f"(a = {cfg.weight_length:g}, b = {cfg.weight_reference:g}: the project's weights; "
         "norms), one tangent half-plane per (waypoint, circle) with the project's seed "
         'circles, the straight line with points moved vertically out of the circles, Clarabel, '
-        'stop when the optimal value decreases by less than 1e-4 (relative) or after 50 '
-        'iterations. Its constraints hold the waypoints outside the circles (which contain '
-        'the obstacles), so any collision it has is a segment cutting a corner between two '
+        f'stop when the optimal value decreases by less than {cfg.tolerance:g} (relative) or '
+        f'after {cfg.max_iterations} iterations. Its constraints hold the waypoints outside '
+        'the circles (which contain the obstacles), so any collision it has is a segment cutting a corner between two '
         'waypoints (or a start inside an obstacle).',
         "- SLSQP: `scipy.optimize.minimize(method='SLSQP')` over the 50 interior "
         'waypoints from the straight line, minimising the path length, one constraint per '
