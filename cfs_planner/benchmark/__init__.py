@@ -310,8 +310,8 @@ def _method_notes():
         'circles, the straight line with points moved vertically out of the circles, Clarabel, '
         f'stop when the optimal value decreases by less than {cfg.tolerance:g} (relative) or '
         f'after {cfg.max_iterations} iterations. Its constraints hold the waypoints outside '
-        'the circles (which contain the obstacles), so any collision it has is a segment cutting a corner between two '
-        'waypoints (or a start inside an obstacle).',
+        'the circles (which contain the obstacles), so any collision it has is a segment '
+        'cutting a corner between two waypoints (or a start inside an obstacle).',
         "- SLSQP: `scipy.optimize.minimize(method='SLSQP')` over the 50 interior "
         'waypoints from the straight line, minimising the path length, one constraint per '
         "(segment, obstacle): the separating-axis signed distance to the obstacle's convex "
