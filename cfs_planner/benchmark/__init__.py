@@ -51,7 +51,16 @@ def run(args: argparse.Namespace) -> int:
     load_start = _load()
     settings = runner.QUICK if args.quick else runner.FULL
     out_dir = args.out
-    os.makedirs(out_dir, exist_ok=True)
+    try:
+        os.makedirs(out_dir, exist_ok=True)
+        probe = os.path.join(out_dir, '.write-test')
+        with open(probe, 'w', encoding='utf-8'):
+            pass
+        os.remove(probe)
+    except OSError as err:
+        print(f'bench: --out {out_dir}: cannot write there ({err.strerror or err})',
+              file=sys.stderr)
+        return 2
     seed = scene_mod.DEFAULT_SEED if args.seed is None else args.seed
     per_kind = args.per_kind or (1 if args.quick else 3)
     if args.kinds is None:
