@@ -160,7 +160,7 @@ def run(args: argparse.Namespace) -> int:
         fh.write(text)
     with open(os.path.join(out_dir, 'README-section.md'), 'w', encoding='utf-8') as fh:
         fh.write(_readme_section(report, rows, labels, target_items, available, settings,
-                                 node, seed_replan, machine, files, suite, elapsed))
+                                 node, seed_replan, machine, files, suite, elapsed, refs))
     document = {
         'quick': bool(args.quick), 'seed': seed, 'elapsed_s': elapsed, 'machine': machine,
         'settings': {k: (list(v) if isinstance(v, tuple) else v)
@@ -375,8 +375,26 @@ def _crosscheck(refs):
     return '\n'.join(lines)
 
 
+def _crosscheck_line(refs, suite):
+    radius = {s.name: s.scene.robot_radius for s in suite}
+    point = [abs(e['relative_difference']) for n, e in refs.items()
+             if e.get('relative_difference') is not None and radius.get(n, 0) == 0]
+    disc = [abs(e['relative_difference']) for n, e in refs.items()
+            if e.get('relative_difference') is not None and radius.get(n, 0) > 0]
+    if not point and not disc:
+        return 'Exact optimum: not cross-checked (extremitypathfinder did not run).'
+    text = (f'Exact optimum cross-checked against the core visibility graph on '
+            f'{len(point) + len(disc)} scenes: largest relative disagreement ')
+    if point:
+        text += f'{max(point):.1e} at radius 0 ({len(point)} scenes)'
+    if disc:
+        text += '; ' if point else ''
+        text += f'{max(disc):.1e} at radius > 0 ({len(disc)} scenes, different polygonal arcs)'
+    return text + '.'
+
+
 def _readme_section(report, rows, labels, target_items, available, settings, node,
-                    seed_replan, machine, files, suite, elapsed):
+                    seed_replan, machine, files, suite, elapsed, refs=None):
     from cfs_planner.benchmark.runner import DEFAULT as runner_default
     parts = ['## Benchmark', '',
              'Measured with `make bench` (`python -m cfs_planner bench --out bench-out`): '
@@ -397,6 +415,7 @@ def _readme_section(report, rows, labels, target_items, available, settings, nod
                   f'pieces) median {report._ms(seed_replan["replan_median_s"])} ms, p95 '
                   f'{report._ms(seed_replan["replan_p95_s"])} ms; with the previous path as '
                   f'warm start median {report._ms(seed_replan["warm_start_median_s"])} ms.', '']
+    parts += [_crosscheck_line(refs or {}, suite), '']
     missed = [t for t in target_items if t['met'] is False]
     if missed:
         parts += ['Targets missed: ' + '; '.join(f'{t["target"]} ({t["measured"]}, goal '
