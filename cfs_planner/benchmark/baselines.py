@@ -207,6 +207,9 @@ class SeedCvxpy(Method):
             status = str(problem.status)
             if problem.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or x.value is None:
                 path = None
+                timed_out = status == 'user_limit'     # Clarabel's time limit (the cap)
+                if timed_out:
+                    status = f'time cap {self.time_cap:g} s (inside the solver)'
                 break
             value = float(problem.value)
             ref = np.vstack([start[None, :], x.value, goal[None, :]])
