@@ -4,7 +4,10 @@ The first reference path of the CFS loop.
 ``global`` (:func:`global_init`): the shortest path of a visibility graph over the
 obstacles inflated by the robot radius plus a search margin, resampled to the waypoint
 count with every corner kept, so it is collision-free and in the right homotopy class
-(a U-shaped trap or a maze cannot hold the CFS loop in a local minimum).
+(a U-shaped trap or a maze cannot hold the CFS loop in a local minimum). A start or goal
+that is free but closer than the search margin to an obstacle (a replan from a pose on the
+previous plan) is joined both by exact legs and through its exit point into the search
+free space, whichever gives the shorter path.
 
 ``straight`` (:func:`straight_init`): the seed's line from start to goal, with points that
 fall inside an obstacle piece moved vertically out.
@@ -36,6 +39,10 @@ MAX_QUAD_SEGS = 8
 ROADMAP_CACHE_SIZE = 16
 # The least search margin, in float tolerances (1e-9 of the scene size).
 ZERO_WIDTH_FACTOR = 4.0
+# Rays cast from a start or goal inside the search margin to find its way into free space.
+EXIT_RAYS = 32
+# Relative size (sine of the angle) below which a line counts as running along an edge.
+TANGENT_TOLERANCE = 1e-9
 
 
 class _Roadmap:
@@ -306,7 +313,16 @@ def _tangent_at(rel_a, rel_b, d) -> np.ndarray:
     through a convex corner is tangent when both neighbours lie on one side of it (a
     shortest path never enters an obstacle at a corner).
     """
-    return _cross(d, rel_a) * _cross(d, rel_b) >= 0
+    ca = _cross(d, rel_a)
+    cb = _cross(d, rel_b)
+    # A line along an edge (a start or goal on the inflated boundary, collinear nodes) is
+    # tangent: crosses within float noise of zero count as zero.
+    size = np.hypot(d[..., 0], d[..., 1])
+    ca = np.where(np.abs(ca) <= TANGENT_TOLERANCE * size * np.hypot(*np.moveaxis(
+        np.asarray(rel_a, dtype=float), -1, 0)), 0.0, ca)
+    cb = np.where(np.abs(cb) <= TANGENT_TOLERANCE * size * np.hypot(*np.moveaxis(
+        np.asarray(rel_b, dtype=float), -1, 0)), 0.0, cb)
+    return ca * cb >= 0
 
 
 def shortest_polyline(scene, config=None, checker: Optional[CollisionChecker] = None,
@@ -408,7 +424,91 @@ class _Legs:
         return bool(ok[0])
 
 
-_REGULAR, _FROM_START, _TO_GOAL = 0, 1, 2
+_REGULAR, _FROM_START, _TO_GOAL, _DIRECT = 0, 1, 2, 3
+
+
+def exit_point(rm: _Roadmap, point, checker: CollisionChecker, extra: float):
+    """
+    Return a point of the search free space that ``point`` reaches by a clear leg, or None.
+
+    For a start or goal closer than the search margin to an obstacle (the normal case of a
+    replan from a pose on the previous plan): no line from it is tangent to the inflated
+    obstacle it sits in, so it is joined to the graph through this point instead. The
+    nearest point of the search free space is tried first; when its leg is blocked (in a
+    narrow wedge the nearest free point can lie behind the tip), the first free point
+    along each of ``EXIT_RAYS`` rays, in growing radii, and the nearest one with a clear
+    leg is taken. Legs are checked exactly, keeping ``extra`` beyond the radius.
+    """
+    if rm.free.is_empty:
+        return None
+    point = np.asarray(point, dtype=float)
+    p = shapely.Point(float(point[0]), float(point[1]))
+    q = np.asarray(shapely.get_coordinates(shapely.shortest_line(p, rm.free))[-1],
+                   dtype=float)
+    if not np.all(np.isfinite(q)):
+        return None
+    if rm.covers_point(q) and checker.segments_clear(point[None], q[None], extra)[0]:
+        return q
+    angles = np.arange(EXIT_RAYS) * (2.0 * math.pi / EXIT_RAYS)
+    unit = np.c_[np.cos(angles), np.sin(angles)]
+    x0, y0, x1, y1 = shapely.bounds(rm.free)
+    size = max(x1 - x0, y1 - y0, abs(point[0] - x0), abs(point[0] - x1),
+               abs(point[1] - y0), abs(point[1] - y1))
+    reach = max(4.0 * float(np.hypot(*(q - point))), 4.0 * rm.inflation)
+    while True:
+        local = shapely.clip_by_rect(rm.free, point[0] - reach, point[1] - reach,
+                                     point[0] + reach, point[1] + reach)
+        rays = shapely.linestrings(np.stack(
+            [np.broadcast_to(point, unit.shape), point + reach * unit], axis=1))
+        cut = shapely.intersection(rays, local)
+        hit = ~shapely.is_empty(cut)
+        if hit.any():
+            entry = shapely.get_coordinates(shapely.shortest_line(p, cut[hit])).reshape(
+                -1, 2, 2)[:, 1]
+            entry = entry[np.argsort(np.hypot(*(entry - point).T), kind='stable')]
+            ok = checker.segments_clear(np.broadcast_to(point, entry.shape), entry, extra)
+            for e in entry[ok]:
+                if rm.covers_point(e):
+                    return e
+        if reach >= size:
+            return None
+        reach *= 4.0
+
+
+class _End:
+    """
+    One way to join the start or the goal to the graph: the point itself or its exit.
+
+    ``point`` is where the legs to the graph nodes begin, ``chain`` the fixed points
+    between it and the real start or goal (ordered from the real end), ``cost`` their
+    length, ``legs`` the :class:`_Legs` of ``point``.
+    """
+
+    def __init__(self, legs: '_Legs', chain, cost: float):
+        self.legs = legs
+        self.point = legs.point
+        self.chain = chain
+        self.cost = cost
+
+
+def _ends(rm, point, checker, margin, memo):
+    """Return the :class:`_End` options of a start or goal (its exit point as well)."""
+    legs = _Legs(rm, point, checker, margin, memo=memo)
+    out = [_End(legs, [point], 0.0)]
+    if not legs.inside:
+        q = exit_point(rm, point, checker, legs.extra)
+        if q is not None:
+            out.append(_End(_Legs(rm, q, checker, margin, memo=memo), [point, q],
+                            float(np.hypot(*(q - point)))))
+    return out
+
+
+def _direct_clear(a: _End, b: _End, checker) -> bool:
+    """Tell whether the line between two end points is clear (exactly where needed)."""
+    if a.legs.inside and b.legs.inside:
+        return bool(a.legs.rm.segments_visible(a.point[None], b.point[None])[0])
+    return bool(checker.segments_clear(a.point[None], b.point[None],
+                                       min(a.legs.extra, b.legs.extra))[0])
 
 
 def _astar(rm: _Roadmap, start, goal, checker, margin):
@@ -419,55 +519,70 @@ def _astar(rm: _Roadmap, start, goal, checker, margin):
     that are tangent at both ends, turn towards the obstacle at the expanded node and
     improve the best known cost) and remembered in the roadmap. Legs from the start and
     to the goal are checked in small batches, only when the search reaches them in cost
-    order (see :class:`_Legs`).
+    order (see :class:`_Legs`). A start or goal inside the search margin of an obstacle
+    is joined both directly (exact legs) and through its exit point (see
+    :func:`exit_point`): the search has several sources and targets and returns the
+    shortest way through any of them.
     """
     nodes, rel_a, rel_b = rm.nodes, rm.rel_a, rm.rel_b
     n = len(nodes)
-    start_legs = _Legs(rm, start, checker, margin)
-    goal_legs = _Legs(rm, goal, checker, margin, memo=True)
-    if start_legs.inside and goal_legs.inside:
-        direct = start_legs.segments(goal[None])[0]
-    else:
-        direct = checker.segments_clear(start[None], goal[None],
-                                        min(start_legs.extra, goal_legs.extra))[0]
-    if direct:
+    sources = _ends(rm, start, checker, margin, memo=False)
+    targets = _ends(rm, goal, checker, margin, memo=True)
+    if _direct_clear(sources[0], targets[0], checker):
         return np.vstack([start, goal])
-    if n == 0:
-        return None
+
+    def chain_of(s, t, mid):
+        pts = sources[s].chain + mid + targets[t].chain[::-1]
+        return np.asarray(pts, dtype=float)
+
+    heap = []
+    for s, src in enumerate(sources):
+        for t, tgt in enumerate(targets):
+            if s or t:
+                cost = src.cost + tgt.cost + float(np.hypot(*(src.point - tgt.point)))
+                heap.append((cost, -1, _DIRECT, cost, s, t))
     h = np.hypot(nodes[:, 0] - goal[0], nodes[:, 1] - goal[1])
-    to_goal = _tangent_at(rel_a, rel_b, goal - nodes)
+    to_goal = [_tangent_at(rel_a, rel_b, tgt.point - nodes) for tgt in targets]
     g = np.full(n, np.inf)
     parent = np.full(n, -1, dtype=np.int64)
+    origin = np.zeros(n, dtype=np.int64)
     closed = np.zeros(n, dtype=bool)
-    cand = np.flatnonzero(_tangent_at(rel_a, rel_b, start - nodes))
-    d0 = np.hypot(nodes[cand, 0] - start[0], nodes[cand, 1] - start[1])
-    heap = [(float(d + h[k]), int(k), _FROM_START, float(d)) for k, d in zip(cand, d0)]
+    for s, src in enumerate(sources):
+        cand = np.flatnonzero(_tangent_at(rel_a, rel_b, src.point - nodes))
+        d0 = src.cost + np.hypot(nodes[cand, 0] - src.point[0], nodes[cand, 1] - src.point[1])
+        heap.extend((float(d + h[k]), int(k), _FROM_START, float(d), s, 0)
+                    for k, d in zip(cand, d0))
+        src.legs.order = cand[np.argsort(d0 + h[cand], kind='stable')]
     heapq.heapify(heap)
-    start_legs.order = cand[np.argsort(d0 + h[cand], kind='stable')]
     vis = rm.vis
     while heap:
-        f, u, kind, gu = heapq.heappop(heap)
+        f, u, kind, gu, s, t = heapq.heappop(heap)
+        if kind == _DIRECT:
+            if _direct_clear(sources[s], targets[t], checker):
+                return chain_of(s, t, [])
+            continue
         if kind == _TO_GOAL:
-            if goal_legs.free(u):
-                chain = [goal]
+            if targets[t].legs.free(u):
+                mid = []
                 while u >= 0:
-                    chain.append(nodes[u])
+                    mid.append(nodes[u])
                     u = parent[u]
-                chain.append(start)
-                return np.asarray(chain[::-1], dtype=float)
+                return chain_of(s, t, mid[::-1])
             continue
         if closed[u] or gu > g[u]:
             continue
         if kind == _FROM_START:
-            if not start_legs.free(u):
+            if not sources[s].legs.free(u):
                 continue
-            g[u], parent[u] = gu, -2
+            g[u], parent[u], origin[u] = gu, -2, s
         closed[u] = True
         here = nodes[u]
-        incoming = here - (start if parent[u] == -2 else nodes[parent[u]])
+        incoming = here - (sources[origin[u]].point if parent[u] == -2 else nodes[parent[u]])
         side = _cross(incoming, rel_a[u]) + _cross(incoming, rel_b[u])
-        if to_goal[u] and _cross(incoming, goal - here) * side >= 0:
-            heapq.heappush(heap, (gu + h[u], u, _TO_GOAL, gu))
+        for t, tgt in enumerate(targets):
+            if to_goal[t][u] and _cross(incoming, tgt.point - here) * side >= 0:
+                gt = gu + float(np.hypot(*(tgt.point - here)))
+                heapq.heappush(heap, (gt + tgt.cost, u, _TO_GOAL, gu, origin[u], t))
         idx = rm.tangent_candidates(u)
         idx = idx[~closed[idx]]
         d = nodes[idx] - here
@@ -492,8 +607,9 @@ def _astar(rm: _Roadmap, start, goal, checker, margin):
         idx, newg = idx[visible], newg[visible]
         g[idx] = newg
         parent[idx] = u
+        origin[idx] = origin[u]
         for k, gk in zip(idx.tolist(), newg.tolist()):
-            heapq.heappush(heap, (gk + h[k], k, _REGULAR, gk))
+            heapq.heappush(heap, (gk + h[k], k, _REGULAR, gk, 0, 0))
     return None
 
 

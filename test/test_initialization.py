@@ -199,6 +199,54 @@ def test_start_inside_the_search_margin_is_connected():
     check_global(seed_scene())
 
 
+WALL = make_obstacle(1, [[4.5, 1], [5.5, 1], [5.5, 5], [4.5, 5]])
+
+
+@pytest.mark.parametrize('radius, gap', [(0.0, 0.0), (0.0, 1e-5), (0.0, 5e-4), (0.0, 2e-3),
+                                         (0.3, 1e-4)])
+def test_start_or_goal_hugging_a_wall_is_connected_by_the_search(radius, gap):
+    """A replan from a pose closer than the search margin (the node's normal case)."""
+    near = (4.5 - radius - gap, 3.0)
+    for start, goal in ((near, (9.0, 1.0)), ((9.0, 1.0), near)):
+        scene = Scene(Bounds(0, 0, 10, 6), start, goal, (WALL,), robot_radius=radius)
+        path = check_global(scene, 50)
+        assert len(path) == 52
+        # Round the wall's lower end: the optimum plus at most a few margins.
+        best = length(shortest_polyline(scene, margin=0.0))
+        assert length(path) <= best + 0.03
+        if radius == 0:
+            assert best == pytest.approx(math.hypot(gap, 2.0) + 1.0 + 3.5, abs=1e-6)
+
+
+@pytest.mark.parametrize('start, goal', [((4.5, 1.0), (9.0, 5.5)),    # on a vertex
+                                         ((1.0, 3.0), (5.5, 5.0)),    # goal on a vertex
+                                         ((1.0, 3.0), (5.5, 3.0)),    # goal on an edge
+                                         ((1.0, 3.0), (9.9995, 3.0)),  # goal near the bounds
+                                         ((1.0, 3.0), (10.0, 0.0))])  # goal in a corner
+def test_start_or_goal_on_the_obstacle_boundary_is_connected(start, goal):
+    check_global(Scene(Bounds(0, 0, 10, 6), start, goal, (WALL,)))
+
+
+def test_start_in_the_corner_between_touching_obstacles_is_connected():
+    a = make_obstacle(1, [[3, 0], [5, 0], [5, 2], [3, 2]])
+    b = make_obstacle(2, [[5, 0], [6, 0], [6, 4], [5, 4]])
+    for start in ((5.0, 2.0), (5.0 - 1e-4, 2.0 + 1e-4)):
+        scene = Scene(Bounds(0, 0, 10, 6), start, (9, 5), (a, b))
+        path = check_global(scene)
+        assert length(path) < 2.0 + math.hypot(4, 1) + 0.02  # up along b, then straight
+
+
+@pytest.mark.parametrize('degrees', [0.5, 2.0])
+def test_start_near_the_tip_of_a_narrow_wedge_is_connected(degrees):
+    """The nearest search free point lies behind the tip: the way out is along the wedge."""
+    slope = math.tan(math.radians(degrees))
+    top = make_obstacle(1, [[1, 3], [4, 3 + 3 * slope], [4, 5], [1, 5]])
+    bottom = make_obstacle(2, [[1, 3], [1, 1], [4, 1], [4, 3 - 3 * slope]])
+    scene = Scene(Bounds(0, 0, 10, 6), (1.01, 3.0), (9, 3.5), (top, bottom))
+    path = check_global(scene)
+    assert path[:, 0].min() >= 1.01 - 1e-12  # never back through the tip
+
+
 def test_start_equals_goal_and_direct_line():
     scene = seed_scene().replace(goal=(0.0, 0.0))
     path = global_init(scene, 5, CFG)

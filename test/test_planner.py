@@ -131,6 +131,34 @@ def test_start_wedged_in_a_corner_still_plans(seed):
     assert_collision_free(scene, result.path)
 
 
+@pytest.mark.parametrize('radius, gap', [(0.0, 0.0), (0.0, 1e-5), (0.0, 5e-4), (0.0, 2e-3),
+                                         (0.3, 1e-4)])
+def test_replan_from_a_pose_hugging_a_wall_uses_the_global_search(radius, gap):
+    wall = box(1, 4.5, 1, 5.5, 5)
+    scene = Scene(Bounds(0, 0, 10, 6), (4.5 - radius - gap, 3), (9, 1), (wall,),
+                  robot_radius=radius)
+    result = plan(scene)
+    assert result.status is Status.OK, result.reason
+    assert result.reason.startswith('Planned from the global search'), result.reason
+    assert result.iterations <= 12
+    assert_collision_free(scene, result.path)
+
+
+@pytest.mark.parametrize('radius, gap', [(0.0, 0.0), (0.0, 5e-4), (0.2, 1e-5), (0.2, 2e-3)])
+def test_start_or_goal_hugging_a_box_inside_a_u_trap(radius, gap):
+    """The straight line is trapped here, so only the global search can find the way."""
+    trap = load_scene(SCENES / 'u_trap.yaml')
+    trap = trap.replace(obstacles=trap.obstacles + (box(3, 4, 3.5, 5, 4.5),),
+                        robot_radius=radius)
+    near = (5 + radius + gap, 4.0)
+    for scene in (trap.replace(start=near), trap.replace(start=(11, 4), goal=near)):
+        result = plan(scene)
+        assert result.status is Status.OK, result.reason
+        assert result.reason.startswith('Planned from the global search'), result.reason
+        assert_collision_free(scene, result.path)
+        assert result.path[:, 0].min() < 3.0  # out through the opening of the U
+
+
 def test_enclosed_goal_has_no_path():
     walls = [box(1, 6, 1, 9, 1.5), box(2, 6, 4.5, 9, 5), box(3, 6, 1, 6.5, 5),
              box(4, 8.5, 1, 9, 5)]
