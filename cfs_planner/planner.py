@@ -15,6 +15,7 @@ iteration limit or the time budget. The best iterate that passes the exact shape
 (:class:`cfs_planner.collision.CollisionChecker`) is returned; a path that fails it is never
 returned as OK.
 """
+from dataclasses import replace
 import time
 from typing import Optional
 
@@ -226,10 +227,35 @@ class _Loop:
         reach = np.maximum(radius[:-1], radius[1:])
         return reach * (1.0 + REACH_SLACK) + REACH_SLACK * self.scale
 
+    def _relax_ends(self, hp, ref):
+        """
+        Relax the half-planes of the first and last segment to what the start/goal allow.
+
+        A start (or goal) closer than the safety margin to a piece cannot satisfy the full
+        offset; its neighbour then only has to be as far along the normal as the fixed
+        end itself (never closer than the radius): both ends on the safe side keep the
+        segment free, and the QP stays feasible in a narrow corner.
+        """
+        if not len(hp):
+            return hp
+        last = ref.shape[0] - 2
+        ends = (hp.segment == 0) | (hp.segment == last)
+        if not ends.any():
+            return hp
+        fixed = np.where(hp.segment == 0, 0, ref.shape[0] - 1)
+        along = np.einsum('kd,kd->k', hp.normal, ref[fixed])
+        margin = self.inflation - self.radius
+        relax = ends & (along < hp.offset) & (along >= hp.offset - margin)
+        if not relax.any():
+            return hp
+        offset = np.where(relax, along, hp.offset)
+        return replace(hp, offset=offset)
+
     def _halfplanes(self, qp, ref, delta):
         """Half-planes of ``ref`` for a trust region ``delta`` (per point), sound reach."""
         lo, hi = qp.move_limits(ref[1:-1], delta)
-        hp = segment_halfplanes(ref, self.model, self.inflation, self._reach(lo, hi, ref))
+        hp = self._relax_ends(segment_halfplanes(ref, self.model, self.inflation,
+                                                 self._reach(lo, hi, ref)), ref)
         viol = hp.violation(ref) if len(hp) else np.zeros(0)
         if np.any(viol > 0):
             # Points that must move farther than the trust region to satisfy their
@@ -241,8 +267,8 @@ class _Loop:
             if np.any(need > delta):
                 delta = np.maximum(delta, need)
                 lo, hi = qp.move_limits(ref[1:-1], delta)
-                hp = segment_halfplanes(ref, self.model, self.inflation,
-                                        self._reach(lo, hi, ref))
+                hp = self._relax_ends(segment_halfplanes(ref, self.model, self.inflation,
+                                                         self._reach(lo, hi, ref)), ref)
         return hp, delta
 
     def run(self) -> PlanResult:

@@ -159,6 +159,27 @@ def test_start_or_goal_hugging_a_box_inside_a_u_trap(radius, gap):
         assert result.path[:, 0].min() < 3.0  # out through the opening of the U
 
 
+def test_first_segment_half_planes_are_relaxed_to_what_the_start_allows():
+    wall = box(1, 4.5, 1, 5.5, 5)
+    scene = Scene(Bounds(0, 0, 10, 6), (4.5 - 2e-4, 3), (9, 1), (wall,))
+    config = PlannerConfig(num_waypoints=10)
+    p = planner.Planner(config)
+    checker = planner.CollisionChecker(scene)
+    model = planner.build_obstacle_model(scene, config)
+    init, _ = p._initial_path(scene, model, checker, None)
+    loop = planner._Loop(scene, config, model, checker, init, 'global search', None, None)
+    qp_ = qp.PathQP(init[0], init[-1], 10, 1.0, 0.01, 0.0, loop.lower, loop.upper)
+    hp, _ = loop._halfplanes(qp_, init, np.full(10, loop.delta))
+    first = hp.segment == 0
+    assert first.any()
+    along = np.einsum('kd,kd->k', hp.normal[first], np.broadcast_to(init[0], (first.sum(), 2)))
+    # The start is 2e-4 from the wall: its neighbour need not be farther than that ...
+    assert np.all(hp.offset[first] <= along + 1e-12)
+    # ... but never closer than the start, and other segments keep the full margin.
+    assert np.all(hp.offset[first] >= along - 1e-12)
+    assert np.all(hp.violation(init)[~first] == 0.0)
+
+
 def test_enclosed_goal_has_no_path():
     walls = [box(1, 6, 1, 9, 1.5), box(2, 6, 4.5, 9, 5), box(3, 6, 1, 6.5, 5),
              box(4, 8.5, 1, 9, 5)]
