@@ -32,6 +32,7 @@ def measure(replans: int = 20, scene_path: Optional[str] = None) -> Dict:
         from rclpy.logging import LoggingSeverity
         from rclpy.parameter import Parameter
         from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+        from diagnostic_msgs.msg import DiagnosticArray
         from geometry_msgs.msg import Point32, PolygonInstanceStamped, PoseStamped
         from nav_msgs.msg import Path
         from cfs_planner.planner_node import PlannerNode
@@ -71,6 +72,18 @@ def measure(replans: int = 20, scene_path: Optional[str] = None) -> Dict:
                 cond.notify_all()
 
         client.create_subscription(Path, 'plan', on_path, latched)
+        plan_ms = []           # the node's own planning_time_ms of each plan (diagnostics)
+
+        def on_diagnostics(msg):
+            for status in msg.status:
+                for kv in status.values:
+                    if kv.key == 'planning_time_ms':
+                        try:
+                            plan_ms.append(float(kv.value))
+                        except ValueError:
+                            pass
+
+        client.create_subscription(DiagnosticArray, '/diagnostics', on_diagnostics, 10)
         pub_ob = client.create_publisher(PolygonInstanceStamped, 'obstacles', reliable)
         pub_start = client.create_publisher(PoseStamped, 'start_pose', 10)
         pub_goal = client.create_publisher(PoseStamped, 'goal_pose', 10)
@@ -116,6 +129,7 @@ def measure(replans: int = 20, scene_path: Optional[str] = None) -> Dict:
         if first is None:
             return {'error': 'the node published no path for the seed scene within 10 s'}
         latencies, lost = [], 0
+        plans_before = None
         spots = [(8.8, 2.6), (9.3, 5.2)]       # one near the seed path, one away from it
         for i in range(replans + 1):            # the first one is a warm-up
             cx, cy = spots[i % 2]
@@ -134,6 +148,8 @@ def measure(replans: int = 20, scene_path: Optional[str] = None) -> Dict:
                 continue
             if i > 0:
                 latencies.append(item[0] - t_pub)
+            elif plans_before is None:
+                plans_before = len(plan_ms)
             time.sleep(0.03)                   # let the node settle before the next change
         if not latencies:
             return {'error': f'no replan answered within {WAIT_S:g} s'}
@@ -142,8 +158,15 @@ def measure(replans: int = 20, scene_path: Optional[str] = None) -> Dict:
                'median_s': float(np.median(arr)), 'p95_s': float(np.percentile(arr, 95)),
                'max_s': float(arr.max()), 'domain_id': domain, 'latencies_s': arr.tolist(),
                'note': "Includes up to one planning tick (20 ms period) of the node's timer."}
+        own = plan_ms[plans_before or 0:]
+        if own:
+            out['node_planning_median_ms'] = float(np.median(own))
+            out['note'] += (f" The node's own planning_time_ms (diagnostics) over these plans: "
+                            f'median {np.median(own):.1f} ms.')
         out['summary'] = (f'median {1e3 * out["median_s"]:.1f} ms, p95 {1e3 * out["p95_s"]:.1f}'
-                          f' ms over {out["replans"]} replans')
+                          f' ms over {out["replans"]} replans'
+                          + (f' (planning inside the node: median {np.median(own):.1f} ms)'
+                             if own else ''))
         return out
     except Exception as exc:  # noqa: BLE001 - report, do not crash the benchmark
         return {'error': f'{type(exc).__name__}: {exc}'}
