@@ -300,7 +300,9 @@ def _definitions():
             'exact visibility graph (the core visibility graph where it was skipped). Times are '
             'wall-clock per plan, median and p95 over the repeats after the cold run; '
             '"time / default" is each method\'s cold time divided by the default\'s cold time on '
-            'the same scene (geometric mean and minimum over the scenes).')
+            'the same scene (geometric mean and minimum over the scenes); the "repeats" ratio '
+            'divides median repeat times (a capped baseline runs once: its one time), which '
+            'credits the default with its caches, as in a replan.')
 
 
 def _method_notes():

@@ -170,8 +170,9 @@ def summary_table(rows: Sequence[Dict], labels: Dict[str, str]) -> str:
     """One row per method over every scene."""
     head = ('| method | success (feasible scenes) | success (all) | collision-free | '
             'length / optimum mean | max | time median ms | p95 ms | '
-            'time / default (cold, geo-mean) | capped runs |')
-    lines = [head, '|' + '---|' * 10]
+            'time / default (cold, geo-mean) | time / default (repeats, geo-mean) | '
+            'capped runs |')
+    lines = [head, '|' + '---|' * 11]
     for r in rows:
         if r['kind'] != 'all':
             continue
@@ -180,7 +181,8 @@ def summary_table(rows: Sequence[Dict], labels: Dict[str, str]) -> str:
             f'{_pct(r["success_rate"])} | {_pct(r["collision_free_rate"])} | '
             f'{_ratio(r["length_ratio_mean"], 4)} | {_ratio(r["length_ratio_max"], 4)} | '
             f'{_ms(r["time_median_s"])} | {_ms(r["time_p95_s"])} | '
-            f'{_times(r["x_default_cold_geo"])} | {r["timed_out"] or ""} |')
+            f'{_times(r["x_default_cold_geo"])} | {_times(r["x_default_warm_geo"])} | '
+            f'{r["timed_out"] or ""} |')
     return '\n'.join(lines)
 
 
