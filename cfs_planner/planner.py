@@ -9,7 +9,9 @@ move; pieces out of reach of the trust region cannot be hit and are left out. Th
 (:mod:`cfs_planner.qp`) returns the next reference. From a collision-free reference (the
 global initialisation, a warm start) every QP solution is free of every piece by
 construction; from an infeasible one (the straight line) the points that violate their
-half-planes get a penalised slack until they are out. The loop stops when the cost stops
+half-planes get a penalised slack until they are out; from the straight line the loop
+first runs the seed's own point-wise sets (feasible from points out of the pieces) and keeps
+their answer when it passes the exact check. The loop stops when the cost stops
 decreasing or the points stop moving (and the path passes the exact check), or at the
 iteration limit or the time budget. The best iterate that passes the exact shapely check
 (:class:`cfs_planner.collision.CollisionChecker`) is returned; a path that fails it is never
@@ -22,7 +24,7 @@ from typing import Optional
 from cfs_planner import initialization
 from cfs_planner.collision import CollisionChecker
 from cfs_planner.config import PlannerConfig
-from cfs_planner.feasible_set import segment_halfplanes
+from cfs_planner.feasible_set import point_halfplanes, segment_halfplanes
 from cfs_planner.obstacle_model import build_obstacle_model
 from cfs_planner.qp import path_objective, POOL
 from cfs_planner.result import PlanResult, Status
@@ -207,6 +209,7 @@ class _Loop:
         # A start or goal closer than the margin to the bounds: let the points use that room.
         self.lower = np.minimum(self.lower, np.minimum(init[0], init[-1]))
         self.upper = np.maximum(self.upper, np.maximum(init[0], init[-1]))
+        self.box = (self.lower, self.upper)
         self.scale = max(b.max_x - b.min_x, b.max_y - b.min_y)
         n = init.shape[0] - 2
         self.n = n
@@ -218,6 +221,10 @@ class _Loop:
         # Points that miss their half-planes by less than this stay hard (a slack would
         # keep them a slack's width short of the half-plane for ever).
         self.soft_above = max(0.5 * float(config.safety_margin), SOFT_SPACINGS * spacing)
+        # From the straight line, the seed's point-wise sets first (always feasible from
+        # points out of the pieces: a monotone descent to a path of free points); then
+        # the segment sets from there, which only have to fix the corners it cuts.
+        self.pointwise = how == 'straight line'
 
     def _reach(self, lo, hi, ref):
         """Per segment: how far the next segment may be from the reference segment."""
@@ -253,9 +260,15 @@ class _Loop:
 
     def _halfplanes(self, qp, ref, delta):
         """Half-planes of ``ref`` for a trust region ``delta`` (per point), sound reach."""
+        if self.pointwise:
+            lo, hi = qp.move_limits(ref[1:-1], delta)
+            move = np.maximum(np.abs(lo - ref[1:-1]), np.abs(hi - ref[1:-1]))
+            reach = np.sqrt(np.sum(move * move, axis=1)) * (1.0 + REACH_SLACK) \
+                + REACH_SLACK * self.scale
+            return point_halfplanes(ref, self.model, self.inflation, reach, self.box), delta
         lo, hi = qp.move_limits(ref[1:-1], delta)
         hp = self._relax_ends(segment_halfplanes(ref, self.model, self.inflation,
-                                                 self._reach(lo, hi, ref)), ref)
+                                                 self._reach(lo, hi, ref), self.box), ref)
         viol = hp.violation(ref) if len(hp) else np.zeros(0)
         if np.any(viol > 0):
             # Points that must move farther than the trust region to satisfy their
@@ -267,8 +280,8 @@ class _Loop:
             if np.any(need > delta):
                 delta = np.maximum(delta, need)
                 lo, hi = qp.move_limits(ref[1:-1], delta)
-                hp = self._relax_ends(segment_halfplanes(ref, self.model, self.inflation,
-                                                         self._reach(lo, hi, ref)), ref)
+                hp = self._relax_ends(segment_halfplanes(
+                    ref, self.model, self.inflation, self._reach(lo, hi, ref), self.box), ref)
         return hp, delta
 
     def run(self) -> PlanResult:
@@ -302,11 +315,14 @@ class _Loop:
                                     f'the time budget ({config.time_budget:g} s) ran out')
             hp, delta = self._halfplanes(qp, ref, base)
             sol = qp.solve(ref[1:-1], hp, delta, soft_above=self.soft_above)
-            if not sol.ok and sol.status == 'primal infeasible':
-                # Small misses that conflict: soften every miss from now on (detecting
-                # infeasibility costs OSQP many iterations, so do not try again).
+            if not sol.usable and sol.status.startswith('primal infeasible'):
+                # Hard half-planes that conflict (small misses kept exact, a piece's
+                # normal pointing out of the bounds): soften every miss from now on
+                # (detecting infeasibility costs OSQP many iterations, so do not try
+                # again), and this time every point, so only the boxes are hard and the
+                # problem is feasible whatever the half-planes.
                 self.soft_above = 0.0
-                sol = qp.solve(ref[1:-1], hp, delta, soft_above=0.0)
+                sol = qp.solve(ref[1:-1], hp, delta, soft_above=-np.inf)
             iterations += 1
             if not sol.usable or not np.all(np.isfinite(sol.x)):
                 return PlanResult(
@@ -321,6 +337,19 @@ class _Loop:
             candidates.append((cost, iterations, ref))
             flat = abs(prev_cost - cost) <= config.tolerance * abs(prev_cost)
             still = moved <= MOVE_TOLERANCE * self.scale
+            if (flat or still) and self.pointwise:
+                # The seed's answer: kept when its segments pass the exact check too
+                # (the pieces over-approximate the obstacles), else the segment sets
+                # take it from here.
+                if self.checker.path_is_free(ref):
+                    why = ('the cost stopped decreasing' if flat
+                           else 'the points stopped moving')
+                    return self._ok(ref, iterations, iterations, costs,
+                                    why + ' (point-wise sets, as in the seed)',
+                                    converged=True)
+                self.pointwise = False
+                prev_cost = cost
+                continue
             if (flat or still) and self.checker.path_is_free(ref):
                 why = 'the cost stopped decreasing' if flat else 'the points stopped moving'
                 return self._ok(ref, iterations, iterations, costs, why, converged=True)

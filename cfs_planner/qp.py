@@ -305,12 +305,10 @@ class PathQP:
         """
         ref = np.asarray(ref, dtype=float).reshape(self.n, 2)
         n = self.n
-        seg = halfplanes.segment
         num = len(halfplanes)
         # Every (half-plane, interior endpoint) incidence becomes one row of that point.
         if num:
-            both = np.concatenate([seg, seg + 1])            # path index of the endpoint
-            which = np.concatenate([np.arange(num), np.arange(num)])
+            both, which = halfplanes.incidences()            # path index of the endpoint
             inner = (both >= 1) & (both <= n)
             point = both[inner] - 1
             which = which[inner]

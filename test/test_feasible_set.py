@@ -190,3 +190,54 @@ def test_penetration_normal_is_an_exit_direction(piece, a, b):
         m = np.array([w[1] - v[1], v[0] - w[0]]) / np.linalg.norm(w - v)
         depth = (pts @ m).max() - min(m @ a, m @ b)
         assert shift <= depth + 1e-9
+
+
+def test_a_segment_through_overlapping_circles_is_pushed_to_one_side():
+    """Centres on both sides of the segment: per-circle normals would point both ways."""
+    model = assemble('circle', [np.array([[1.0, 0.1]]), np.array([[1.6, -0.1]])],
+                     [0.4, 0.4], [1, 1])
+    path = np.array([[0.0, 0.0], [3.0, 0.0]])
+    hp = segment_halfplanes(path, model, 0.0)
+    assert len(hp) == 2
+    side = hp.normal[:, 1]
+    assert np.all(side > 0.99) or np.all(side < -0.99)  # both the same way
+    # A point satisfying both exists (the old opposite normals left none).
+    y = np.max(hp.offset * np.sign(side))
+    assert np.all(hp.normal @ np.array([1.3, np.sign(side[0]) * y]) >= hp.offset - 1e-12)
+    # Each half-plane still keeps the segment out of its disc.
+    for k in range(2):
+        c, r = model.vertices[hp.piece[k], 0], model.radii[hp.piece[k]]
+        assert hp.offset[k] - hp.normal[k] @ c >= r - 1e-12
+
+
+def test_a_violated_half_plane_pointing_out_of_the_bounds_is_replaced():
+    """A wall standing on the floor: its bottom edge's normal leaves no room above y=0."""
+    wall = np.array([[6.0, 0.0], [6.3, 0.0], [6.3, 4.6], [6.0, 4.6]])
+    model = assemble('polygon', [wall], [0.0], [3])
+    path = np.array([[5.9, 0.001], [6.4, 0.002]])
+    box = (np.array([0.001, 0.001]), np.array([12.0, 6.0]))
+    plain = segment_halfplanes(path, model, 0.001)
+    fixed = segment_halfplanes(path, model, 0.001, box=box)
+    assert plain.normal[0] @ [0, -1] > 0.99  # out through the floor
+    n = fixed.normal[0]
+    room = max(n[0] * box[0][0], n[0] * box[1][0]) + max(n[1] * box[0][1], n[1] * box[1][1])
+    assert room >= fixed.offset[0]
+    support = max(n @ v for v in wall)
+    assert fixed.offset[0] == pytest.approx(support + 0.001)
+
+
+def test_point_halfplanes_bind_each_point_alone():
+    from cfs_planner.feasible_set import point_halfplanes
+    model = assemble('circle', [np.array([[2.0, 0.0]])], [0.5], [1])
+    path = np.array([[0.0, 0.0], [2.0, 0.8], [4.0, 0.8], [6.0, 0.0]])
+    hp = point_halfplanes(path, model, 0.0, reach=1.0)
+    assert len(hp) == 1 and hp.segment[0] == 1 and hp.ends[0] == 1
+    np.testing.assert_allclose(hp.normal[0], [0.0, 1.0], atol=1e-12)  # the seed's tangent
+    assert hp.offset[0] == pytest.approx(0.5)
+    points, rows = hp.incidences()
+    assert points.tolist() == [1] and rows.tolist() == [0]
+    moved = path.copy()
+    moved[2] = [2.0, 0.0]  # inside, but point 2 is not bound by this half-plane
+    assert hp.violation(moved)[0] == 0.0
+    moved[1] = [2.0, 0.2]
+    assert hp.violation(moved)[0] == pytest.approx(0.3)

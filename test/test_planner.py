@@ -81,6 +81,52 @@ def test_seed_scene_straight_initialisation(seed):
     assert 'straight' in result.reason
 
 
+@pytest.mark.parametrize('n', [10, 50])
+def test_seed_faithful_configuration_converges_like_the_seed(seed, n):
+    """Circles and the straight line (the seed's own method), at its 10 waypoints and 50."""
+    qp.POOL.clear()
+    result = plan(seed, PlannerConfig(obstacle_model='circle', initialization='straight',
+                                      num_waypoints=n))
+    assert result.status is Status.OK, result.reason
+    assert_collision_free(seed, result.path)
+    assert result.path.shape == (n + 2, 2)
+    assert result.length < 1.15 * SEED_OPTIMUM
+    if n == 50:  # the seed's point-wise sets already give a free path
+        assert result.iterations <= 15 and 'point-wise' in result.reason
+
+
+@pytest.mark.parametrize('name, model', [('dense_field', 'circle'), ('nonconvex', 'circle'),
+                                         ('maze', 'polygon')])
+def test_a_trapped_straight_line_is_not_converged_never_solver_failed(name, model):
+    """Slacks on every violated point: the QP stays feasible, whatever the half-planes."""
+    qp.POOL.clear()
+    scene = load_scene(SCENES / f'{name}.yaml')
+    result = plan(scene, PlannerConfig(obstacle_model=model, initialization='straight',
+                                       max_iterations=15))
+    assert result.status in (Status.OK, Status.NOT_CONVERGED), result.reason
+    if result.ok:
+        assert_collision_free(scene, result.path)
+    else:
+        assert 'iteration limit' in result.reason and 'exact check' in result.reason
+
+
+def test_primal_infeasible_inaccurate_is_retried_with_every_point_soft(seed, monkeypatch):
+    calls = []
+    real = qp.PathQP.solve
+
+    def solve(self, ref, hp, delta, soft_above=0.0):
+        calls.append(soft_above)
+        if len(calls) == 1:
+            return qp.QPSolution(np.full((self.n, 2), np.nan), 'primal infeasible inaccurate',
+                                 False, float('nan'), 100)
+        return real(self, ref, hp, delta, soft_above)
+
+    monkeypatch.setattr(qp.PathQP, 'solve', solve)
+    result = plan(seed, PlannerConfig(initialization='straight'))
+    assert result.status is Status.OK, result.reason
+    assert calls[1] == -np.inf and all(c == 0.0 for c in calls[2:])
+
+
 def test_disc_robot_keeps_its_radius():
     scene = load_scene(SCENES / 'disc_robot.yaml')
     assert scene.robot_radius > 0

@@ -187,3 +187,18 @@ def test_osqp_raising_is_a_failed_solution_and_the_next_solve_recovers(monkeypat
     monkeypatch.setattr(type(qp._solver), 'solve', real)
     again = qp.solve(ref, NONE, 10.0)
     assert again.ok and np.all(np.isfinite(again.x))
+
+
+def test_a_half_plane_binding_one_end_leaves_the_other_free():
+    start, goal = np.array([0.0, 0.0]), np.array([3.0, 0.0])
+    qp = PathQP(start, goal, 2, 1.0, 0.0, 0.0, [-10, -10], [10, 10])
+    hp = halfplanes([1], [[0.0, 1.0]], [0.5])
+    one = HalfPlanes(hp.segment, hp.piece, hp.normal, hp.offset, hp.distance,
+                     hp.penetrating, np.array([1]))  # point 1 only
+    ref = np.array([[1.0, 1.0], [2.0, 1.0]])
+    sol = qp.solve(ref, one, 10.0)
+    assert sol.ok
+    assert sol.x[0, 1] == pytest.approx(0.5, abs=1e-4)
+    assert sol.x[1, 1] < 0.4  # not bound: pulled down towards the straight line
+    both = qp.solve(ref, hp, 10.0)
+    assert both.x[1, 1] == pytest.approx(0.5, abs=1e-4)
