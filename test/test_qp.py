@@ -202,3 +202,19 @@ def test_a_half_plane_binding_one_end_leaves_the_other_free():
     assert sol.x[1, 1] < 0.4  # not bound: pulled down towards the straight line
     both = qp.solve(ref, hp, 10.0)
     assert both.x[1, 1] == pytest.approx(0.5, abs=1e-4)
+
+
+def test_osqp_prints_nothing_with_or_without_active_constraints(capfd):
+    """OSQP prints 'Polishing not needed' (verbose off) when it polishes with no active row."""
+    start, goal = np.array([0.0, 0.0]), np.array([3.0, 0.0])
+    qp = PathQP(start, goal, 3, 1.0, 0.01, 0.0, [-10, -10], [10, 10],
+                settings={'polishing': True})
+    ref = np.array([[1.0, 0.5], [2.0, 0.5], [2.5, 0.2]])
+    assert qp.solve(ref, NONE, 10.0).ok                              # no half-plane
+    far = halfplanes([1, 2], [[0.0, 1.0], [0.0, 1.0]], [-5.0, -5.0])
+    assert qp.solve(ref, far, 10.0).ok                               # none active
+    near = halfplanes([1], [[0.0, 1.0]], [0.4])
+    assert qp.solve(ref, near, 10.0).ok                              # active
+    assert qp.solve(ref, near, 10.0, soft_above=-np.inf).usable      # every point soft
+    out, _ = capfd.readouterr()  # Python's sys.stdout (where OSQP prints) and fd 1
+    assert out == ''
