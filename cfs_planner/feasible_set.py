@@ -245,7 +245,7 @@ def _pair_geometry(a, b, data, polygon, scale):
 
 
 def segment_halfplanes(path: np.ndarray, model, inflation: float, reach=np.inf,
-                       box=None) -> HalfPlanes:
+                       box=None, tolerance: float = 0.0) -> HalfPlanes:
     """
     Half-planes keeping every segment of the next path out of every piece within reach.
 
@@ -256,7 +256,9 @@ def segment_halfplanes(path: np.ndarray, model, inflation: float, reach=np.inf,
     ``box`` (``(lower, upper)``, each (2,)): the region every point is confined to; a
     violated half-plane that lies wholly outside it (the penetration axis of an obstacle
     that touches the bounds, pointing out of them) is replaced by the best axis that
-    leaves room inside it.
+    leaves room inside it. Only pairs that the reference misses by more than ``tolerance``
+    count as violated there (a path resting on its half-planes misses them by the QP's
+    tolerance).
     """
     path = np.asarray(path, dtype=float)
     num_segments = path.shape[0] - 1
@@ -277,7 +279,7 @@ def segment_halfplanes(path: np.ndarray, model, inflation: float, reach=np.inf,
         seg[keep], piece[keep], normal[keep], support[keep], distance[keep],
         penetrating[keep], radii[keep])
     if seg.size:
-        violated = penetrating | (distance < radii + float(inflation))
+        violated = penetrating | (distance < radii + float(inflation) - tolerance)
         _one_side(path, seg, arrays.data[piece], radii + float(inflation), normal, support,
                   violated)
         if box is not None:
@@ -288,7 +290,7 @@ def segment_halfplanes(path: np.ndarray, model, inflation: float, reach=np.inf,
 
 
 def point_halfplanes(path: np.ndarray, model, inflation: float, reach=np.inf,
-                     box=None) -> HalfPlanes:
+                     box=None, tolerance: float = 0.0) -> HalfPlanes:
     """
     Return the seed's convex feasible sets: half-planes of each interior point alone.
 
@@ -324,7 +326,7 @@ def point_halfplanes(path: np.ndarray, model, inflation: float, reach=np.inf,
         penetrating[keep], radii[keep])
     if box is not None and idx.size:
         _inside_box(path, idx + 1, arrays.data[piece], radii + float(inflation), normal,
-                    support, penetrating | (distance < radii + float(inflation)), box,
+                    support, penetrating | (distance < radii + float(inflation) - tolerance), box,
                     points=True)
     offset = support + radii + float(inflation)
     # Point i + 1 of the path is the first end of segment i + 1.

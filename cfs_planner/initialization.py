@@ -39,6 +39,8 @@ MAX_QUAD_SEGS = 8
 ROADMAP_CACHE_SIZE = 16
 # The least search margin, in float tolerances (1e-9 of the scene size).
 ZERO_WIDTH_FACTOR = 4.0
+# Sine of the turning angle below which a polyline vertex is no corner.
+COLLINEAR_TOLERANCE = 1e-9
 # Rays cast from a start or goal inside the search margin to find its way into free space.
 EXIT_RAYS = 32
 # Relative size (sine of the angle) below which a line counts as running along an edge.
@@ -621,7 +623,8 @@ def resample_keep_corners(polyline, n: int, exact: bool = False) -> np.ndarray:
     corners (interior vertices) are always kept and the remaining ``n - corners`` points
     are spread over the legs in proportion to their lengths, evenly within each leg, so
     m = n; when the polyline has more corners than ``n``, all of them are kept and the
-    result has more than ``n`` interior points (m = corners). With ``exact`` the result
+    result has more than ``n`` interior points (m = corners). Collinear vertices (within
+    ``COLLINEAR_TOLERANCE``) are not corners. With ``exact`` the result
     always has m = n: surplus corners with the smallest turning angles are dropped first
     (the polyline then changes, so check it again). Repeated vertices are merged; a
     zero-length polyline gives ``n`` copies of its point.
@@ -636,6 +639,15 @@ def resample_keep_corners(polyline, n: int, exact: bool = False) -> np.ndarray:
     pts = pts[keep]
     if len(pts) == 1:
         return np.repeat(pts, n + 2, axis=0)
+    if len(pts) > 2:
+        # Collinear vertices (the evenly spread points of a previous path) are no corners.
+        e = np.diff(pts, axis=0)
+        cross = np.abs(e[:-1, 0] * e[1:, 1] - e[:-1, 1] * e[1:, 0])
+        dot = np.sum(e[:-1] * e[1:], axis=1)
+        size = np.hypot(*e[:-1].T) * np.hypot(*e[1:].T)
+        straight = (cross <= COLLINEAR_TOLERANCE * size) & (dot > 0)
+        if straight.any():
+            pts = pts[np.r_[True, ~straight, True]]
     if exact and len(pts) - 2 > n:
         e = np.diff(pts, axis=0)
         turn = np.abs(np.arctan2(e[:-1, 0] * e[1:, 1] - e[:-1, 1] * e[1:, 0],
@@ -671,15 +683,41 @@ def global_init(scene, num_waypoints: int, config=None,
     None means no path exists at the search inflation (start and goal lie in different
     free components, or the start or goal is not free). The result has
     ``num_waypoints + 2`` rows unless the shortest polyline has more corners than
-    ``num_waypoints``: then every corner is kept and the path is longer (see
+    ``num_waypoints`` and dropping them (flattest first, see :func:`reduce_corners`) would
+    collide: then the corners that must stay are kept and the path is longer (see
     :func:`resample_keep_corners`). Its segments keep ``robot_radius + search_margin``
     from every obstacle, except legs to a start or goal that is itself closer than that
-    (those are checked exactly).
+    (those are checked exactly, as are the segments that replace dropped corners).
     """
+    if checker is None:
+        checker = CollisionChecker(scene)
     poly = shortest_polyline(scene, config, checker)
     if poly is None:
         return None
-    return resample_keep_corners(poly, num_waypoints)
+    return resample_keep_corners(reduce_corners(poly, num_waypoints, checker), num_waypoints)
+
+
+def reduce_corners(polyline, n: int, checker: CollisionChecker) -> np.ndarray:
+    """
+    Drop corners of ``polyline``, flattest first, while it has more than ``n`` of them.
+
+    A corner is dropped only when the segment that replaces it is collision-free
+    (``checker``), so the result stays free if the input is; it has more than ``n``
+    corners only when no remaining corner can go.
+    """
+    pts = np.asarray(polyline, dtype=float).reshape(-1, 2)
+    while len(pts) - 2 > n:
+        e = np.diff(pts, axis=0)
+        turn = np.abs(np.arctan2(e[:-1, 0] * e[1:, 1] - e[:-1, 1] * e[1:, 0],
+                                 np.sum(e[:-1] * e[1:], axis=1)))
+        order = np.argsort(turn, kind='stable') + 1
+        # The new segment joins two points inside the (convex) bounds: only the
+        # obstacles can block it.
+        ok = np.flatnonzero(checker.segments_clear(pts[order - 1], pts[order + 1]))
+        if ok.size == 0:
+            break
+        pts = np.delete(pts, int(order[ok[0]]), axis=0)
+    return pts
 
 
 def inflated_pieces(model, extra: float, max_excess: Optional[float] = None):

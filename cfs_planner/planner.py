@@ -119,11 +119,10 @@ class Planner:
         if warm_start is not None:
             trimmed = trim_warm_start(warm_start, scene.start, scene.goal)
             if trimmed is not None and checker.path_is_free(trimmed):
-                # Exactly n points if that stays free (it may drop flat corners), else
-                # every corner kept (the same polyline, so still free).
-                path = initialization.resample_keep_corners(trimmed, n, exact=True)
-                if not checker.path_is_free(path):
-                    path = initialization.resample_keep_corners(trimmed, n)
+                # Exactly n points when dropping the flattest corners keeps it free, else
+                # as few more as the obstacles allow (still free).
+                path = initialization.resample_keep_corners(
+                    initialization.reduce_corners(trimmed, n, checker), n)
                 if config.initialization == 'straight':
                     return path, 'warm start'
                 # A removed or moved obstacle may have opened a shorter way that the old
@@ -221,6 +220,8 @@ class _Loop:
         # Points that miss their half-planes by less than this stay hard (a slack would
         # keep them a slack's width short of the half-plane for ever).
         self.soft_above = max(0.5 * float(config.safety_margin), SOFT_SPACINGS * spacing)
+        # Half-planes missed by less than this are not re-aimed (QP tolerance).
+        self.violated_above = 0.5 * float(config.safety_margin)
         # From the straight line, the seed's point-wise sets first (always feasible from
         # points out of the pieces: a monotone descent to a path of free points); then
         # the segment sets from there, which only have to fix the corners it cuts.
@@ -265,10 +266,12 @@ class _Loop:
             move = np.maximum(np.abs(lo - ref[1:-1]), np.abs(hi - ref[1:-1]))
             reach = np.sqrt(np.sum(move * move, axis=1)) * (1.0 + REACH_SLACK) \
                 + REACH_SLACK * self.scale
-            return point_halfplanes(ref, self.model, self.inflation, reach, self.box), delta
+            return point_halfplanes(ref, self.model, self.inflation, reach, self.box,
+                                    self.violated_above), delta
         lo, hi = qp.move_limits(ref[1:-1], delta)
         hp = self._relax_ends(segment_halfplanes(ref, self.model, self.inflation,
-                                                 self._reach(lo, hi, ref), self.box), ref)
+                                                 self._reach(lo, hi, ref), self.box,
+                                                 self.violated_above), ref)
         viol = hp.violation(ref) if len(hp) else np.zeros(0)
         if np.any(viol > 0):
             # Points that must move farther than the trust region to satisfy their
@@ -281,7 +284,8 @@ class _Loop:
                 delta = np.maximum(delta, need)
                 lo, hi = qp.move_limits(ref[1:-1], delta)
                 hp = self._relax_ends(segment_halfplanes(
-                    ref, self.model, self.inflation, self._reach(lo, hi, ref), self.box), ref)
+                    ref, self.model, self.inflation, self._reach(lo, hi, ref), self.box,
+                    self.violated_above), ref)
         return hp, delta
 
     def run(self) -> PlanResult:

@@ -5,8 +5,8 @@ import os
 from cfs_planner.collision import CollisionChecker
 from cfs_planner.config import PlannerConfig
 from cfs_planner.initialization import (
-    _roadmap, free_space, global_init, inflate, inflated_pieces, resample_keep_corners,
-    search_margin, shortest_polyline, straight_init)
+    _roadmap, free_space, global_init, inflate, inflated_pieces, reduce_corners,
+    resample_keep_corners, search_margin, shortest_polyline, straight_init)
 from cfs_planner.obstacle_model import build_obstacle_model
 from cfs_planner.scene import Bounds, make_obstacle, Scene
 from cfs_planner.scene_file import load_scene
@@ -376,3 +376,37 @@ def test_random_polygon_scenes_against_brute_force(rings, radius):
         return
     assert checker.first_collision(poly) is None
     assert length(poly) == pytest.approx(brute, abs=1e-9) or length(poly) < brute
+
+
+def test_collinear_points_are_no_corners():
+    """A previous CFS path has evenly spread collinear points: they must not count."""
+    line = np.array([[0, 0], [1, 0], [2, 0], [3, 0], [3, 1], [3, 2]], dtype=float)
+    out = resample_keep_corners(line, 3)
+    assert out.shape == (5, 2)
+    assert any(np.array_equal(p, [3, 0]) for p in out)  # the one real corner
+    assert resample_keep_corners(line, 1).tolist() == [[0, 0], [3, 0], [3, 2]]
+    # Going back along the same line is a corner (a U-turn), not a straight point.
+    back = np.array([[0, 0], [2, 0], [1, 0]], dtype=float)
+    assert resample_keep_corners(back, 1).tolist() == [[0, 0], [2, 0], [1, 0]]
+
+
+def test_reduce_corners_drops_only_what_stays_free():
+    block = make_obstacle(1, [[1, 0], [2, 0], [2, 1], [1, 1]])
+    scene = Scene(Bounds(0, 0, 4, 3), (0, 0.5), (3, 0.5), (block,))
+    checker = CollisionChecker(scene)
+    over = np.array([[0, 0.5], [1, 1.001], [1.5, 1.2], [2, 1.001], [3, 0.5]])
+    out = reduce_corners(over, 0, checker)
+    # The flattest corner (1.5, 1.2) goes; the two at the block's corners must stay.
+    assert out.tolist() == [[0, 0.5], [1, 1.001], [2, 1.001], [3, 0.5]]
+    assert checker.path_is_free(out)
+    assert reduce_corners(over, 3, checker).shape == (5, 2)  # already few enough
+
+
+def test_disc_robot_initial_path_has_fewer_surplus_corners():
+    scene = load_scene(os.path.join(SCENES, 'disc_robot.yaml'))
+    checker = CollisionChecker(scene)
+    poly = shortest_polyline(scene, CFG, checker)
+    assert len(poly) - 2 > 10
+    path = global_init(scene, 10, CFG, checker)
+    assert checker.path_is_free(path)
+    assert len(path) - 2 < len(poly) - 2  # some round-inflation corners dropped

@@ -127,6 +127,16 @@ def test_primal_infeasible_inaccurate_is_retried_with_every_point_soft(seed, mon
     assert calls[1] == -np.inf and all(c == 0.0 for c in calls[2:])
 
 
+@pytest.mark.parametrize('name', ['dense_field', 'thin_walls'])
+def test_few_waypoints_from_the_global_search_converge_quickly(name):
+    """A path resting on its half-planes (QP tolerance) must not be re-aimed as violating."""
+    scene = load_scene(SCENES / f'{name}.yaml')
+    result = plan(scene, PlannerConfig(num_waypoints=10))
+    assert result.status is Status.OK, result.reason
+    assert result.converged and result.iterations <= 15, result.reason
+    assert_collision_free(scene, result.path)
+
+
 def test_disc_robot_keeps_its_radius():
     scene = load_scene(SCENES / 'disc_robot.yaml')
     assert scene.robot_radius > 0
@@ -136,7 +146,9 @@ def test_disc_robot_keeps_its_radius():
 
 
 def test_u_trap_global_succeeds_where_straight_fails_or_detours():
-    scene = load_scene(SCENES / 'u_trap.yaml')
+    # Deep in the U (from the shipped start, 4.5 m, the seed's point-wise phase now
+    # finds the opening: 11.25 m against 11.08 m from the global search).
+    scene = load_scene(SCENES / 'u_trap.yaml').replace(start=(5.5, 4.0))
     good = plan(scene)
     assert good.status is Status.OK, good.reason
     assert_collision_free(scene, good.path)
