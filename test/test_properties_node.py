@@ -21,6 +21,8 @@ from ros_fixtures import crossing, points_of
 pytestmark = pytest.mark.ros
 
 NAN = float('nan')
+# A step is handled in well under a second; a stuck node fails fast (hypothesis replays).
+STEP_TIMEOUT = 10.0
 
 
 def valid_region(points):
@@ -51,7 +53,9 @@ def polygons(draw, width, height):
                (cx - w / 2, cy + h / 2)]
     if draw(st.booleans()):
         pts = pts[::-1]
-    return [(round(x, 3), round(y, 3)) for x, y in pts]
+    # Point32 carries float32: send values that survive it exactly, so the test's
+    # polygons are the node's polygons to the last bit.
+    return [(float(np.float32(round(x, 3))), float(np.float32(round(y, 3)))) for x, y in pts]
 
 
 @st.composite
@@ -129,10 +133,19 @@ def test_the_latest_plan_is_always_empty_or_free_of_the_obstacles_held(ros_harne
             held = dict(node._dynamic)
             return (set(held) == set(expected) and node._start == start
                     and node._goal == goal and sum(node.rejected.values()) >= rejected
-                    and all(held[oid].polygon.symmetric_difference(region).area < 1e-6
+                    and all(held[oid].polygon.hausdorff_distance(region) < 1e-9
                             for oid, region in expected.items()))
-        h.wait_for(holds, 'the node to take the step')
-        h.wait_for(lambda: watch.idle(probe), 'the node to plan and publish')
+        try:
+            h.wait_for(holds, 'the node to take the step', timeout=STEP_TIMEOUT)
+            h.wait_for(lambda: watch.idle(probe), 'the node to plan and publish',
+                       timeout=STEP_TIMEOUT)
+        except AssertionError as err:
+            raise AssertionError(
+                f'{err}: holds {sorted(node._dynamic)} (expected {sorted(expected)}), start '
+                f'{node._start} ({start}), goal {node._goal} ({goal}), rejected '
+                f'{node.rejected} (>= {rejected}), busy {watch.busy}, version '
+                f'{node._version}/{node._planned_version}, paths {len(probe.paths)}/'
+                f'{watch.published}') from None
 
     def check(model, bounds):
         latest = points_of(probe.paths[-1]) if probe.paths else np.zeros((0, 2))
@@ -141,7 +154,7 @@ def test_the_latest_plan_is_always_empty_or_free_of_the_obstacles_held(ros_harne
             problem = crossing(latest, regions, bounds=bounds)
             assert problem is None, problem
 
-    @settings(max_examples=15, deadline=None, database=None,
+    @settings(max_examples=20, deadline=None, database=None,
               suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
     @given(episodes())
     def episode(data):
@@ -171,11 +184,10 @@ def test_the_latest_plan_is_always_empty_or_free_of_the_obstacles_held(ros_harne
             elif kind == 'bad':
                 probe.send_obstacle(action[1], BAD[action[2]])
                 rejected += 1
-            elif kind == 'start':
-                probe.send_start(*action[1])
-                start = action[1]
-            elif kind == 'odom':
-                probe.send_odom(*action[1])
+            elif kind in ('start', 'odom') and action[1] != start:
+                # (a pose equal to the current one could be handled after the next pose
+                # on another topic, and the test could not tell when it was processed)
+                (probe.send_start if kind == 'start' else probe.send_odom)(*action[1])
                 start = action[1]
             elif kind == 'goal':
                 probe.send_goal(*action[1])
