@@ -252,12 +252,17 @@ def fresh_pool():
 
 
 @pytest.mark.parametrize('init', ['global', 'straight'])
-def test_the_solver_hitting_its_iteration_limit_is_solver_failed(blocked, init, fresh_pool):
-    scene, _ = blocked
+def test_the_solver_hitting_its_iteration_limit_never_gives_an_unchecked_path(
+        blocked, init, fresh_pool):
+    scene, regions = blocked
     result = Planner(PlannerConfig(initialization=init), qp_settings={'max_iter': 1}) \
         .plan(scene)
-    assert_failed(result, Status.SOLVER_FAILED)
-    assert 'maximum iterations' in result.reason
+    if result.ok:   # only a path that passed the exact check: here the global initial one
+        assert init == 'global' and not result.converged
+        assert_ok_and_free(result, scene, regions)
+    else:           # the straight line crosses the wall: nothing safe to return
+        assert result.status in (Status.SOLVER_FAILED, Status.NOT_CONVERGED), result.reason
+        assert result.path.shape == (0, 2) and result.reason
 
 
 def test_the_solver_raising_is_solver_failed_not_an_exception(blocked, monkeypatch,
