@@ -46,6 +46,7 @@ def measure(replans: int = 20, scene_path: Optional[str] = None) -> Dict:
     rclpy.init(context=context, domain_id=domain)
     executor = None
     executors = []
+    threads = []
     nodes = []
     try:
         node = PlannerNode(context=context, parameter_overrides=[
@@ -94,7 +95,9 @@ def measure(replans: int = 20, scene_path: Optional[str] = None) -> Dict:
         client_executor.add_node(client)
         executors.append(client_executor)
         for ex in (executor, client_executor):
-            threading.Thread(target=ex.spin, daemon=True).start()
+            spinner = threading.Thread(target=ex.spin, daemon=True)
+            spinner.start()
+            threads.append(spinner)
 
         def wait_for(pred, since, timeout):
             deadline = time.perf_counter() + timeout
@@ -173,6 +176,8 @@ def measure(replans: int = 20, scene_path: Optional[str] = None) -> Dict:
     finally:
         for ex in ([executor] if executor is not None else []) + executors:
             ex.shutdown(timeout_sec=2.0)
+        for spinner in threads:          # spinning ends before any node is destroyed
+            spinner.join(timeout=2.0)
         for n in nodes:
             try:
                 n.destroy_node()

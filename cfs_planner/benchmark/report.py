@@ -222,9 +222,13 @@ def targets(records, rows, refs, seed_replan: Optional[Dict], available: Dict) -
             continue
         v, lo = row['x_default_cold_geo'], row['x_default_cold_min']
         capped = f', {row["timed_out"]} runs stopped at the cap' if row['timed_out'] else ''
+        feasible = [s['cold_s'] / scenes[(k[0], DEFAULT)]['cold_s'] for k, s in scenes.items()
+                    if k[1] == name and s['feasible'] and (k[0], DEFAULT) in scenes]
+        on_feasible = (f'; feasible scenes only {_times(_geo(feasible))}, min '
+                       f'{_times(min(feasible))}' if feasible else '')
         out.append(_target(f'default faster than the {what} (same scenes, cold, geo-mean; '
                            f'min)', f'>= {goal:.0f}x',
-                           f'{_times(v)} (min {_times(lo)}{capped})', v >= goal))
+                           f'{_times(v)} (min {_times(lo)}{capped}{on_feasible})', v >= goal))
     if available.get('exact_vg', (True, ''))[0]:
         pairs = []
         for k, s in scenes.items():
