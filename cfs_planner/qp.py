@@ -367,7 +367,12 @@ class PathQP:
         z = np.array(res.x, dtype=float)
         finite = z.shape == (3 * n,) and bool(np.all(np.isfinite(z)))
         ok = finite and res.info.status_val == osqp.SolverStatus.OSQP_SOLVED
-        usable = ok or (finite and is_soft and res.info.status_val in _APPROXIMATE)
+        # An approximate answer is a usable next reference (every path is checked exactly
+        # before it is returned): of a soft problem always, of a hard one (a large scene
+        # where ADMM converges slowly) after a real effort of at least SOFT_MAX_ITER
+        # iterations. A non-finite answer or an error is a failure.
+        usable = ok or (finite and res.info.status_val in _APPROXIMATE
+                        and (is_soft or int(res.info.iter) >= SOFT_MAX_ITER))
         if z.shape == (3 * n,):
             x = z[:2 * n].reshape(n, 2)
             self.slack = np.maximum(z[2 * n:], 0.0)

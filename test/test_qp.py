@@ -218,3 +218,21 @@ def test_osqp_prints_nothing_with_or_without_active_constraints(capfd):
     assert qp.solve(ref, near, 10.0, soft_above=-np.inf).usable      # every point soft
     out, _ = capfd.readouterr()  # Python's sys.stdout (where OSQP prints) and fd 1
     assert out == ''
+
+
+def test_an_approximate_hard_answer_is_usable_only_after_a_real_effort(monkeypatch):
+    """Large scenes: ADMM may stop at its limit; after 1000+ iterations the answer is kept."""
+    import types
+    import osqp
+    start, goal = np.array([0.0, 0.0]), np.array([3.0, 0.0])
+    ref = np.array([[1.0, 0.6], [2.0, 0.6]])
+    hp = halfplanes([0, 1, 2], [[0.0, 1.0], [0.1, 1.0], [0.0, 1.0]], [0.5, 0.45, 0.5])
+    for iterations, usable in ((5, False), (4000, True)):
+        qp = PathQP(start, goal, 2, 1.0, 0.01, 0.0, [-10, -10], [10, 10])
+        info = types.SimpleNamespace(status='maximum iterations reached', iter=iterations,
+                                     status_val=osqp.SolverStatus.OSQP_MAX_ITER_REACHED)
+        answer = types.SimpleNamespace(x=np.array([1.0, 0.5, 2.0, 0.5, 0.0, 0.0]), info=info)
+        monkeypatch.setattr(qp._solver, 'solve', lambda raise_error=False: answer)
+        sol = qp.solve(ref, hp, 10.0)
+        assert not sol.ok and sol.usable is usable
+        np.testing.assert_allclose(sol.x, [[1.0, 0.5], [2.0, 0.5]])
