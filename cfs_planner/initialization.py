@@ -26,7 +26,6 @@ from cfs_planner.collision import CollisionChecker
 from cfs_planner.config import PlannerConfig
 from cfs_planner.obstacle_model import build_obstacle_model
 import numpy as np
-from scipy.spatial import cKDTree
 import shapely
 
 # The search inflates obstacles by robot_radius + SEARCH_MARGIN_FACTOR * safety_margin, so
@@ -42,14 +41,6 @@ ROADMAP_CACHE_SIZE = 16
 ZERO_WIDTH_FACTOR = 4.0
 # Sine of the turning angle below which a polyline vertex is no corner.
 COLLINEAR_TOLERANCE = 1e-9
-# Above this many graph nodes, edges are only searched within PRUNE_SPACINGS average node
-# spacings (the search stays near-linear in the obstacle count; the CFS loop straightens
-# the few extra corners).
-PRUNE_NODES = 4000
-PRUNE_SPACINGS = 40.0
-# In a large graph, legs from the start and to the goal go to the nearby nodes, at least
-# this many (the radius doubles until there are).
-END_CANDIDATES = 32
 # Rays cast from a start or goal inside the search margin to find its way into free space.
 EXIT_RAYS = 32
 # Relative size (sine of the angle) below which a line counts as running along an edge.
@@ -62,10 +53,8 @@ class _Roadmap:
 
     Free space is the bounds shrunk by ``inflation`` minus the union of the inflated
     obstacles (touching obstacles leave no gap); its reflex vertices are the graph nodes.
-    Visibility is one vectorised STRtree query of line segments against the inflated
-    obstacles shrunk by a float tolerance, so touching or running along the free space
-    boundary is allowed; the cost grows with the obstacles near a segment, not with the
-    size of the whole free space.
+    Visibility is one vectorised ``covers`` over line segments of the prepared free space
+    grown by a float tolerance, so touching or running along its boundary is allowed.
     """
 
     def __init__(self, scene, inflation: float, max_excess: float):
@@ -75,39 +64,23 @@ class _Roadmap:
         hi_x, hi_y = b.max_x - inflation, b.max_y - inflation
         scale = max(b.max_x - b.min_x, b.max_y - b.min_y, 1.0)
         eps = 1e-9 * scale
-        self.eps = eps
-        self.box_tol = (lo_x - eps, lo_y - eps, hi_x + eps, hi_y + eps)
-        self._free_tol = None
         if lo_x > hi_x or lo_y > hi_y:
-            self.free = shapely.Polygon()
-            blockers = np.zeros(0, dtype=object)
+            self.free = self.free_tol = shapely.Polygon()
         else:
             box = shapely.box(lo_x, lo_y, hi_x, hi_y)
+            box_tol = shapely.box(lo_x - eps, lo_y - eps, hi_x + eps, hi_y + eps)
             polys = [ob.polygon for ob in scene.obstacles]
             if polys:
-                grown = inflate(polys, inflation, max_excess)
-                self.free = free_space(box, grown)
-                # Segments between nodes (vertices of ``free``) may touch the grown
-                # obstacles, never enter them: test against them shrunk by a tolerance.
-                blockers = shapely.buffer(grown, -eps, join_style='mitre')
-                blockers = blockers[~shapely.is_empty(blockers)]
+                self.free = free_space(box, inflate(polys, inflation, max_excess))
+                # Free space grown by a float tolerance: visibility is tested against it,
+                # so segments between nodes (vertices of ``free``) never meet its boundary
+                # (robust, and in GEOS much faster than boundary contact).
+                self.free_tol = self.free.buffer(eps, join_style='mitre')
             else:
-                self.free = box
-                blockers = np.zeros(0, dtype=object)
-        self.blockers = blockers
-        self.tree = shapely.STRtree(blockers)
+                self.free, self.free_tol = box, box_tol
+        shapely.prepare(self.free_tol)
         self._nodes()
         self.lock = threading.Lock()
-
-    @property
-    def free_tol(self):
-        """Free space grown by the float tolerance (prepared; for checks and tests)."""
-        if self._free_tol is None:
-            geom = self.free.buffer(self.eps, join_style='mitre') if not self.free.is_empty \
-                else self.free
-            shapely.prepare(geom)
-            self._free_tol = geom
-        return self._free_tol
 
     def _nodes(self):
         """Reflex vertices of free space, with their ring neighbours for the tangent test."""
@@ -135,13 +108,7 @@ class _Roadmap:
         self.rel_a = self.prev - self.nodes
         self.rel_b = self.next - self.nodes
         k = len(self.nodes)
-        self.reach = None
-        self.kdtree = None
-        if k > PRUNE_NODES:
-            x0, y0, x1, y1 = self.box_tol
-            self.reach = PRUNE_SPACINGS * math.sqrt(max((x1 - x0) * (y1 - y0), 0.0) / k)
-            self.kdtree = cKDTree(self.nodes)
-        self.vis = {}  # node -> status (0 unknown, 1 visible, 2 blocked) per candidate
+        self.vis = np.zeros((k, k), dtype=np.int8)  # 0 unknown, 1 visible, 2 blocked
         self.cand = {}  # node -> nodes tangent-compatible with it
         self.leg_memo = {}  # (x, y, clearance) -> leg status per node, for the goal
 
@@ -149,31 +116,16 @@ class _Roadmap:
         """Return the nodes v whose line to node u is tangent at both ends (memoised)."""
         cand = self.cand.get(u)
         if cand is None:
-            if self.kdtree is None:
-                near = np.arange(len(self.nodes))
-            else:
-                # A large graph: only edges to nodes nearby (a long edge through a dense
-                # field is almost always blocked, and testing them all is quadratic).
-                near = np.asarray(self.kdtree.query_ball_point(self.nodes[u], self.reach),
-                                  dtype=np.int64)
-            d = self.nodes[near] - self.nodes[u]
+            d = self.nodes - self.nodes[u]
             ok = _tangent_at(self.rel_a[u], self.rel_b[u], d) \
-                & _tangent_at(self.rel_a[near], self.rel_b[near], -d)
-            ok &= near != u
-            cand = near[ok]
+                & _tangent_at(self.rel_a, self.rel_b, -d)
+            ok[u] = False
+            cand = np.flatnonzero(ok)
             self.cand[u] = cand
         return cand
 
-    def _in_box(self, pts) -> np.ndarray:
-        x0, y0, x1, y1 = self.box_tol
-        return (pts[:, 0] >= x0) & (pts[:, 0] <= x1) & (pts[:, 1] >= y0) & (pts[:, 1] <= y1)
-
     def covers_point(self, p) -> bool:
-        """Tell whether ``p`` lies in free space (within the float tolerance)."""
-        p = np.asarray(p, dtype=float).reshape(1, 2)
-        if self.free.is_empty or not self._in_box(p)[0]:
-            return False
-        return self.tree.query(shapely.Point(p[0]), predicate='intersects').size == 0
+        return bool(self.free_tol.covers(shapely.Point(float(p[0]), float(p[1]))))
 
     def segments_visible(self, a, b) -> np.ndarray:
         """Tell for each segment a[i] -> b[i] whether it stays in free space."""
@@ -181,20 +133,13 @@ class _Roadmap:
         b = np.asarray(b, dtype=float).reshape(-1, 2)
         if len(a) == 0 or self.free.is_empty:
             return np.zeros(len(a), dtype=bool)
-        # The box is convex: a segment between two points in it stays in it.
-        out = self._in_box(a) & self._in_box(b)
-        if not out.any() or len(self.blockers) == 0:
-            return out
-        idx = np.flatnonzero(out)
-        same = np.all(a[idx] == b[idx], axis=1)
-        geoms = np.empty(len(idx), dtype=object)
+        same = np.all(a == b, axis=1)
+        out = np.empty(len(a), dtype=bool)
         if same.any():
-            geoms[same] = shapely.points(a[idx[same]])
+            out[same] = shapely.covers(self.free_tol, shapely.points(a[same]))
         if (~same).any():
-            geoms[~same] = shapely.linestrings(np.stack([a[idx[~same]], b[idx[~same]]],
-                                                        axis=1))
-        hit = self.tree.query(geoms, predicate='intersects')[0]
-        out[idx[hit]] = False
+            lines = shapely.linestrings(np.stack([a[~same], b[~same]], axis=1))
+            out[~same] = shapely.covers(self.free_tol, lines)
         return out
 
 
@@ -560,20 +505,6 @@ def _ends(rm, point, checker, margin, memo):
     return out
 
 
-def _end_candidates(rm: _Roadmap, point) -> np.ndarray:
-    """Return the nodes a leg from ``point`` may go to (nearby ones in a large graph)."""
-    nodes = rm.nodes
-    if rm.kdtree is None:
-        return np.flatnonzero(_tangent_at(rm.rel_a, rm.rel_b, point - nodes))
-    radius = rm.reach
-    while True:
-        near = np.asarray(rm.kdtree.query_ball_point(point, radius), dtype=np.int64)
-        near = near[_tangent_at(rm.rel_a[near], rm.rel_b[near], point - nodes[near])]
-        if len(near) >= END_CANDIDATES or len(near) == len(nodes) or radius > 1e3 * rm.reach:
-            return np.sort(near)
-        radius *= 2.0
-
-
 def _direct_clear(a: _End, b: _End, checker) -> bool:
     """Tell whether the line between two end points is clear (exactly where needed)."""
     if a.legs.inside and b.legs.inside:
@@ -613,17 +544,13 @@ def _astar(rm: _Roadmap, start, goal, checker, margin):
                 cost = src.cost + tgt.cost + float(np.hypot(*(src.point - tgt.point)))
                 heap.append((cost, -1, _DIRECT, cost, s, t))
     h = np.hypot(nodes[:, 0] - goal[0], nodes[:, 1] - goal[1])
-    to_goal = []
-    for tgt in targets:
-        mask = np.zeros(n, dtype=bool)
-        mask[_end_candidates(rm, tgt.point)] = True
-        to_goal.append(mask)
+    to_goal = [_tangent_at(rel_a, rel_b, tgt.point - nodes) for tgt in targets]
     g = np.full(n, np.inf)
     parent = np.full(n, -1, dtype=np.int64)
     origin = np.zeros(n, dtype=np.int64)
     closed = np.zeros(n, dtype=bool)
     for s, src in enumerate(sources):
-        cand = _end_candidates(rm, src.point)
+        cand = np.flatnonzero(_tangent_at(rel_a, rel_b, src.point - nodes))
         d0 = src.cost + np.hypot(nodes[cand, 0] - src.point[0], nodes[cand, 1] - src.point[1])
         heap.extend((float(d + h[k]), int(k), _FROM_START, float(d), s, 0)
                     for k, d in zip(cand, d0))
@@ -658,29 +585,28 @@ def _astar(rm: _Roadmap, start, goal, checker, margin):
             if to_goal[t][u] and _cross(incoming, tgt.point - here) * side >= 0:
                 gt = gu + float(np.hypot(*(tgt.point - here)))
                 heapq.heappush(heap, (gt + tgt.cost, u, _TO_GOAL, gu, origin[u], t))
-        cand = rm.tangent_candidates(u)
-        pos = np.flatnonzero(~closed[cand])
-        d = nodes[cand[pos]] - here
+        idx = rm.tangent_candidates(u)
+        idx = idx[~closed[idx]]
+        d = nodes[idx] - here
         keep = _cross(incoming, d) * side >= 0
-        pos, d = pos[keep], d[keep]
-        if pos.size == 0:
+        idx, d = idx[keep], d[keep]
+        if idx.size == 0:
             continue
         newg = gu + np.hypot(d[:, 0], d[:, 1])
-        better = newg < g[cand[pos]]
-        pos, newg = pos[better], newg[better]
-        if pos.size == 0:
+        better = newg < g[idx]
+        idx, newg = idx[better], newg[better]
+        if idx.size == 0:
             continue
         with rm.lock:
-            status = vis.get(u)
-            if status is None:
-                status = vis[u] = np.zeros(len(cand), dtype=np.int8)
-            unknown = pos[status[pos] == 0]
+            unknown = idx[vis[u, idx] == 0]
             if unknown.size:
                 ok = rm.segments_visible(np.broadcast_to(here, (unknown.size, 2)),
-                                         nodes[cand[unknown]])
-                status[unknown] = np.where(ok, 1, 2)
-            visible = status[pos] == 1
-        idx, newg = cand[pos[visible]], newg[visible]
+                                         nodes[unknown])
+                vals = np.where(ok, 1, 2).astype(np.int8)
+                vis[u, unknown] = vals
+                vis[unknown, u] = vals
+            visible = vis[u, idx] == 1
+        idx, newg = idx[visible], newg[visible]
         g[idx] = newg
         parent[idx] = u
         origin[idx] = origin[u]

@@ -410,38 +410,3 @@ def test_disc_robot_initial_path_has_fewer_surplus_corners():
     path = global_init(scene, 10, CFG, checker)
     assert checker.path_is_free(path)
     assert len(path) - 2 < len(poly) - 2  # some round-inflation corners dropped
-
-
-@pytest.mark.parametrize('name', ['dense_field', 'touching', 'nonconvex'])
-def test_strtree_visibility_agrees_with_the_free_space_polygon(name):
-    scene = load_scene(os.path.join(SCENES, name + '.yaml'))
-    rm = _roadmap(scene, scene.robot_radius + search_margin(CFG), search_margin(CFG))
-    rng = np.random.default_rng(3)
-    b = scene.bounds
-    lo, hi = np.array([b.min_x, b.min_y]), np.array([b.max_x, b.max_y])
-    a = rng.uniform(lo, hi, size=(400, 2))
-    c = a + rng.normal(scale=1.5, size=(400, 2))
-    nodes = rm.nodes[rng.integers(0, len(rm.nodes), size=(200, 2))]  # node to node
-    a, c = np.vstack([a, nodes[:, 0]]), np.vstack([c, nodes[:, 1]])
-    fast = rm.segments_visible(a, c)
-    exact = shapely.covers(rm.free_tol, shapely.linestrings(np.stack([a, c], axis=1)))
-    assert fast.sum() > 50 and (~fast).sum() > 50
-    assert np.array_equal(fast, exact)
-
-
-def test_pruned_search_of_a_large_graph_stays_free_and_near_the_optimum(monkeypatch):
-    """Above PRUNE_NODES nodes only nearby edges are searched (forced here on a small scene)."""
-    import cfs_planner.initialization as init_module
-    scene = load_scene(os.path.join(SCENES, 'dense_field.yaml'))
-    checker = CollisionChecker(scene)
-    full = shortest_polyline(scene, CFG, checker)
-    init_module._roadmaps.data.clear()
-    monkeypatch.setattr(init_module, 'PRUNE_NODES', 10)
-    monkeypatch.setattr(init_module, 'END_CANDIDATES', 4)
-    monkeypatch.setattr(init_module, 'PRUNE_SPACINGS', 4.0)
-    pruned = shortest_polyline(scene, CFG, checker)
-    rm = _roadmap(scene, scene.robot_radius + search_margin(CFG), search_margin(CFG))
-    assert rm.kdtree is not None and rm.reach < 0.6 * max(scene.bounds.max_x, scene.bounds.max_y)
-    init_module._roadmaps.data.clear()
-    assert pruned is not None and checker.path_is_free(pruned)
-    assert length(full) <= length(pruned) <= 1.03 * length(full)
