@@ -265,8 +265,8 @@ def test_the_solver_hitting_its_iteration_limit_never_gives_an_unchecked_path(
         assert result.path.shape == (0, 2) and result.reason
 
 
-def test_the_solver_raising_is_solver_failed_not_an_exception(blocked, monkeypatch,
-                                                               fresh_pool):
+def test_the_solver_raising_is_solver_failed_not_an_exception(
+        blocked, monkeypatch, fresh_pool):
     scene, _ = blocked
 
     def raising(self, *args, **kwargs):

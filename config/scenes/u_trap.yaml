@@ -1,7 +1,9 @@
 # A U-shaped trap around the start, opening away from the goal (to the left).
-# The straight start-goal line runs into the bottom of the U: the seed's straight
-# initialisation is stuck there (a local minimum), the global initialisation leaves
-# through the opening and goes round the trap.
+# The straight start-goal line runs into the bottom of the U. The global initialisation
+# leaves through the opening and plans round the trap in a couple of iterations; the seed's
+# straight initialisation, whose blocked points are pushed vertically, needs tens of
+# iterations to work its way out and ends longer. (A deeper trap, where the straight line
+# stays stuck, is in test/test_planner.py.)
 frame_id: map
 bounds: {min: [0, 0], max: [12, 8]}
 start: [4.5, 4]
