@@ -90,16 +90,7 @@ class _Roadmap:
         else:
             oriented = shapely.orient_polygons(self.free)  # exterior CCW, holes CW
             rings = shapely.get_rings(shapely.get_parts(oriented))
-            coords, ring_id = shapely.get_coordinates(rings, return_index=True)
-            keep = np.r_[ring_id[1:] == ring_id[:-1], False]  # drop each closing point
-            c, rid = coords[keep], ring_id[keep]
-            starts = np.flatnonzero(np.r_[True, rid[1:] != rid[:-1]])
-            lengths = np.diff(np.r_[starts, len(c)])
-            first = np.repeat(starts, lengths)
-            size = np.repeat(lengths, lengths)
-            idx = np.arange(len(c))
-            p = c[first + (idx - first - 1) % size]
-            n = c[first + (idx - first + 1) % size]
+            c, p, n, _, size = ring_neighbours(rings)
             e1, e2 = c - p, n - c
             turn = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
             norm = np.hypot(*e1.T) * np.hypot(*e2.T)
@@ -221,15 +212,17 @@ def inflate(polygons, distance: float, max_excess: float):
     return _round_inflate(polys, distance, max_excess)
 
 
-def _has_sharp_corner(polys, limit: float) -> np.ndarray:
-    """Tell for each polygon whether a convex corner has a mitre ratio above ``limit``."""
-    parts, part_owner = shapely.get_parts(shapely.orient_polygons(polys), return_index=True)
-    ring_geoms, ring_owner = shapely.get_rings(parts, return_index=True)
-    owner = part_owner[ring_owner]
-    out = np.zeros(len(polys), dtype=bool)
-    coords, ring_id = shapely.get_coordinates(ring_geoms, return_index=True)
+def ring_neighbours(rings):
+    """
+    Return every ring vertex with its ring neighbours, vectorised over many rings.
+
+    ``rings`` are shapely LinearRings. Returns ``(vertices, previous, next, ring index,
+    ring size)``, one row per vertex, without the closing points.
+    """
+    coords, ring_id = shapely.get_coordinates(rings, return_index=True)
     if len(coords) == 0:
-        return out
+        empty = np.zeros((0, 2))
+        return empty, empty, empty, np.zeros(0, dtype=int), np.zeros(0, dtype=int)
     keep = np.r_[ring_id[1:] == ring_id[:-1], False]  # drop each closing point
     c, rid = coords[keep], ring_id[keep]
     starts = np.flatnonzero(np.r_[True, rid[1:] != rid[:-1]])
@@ -237,8 +230,21 @@ def _has_sharp_corner(polys, limit: float) -> np.ndarray:
     first = np.repeat(starts, lengths)
     size = np.repeat(lengths, lengths)
     idx = np.arange(len(c))
-    e1 = c - c[first + (idx - first - 1) % size]
-    e2 = c[first + (idx - first + 1) % size] - c
+    prev = c[first + (idx - first - 1) % size]
+    nxt = c[first + (idx - first + 1) % size]
+    return c, prev, nxt, rid, size
+
+
+def _has_sharp_corner(polys, limit: float) -> np.ndarray:
+    """Tell for each polygon whether a convex corner has a mitre ratio above ``limit``."""
+    parts, part_owner = shapely.get_parts(shapely.orient_polygons(polys), return_index=True)
+    ring_geoms, ring_owner = shapely.get_rings(parts, return_index=True)
+    owner = part_owner[ring_owner]
+    out = np.zeros(len(polys), dtype=bool)
+    c, p, n, rid, _ = ring_neighbours(ring_geoms)
+    if len(c) == 0:
+        return out
+    e1, e2 = c - p, n - c
     turn = np.arctan2(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0], np.sum(e1 * e2, axis=1))
     # Interior on the left: a left turn is a convex corner; its mitre ratio is
     # 1 / cos(turn / 2).
