@@ -267,6 +267,12 @@ class PlannerNode(Node):
 
         self._plan_group = MutuallyExclusiveCallbackGroup()
         self._input_group = MutuallyExclusiveCallbackGroup()
+        # ~/replan has a group of its own and priority over the planning tick, so a storm of
+        # changes (the tick planning back to back) cannot starve it; one mutex keeps plans
+        # from overlapping.
+        self._replan_group = MutuallyExclusiveCallbackGroup()
+        self._plan_mutex = threading.Lock()
+        self._replans_waiting = 0
         depth = int(self.get_parameter('obstacles_qos_depth').value)
         obstacles_qos = QoSProfile(depth=depth, history=HistoryPolicy.KEEP_LAST,
                                    reliability=ReliabilityPolicy.RELIABLE)
@@ -290,7 +296,7 @@ class PlannerNode(Node):
         self._marker_pub = self.create_publisher(MarkerArray, '~/markers', latched)
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.create_service(Trigger, '~/replan', self._on_replan,
-                            callback_group=self._plan_group)
+                            callback_group=self._replan_group)
         self.create_service(Trigger, '~/clear_obstacles', self._on_clear, **group)
         self._timer = self.create_timer(TICK_PERIOD, self._on_tick,
                                         callback_group=self._plan_group)
@@ -496,8 +502,13 @@ class PlannerNode(Node):
     # ---- planning -------------------------------------------------------------------
 
     def _on_replan(self, request, response):
+        with self._lock:
+            self._replans_waiting += 1
         try:
-            response.success, response.message = self._plan_and_publish('~/replan')
+            with self._plan_mutex:
+                with self._lock:
+                    self._replans_waiting -= 1
+                response.success, response.message = self._plan_and_publish('~/replan')
         except Exception as err:
             response.success, response.message = False, f'{type(err).__name__}: {err}'
             self.get_logger().error(f'~/replan failed: {response.message}')
@@ -506,7 +517,14 @@ class PlannerNode(Node):
     def _on_tick(self) -> None:
         try:
             self._check_published_plan()
-            self._plan_if_due()
+            with self._lock:
+                if self._replans_waiting:
+                    return  # a ~/replan call goes first; it plans with every change
+            if self._plan_mutex.acquire(blocking=False):
+                try:
+                    self._plan_if_due()
+                finally:
+                    self._plan_mutex.release()
         except Exception as err:  # never let one bad plan take the node down
             self.get_logger().error(f'planning step failed: {type(err).__name__}: {err}',
                                     throttle_duration_sec=WARN_PERIOD)
