@@ -297,7 +297,9 @@ class PlannerNode(Node):
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.create_service(Trigger, '~/replan', self._on_replan,
                             callback_group=self._replan_group)
-        self.create_service(Trigger, '~/clear_obstacles', self._on_clear, **group)
+        # Its own group: a storm on obstacles keeps the input group busy (state is locked).
+        self.create_service(Trigger, '~/clear_obstacles', self._on_clear,
+                            callback_group=MutuallyExclusiveCallbackGroup())
         self._timer = self.create_timer(TICK_PERIOD, self._on_tick,
                                         callback_group=self._plan_group)
         self.add_pre_set_parameters_callback(coerce_parameters)
