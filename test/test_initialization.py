@@ -47,6 +47,18 @@ def brute_force_length(scene, config=CFG, margin=None):
     return dist[1]
 
 
+def assert_no_longer_than_brute_force(scene, checker):
+    """Assert the search's path is free and no longer than the brute force; return it."""
+    poly = shortest_polyline(scene, CFG, checker)
+    brute = brute_force_length(scene)
+    if poly is None:
+        assert brute == math.inf
+        return None
+    assert checker.first_collision(poly) is None
+    assert length(poly) <= brute + 1e-9
+    return poly
+
+
 def seed_scene(**kw):
     obs = [(1, [(2, 0), (3, 4), (4, 4), (5, 0)]),
            (2, [(6, 4), (7, 5), (6, 6), (8, 6), (8, 4)]),
@@ -298,13 +310,8 @@ def test_random_scenes_free_and_no_longer_than_brute_force(boxes, radius):
     checker = CollisionChecker(scene)
     if not (checker.point_is_free(scene.start) and checker.point_is_free(scene.goal)):
         return
-    poly = shortest_polyline(scene, CFG, checker)
-    brute = brute_force_length(scene)
-    if poly is None:
-        assert brute == math.inf
+    if assert_no_longer_than_brute_force(scene, checker) is None:
         return
-    assert checker.first_collision(poly) is None
-    assert length(poly) <= brute + 1e-9
     path = global_init(scene, 20, CFG, checker)
     assert checker.first_collision(path) is None
 
@@ -369,13 +376,7 @@ def test_random_polygon_scenes_against_brute_force(rings, radius):
     if not (checker.point_is_free(scene.start) and checker.point_is_free(scene.goal)):
         assert global_init(scene, 10, CFG, checker) is None
         return
-    poly = shortest_polyline(scene, CFG, checker)
-    brute = brute_force_length(scene)
-    if poly is None:
-        assert brute == math.inf
-        return
-    assert checker.first_collision(poly) is None
-    assert length(poly) == pytest.approx(brute, abs=1e-9) or length(poly) < brute
+    assert_no_longer_than_brute_force(scene, checker)
 
 
 def test_collinear_points_are_no_corners():
