@@ -6,6 +6,11 @@ repeated or collinear vertices) into convex pieces that cover it exactly: their 
 the polygon and they only meet along edges. It triangulates with shapely's constrained
 Delaunay triangulation and merges triangles across their diagonals while the result stays
 convex (Hertel-Mehlhorn), never letting a piece grow beyond ``max_vertices`` corners.
+
+Obstacles are small (a handful of vertices), so the per-vertex work runs on plain Python
+floats, which is faster there than numpy's per-call overhead; rings of at least
+``_NUMPY_MIN_VERTICES`` vertices are tested with numpy on the whole ring at once. Both
+paths evaluate the same orientation test with the same floating-point operations.
 """
 from typing import List, Sequence
 
@@ -17,8 +22,12 @@ from shapely.geometry import MultiPolygon, Polygon
 MAX_PIECE_VERTICES = 12
 
 # Relative tolerance of the orientation test: |cross| <= COLLINEAR_TOL * |e1| * |e2| is
-# treated as collinear (float noise of exact inputs only).
+# treated as collinear (float noise of exact inputs only; |e| is the L1 edge length).
 COLLINEAR_TOL = 1e-12
+
+# Rings with at least this many vertices get their turns from numpy, shorter ones from
+# a plain Python loop.
+_NUMPY_MIN_VERTICES = 48
 
 
 def cross2(o, a, b) -> float:
@@ -28,54 +37,97 @@ def cross2(o, a, b) -> float:
 
 def _turn(o, a, b) -> int:
     """+1 for a left turn, -1 for a right turn, 0 for (numerically) collinear points."""
-    c = cross2(o, a, b)
-    ea = abs(a[0] - o[0]) + abs(a[1] - o[1])
-    eb = abs(b[0] - a[0]) + abs(b[1] - a[1])
-    if abs(c) <= COLLINEAR_TOL * ea * eb:
+    ox, oy = o[0], o[1]
+    ax, ay = a[0], a[1]
+    bx, by = b[0], b[1]
+    c = (ax - ox) * (by - oy) - (ay - oy) * (bx - ox)
+    if abs(c) <= COLLINEAR_TOL * (abs(ax - ox) + abs(ay - oy)) * (abs(bx - ax) + abs(by - ay)):
         return 0
     return 1 if c > 0 else -1
 
 
+def _turns_list(pts) -> List[int]:
+    """Turn (+1, -1, 0 as :func:`_turn`) at every vertex of a ring of float pairs."""
+    tol = COLLINEAR_TOL
+    out = []
+    for (ox, oy), (ax, ay), (bx, by) in zip(pts[-1:] + pts[:-1], pts, pts[1:] + pts[:1]):
+        c = (ax - ox) * (by - oy) - (ay - oy) * (bx - ox)
+        if abs(c) <= tol * (abs(ax - ox) + abs(ay - oy)) * (abs(bx - ax) + abs(by - ay)):
+            out.append(0)
+        else:
+            out.append(1 if c > 0 else -1)
+    return out
+
+
+def _turns_array(ring: np.ndarray) -> np.ndarray:
+    """Turn (+1, -1, 0 as :func:`_turn`) at every vertex of an (n, 2) ring, vectorised."""
+    if len(ring) == 0:
+        return np.zeros(0, dtype=int)
+    o = np.concatenate((ring[-1:], ring[:-1]))
+    b = np.concatenate((ring[1:], ring[:1]))
+    ox, oy = o[:, 0], o[:, 1]
+    ax, ay = ring[:, 0], ring[:, 1]
+    bx, by = b[:, 0], b[:, 1]
+    c = (ax - ox) * (by - oy) - (ay - oy) * (bx - ox)
+    bound = COLLINEAR_TOL * (np.abs(ax - ox) + np.abs(ay - oy)) * (np.abs(bx - ax)
+                                                                   + np.abs(by - ay))
+    return np.where(np.abs(c) <= bound, 0, np.where(c > 0, 1, -1))
+
+
+def _clean_list(pts: list):
+    """Drop repeated, then collinear vertices of a ring of float pairs; return it and its turns."""
+    d = [p for i, p in enumerate(pts) if i == 0 or p != pts[i - 1]]
+    while len(d) > 1 and d[-1] == d[0]:
+        d.pop()
+    turns = _turns_list(d)
+    while len(d) > 3 and 0 in turns:
+        d = [p for p, t in zip(d, turns) if t]
+        turns = _turns_list(d)
+    return d, turns
+
+
+def _clean_array(ring: np.ndarray):
+    """Do :func:`_clean_list` on an (n, 2) array with numpy; return the array and its turns."""
+    if len(ring) > 1:
+        moved = np.any(ring[1:] != ring[:-1], axis=1)
+        ring = ring[np.concatenate(([True], moved))]
+        if len(ring) > 1 and (ring[-1] == ring[0]).all():
+            ring = ring[:-1]
+    turns = _turns_array(ring)
+    while len(ring) > 3 and not turns.all():
+        ring = ring[turns != 0]
+        turns = _turns_array(ring)
+    return ring, turns
+
+
 def signed_area(ring: np.ndarray) -> float:
     """Shoelace area of a ring given without its closing point (> 0 when CCW)."""
+    ring = np.asarray(ring, dtype=float)
     x = ring[:, 0]
     y = ring[:, 1]
-    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)))
+    x_next = np.concatenate((x[1:], x[:1]))
+    y_next = np.concatenate((y[1:], y[:1]))
+    return 0.5 * float(np.dot(x, y_next) - np.dot(y, x_next))
 
 
 def drop_collinear(ring: np.ndarray) -> np.ndarray:
     """Remove repeated and collinear vertices of a ring given without its closing point."""
-    pts = [tuple(p) for p in np.asarray(ring, dtype=float)]
-    dedup = []
-    for p in pts:
-        if not dedup or p != dedup[-1]:
-            dedup.append(p)
-    while len(dedup) > 1 and dedup[0] == dedup[-1]:
-        dedup.pop()
-    changed = True
-    while changed and len(dedup) > 3:
-        changed = False
-        keep = []
-        n = len(dedup)
-        for i in range(n):
-            prev = keep[-1] if keep else dedup[i - 1]
-            if _turn(prev, dedup[i], dedup[(i + 1) % n]) == 0:
-                changed = True
-                continue
-            keep.append(dedup[i])
-        dedup = keep
-    return np.asarray(dedup, dtype=float).reshape(-1, 2)
+    ring = np.asarray(ring, dtype=float).reshape(-1, 2)
+    if len(ring) >= _NUMPY_MIN_VERTICES:
+        return _clean_array(ring)[0]
+    return np.asarray(_clean_list(ring.tolist())[0], dtype=float).reshape(-1, 2)
 
 
 def is_convex_ring(ring: np.ndarray) -> bool:
     """Tell whether the ring (no closing point, CCW or CW) turns only one way."""
-    ring = np.asarray(ring, dtype=float)
-    n = len(ring)
-    if n < 3:
+    ring = np.asarray(ring, dtype=float).reshape(-1, 2)
+    if len(ring) < 3:
         return False
-    turns = {_turn(ring[i - 1], ring[i], ring[(i + 1) % n]) for i in range(n)}
-    turns.discard(0)
-    return len(turns) <= 1
+    if len(ring) >= _NUMPY_MIN_VERTICES:
+        turns = _turns_array(ring)
+        return not ((turns > 0).any() and (turns < 0).any())
+    turns = _turns_list(ring.tolist())
+    return not (1 in turns and -1 in turns)
 
 
 def ccw(ring: np.ndarray) -> np.ndarray:
@@ -108,6 +160,16 @@ def _parts(polygon) -> Sequence[Polygon]:
                     f'got {type(polygon).__name__}')
 
 
+def _clean_exterior(part: Polygon):
+    """Return the cleaned exterior of ``part`` (list of float pairs), its turns, and n input."""
+    ring = shapely.get_coordinates(part)[:-1]
+    if len(ring) >= _NUMPY_MIN_VERTICES:
+        clean, turns = _clean_array(ring)
+        return clean.tolist(), turns.tolist(), len(ring)
+    clean, turns = _clean_list(ring.tolist())
+    return clean, turns, len(ring)
+
+
 def convex_decomposition(polygon, max_vertices: int = MAX_PIECE_VERTICES) -> List[np.ndarray]:
     """
     Exact convex cover of a valid shapely Polygon or MultiPolygon.
@@ -123,63 +185,93 @@ def convex_decomposition(polygon, max_vertices: int = MAX_PIECE_VERTICES) -> Lis
     for part in _parts(polygon):
         if part.is_empty or part.area <= 0:
             continue
-        if not part.interiors:
-            ring = drop_collinear(np.asarray(part.exterior.coords)[:-1])
-            if len(ring) >= 3 and is_convex_ring(ring):
-                pieces.extend(split_convex(ccw(ring), max_vertices))
-                continue
-        pieces.extend(_hertel_mehlhorn(part, max_vertices))
+        if part.interiors:
+            pieces.extend(_hertel_mehlhorn(part, max_vertices, simplify=True))
+            continue
+        ring, turns, n_input = _clean_exterior(part)
+        left, right = 1 in turns, -1 in turns
+        if len(ring) >= 3 and not (left and right):
+            ring = np.asarray(ring, dtype=float)
+            if right or (not left and signed_area(ring) < 0):
+                ring = ring[::-1].copy()
+            pieces.extend(split_convex(ring, max_vertices))
+            continue
+        pieces.extend(_hertel_mehlhorn(part, max_vertices, simplify=len(ring) != n_input))
     return pieces
 
 
-def _hertel_mehlhorn(part: Polygon, max_vertices) -> List[np.ndarray]:
+def _triangles(part: Polygon):
+    """
+    Constrained Delaunay triangles of ``part`` as CCW vertex-index triples.
+
+    Returns (points, triangles): points are the distinct triangle corners as float pairs in
+    lexicographic order (the triangulation copies input vertices exactly, so equal
+    coordinates are the same vertex); zero-area triangles are left out.
+    """
+    xy = shapely.get_coordinates(shapely.constrained_delaunay_triangles(part)).tolist()
+    corners = [(x, y) for x, y in xy]
+    pts = sorted(set(corners))
+    index = {p: i for i, p in enumerate(pts)}
+    tris = []
+    for k in range(0, len(corners), 4):
+        a, b, c = corners[k], corners[k + 1], corners[k + 2]
+        area2 = (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0])
+        if area2 > 0:
+            tris.append([index[a], index[b], index[c]])
+        elif area2 < 0:
+            tris.append([index[c], index[b], index[a]])
+    return pts, tris
+
+
+def _hertel_mehlhorn(part: Polygon, max_vertices, simplify: bool = True) -> List[np.ndarray]:
     """Triangulate ``part`` and merge triangles across diagonals while convex."""
-    clean = shapely.simplify(part, 0.0)  # drops collinear and repeated vertices exactly
-    if clean.is_empty or not isinstance(clean, Polygon) or clean.area <= 0:
-        clean = part
-    tris = shapely.get_parts(shapely.constrained_delaunay_triangles(clean))
-    coords = shapely.get_coordinates(tris).reshape(-1, 4, 2)[:, :3, :]
-    # Index vertices by exact coordinates (the triangulation copies input vertices).
-    flat = coords.reshape(-1, 2)
-    uniq, inverse = np.unique(flat, axis=0, return_inverse=True)
-    inverse = inverse.reshape(-1, 3)
-    a, b, c = uniq[inverse[:, 0]], uniq[inverse[:, 1]], uniq[inverse[:, 2]]
-    area2 = (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0])
-    keep = area2 != 0
-    inverse = inverse[keep]
-    flip = area2[keep] < 0
-    inverse[flip] = inverse[flip][:, ::-1]
-    pts = [tuple(p) for p in uniq]
-    polys = {k: [int(v) for v in tri] for k, tri in enumerate(inverse)}
+    clean = part
+    if simplify:
+        clean = shapely.simplify(part, 0.0)  # drops collinear and repeated vertices exactly
+        if clean.is_empty or not isinstance(clean, Polygon) or clean.area <= 0:
+            clean = part
+    pts, tris = _triangles(clean)
     owner = {}
-    for k, tri in polys.items():
-        for i in range(3):
-            owner[(tri[i], tri[(i + 1) % 3])] = k
+    for k, (a, b, c) in enumerate(tris):
+        owner[(a, b)] = k
+        owner[(b, c)] = k
+        owner[(c, a)] = k
     # Longest diagonals first: removing them tends to leave fatter pieces.
     diagonals = [(u, v) for (u, v) in owner if u < v and (v, u) in owner]
     diagonals.sort(key=lambda e: -((pts[e[0]][0] - pts[e[1]][0]) ** 2
                                    + (pts[e[0]][1] - pts[e[1]][1]) ** 2))
-    cap = max_vertices if max_vertices is not None else None
+    polys = dict(enumerate(tris))
     for u, v in diagonals:
-        if (u, v) not in owner or (v, u) not in owner:
+        p = owner.get((u, v))
+        q = owner.get((v, u))
+        if p is None or q is None or p == q:
             continue
-        p, q = owner[(u, v)], owner[(v, u)]
-        if p == q:
-            continue
-        merged = _merge(polys[p], polys[q], u, v, pts, cap)
+        merged = _merge(polys[p], polys[q], u, v, pts, max_vertices)
         if merged is None:
             continue
-        for i in range(len(polys[q])):
-            owner[(polys[q][i], polys[q][(i + 1) % len(polys[q])])] = p
+        qq = polys.pop(q)
+        for i in range(len(qq)):
+            owner[(qq[i - 1], qq[i])] = p
         del owner[(u, v)]
         del owner[(v, u)]
         polys[p] = merged
-        del polys[q]
-    out = []
+    rings = []
     for ids in polys.values():
-        ring = drop_collinear(np.asarray([pts[i] for i in ids]))
+        ring = [pts[i] for i in ids]
+        if len(ring) > 3:  # a triangle has no vertex to drop; merged pieces may
+            ring, turns = _clean_list(ring)
+            if -1 in turns:  # not expected: merging keeps the triangles' CCW order
+                ring = ccw(np.asarray(ring, dtype=float)).tolist()
+        rings.append(ring)
+    # One array for all pieces, handed out as slices: cheaper than an array per piece.
+    flat = np.array([p for ring in rings for p in ring], dtype=float).reshape(-1, 2)
+    out = []
+    start = 0
+    for ring in rings:
+        stop = start + len(ring)
         if len(ring) >= 3:
-            out.extend(split_convex(ccw(ring), max_vertices))
+            out.extend(split_convex(flat[start:stop], max_vertices))
+        start = stop
     return out
 
 
@@ -189,16 +281,19 @@ def _merge(pp, qq, u, v, pts, cap):
     p_rot = pp[i + 1:] + pp[:i + 1]        # starts at v, ends at u
     j = qq.index(v)
     q_rot = qq[j + 1:] + qq[:j + 1]        # starts at u, ends at v
-    # At u: ... p_rot[-2] -> u -> q_rot[1]; at v: q_rot[-2] -> v -> p_rot[1].
-    tu = _turn(pts[p_rot[-2]], pts[u], pts[q_rot[1]])
-    tv = _turn(pts[q_rot[-2]], pts[v], pts[p_rot[1]])
-    if tu < 0 or tv < 0:
-        return None
+    # At u: ... p_rot[-2] -> u -> q_rot[1]; at v: q_rot[-2] -> v -> p_rot[1]. A right
+    # turn (as :func:`_turn` tells it) at either would make the union non-convex.
+    tol = COLLINEAR_TOL
+    for o, a, b in ((p_rot[-2], u, q_rot[1]), (q_rot[-2], v, p_rot[1])):
+        ox, oy = pts[o]
+        ax, ay = pts[a]
+        bx, by = pts[b]
+        c = (ax - ox) * (by - oy) - (ay - oy) * (bx - ox)
+        if c < 0 and -c > tol * (abs(ax - ox) + abs(ay - oy)) * (abs(bx - ax) + abs(by - ay)):
+            return None
     merged = p_rot + q_rot[1:-1]
-    if cap is not None:
-        n = len(merged)
-        real = sum(1 for k in range(n)
-                   if _turn(pts[merged[k - 1]], pts[merged[k]], pts[merged[(k + 1) % n]]) != 0)
+    if cap is not None and len(merged) > cap:  # only then can its corners exceed the cap
+        real = len(merged) - _turns_list([pts[k] for k in merged]).count(0)
         if real > cap:
             return None
     return merged
