@@ -1,6 +1,6 @@
 """Convex decomposition: exact cover, convex pieces, for every kind of input polygon."""
 from cfs_planner.geometry import (
-    convex_decomposition, drop_collinear, is_convex_ring, pieces_union, signed_area,
+    ccw, convex_decomposition, drop_collinear, is_convex_ring, pieces_union, signed_area,
     split_convex)
 from cfs_planner.scene import make_obstacle
 from hypothesis import given, settings, strategies as st
@@ -123,3 +123,174 @@ def test_random_repaired_polygons(points):
     except ValueError:
         return
     assert_exact_cover(ob.polygon, convex_decomposition(ob.polygon))
+
+
+# --- seeded random polygons, checked against independent shapely and numpy facts ---------
+
+def _star_shaped(rng, n, r_lo, r_hi, center=(0.0, 0.0)):
+    """Star-shaped ring about ``center``: n jittered even angles, radii in [r_lo, r_hi]."""
+    th = (np.arange(n) + rng.uniform(-0.3, 0.3, n)) * 2 * np.pi / n + rng.uniform(0, 6)
+    r = rng.uniform(r_lo, r_hi, n)
+    return np.c_[center[0] + r * np.cos(th), center[1] + r * np.sin(th)]
+
+
+def _spiky_star(rng):
+    k = int(rng.integers(3, 13))
+    th = (np.arange(2 * k) + rng.uniform(-0.2, 0.2, 2 * k)) * np.pi / k + rng.uniform(0, 6)
+    r = np.where(np.arange(2 * k) % 2 == 0, rng.uniform(1.0, 2.0, 2 * k),
+                 rng.uniform(0.2, 0.8, 2 * k))
+    return np.c_[r * np.cos(th), r * np.sin(th)]
+
+
+def _ell(rng):
+    w, h = rng.uniform(1, 4, 2)
+    cw, ch = rng.uniform(0.2, 0.8, 2) * (w, h)
+    ring = np.array([(0, 0), (w, 0), (w, h - ch), (w - cw, h - ch), (w - cw, h), (0, h)])
+    a = rng.uniform(0, 2 * np.pi) * (rng.random() < 0.7)  # some stay axis-aligned
+    rot = np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]])
+    return ring @ rot.T
+
+
+def _convex(rng):
+    pts = rng.uniform(-2, 2, (int(rng.integers(3, 20)), 2))
+    return np.asarray(shapely.MultiPoint(pts).convex_hull.exterior.coords)[:-1]
+
+
+def _noisy(rng, ring):
+    """Insert points on edges (float-noise collinear) and repeat vertices; maybe reverse."""
+    out = []
+    for i, p in enumerate(ring):
+        out.append(tuple(p))
+        if rng.random() < 0.3:
+            out.append(tuple(p))  # repeated vertex
+        if rng.random() < 0.4:
+            q = ring[(i + 1) % len(ring)]
+            for t in np.sort(rng.choice([0.25, 0.5, rng.uniform(0.05, 0.95)],
+                                        size=int(rng.integers(1, 3)), replace=False)):
+                out.append(tuple(p + t * (q - p)))
+    if rng.random() < 0.5:
+        out = out[::-1]
+    return out
+
+
+def _random_polygon(rng, kind):
+    """Return a random valid polygon of ``kind`` and its corner rings before the noise."""
+    offset = rng.uniform(-50, 50, 2)
+    if kind == 'holes':
+        shell = _star_shaped(rng, int(rng.integers(8, 16)), 2.5, 3.0)
+        holes = [_star_shaped(rng, int(rng.integers(3, 9)), 0.3, 0.8, c)
+                 for c in [(-1.0, 0.0), (1.0, 0.2)][:int(rng.integers(1, 3))]]
+        poly = Polygon(np.asarray(_noisy(rng, shell)) + offset,
+                       [np.asarray(_noisy(rng, h)) + offset for h in holes])
+        return poly, [shell] + holes
+    ring = {'star': _spiky_star, 'ell': _ell, 'convex': _convex,
+            'blob': lambda r: _star_shaped(r, int(r.integers(4, 40)), 0.3, 2.0)}[kind](rng)
+    return Polygon(np.asarray(_noisy(rng, ring)) + offset), [ring]
+
+
+def _reflex_corners(rings):
+    """Count the polygon's reflex corners: shell corners turning against the shell's way."""
+    count = 0
+    for k, ring in enumerate(rings):
+        e_in = ring - np.roll(ring, 1, axis=0)
+        e_out = np.roll(ring, -1, axis=0) - ring
+        cross = e_in[:, 0] * e_out[:, 1] - e_in[:, 1] * e_out[:, 0]
+        way = np.sign(shapely.Polygon(ring).exterior.is_ccw - 0.5)
+        # On the shell, reflex = turning against its orientation; around a hole, with it.
+        count += int(((cross * way < 0) if k == 0 else (cross * way > 0)).sum())
+    return count
+
+
+def _input_vertices(polygon):
+    parts = getattr(polygon, 'geoms', [polygon])
+    return {tuple(p) for part in parts for p in shapely.get_coordinates(part)}
+
+
+def _check_contract(polygon, pieces, max_vertices):
+    """Independent checks: exact cover, disjoint interiors, strictly convex CCW pieces."""
+    corners = _input_vertices(polygon)
+    for ring in pieces:
+        assert isinstance(ring, np.ndarray) and ring.dtype == float
+        assert ring.ndim == 2 and ring.shape[1] == 2 and len(ring) >= 3
+        if max_vertices is not None:
+            assert len(ring) <= max_vertices
+        assert {tuple(p) for p in ring} <= corners, 'a piece corner is not an input vertex'
+        assert len({tuple(p) for p in ring}) == len(ring), 'repeated vertex'
+        e_in = ring - np.roll(ring, 1, axis=0)
+        e_out = np.roll(ring, -1, axis=0) - ring
+        cross = e_in[:, 0] * e_out[:, 1] - e_in[:, 1] * e_out[:, 0]
+        norms = np.hypot(*e_in.T) * np.hypot(*e_out.T)
+        # Every corner a strict left turn, none within float noise of straight.
+        assert (cross > 0.5e-12 * norms).all(), f'not strictly convex CCW: {ring.tolist()}'
+        # A ring turning left at every corner winds once only if its angles sum to 2 pi.
+        angles = np.arctan2(cross, (e_in * e_out).sum(axis=1))
+        assert abs(angles.sum() - 2 * np.pi) < 1e-6, 'piece winds more than once'
+    polys = [Polygon(r) for r in pieces]
+    assert all(p.is_valid for p in polys)
+    union = shapely.union_all(polys)
+    assert union.symmetric_difference(polygon).area <= 1e-9 * polygon.area
+    assert sum(p.area for p in polys) == pytest.approx(polygon.area, rel=1e-9)
+
+
+@pytest.mark.parametrize('kind', ['star', 'ell', 'convex', 'blob', 'holes'])
+def test_random_polygons_keep_the_contract(kind):
+    rng = np.random.default_rng(['star', 'ell', 'convex', 'blob', 'holes'].index(kind) + 11)
+    for _ in range(40):
+        poly, corner_rings = _random_polygon(rng, kind)
+        assert poly.is_valid, 'generator made an invalid polygon'
+        for max_vertices in (3, 4, 12, None):
+            pieces = convex_decomposition(poly, max_vertices=max_vertices)
+            _check_contract(poly, pieces, max_vertices)
+            corners = len(corner_rings[0])
+            if kind == 'convex' and (max_vertices is None or corners <= max_vertices):
+                assert len(pieces) == 1 and len(pieces[0]) == corners
+        if kind != 'holes':
+            # Uncapped, every diagonal left is essential at a reflex corner, and a reflex
+            # corner keeps at most two: Hertel-Mehlhorn's bound of 2 r + 1 pieces.
+            pieces = convex_decomposition(poly, max_vertices=None)
+            assert len(pieces) <= 2 * _reflex_corners(corner_rings) + 1
+
+
+def test_random_multipolygons():
+    rng = np.random.default_rng(5)
+    for _ in range(15):
+        a = _random_polygon(rng, 'star')[0]
+        b = shapely.affinity.translate(_random_polygon(rng, 'ell')[0], xoff=200.0)
+        multi = MultiPolygon([a, b])
+        assert multi.is_valid
+        _check_contract(multi, convex_decomposition(multi), 12)
+
+
+def test_long_rings_take_the_vectorised_path():
+    rng = np.random.default_rng(3)
+    th = np.linspace(0, 2 * np.pi, 300, endpoint=False)
+    circle = np.c_[np.cos(th), np.sin(th)] * 3
+    noisy = _noisy(rng, circle)
+    assert len(noisy) > 300
+    ring = drop_collinear(np.asarray(noisy))
+    assert sorted(map(tuple, ring)) == sorted(map(tuple, circle))
+    assert is_convex_ring(ring) and is_convex_ring(np.asarray(noisy))
+    one = convex_decomposition(Polygon(noisy), max_vertices=None)
+    assert len(one) == 1 and len(one[0]) == 300 and signed_area(one[0]) > 0
+    star = np.asarray(_noisy(rng, _star_shaped(rng, 200, 0.5, 2.0)))
+    assert not is_convex_ring(star)
+    poly = Polygon(star)
+    _check_contract(poly, convex_decomposition(poly), 12)
+
+
+def test_helpers_against_independent_facts():
+    rng = np.random.default_rng(8)
+    for _ in range(50):
+        ring = _convex(rng) if rng.random() < 0.5 else _spiky_star(rng)
+        noisy = np.asarray(_noisy(rng, ring))
+        poly = Polygon(noisy)
+        cleaned = drop_collinear(noisy)
+        # Exactly the corners survive, each once, in the ring's cyclic order.
+        assert sorted(map(tuple, cleaned)) == sorted(map(tuple, ring))
+        assert Polygon(cleaned).symmetric_difference(poly).area <= 1e-12 * poly.area
+        assert signed_area(noisy) == pytest.approx(
+            poly.area * (1 if poly.exterior.is_ccw else -1), rel=1e-12)
+        assert signed_area(ccw(noisy)) > 0
+        convex = abs(poly.convex_hull.area - poly.area) <= 1e-12 * poly.area
+        assert is_convex_ring(noisy) == convex
+        assert is_convex_ring(cleaned) == convex
