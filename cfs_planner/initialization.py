@@ -53,8 +53,10 @@ class _Roadmap:
 
     Free space is the bounds shrunk by ``inflation`` minus the union of the inflated
     obstacles (touching obstacles leave no gap); its reflex vertices are the graph nodes.
-    Visibility is one vectorised ``covers`` over line segments of the prepared free space
-    grown by a float tolerance, so touching or running along its boundary is allowed.
+    Visibility is tested against the free space grown by a float tolerance, so touching
+    or running along its boundary is allowed: a segment is visible when its first end lies
+    in that grown free space and the segment does not meet its boundary (one vectorised,
+    prepared ``intersects``).
     """
 
     def __init__(self, scene, inflation: float, max_excess: float):
@@ -79,6 +81,11 @@ class _Roadmap:
             else:
                 self.free, self.free_tol = box, box_tol
         shapely.prepare(self.free_tol)
+        # Its boundary, prepared: a segment that starts inside and never meets it stays
+        # inside (GEOS answers that through a segment index and stops at the first hit,
+        # several times faster than ``covers`` of a line with a free space of many holes).
+        self.edge = shapely.boundary(self.free_tol)
+        shapely.prepare(self.edge)
         self._nodes()
         self.lock = threading.Lock()
 
@@ -98,6 +105,13 @@ class _Roadmap:
             self.nodes, self.prev, self.next = c[reflex], p[reflex], n[reflex]
         self.rel_a = self.prev - self.nodes
         self.rel_b = self.next - self.nodes
+        # Unit neighbour directions, one contiguous array per component, for the fused
+        # tangent test of :meth:`tangent_candidates` (the hot loop of the search).
+        self._x, self._y = (np.ascontiguousarray(v) for v in self.nodes.T)
+        ua = _unit(self.rel_a)
+        ub = _unit(self.rel_b)
+        self._ax, self._ay = (np.ascontiguousarray(v) for v in ua.T)
+        self._bx, self._by = (np.ascontiguousarray(v) for v in ub.T)
         k = len(self.nodes)
         self.vis = np.zeros((k, k), dtype=np.int8)  # 0 unknown, 1 visible, 2 blocked
         self.cand = {}  # node -> nodes tangent-compatible with it
@@ -107,11 +121,20 @@ class _Roadmap:
         """Return the nodes v whose line to node u is tangent at both ends (memoised)."""
         cand = self.cand.get(u)
         if cand is None:
-            d = self.nodes - self.nodes[u]
-            ok = _tangent_at(self.rel_a[u], self.rel_b[u], d) \
-                & _tangent_at(self.rel_a, self.rel_b, -d)
-            ok[u] = False
-            cand = np.flatnonzero(ok)
+            # The test of :func:`_tangent_at` at both ends at once, on unit neighbour
+            # directions: a line is not tangent at a node when the node's neighbours lie
+            # strictly (beyond float noise) on opposite sides of it.
+            dx = self._x - self._x[u]
+            dy = self._y - self._y[u]
+            tol = TANGENT_TOLERANCE * (np.abs(dx) + np.abs(dy))
+            ca = dx * self._ay[u] - dy * self._ax[u]
+            cb = dx * self._by[u] - dy * self._bx[u]
+            bad = (ca * cb < 0) & (np.abs(ca) > tol) & (np.abs(cb) > tol)
+            ca = dx * self._ay - dy * self._ax
+            cb = dx * self._by - dy * self._bx
+            bad |= (ca * cb < 0) & (np.abs(ca) > tol) & (np.abs(cb) > tol)
+            bad[u] = True
+            cand = np.flatnonzero(~bad)
             self.cand[u] = cand
         return cand
 
@@ -130,7 +153,8 @@ class _Roadmap:
             out[same] = shapely.covers(self.free_tol, shapely.points(a[same]))
         if (~same).any():
             lines = shapely.linestrings(np.stack([a[~same], b[~same]], axis=1))
-            out[~same] = shapely.covers(self.free_tol, lines)
+            out[~same] = ~shapely.intersects(self.edge, lines) \
+                & shapely.covers(self.free_tol, shapely.points(a[~same]))
         return out
 
 
@@ -306,6 +330,13 @@ def search_margin(config) -> float:
     """Return the clearance beyond the radius that the global search keeps."""
     sm = float(getattr(config, 'safety_margin', 1e-3)) if config is not None else 1e-3
     return max(SEARCH_MARGIN_FACTOR * sm, MIN_SEARCH_MARGIN)
+
+
+def _unit(v):
+    """Return the rows of ``v`` scaled to unit length (zero rows stay zero)."""
+    v = np.asarray(v, dtype=float).reshape(-1, 2)
+    size = np.hypot(v[:, 0], v[:, 1])
+    return v / np.where(size > 0, size, 1.0)[:, None]
 
 
 def _cross(d, e):
