@@ -348,8 +348,9 @@ class PathQP:
             _update(self._solver, q, row_lo, row_hi, data)
             solver = self._solver
             # A soft step only has to lead the way out: no polishing, fewer iterations.
-            # Without half-planes there is nothing to polish (OSQP would print so).
-            wanted = (bool(self.settings['polishing'] and not is_soft and num),
+            # A hard step is polished (also with only the trust-region boxes active): the
+            # ADMM tolerance is loose, polishing makes the active constraints exact.
+            wanted = (bool(self.settings['polishing'] and not is_soft),
                       min(SOFT_MAX_ITER, self.settings['max_iter']) if is_soft
                       else self.settings['max_iter'])
             if wanted != self._run_settings:
