@@ -204,23 +204,34 @@ def _triangles(part: Polygon):
     """
     Constrained Delaunay triangles of ``part`` as CCW vertex-index triples.
 
-    Returns (points, triangles): points are the distinct triangle corners as float pairs in
-    lexicographic order (the triangulation copies input vertices exactly, so equal
-    coordinates are the same vertex); zero-area triangles are left out.
+    Returns (points, triangles, slivers): points are the distinct triangle corners as float
+    pairs in lexicographic order (the triangulation copies input vertices exactly, so equal
+    coordinates are the same vertex); zero-area triangles are left out; slivers are the
+    positions of triangles that may have a corner :func:`_turn` calls straight.
     """
     xy = shapely.get_coordinates(shapely.constrained_delaunay_triangles(part)).tolist()
     corners = [(x, y) for x, y in xy]
     pts = sorted(set(corners))
     index = {p: i for i, p in enumerate(pts)}
     tris = []
+    slivers = set()
+    tol = COLLINEAR_TOL
     for k in range(0, len(corners), 4):
         a, b, c = corners[k], corners[k + 1], corners[k + 2]
         area2 = (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0])
+        if area2 == 0:
+            continue
+        # The cross product is +-area2 at every corner and the bound there is at most
+        # tol * perimeter**2 / 4 (L1 lengths): above tol * perimeter**2 no corner is straight.
+        perimeter = (abs(b[0] - a[0]) + abs(b[1] - a[1]) + abs(c[0] - b[0]) + abs(c[1] - b[1])
+                     + abs(a[0] - c[0]) + abs(a[1] - c[1]))
+        if abs(area2) <= tol * perimeter * perimeter:
+            slivers.add(len(tris))
         if area2 > 0:
             tris.append([index[a], index[b], index[c]])
-        elif area2 < 0:
+        else:
             tris.append([index[c], index[b], index[a]])
-    return pts, tris
+    return pts, tris, slivers
 
 
 def _hertel_mehlhorn(part: Polygon, max_vertices, simplify: bool = True) -> List[np.ndarray]:
@@ -230,12 +241,10 @@ def _hertel_mehlhorn(part: Polygon, max_vertices, simplify: bool = True) -> List
         clean = shapely.simplify(part, 0.0)  # drops collinear and repeated vertices exactly
         if clean.is_empty or not isinstance(clean, Polygon) or clean.area <= 0:
             clean = part
-    pts, tris = _triangles(clean)
+    pts, tris, dirty = _triangles(clean)  # dirty: pieces that may hold a straight corner
     owner = {}
     for k, (a, b, c) in enumerate(tris):
-        owner[(a, b)] = k
-        owner[(b, c)] = k
-        owner[(c, a)] = k
+        owner[a, b] = owner[b, c] = owner[c, a] = k
     # Longest diagonals first: removing them tends to leave fatter pieces.
     diagonals = [(u, v) for (u, v) in owner if u < v and (v, u) in owner]
     diagonals.sort(key=lambda e: -((pts[e[0]][0] - pts[e[1]][0]) ** 2
@@ -249,16 +258,19 @@ def _hertel_mehlhorn(part: Polygon, max_vertices, simplify: bool = True) -> List
         merged = _merge(polys[p], polys[q], u, v, pts, max_vertices)
         if merged is None:
             continue
+        merged, straight = merged
         qq = polys.pop(q)
         for i in range(len(qq)):
-            owner[(qq[i - 1], qq[i])] = p
+            owner[qq[i - 1], qq[i]] = p
         del owner[(u, v)]
         del owner[(v, u)]
         polys[p] = merged
+        if straight or q in dirty:
+            dirty.add(p)
     rings = []
-    for ids in polys.values():
+    for k, ids in polys.items():
         ring = [pts[i] for i in ids]
-        if len(ring) > 3:  # a triangle has no vertex to drop; merged pieces may
+        if k in dirty and len(ring) > 3:  # turns elsewhere are the triangles', all real
             ring, turns = _clean_list(ring)
             if -1 in turns:  # not expected: merging keeps the triangles' CCW order
                 ring = ccw(np.asarray(ring, dtype=float)).tolist()
@@ -276,7 +288,11 @@ def _hertel_mehlhorn(part: Polygon, max_vertices, simplify: bool = True) -> List
 
 
 def _merge(pp, qq, u, v, pts, cap):
-    """Merge CCW id lists pp (holding edge u->v) and qq (holding v->u), if still convex."""
+    """
+    Merge CCW id lists pp (holding edge u->v) and qq (holding v->u), if still convex.
+
+    Returns None or (merged ids, whether u or v became a straight corner).
+    """
     i = pp.index(u)
     p_rot = pp[i + 1:] + pp[:i + 1]        # starts at v, ends at u
     j = qq.index(v)
@@ -284,19 +300,23 @@ def _merge(pp, qq, u, v, pts, cap):
     # At u: ... p_rot[-2] -> u -> q_rot[1]; at v: q_rot[-2] -> v -> p_rot[1]. A right
     # turn (as :func:`_turn` tells it) at either would make the union non-convex.
     tol = COLLINEAR_TOL
+    straight = False
     for o, a, b in ((p_rot[-2], u, q_rot[1]), (q_rot[-2], v, p_rot[1])):
         ox, oy = pts[o]
         ax, ay = pts[a]
         bx, by = pts[b]
         c = (ax - ox) * (by - oy) - (ay - oy) * (bx - ox)
-        if c < 0 and -c > tol * (abs(ax - ox) + abs(ay - oy)) * (abs(bx - ax) + abs(by - ay)):
+        bound = tol * (abs(ax - ox) + abs(ay - oy)) * (abs(bx - ax) + abs(by - ay))
+        if abs(c) <= bound:
+            straight = True
+        elif c < 0:
             return None
     merged = p_rot + q_rot[1:-1]
     if cap is not None and len(merged) > cap:  # only then can its corners exceed the cap
         real = len(merged) - _turns_list([pts[k] for k in merged]).count(0)
         if real > cap:
             return None
-    return merged
+    return merged, straight
 
 
 def pieces_union(pieces: Sequence[np.ndarray]):

@@ -294,3 +294,19 @@ def test_helpers_against_independent_facts():
         convex = abs(poly.convex_hull.area - poly.area) <= 1e-12 * poly.area
         assert is_convex_ring(noisy) == convex
         assert is_convex_ring(cleaned) == convex
+
+
+def test_vertices_within_the_collinear_tolerance_are_dropped():
+    # Off their edge by 1e-13 (relative), inside COLLINEAR_TOL: shapely.simplify(0) keeps
+    # them, the pieces must not (bulging out, bulging in, on a hole).
+    bulges = [(2.0, -1e-13), (4.0, 0.5), (4.0 + 1e-13, 0.75), (2.5, 1.0 - 1e-13),
+              (-1e-13, 2.0), (1.0 - 1e-13, 3.0)]
+    shell = [(0, 0), bulges[0], (4, 0), bulges[1], bulges[2], (4, 1), bulges[3], (1, 1),
+             bulges[5], (1, 4), (0, 4), bulges[4]]
+    hole = [(0.2, 0.2), (0.6, 0.2 + 1e-14), (0.8, 0.2), (0.8, 0.6), (0.2, 0.6)]
+    for poly in (Polygon(shell), Polygon(shell[::-1]), Polygon(shell, [hole])):
+        assert poly.is_valid
+        kept = {tuple(p) for p in shapely.get_coordinates(shapely.simplify(poly, 0.0))}
+        assert {bulges[0], bulges[3], bulges[4]} <= kept
+        for max_vertices in (4, 12, None):
+            _check_contract(poly, convex_decomposition(poly, max_vertices), max_vertices)
