@@ -45,6 +45,12 @@ COLLINEAR_TOLERANCE = 1e-9
 EXIT_RAYS = 32
 # Relative size (sine of the angle) below which a line counts as running along an edge.
 TANGENT_TOLERANCE = 1e-9
+# The bounded search: first ellipse bound, straight distance * (1 + ELLIPSE_SLACK); growth
+# factor of the slack after a failed bound; a bound whose ellipse holds this share of the
+# nodes searches them all.
+ELLIPSE_SLACK = 0.02
+ELLIPSE_GROWTH = 4.0
+ELLIPSE_FULL = 0.6
 
 
 class _Roadmap:
@@ -86,6 +92,9 @@ class _Roadmap:
         # several times faster than ``covers`` of a line with a free space of many holes).
         self.edge = shapely.boundary(self.free_tol)
         shapely.prepare(self.edge)
+        self.parts = shapely.get_parts(self.free_tol)
+        if len(self.parts) > 1:
+            shapely.prepare(self.parts)
         self._nodes()
         self.lock = threading.Lock()
 
@@ -115,31 +124,66 @@ class _Roadmap:
         k = len(self.nodes)
         self.vis = np.zeros((k, k), dtype=np.int8)  # 0 unknown, 1 visible, 2 blocked
         self.cand = {}  # node -> nodes tangent-compatible with it
+        self.seen = set()  # nodes expanded in a bounded search (tested over part only)
         self.leg_memo = {}  # (x, y, clearance) -> leg status per node, for the goal
 
-    def tangent_candidates(self, u: int) -> np.ndarray:
-        """Return the nodes v whose line to node u is tangent at both ends (memoised)."""
+    def tangent_candidates(self, u: int, view=None) -> np.ndarray:
+        """
+        Return the nodes v whose line to node u is tangent at both ends.
+
+        Over every node (memoised), or over the nodes of ``view`` (a :class:`_View`).
+        """
         cand = self.cand.get(u)
-        if cand is None:
-            # The test of :func:`_tangent_at` at both ends at once, on unit neighbour
-            # directions: a line is not tangent at a node when the node's neighbours lie
-            # strictly (beyond float noise) on opposite sides of it.
-            dx = self._x - self._x[u]
-            dy = self._y - self._y[u]
-            tol = TANGENT_TOLERANCE * (np.abs(dx) + np.abs(dy))
-            ca = dx * self._ay[u] - dy * self._ax[u]
-            cb = dx * self._by[u] - dy * self._bx[u]
-            bad = (ca * cb < 0) & (np.abs(ca) > tol) & (np.abs(cb) > tol)
-            ca = dx * self._ay - dy * self._ax
-            cb = dx * self._by - dy * self._bx
-            bad |= (ca * cb < 0) & (np.abs(ca) > tol) & (np.abs(cb) > tol)
-            bad[u] = True
-            cand = np.flatnonzero(~bad)
+        if cand is None and (view is None or u in self.seen):
+            # Over every node, remembered: a node expanded again (a replan on the same
+            # obstacles) then costs a lookup.
+            cand = np.flatnonzero(self._tangent_mask(u, self._x, self._y, self._ax,
+                                                     self._ay, self._bx, self._by, None))
             self.cand[u] = cand
-        return cand
+        if cand is not None:
+            return cand if view is None else cand[view.member[cand]]
+        self.seen.add(u)
+        ok = self._tangent_mask(u, view.x, view.y, view.ax, view.ay, view.bx, view.by,
+                                view.local.get(u))
+        return view.index[ok]
+
+    def _tangent_mask(self, u, x, y, ax, ay, bx, by, own):
+        # The test of :func:`_tangent_at` at both ends at once, on unit neighbour
+        # directions: a line is not tangent at a node when the node's neighbours lie
+        # strictly (beyond float noise) on opposite sides of it.
+        dx = x - self._x[u]
+        dy = y - self._y[u]
+        tol = TANGENT_TOLERANCE * (np.abs(dx) + np.abs(dy))
+        ca = dx * self._ay[u] - dy * self._ax[u]
+        cb = dx * self._by[u] - dy * self._bx[u]
+        bad = (ca * cb < 0) & (np.abs(ca) > tol) & (np.abs(cb) > tol)
+        ca = dx * ay - dy * ax
+        cb = dx * by - dy * bx
+        bad |= (ca * cb < 0) & (np.abs(ca) > tol) & (np.abs(cb) > tol)
+        if own is None and x is self._x:
+            own = u
+        if own is not None:
+            bad[own] = True
+        return ~bad
 
     def covers_point(self, p) -> bool:
         return bool(self.free_tol.covers(shapely.Point(float(p[0]), float(p[1]))))
+
+    def node_edges_visible(self, u: int, idx: np.ndarray) -> np.ndarray:
+        """Tell for each node v of ``idx`` whether the segment from node ``u`` is visible."""
+        lines = np.empty((len(idx), 2, 2))
+        lines[:, 0] = self.nodes[u]
+        lines[:, 1] = self.nodes[idx]
+        # Nodes lie inside the grown free space: meeting its boundary is all to test.
+        return ~shapely.intersects(self.edge, shapely.linestrings(lines))
+
+    def component_of(self, p):
+        """Return the index of the free-space part that covers ``p``, or None."""
+        parts = self.parts
+        if len(parts) == 1:
+            return 0 if self.covers_point(p) else None
+        hit = np.flatnonzero(shapely.covers(parts, shapely.Point(float(p[0]), float(p[1]))))
+        return int(hit[0]) if hit.size else None
 
     def segments_visible(self, a, b) -> np.ndarray:
         """Tell for each segment a[i] -> b[i] whether it stays in free space."""
@@ -550,9 +594,69 @@ def _direct_clear(a: _End, b: _End, checker) -> bool:
                                        min(a.legs.extra, b.legs.extra))[0])
 
 
+class _View:
+    """
+    The graph nodes a bounded search may use (global indices and their local copies).
+
+    Contiguous copies of the node coordinates and unit neighbour directions, so the
+    tangent test of every expansion runs over the subset only.
+    """
+
+    def __init__(self, rm: _Roadmap, index: np.ndarray):
+        self.index = index
+        self.x, self.y = rm._x[index], rm._y[index]
+        self.ax, self.ay = rm._ax[index], rm._ay[index]
+        self.bx, self.by = rm._bx[index], rm._by[index]
+        self.local = {int(g): k for k, g in enumerate(index)}
+        self.member = np.zeros(len(rm.nodes), dtype=bool)
+        self.member[index] = True
+
+
 def _astar(rm: _Roadmap, start, goal, checker, margin):
     """
-    Search the visibility graph with A*, checking edges lazily and memoising them.
+    Search the visibility graph with A*, over nodes in a growing ellipse around start/goal.
+
+    A node v on a path of cost c satisfies |start v| + |v goal| <= c, so a search over
+    the nodes in the ellipse of bound ``ub`` that finds a path of cost <= ``ub`` has found
+    the optimum of the whole graph. The bound starts just above the straight distance
+    (in open fields the shortest path is barely longer, and the ellipse holds a small
+    share of the nodes) and grows by ``ELLIPSE_GROWTH`` (or to the cost of the path
+    found, which then suffices) until the search succeeds or the ellipse holds every
+    node. See :func:`_search` for the search itself.
+    """
+    nodes = rm.nodes
+    sources = _ends(rm, start, checker, margin, memo=False)
+    targets = _ends(rm, goal, checker, margin, memo=True)
+    if _direct_clear(sources[0], targets[0], checker):
+        return np.vstack([start, goal])
+    if sources[0].legs.inside and targets[0].legs.inside:
+        # Both in the search free space (so no exit points): a path needs them in one part.
+        part = rm.component_of(start)
+        if part is None or part != rm.component_of(goal):
+            return None
+    direct = float(np.hypot(*(goal - start)))
+    ellipse = np.hypot(nodes[:, 0] - start[0], nodes[:, 1] - start[1]) \
+        + np.hypot(nodes[:, 0] - goal[0], nodes[:, 1] - goal[1])
+    slack = ELLIPSE_SLACK * max(direct, 1e-9)
+    while True:
+        ub = direct + slack
+        inside = ellipse <= ub
+        if np.count_nonzero(inside) >= ELLIPSE_FULL * len(nodes):
+            found = _search(rm, sources, targets, goal, checker, None)
+            return None if found is None else found[0]
+        found = _search(rm, sources, targets, goal, checker,
+                        _View(rm, np.flatnonzero(inside)))
+        if found is not None and found[1] <= ub:
+            return found[0]
+        slack *= ELLIPSE_GROWTH
+        if found is not None:
+            # Every node of the path found lies in the ellipse of its cost.
+            slack = min(slack, found[1] - direct)
+
+
+def _search(rm: _Roadmap, sources, targets, goal, checker, view: Optional[_View]):
+    """
+    Run A* over the graph nodes (those of ``view`` only, when given), edges checked lazily.
 
     Edges between nodes are checked in one vectorised call per expanded node (only those
     that are tangent at both ends, turn towards the obstacle at the expanded node and
@@ -561,14 +665,10 @@ def _astar(rm: _Roadmap, start, goal, checker, margin):
     order (see :class:`_Legs`). A start or goal inside the search margin of an obstacle
     is joined both directly (exact legs) and through its exit point (see
     :func:`exit_point`): the search has several sources and targets and returns the
-    shortest way through any of them.
+    shortest way through any of them. Returns ``(path, cost)`` or None.
     """
     nodes, rel_a, rel_b = rm.nodes, rm.rel_a, rm.rel_b
     n = len(nodes)
-    sources = _ends(rm, start, checker, margin, memo=False)
-    targets = _ends(rm, goal, checker, margin, memo=True)
-    if _direct_clear(sources[0], targets[0], checker):
-        return np.vstack([start, goal])
 
     def chain_of(s, t, mid):
         pts = sources[s].chain + mid + targets[t].chain[::-1]
@@ -587,18 +687,22 @@ def _astar(rm: _Roadmap, start, goal, checker, margin):
     origin = np.zeros(n, dtype=np.int64)
     closed = np.zeros(n, dtype=bool)
     for s, src in enumerate(sources):
-        cand = np.flatnonzero(_tangent_at(rel_a, rel_b, src.point - nodes))
+        ok = _tangent_at(rel_a, rel_b, src.point - nodes)
+        if view is not None:
+            ok &= view.member
+        cand = np.flatnonzero(ok)
         d0 = src.cost + np.hypot(nodes[cand, 0] - src.point[0], nodes[cand, 1] - src.point[1])
         heap.extend((float(d + h[k]), int(k), _FROM_START, float(d), s, 0)
                     for k, d in zip(cand, d0))
         src.legs.order = cand[np.argsort(d0 + h[cand], kind='stable')]
+        src.legs.cursor = 0
     heapq.heapify(heap)
     vis = rm.vis
     while heap:
         f, u, kind, gu, s, t = heapq.heappop(heap)
         if kind == _DIRECT:
             if _direct_clear(sources[s], targets[t], checker):
-                return chain_of(s, t, [])
+                return chain_of(s, t, []), f
             continue
         if kind == _TO_GOAL:
             if targets[t].legs.free(u):
@@ -606,7 +710,7 @@ def _astar(rm: _Roadmap, start, goal, checker, margin):
                 while u >= 0:
                     mid.append(nodes[u])
                     u = parent[u]
-                return chain_of(s, t, mid[::-1])
+                return chain_of(s, t, mid[::-1]), f
             continue
         if closed[u] or gu > g[u]:
             continue
@@ -622,7 +726,7 @@ def _astar(rm: _Roadmap, start, goal, checker, margin):
             if to_goal[t][u] and _cross(incoming, tgt.point - here) * side >= 0:
                 gt = gu + float(np.hypot(*(tgt.point - here)))
                 heapq.heappush(heap, (gt + tgt.cost, u, _TO_GOAL, gu, origin[u], t))
-        idx = rm.tangent_candidates(u)
+        idx = rm.tangent_candidates(u, view)
         idx = idx[~closed[idx]]
         d = nodes[idx] - here
         keep = _cross(incoming, d) * side >= 0
@@ -637,8 +741,7 @@ def _astar(rm: _Roadmap, start, goal, checker, margin):
         with rm.lock:
             unknown = idx[vis[u, idx] == 0]
             if unknown.size:
-                ok = rm.segments_visible(np.broadcast_to(here, (unknown.size, 2)),
-                                         nodes[unknown])
+                ok = rm.node_edges_visible(u, unknown)
                 vals = np.where(ok, 1, 2).astype(np.int8)
                 vis[u, unknown] = vals
                 vis[unknown, u] = vals
