@@ -24,7 +24,7 @@ class PlannerConfig:
     obstacle_model: str = 'polygon'    # 'polygon' (exact convex pieces) or 'circle' (the seed's)
     initialization: str = 'global'     # 'global' (visibility graph) or 'straight' (the seed's)
     max_iterations: int = 50           # CFS iterations (one QP each)
-    tolerance: float = 1e-4            # stop when the relative cost decrease falls below this
+    tolerance: float = 1e-3            # stop when the relative cost decrease falls below this
     time_budget: Optional[float] = None  # seconds; None means no budget
     safety_margin: float = 1e-3        # planned clearance beyond the radius (absorbs QP tolerance)
     circle_max_edge: float = math.sqrt(2.0) / 2.0  # the seed's piece size for the circle model

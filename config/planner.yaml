@@ -33,7 +33,7 @@ cfs_planner:
     # CFS iterations (one QP each) per plan, [1, 10000].
     max_iterations: 50
     # Stop when the relative cost decrease falls below this, [0, 1].
-    tolerance: 0.0001
+    tolerance: 0.001
     # Time budget of one plan in seconds, [0, 3600]; 0 means none.
     time_budget: 0.0
     # Coalescing: plan once no change (obstacle, pose, goal, parameter) has arrived for
