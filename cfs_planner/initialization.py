@@ -36,6 +36,10 @@ MIN_SEARCH_MARGIN = 1e-6
 MITRE_LIMIT = 2.0
 # Cap on the quadrant segments of the round inflation.
 MAX_QUAD_SEGS = 8
+# How far the round corners of the global search may exceed the true ones, as a share of
+# the robot radius (when that is more than the search margin): fewer corner vertices,
+# fewer nodes to expand (the CFS loop then fits the path to the true shapes).
+ARC_EXCESS = 0.05
 ROADMAP_CACHE_SIZE = 16
 # The least search margin, in float tolerances (1e-9 of the scene size).
 ZERO_WIDTH_FACTOR = 4.0
@@ -121,6 +125,11 @@ class _Roadmap:
         ub = _unit(self.rel_b)
         self._ax, self._ay = (np.ascontiguousarray(v) for v in ua.T)
         self._bx, self._by = (np.ascontiguousarray(v) for v in ub.T)
+        # The largest float-noise allowance of the tangent test over any pair of nodes:
+        # |cross| <= TANGENT_TOLERANCE * (|dx| + |dy|) with unit neighbours and
+        # |dx| + |dy| <= 2 * span, so a rejected pair has a product below -_noise.
+        span = float(np.ptp(self.nodes, axis=0).max()) if len(self.nodes) else 0.0
+        self._noise = TANGENT_TOLERANCE * 2.0 * (2.0 * span) ** 2
         k = len(self.nodes)
         self.vis = np.zeros((k, k), dtype=np.int8)  # 0 unknown, 1 visible, 2 blocked
         self.cand = {}  # node -> nodes tangent-compatible with it
@@ -137,34 +146,40 @@ class _Roadmap:
         if cand is None and (view is None or u in self.seen):
             # Over every node, remembered: a node expanded again (a replan on the same
             # obstacles) then costs a lookup.
-            cand = np.flatnonzero(self._tangent_mask(u, self._x, self._y, self._ax,
-                                                     self._ay, self._bx, self._by, None))
+            cand = self._tangent_index(u, self._x, self._y, self._ax, self._ay, self._bx,
+                                       self._by, u)
             self.cand[u] = cand
         if cand is not None:
             return cand if view is None else cand[view.member[cand]]
         self.seen.add(u)
-        ok = self._tangent_mask(u, view.x, view.y, view.ax, view.ay, view.bx, view.by,
-                                view.local.get(u))
-        return view.index[ok]
+        return view.index[self._tangent_index(u, view.x, view.y, view.ax, view.ay, view.bx,
+                                              view.by, view.local.get(u))]
 
-    def _tangent_mask(self, u, x, y, ax, ay, bx, by, own):
-        # The test of :func:`_tangent_at` at both ends at once, on unit neighbour
-        # directions: a line is not tangent at a node when the node's neighbours lie
-        # strictly (beyond float noise) on opposite sides of it.
+    def _tangent_index(self, u, x, y, ax, ay, bx, by, own):
+        """
+        Return the positions in ``x, y, ...`` of the nodes tangent-compatible with u.
+
+        The test of :func:`_tangent_at` at both ends, on unit neighbour directions: a line
+        is not tangent at a node when the node's neighbours lie strictly (beyond float
+        noise) on opposite sides of it. At most nodes (the vertices of round corners) few
+        directions are tangent, so a cheap test at u alone (a superset: its float-noise
+        allowance is the largest any pair can have) comes first and the full test only
+        runs on what passes it.
+        """
         dx = x - self._x[u]
         dy = y - self._y[u]
-        tol = TANGENT_TOLERANCE * (np.abs(dx) + np.abs(dy))
         ca = dx * self._ay[u] - dy * self._ax[u]
         cb = dx * self._by[u] - dy * self._bx[u]
-        bad = (ca * cb < 0) & (np.abs(ca) > tol) & (np.abs(cb) > tol)
-        ca = dx * ay - dy * ax
-        cb = dx * by - dy * bx
-        bad |= (ca * cb < 0) & (np.abs(ca) > tol) & (np.abs(cb) > tol)
-        if own is None and x is self._x:
-            own = u
+        pre = np.flatnonzero(ca * cb >= -self._noise)
         if own is not None:
-            bad[own] = True
-        return ~bad
+            pre = pre[pre != own]
+        dx, dy, ca, cb = dx[pre], dy[pre], ca[pre], cb[pre]
+        tol = TANGENT_TOLERANCE * (np.abs(dx) + np.abs(dy))
+        bad = (ca * cb < 0) & (np.abs(ca) > tol) & (np.abs(cb) > tol)
+        ca = dx * ay[pre] - dy * ax[pre]
+        cb = dx * by[pre] - dy * bx[pre]
+        bad |= (ca * cb < 0) & (np.abs(ca) > tol) & (np.abs(cb) > tol)
+        return pre[~bad]
 
     def covers_point(self, p) -> bool:
         return bool(self.free_tol.covers(shapely.Point(float(p[0]), float(p[1]))))
@@ -381,6 +396,11 @@ def _unit(v):
     v = np.asarray(v, dtype=float).reshape(-1, 2)
     size = np.hypot(v[:, 0], v[:, 1])
     return v / np.where(size > 0, size, 1.0)[:, None]
+
+
+def search_excess(scene, config) -> float:
+    """Return how far the global search's round corners may exceed the true ones."""
+    return max(search_margin(config), ARC_EXCESS * float(scene.robot_radius))
 
 
 def _cross(d, e):
@@ -698,6 +718,10 @@ def _search(rm: _Roadmap, sources, targets, goal, checker, view: Optional[_View]
         src.legs.cursor = 0
     heapq.heapify(heap)
     vis = rm.vis
+    xs, ys, hs = rm._x.tolist(), rm._y.tolist(), h.tolist()
+    rax, ray = rel_a[:, 0].tolist(), rel_a[:, 1].tolist()
+    rbx, rby = rel_b[:, 0].tolist(), rel_b[:, 1].tolist()
+    tgt_xy = [(float(tgt.point[0]), float(tgt.point[1])) for tgt in targets]
     while heap:
         f, u, kind, gu, s, t = heapq.heappop(heap)
         if kind == _DIRECT:
@@ -719,21 +743,29 @@ def _search(rm: _Roadmap, sources, targets, goal, checker, view: Optional[_View]
                 continue
             g[u], parent[u], origin[u] = gu, -2, s
         closed[u] = True
-        here = nodes[u]
-        incoming = here - (sources[origin[u]].point if parent[u] == -2 else nodes[parent[u]])
-        side = _cross(incoming, rel_a[u]) + _cross(incoming, rel_b[u])
+        # Scalars as Python floats: numpy on 2-vectors costs more than the arithmetic.
+        hx, hy = xs[u], ys[u]
+        if parent[u] == -2:
+            p = sources[origin[u]].point
+            ix, iy = hx - float(p[0]), hy - float(p[1])
+        else:
+            ix, iy = hx - xs[parent[u]], hy - ys[parent[u]]
+        side = ix * (ray[u] + rby[u]) - iy * (rax[u] + rbx[u])
         for t, tgt in enumerate(targets):
-            if to_goal[t][u] and _cross(incoming, tgt.point - here) * side >= 0:
-                gt = gu + float(np.hypot(*(tgt.point - here)))
-                heapq.heappush(heap, (gt + tgt.cost, u, _TO_GOAL, gu, origin[u], t))
+            if to_goal[t][u]:
+                tx, ty = tgt_xy[t][0] - hx, tgt_xy[t][1] - hy
+                if (ix * ty - iy * tx) * side >= 0:
+                    gt = gu + math.hypot(tx, ty)
+                    heapq.heappush(heap, (gt + tgt.cost, u, _TO_GOAL, gu, origin[u], t))
         idx = rm.tangent_candidates(u, view)
         idx = idx[~closed[idx]]
-        d = nodes[idx] - here
-        keep = _cross(incoming, d) * side >= 0
-        idx, d = idx[keep], d[keep]
+        dx = rm._x[idx] - hx
+        dy = rm._y[idx] - hy
+        keep = (ix * dy - iy * dx) * side >= 0
+        idx, dx, dy = idx[keep], dx[keep], dy[keep]
         if idx.size == 0:
             continue
-        newg = gu + np.hypot(d[:, 0], d[:, 1])
+        newg = gu + np.hypot(dx, dy)
         better = newg < g[idx]
         idx, newg = idx[better], newg[better]
         if idx.size == 0:
@@ -751,7 +783,7 @@ def _search(rm: _Roadmap, sources, targets, goal, checker, view: Optional[_View]
         parent[idx] = u
         origin[idx] = origin[u]
         for k, gk in zip(idx.tolist(), newg.tolist()):
-            heapq.heappush(heap, (gk + h[k], k, _REGULAR, gk, 0, 0))
+            heapq.heappush(heap, (gk + hs[k], k, _REGULAR, gk, 0, 0))
     return None
 
 
@@ -831,7 +863,7 @@ def global_init(scene, num_waypoints: int, config=None,
     """
     if checker is None:
         checker = CollisionChecker(scene)
-    poly = shortest_polyline(scene, config, checker)
+    poly = shortest_polyline(scene, config, checker, max_excess=search_excess(scene, config))
     if poly is None:
         return None
     return resample_keep_corners(reduce_corners(poly, num_waypoints, checker), num_waypoints)

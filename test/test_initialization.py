@@ -5,8 +5,8 @@ import os
 from cfs_planner.collision import CollisionChecker
 from cfs_planner.config import PlannerConfig
 from cfs_planner.initialization import (
-    _roadmap, free_space, global_init, inflate, inflated_pieces, reduce_corners,
-    resample_keep_corners, search_margin, shortest_polyline, straight_init)
+    _roadmap, ARC_EXCESS, free_space, global_init, inflate, inflated_pieces, reduce_corners,
+    resample_keep_corners, search_excess, search_margin, shortest_polyline, straight_init)
 from cfs_planner.obstacle_model import build_obstacle_model
 from cfs_planner.scene import Bounds, make_obstacle, Scene
 from cfs_planner.scene_file import load_scene
@@ -158,7 +158,11 @@ def test_shipped_scenes_against_brute_force(name):
     path = check_global(scene)
     poly = shortest_polyline(scene, CFG)
     assert length(poly) <= brute_force_length(scene) + 1e-9
-    assert length(path) == pytest.approx(length(poly))
+    # The global start searches with coarser round corners (within ARC_EXCESS of the
+    # radius) and keeps every corner of that polyline.
+    coarse = shortest_polyline(scene, CFG, max_excess=search_excess(scene, CFG))
+    assert length(path) == pytest.approx(length(coarse))
+    assert length(poly) <= length(coarse) <= length(poly) * (1.0 + ARC_EXCESS)
 
 
 def test_u_trap_leaves_through_the_opening():
@@ -223,9 +227,10 @@ def test_start_or_goal_hugging_a_wall_is_connected_by_the_search(radius, gap):
         scene = Scene(Bounds(0, 0, 10, 6), start, goal, (WALL,), robot_radius=radius)
         path = check_global(scene, 50)
         assert len(path) == 52
-        # Round the wall's lower end: the optimum plus at most a few margins.
+        # Round the wall's lower end (half a turn): the optimum plus at most a few margins
+        # and the half turn's share of the coarser round corners of the search.
         best = length(shortest_polyline(scene, margin=0.0))
-        assert length(path) <= best + 0.03
+        assert length(path) <= best + 0.03 + math.pi * ARC_EXCESS * radius
         if radius == 0:
             assert best == pytest.approx(math.hypot(gap, 2.0) + 1.0 + 3.5, abs=1e-6)
 
