@@ -29,6 +29,12 @@ _shrunk_lock = threading.Lock()
 SHRUNK_CACHE_SIZE = 4096
 
 
+def clear_caches():
+    """Forget the cached shrunk polygons (benchmarks, tests)."""
+    with _shrunk_lock:
+        _shrunk_cache.clear()
+
+
 def _shrunk(polygons: np.ndarray) -> np.ndarray:
     """Return the polygons shrunk by TOLERANCE, cached per geometry (replans reuse them)."""
     if not len(polygons):

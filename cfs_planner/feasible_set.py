@@ -139,6 +139,11 @@ class PieceArrays:
 _piece_cache = {}
 
 
+def clear_caches():
+    """Forget the cached piece arrays (benchmarks, tests)."""
+    _piece_cache.clear()
+
+
 def piece_arrays(model) -> PieceArrays:
     """Return the :class:`PieceArrays` of ``model`` (cached while the model lives)."""
     key = id(model)

@@ -373,6 +373,13 @@ _roadmaps = _LRU(ROADMAP_CACHE_SIZE)
 _blocked_cache = _LRU(8)
 
 
+def clear_caches():
+    """Forget every cached search free space and visibility graph (benchmarks, tests)."""
+    for cache in (_roadmaps, _blocked_cache):
+        with cache.lock:
+            cache.data.clear()
+
+
 def _prepared(geom):
     shapely.prepare(geom)
     return geom

@@ -21,7 +21,7 @@ from dataclasses import replace
 import time
 from typing import Optional
 
-from cfs_planner import initialization
+from cfs_planner import collision, feasible_set, initialization, obstacle_model
 from cfs_planner.collision import CollisionChecker
 from cfs_planner.config import PlannerConfig
 from cfs_planner.feasible_set import point_halfplanes, segment_halfplanes
@@ -50,6 +50,17 @@ REACH_SLACK = 1e-6
 # A warm start is dropped for the global search when the search is shorter by more than this
 # fraction (a new, shorter homotopy class, e.g. after an obstacle was removed).
 WARM_START_SLACK = 1e-3
+
+
+def clear_caches():
+    """
+    Forget everything cached per obstacle set, so the next plan is a first plan.
+
+    Convex pieces, shrunk polygons, the search's free space and visibility graph. The
+    pooled QP problems stay: they depend only on the waypoint count and the weights.
+    """
+    for module in (obstacle_model, collision, initialization, feasible_set):
+        module.clear_caches()
 
 
 def path_length(path: np.ndarray) -> float:

@@ -437,3 +437,15 @@ def test_random_scenes_ok_paths_are_free_and_statuses_right(scene, model, init):
             scene, scene.start) and not point_blocked(scene, scene.goal):
         # With a free global initial path the loop always has a collision-free iterate.
         assert result.ok, result.reason
+
+
+def test_clear_caches_forgets_every_obstacle_cache_and_plans_the_same_again(seed):
+    from cfs_planner import collision, feasible_set, initialization, obstacle_model
+    first = plan(seed)
+    held = (obstacle_model._pieces_cache.data, collision._shrunk_cache,
+            initialization._roadmaps.data, feasible_set._piece_cache)
+    assert all(len(cache) > 0 for cache in held)
+    planner.clear_caches()
+    assert all(len(cache) == 0 for cache in held)
+    again = plan(seed)
+    assert again.ok and np.array_equal(again.path, first.path)
