@@ -4,6 +4,7 @@ import importlib.util
 import json
 
 from cfs_planner.benchmark import add_arguments, run
+from cfs_planner.benchmark import report
 from cfs_planner.benchmark.baselines import MethodResult, straight_points
 from cfs_planner.benchmark.runner import judge
 from cfs_planner.benchmark.scenes import shipped_scenes
@@ -68,3 +69,20 @@ def test_a_colliding_path_is_a_failure_however_short():
     verdict = judge(bench, checker, MethodResult(True, line, 'optimal'))
     assert verdict['claimed'] and not verdict['success'] and not verdict['collision_free']
     assert 'obstacle 1' in verdict['collision']
+
+
+def test_first_plan_target_takes_the_worst_scene_and_fails_on_a_failed_plan():
+    rows = [{'scene': 'a', 'ok': True, 'first_median_s': 0.030, 'replan_median_s': 0.010},
+            {'scene': 'b', 'ok': True, 'first_median_s': 0.048, 'replan_median_s': 0.020}]
+    item = next(t for t in report.targets([], [], {}, None, {}, rows)
+                if t['target'].startswith('default: first plan'))
+    assert item['met'] is True and '48.0 ms (b)' in item['measured']
+    slow = rows + [{'scene': 'c', 'ok': True, 'first_median_s': 0.051,
+                    'replan_median_s': 0.02}]
+    item = next(t for t in report.targets([], [], {}, None, {}, slow)
+                if t['target'].startswith('default: first plan'))
+    assert item['met'] is False and '(c)' in item['measured']
+    failed = [dict(rows[0], ok=False)]
+    item = next(t for t in report.targets([], [], {}, None, {}, failed)
+                if t['target'].startswith('default: first plan'))
+    assert item['met'] is False and 'FAILED' in item['measured']

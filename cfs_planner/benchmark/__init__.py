@@ -14,6 +14,10 @@ import time
 __all__ = ['add_arguments', 'run']
 
 METHOD_NAMES = ('cfs_default', 'cfs_seed', 'seed_cvxpy', 'slsqp', 'exact_vg')
+# First plans are timed on the scenes of this kind at this many waypoints (issue 3's
+# "100 obstacles at 100 waypoints").
+LARGE_KIND = 'large100'
+LARGE_WAYPOINTS = 100
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -123,6 +127,7 @@ def run(args: argparse.Namespace) -> int:
     small = next((s.scene for s in suite if s.feasible), suite[0].scene)
     runner.warm_up(methods, small, progress)
     seed_replan = _seed_replan(suite, settings, progress)
+    large_first = _large_first_plans(suite, settings, progress)
     records = runner.run_suite(suite, methods, settings, progress)
 
     scaling = None
@@ -144,7 +149,7 @@ def run(args: argparse.Namespace) -> int:
     refs = runner.reference_lengths(suite, records)
     kinds_present = list(dict.fromkeys(s.kind for s in suite))
     rows = report.aggregate(records, refs, [m.name for m in methods], kinds_present)
-    target_items = report.targets(records, rows, refs, seed_replan, available)
+    target_items = report.targets(records, rows, refs, seed_replan, available, large_first)
     machine = report.machine_info()
     machine['load_average_start'] = load_start
     machine['load_average_end'] = _load()
@@ -173,7 +178,8 @@ def run(args: argparse.Namespace) -> int:
                     'robot_radius': s.scene.robot_radius,
                     'obstacles': len(s.scene.obstacles)} for s in suite],
         'records': records, 'references': refs, 'summary': rows, 'targets': target_items,
-        'seed_replan': seed_replan, 'scaling': scaling, 'node_latency': node, 'plots': files,
+        'seed_replan': seed_replan, 'large_first_plans': large_first, 'scaling': scaling,
+        'node_latency': node, 'plots': files,
     }
     report.write_json(os.path.join(out_dir, 'results.json'), report.sanitize(document))
     print(text)
@@ -209,6 +215,44 @@ def _seed_replan(suite, settings, progress):
            'warm_start_p95_s': float(np.percentile(warm_times, 95)), 'replans': len(times)}
     progress.note(f'seed scene replan: median {1e3 * out["replan_median_s"]:.2f} ms, '
                   f'p95 {1e3 * out["replan_p95_s"]:.2f} ms (cold {1e3 * cold:.1f} ms)')
+    return out
+
+
+def _large_first_plans(suite, settings, progress):
+    """
+    Time first plans and replans at 100 waypoints on the scenes of 100 obstacles.
+
+    A first plan starts with every per-obstacle cache of the core cleared (as on a new
+    field); replans follow on the same obstacles. Returns per scene the median first plan
+    and the median replan, or None without such scenes.
+    """
+    import numpy as np
+    from cfs_planner.config import PlannerConfig
+    from cfs_planner.planner import clear_caches, plan
+    scenes = [s for s in suite if s.kind == LARGE_KIND and s.feasible]
+    if not scenes:
+        return None
+    config = PlannerConfig(num_waypoints=LARGE_WAYPOINTS)
+    plan(scenes[0].scene, config)        # OSQP set-up for this size (the node keeps its own)
+    out = []
+    repeats = 3 if settings.repeats < 5 else 7
+    for s in scenes:
+        firsts, replans, ok = [], [], True
+        for _ in range(repeats):
+            clear_caches()
+            t0 = time.perf_counter()
+            result = plan(s.scene, config)
+            firsts.append(time.perf_counter() - t0)
+            ok = ok and result.ok
+            t0 = time.perf_counter()
+            plan(s.scene, config)
+            replans.append(time.perf_counter() - t0)
+        out.append({'scene': s.name, 'ok': ok, 'obstacles': len(s.scene.obstacles),
+                    'first_median_s': float(np.median(firsts)),
+                    'replan_median_s': float(np.median(replans)), 'repeats': repeats})
+        progress.note(f'{s.name} at {LARGE_WAYPOINTS} waypoints: first plan median '
+                      f'{1e3 * out[-1]["first_median_s"]:.1f} ms, replan median '
+                      f'{1e3 * out[-1]["replan_median_s"]:.1f} ms')
     return out
 
 

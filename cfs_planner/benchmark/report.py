@@ -12,6 +12,7 @@ import numpy as np
 # Targets of issue 5 (reported against, never asserted).
 TARGET_LENGTH_RATIO = 1.01
 TARGET_SEED_MS = 3.0
+TARGET_LARGE_MS = 50.0
 TARGET_X_CVXPY = 30.0
 TARGET_X_SLSQP = 100.0
 DENSE_LARGE_KINDS = ('dense', 'large100', 'large200')
@@ -186,8 +187,9 @@ def summary_table(rows: Sequence[Dict], labels: Dict[str, str]) -> str:
     return '\n'.join(lines)
 
 
-def targets(records, rows, refs, seed_replan: Optional[Dict], available: Dict) -> List[Dict]:
-    """Each target of issue 5 with the measured value and met / MISSED."""
+def targets(records, rows, refs, seed_replan: Optional[Dict], available: Dict,
+            large_first: Optional[List[Dict]] = None) -> List[Dict]:
+    """Each target of issues 3 and 5 with the measured value and met / MISSED."""
     out = []
     scenes = per_scene(records)
     d_all = next((r for r in rows if r['method'] == DEFAULT and r['kind'] == 'all'), None)
@@ -211,6 +213,16 @@ def targets(records, rows, refs, seed_replan: Optional[Dict], available: Dict) -
         out.append(_target('default: median replan, seed scene, 50 waypoints', '< 3 ms',
                            f'{_ms(v)} ms (cold first plan {_ms(seed_replan.get("cold_s"))} ms)',
                            v is not None and 1e3 * v < TARGET_SEED_MS))
+    if large_first:
+        worst = max(large_first, key=lambda r: r['first_median_s'])
+        replan = max(r['replan_median_s'] for r in large_first)
+        ok = all(r['ok'] for r in large_first)
+        out.append(_target(
+            f'default: first plan on a new field of 100 obstacles, 100 waypoints (caches '
+            f'cleared; median per scene, worst of {len(large_first)} scenes)', '< 50 ms',
+            f'{_ms(worst["first_median_s"])} ms ({worst["scene"]}); replans at most '
+            f'{_ms(replan)} ms' + ('' if ok else '; a plan FAILED'),
+            ok and 1e3 * worst['first_median_s'] < TARGET_LARGE_MS))
     for name, goal, what in (('seed_cvxpy', TARGET_X_CVXPY, 'cvxpy seed method'),
                              ('slsqp', TARGET_X_SLSQP, 'SLSQP')):
         row = next((r for r in rows if r['method'] == name and r['kind'] == 'all'), None)

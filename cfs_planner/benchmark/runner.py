@@ -136,12 +136,9 @@ def _clock(seconds: float) -> str:
 
 
 def _clear_planner_caches():
-    """Forget cached obstacle pieces so a baseline that shares them starts cold."""
-    try:
-        from cfs_planner.obstacle_model import clear_caches
-        clear_caches()
-    except Exception:  # noqa: BLE001 - older core: nothing to clear
-        pass
+    """Forget what the core caches per obstacle set, so every method starts cold."""
+    from cfs_planner.planner import clear_caches
+    clear_caches()
 
 
 def timed_run(method: Method, scene) -> (MethodResult, float):
@@ -180,7 +177,7 @@ def run_scene_method(bench: BenchScene, method: Method, settings: Settings,
     gc.collect()
     gc.freeze()
     for i in range(runs):
-        if slow:
+        if slow or i == 0:     # the cold run: nothing cached from the judge or a scene before
             _clear_planner_caches()
         result, elapsed = timed_run(method, bench.scene)
         verdict = judge(bench, checker, result)
@@ -298,7 +295,7 @@ def _scaling_point(m, scene, settings, size, axis, stopped, progress) -> Dict:
     times = []
     result = None
     for i in range(runs):
-        if m.repeats is not None:
+        if m.repeats is not None or i == 0:
             _clear_planner_caches()
         result, elapsed = timed_run(m, scene)
         times.append(elapsed)
