@@ -167,6 +167,10 @@ class Planner:
             return _failure(Status.GOAL_IN_COLLISION, f'The goal is not free: {problem}.', t0)
         model = build_obstacle_model(scene, config)
         init, how = self._initial_path(scene, model, checker, warm_start)
+        if init is None and initialization.provably_disconnected(scene):
+            return _failure(Status.NO_PATH, 'No collision-free path joins the start and the '
+                            'goal: they lie in different free regions (obstacles grown by '
+                            'the robot radius cut them apart).', t0)
         if init is None:
             # The search keeps a little more than the radius from obstacles: a start or
             # goal wedged in a corner, or a gap just wider than the robot, can defeat it.

@@ -5,10 +5,11 @@ import os
 from cfs_planner.collision import CollisionChecker
 from cfs_planner.config import PlannerConfig
 from cfs_planner.initialization import (
-    _roadmap, ARC_EXCESS, free_space, global_init, inflate, inflated_pieces, reduce_corners,
-    resample_keep_corners, search_excess, search_margin, shortest_polyline, straight_init)
+    _roadmap, ARC_EXCESS, free_space, global_init, inflate, inflated_pieces,
+    provably_disconnected, reduce_corners, resample_keep_corners, search_excess,
+    search_margin, shortest_polyline, straight_init)
 from cfs_planner.obstacle_model import build_obstacle_model
-from cfs_planner.scene import Bounds, make_obstacle, Scene
+from cfs_planner.scene import Bounds, make_obstacle, Obstacle, Scene
 from cfs_planner.scene_file import load_scene
 from hypothesis import given, settings, strategies as st
 import numpy as np
@@ -416,3 +417,23 @@ def test_disc_robot_initial_path_has_fewer_surplus_corners():
     path = global_init(scene, 10, CFG, checker)
     assert checker.path_is_free(path)
     assert len(path) - 2 < len(poly) - 2  # some round-inflation corners dropped
+
+
+@pytest.mark.parametrize('gap, disconnected', [(0.399, True), (0.401, False), (2.0, False)])
+def test_provably_disconnected_only_when_grown_obstacles_cut_through(gap, disconnected):
+    # A wall across the bounds with one gap; the disc robot (radius 0.2) needs 0.4.
+    lo = make_obstacle(1, [[4, 0], [5, 0], [5, 3 - gap / 2], [4, 3 - gap / 2]])
+    hi = make_obstacle(2, [[4, 3 + gap / 2], [5, 3 + gap / 2], [5, 6], [4, 6]])
+    scene = Scene(Bounds(0, 0, 10, 6), (1.0, 3.0), (9.0, 3.0), (lo, hi), robot_radius=0.2)
+    assert provably_disconnected(scene) is disconnected
+
+
+def test_provably_disconnected_for_an_enclosed_goal_and_not_for_an_open_field():
+    ring = shapely.Polygon([(6, 1), (9, 1), (9, 5), (6, 5)], holes=[[(7, 2), (8, 2), (8, 4),
+                                                                     (7, 4)]])
+    enclosed = Scene(Bounds(0, 0, 10, 6), (1.0, 3.0), (7.5, 3.0),
+                     (Obstacle(1, ring, False),))
+    assert provably_disconnected(enclosed)
+    assert provably_disconnected(enclosed.replace(robot_radius=0.2))
+    assert not provably_disconnected(enclosed.replace(goal=(9.5, 3.0)))
+    assert not provably_disconnected(enclosed.replace(goal=(9.5, 3.0), robot_radius=0.3))
