@@ -188,6 +188,18 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _quiet_gc():
+    """
+    Collect now and keep what exists out of later collections.
+
+    The benchmark holds the whole suite and its records; without this, the garbage
+    collector's full passes over them land in the timings (as in runner.run_scene_method).
+    """
+    import gc
+    gc.collect()
+    gc.freeze()
+
+
 def _seed_replan(suite, settings, progress):
     """Time the seed scene at 50 waypoints, default configuration: cold plan, then replans."""
     import numpy as np
@@ -197,6 +209,7 @@ def _seed_replan(suite, settings, progress):
     if seed is None:
         return None
     config = PlannerConfig(num_waypoints=50)
+    _quiet_gc()
     t0 = time.perf_counter()
     first = plan(seed.scene, config)
     cold = time.perf_counter() - t0
@@ -234,6 +247,7 @@ def _large_first_plans(suite, settings, progress):
         return None
     config = PlannerConfig(num_waypoints=LARGE_WAYPOINTS)
     plan(scenes[0].scene, config)        # OSQP set-up for this size (the node keeps its own)
+    _quiet_gc()
     out = []
     repeats = 3 if settings.repeats < 5 else 7
     for s in scenes:
