@@ -26,6 +26,11 @@ import numpy as np
 # Below this distance (relative to the scene scale) the closest-point normal is unreliable
 # and the separating-axis normal is used instead.
 _TOUCH = 1e-9
+# A segment or piece edge whose squared length is below the smallest normal float counts as
+# zero-length (a point): the reciprocals of its squared length and length would overflow to
+# inf (and inf * 0 give NaN further on), and its direction is float noise anyway. Above it,
+# every reciprocal and every product below stays finite for coordinates up to 1e6.
+_MIN_SQUARE = float(np.finfo(float).tiny)
 
 
 @dataclass(frozen=True)
@@ -114,9 +119,10 @@ class PieceArrays:
 
     ``data`` (P, 7, V): vertex x, vertex y, edge x, edge y (edge j runs from vertex j to
     vertex j + 1), ``1 / |e|^2`` and ``1 / |e|`` (both 0 for the zero-length edges of
-    padding and of point pieces), and 0 or -inf (a zero-length edge is no separating
-    axis); ``polygon`` (P,) True for pieces with area (3 or more vertices); ``scale`` the
-    largest coordinate magnitude (for the touching tolerance).
+    padding and of point pieces, and for edges shorter than ``_MIN_SQUARE`` allows), and
+    0 or -inf (a zero-length edge is no separating axis); ``polygon`` (P,) True for pieces
+    with area (3 or more vertices); ``scale`` the largest coordinate magnitude (for the
+    touching tolerance).
     """
 
     def __init__(self, verts: np.ndarray, counts: np.ndarray):
@@ -125,7 +131,7 @@ class PieceArrays:
         ex = np.roll(vx, -1, axis=1) - vx
         ey = np.roll(vy, -1, axis=1) - vy
         ee = ex * ex + ey * ey
-        ok = ee > 0.0
+        ok = ee > _MIN_SQUARE
         safe = np.where(ok, ee, 1.0)
         inv_ee = np.where(ok, 1.0 / safe, 0.0)
         inv_len = np.where(ok, 1.0 / np.sqrt(safe), 0.0)
@@ -188,7 +194,7 @@ def _pair_geometry(a, b, data, polygon, scale):
     avx, avy = vx - ax, vy - ay                              # vertex - a
     bvx, bvy = avx - dx, avy - dy                            # vertex - b
     dd = dx * dx + dy * dy                                   # (K, 1)
-    seg_ok = dd > 0.0
+    seg_ok = dd > _MIN_SQUARE
     inv_dd = 1.0 / np.where(seg_ok, dd, 1.0)
     v = vx.shape[1]
     # Candidate gap vectors (segment point minus polygon point), (K, 3V) each.
@@ -361,7 +367,7 @@ def _one_side(path, seg, data, grow, normal, support, violated):
     num = path.shape[0] - 1
     d = path[1:] - path[:-1]
     length = np.hypot(d[:, 0], d[:, 1])
-    ok = length > 0.0
+    ok = length * length > _MIN_SQUARE
     s = np.zeros_like(d)
     s[ok] = np.c_[-d[ok, 1], d[ok, 0]] / length[ok, None]     # left normal per segment
     sk = s[seg]
@@ -417,13 +423,14 @@ def _inside_box(path, seg, data, grow, normal, support, violated, box, points=Fa
     b = a if points else path[seg[rows] + 1]   # ``points``: constraints of single points
     d = b - a
     length = np.hypot(d[:, 0], d[:, 1])
-    inv = np.where(length > 0, 1.0 / np.where(length > 0, length, 1.0), 0.0)
+    usable = length * length > _MIN_SQUARE
+    inv = np.where(usable, 1.0 / np.where(usable, length, 1.0), 0.0)
     sx, sy = -d[:, 1] * inv, d[:, 0] * inv
     vx, vy, ex, ey, _, inv_len, no_axis = (data[rows, j] for j in range(7))
     k = len(rows)
     cand_x = [sx, -sx, np.ones(k), -np.ones(k), np.zeros(k), np.zeros(k)]
     cand_y = [sy, -sy, np.zeros(k), np.zeros(k), np.ones(k), -np.ones(k)]
-    valid = [length > 0, length > 0] + [np.ones(k, dtype=bool)] * 4
+    valid = [usable, usable] + [np.ones(k, dtype=bool)] * 4
     for j in range(vx.shape[1]):
         cand_x.append(ey[:, j] * inv_len[:, j])
         cand_y.append(-ex[:, j] * inv_len[:, j])

@@ -241,3 +241,76 @@ def test_point_halfplanes_bind_each_point_alone():
     assert hp.violation(moved)[0] == 0.0
     moved[1] = [2.0, 0.2]
     assert hp.violation(moved)[0] == pytest.approx(0.3)
+
+
+# Lengths whose square is a subnormal float: 1 / length^2 overflowed to inf (and inf * 0 gave
+# NaN), printing "overflow/invalid value encountered" RuntimeWarnings; such a segment or
+# edge is a point now.
+TINY = 7.228910047923076e-161
+
+
+def no_runtime_warning(fn, *args, **kwargs):
+    import warnings
+    with warnings.catch_warnings():
+        warnings.simplefilter('error', RuntimeWarning)
+        return fn(*args, **kwargs)
+
+
+def test_a_float_tiny_segment_on_a_point_piece_gives_a_finite_half_plane():
+    model = assemble('polygon', [np.array([[0.0, 0.0]])], [0.0], [1])
+    path = np.array([[0.0, 0.0], [0.0, TINY]])
+    hp = no_runtime_warning(segment_halfplanes, path, model, 0.25)
+    assert len(hp) == 1 and hp.penetrating[0] and hp.distance[0] == 0.0
+    np.testing.assert_array_equal(hp.normal[0], [0.0, 1.0])  # the zero-length fallback
+    assert hp.offset[0] == pytest.approx(0.25, abs=1e-15)
+
+
+def test_a_float_tiny_segment_is_treated_as_the_point_it_is():
+    path = np.array([[0.0, 0.0], [TINY, 0.0]])
+    hp = no_runtime_warning(one, path, square_model(), 0.25)
+    np.testing.assert_allclose(hp.normal[0], [-1.0, 0.0], atol=1e-15)
+    assert hp.offset[0] == pytest.approx(-0.75, abs=1e-12)
+    assert hp.distance[0] == pytest.approx(1.0, abs=1e-12)
+    assert not hp.penetrating[0]
+    point = no_runtime_warning(one, path[[0, 0]], square_model(), 0.25)
+    np.testing.assert_allclose(hp.normal, point.normal, atol=1e-15)
+    np.testing.assert_allclose(hp.offset, point.offset, atol=1e-15)
+
+
+def test_a_piece_with_a_float_tiny_edge_keeps_its_other_edges():
+    piece = np.array([[0.0, 0.0], [TINY, 0.0], [0.0, 1.0]])   # CCW, one edge of TINY
+    model = assemble('polygon', [piece], [0.0], [1])
+    path = np.array([[-1.0, -1.0], [-1.0, 2.0]])
+    hp = no_runtime_warning(one, path, model, 0.1)
+    np.testing.assert_allclose(hp.normal[0], [-1.0, 0.0], atol=1e-12)
+    assert hp.offset[0] == pytest.approx(0.1, abs=1e-12)
+    assert hp.distance[0] == pytest.approx(1.0, abs=1e-12)
+    inside = np.array([[0.0, 0.5], [TINY, 0.5]])   # from inside: out by the long edge x=0
+    hp = no_runtime_warning(one, inside, model, 0.1)
+    assert hp.penetrating[0]
+    assert np.all(np.isfinite(hp.normal)) and np.linalg.norm(hp.normal[0]) == pytest.approx(1)
+    assert hp.offset[0] - hp.normal[0] @ inside[0] >= 0.1 - 1e-12   # a real exit
+
+
+def test_a_float_tiny_segment_whose_exit_leaves_the_box_gets_one_inside_it():
+    # Square first edge on top: the penetration axis is +y, which the box (below the
+    # square) does not allow; only -y leaves room, and the segment normals are no axes.
+    square = np.array([[1.0, 1.0], [-1.0, 1.0], [-1.0, -1.0], [1.0, -1.0]])
+    model = assemble('polygon', [square], [0.0], [1])
+    path = np.array([[0.0, 0.0], [TINY, 0.0]])
+    box = (np.array([-0.5, -5.0]), np.array([0.5, -1.5]))
+    plain = no_runtime_warning(segment_halfplanes, path, model, 0.1)
+    assert plain.normal[0] @ [0.0, 1.0] > 0.99
+    fixed = no_runtime_warning(segment_halfplanes, path, model, 0.1, box=box)
+    np.testing.assert_allclose(fixed.normal[0], [0.0, -1.0], atol=1e-12)
+    assert fixed.offset[0] == pytest.approx(1.1, abs=1e-12)
+
+
+def test_point_halfplanes_near_the_origin_raise_no_warning():
+    from cfs_planner.feasible_set import point_halfplanes
+    piece = np.array([[TINY, 0.0], [2 * TINY, 0.0], [2 * TINY, TINY]])
+    model = assemble('polygon', [piece], [0.0], [1])
+    path = np.array([[-1.0, 0.0], [0.0, 0.0], [1.0, 0.0]])
+    hp = no_runtime_warning(point_halfplanes, path, model, 0.5)
+    assert len(hp) == 1 and np.all(np.isfinite(hp.normal)) and np.all(np.isfinite(hp.offset))
+    assert hp.offset[0] - hp.normal[0] @ path[1] == pytest.approx(0.5, abs=1e-12)
