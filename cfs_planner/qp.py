@@ -61,6 +61,42 @@ def _update(solver, q, lower, upper, ax):
     ext.update_data_mat(P_x=None, P_i=None, A_x=ax, A_i=None)
 
 
+def _setup(P, q, A, lower, upper, settings) -> osqp.OSQP:
+    """
+    Return an OSQP solver set up for ``P`` (upper triangle), ``q``, ``A``, ``l``, ``u``.
+
+    ``OSQP()`` picks its algebra by trying to import the CUDA and MKL backends on every
+    construction, and ``setup`` checks and converts matrices this module already builds in
+    OSQP's form (CSC, sorted indices, P upper triangular); together several times the cost
+    of the C set-up itself. With the pinned osqp 1.1.3 the builtin algebra is named and the
+    extension's solver is made directly, as ``setup`` would (bounds clipped to OSQP's
+    infinity); otherwise, or for a setting the extension does not know, the public way.
+    """
+    solver = osqp.OSQP(algebra='builtin')
+    ext = getattr(solver, 'ext', None)
+    known = getattr(getattr(ext, 'OSQPSettings', None), '__dict__', {})
+    direct = (ext is not None and hasattr(ext, 'OSQPSolver') and hasattr(ext, 'CSC')
+              and hasattr(solver, 'raises_error') and 'rho' not in settings
+              and all(k in known for k in settings))
+    if not direct:
+        solver.setup(P, q, A, lower, upper, **settings)
+        return solver
+    dtype = getattr(solver, '_dtype', np.float64)
+    m, n = A.shape
+    solver.m, solver.n = m, n
+    options = ext.OSQPSettings()
+    ext.osqp_set_default_settings(options)
+    for key, value in settings.items():
+        setattr(options, key, value)
+    solver.settings = options
+    solver._solver = solver.raises_error(
+        ext.OSQPSolver, ext.CSC(P.astype(dtype, copy=False)), q.astype(dtype, copy=False),
+        ext.CSC(A.astype(dtype, copy=False)),
+        np.maximum(lower, -_OSQP_INFTY).astype(dtype, copy=False),
+        np.minimum(upper, _OSQP_INFTY).astype(dtype, copy=False), m, n, options)
+    return solver
+
+
 @dataclass
 class QPSolution:
     """
@@ -264,8 +300,7 @@ class PathQP:
         row_hi[:2 * n] = np.tile(self.upper, n)
         row_lo[2 * n:3 * n] = 0.0
         row_hi[2 * n:3 * n] = 0.0
-        self._solver = osqp.OSQP()
-        self._solver.setup(self.P, np.zeros(cols), A, row_lo, row_hi, **self.settings)
+        self._solver = _setup(self.P, np.zeros(cols), A, row_lo, row_hi, self.settings)
         self._run_settings = (bool(self.settings['polishing']), self.settings['max_iter'])
         self._broken = False
         self._fresh = True
