@@ -133,6 +133,7 @@ class _Roadmap:
         k = len(self.nodes)
         self.vis = np.zeros((k, k), dtype=np.int8)  # 0 unknown, 1 visible, 2 blocked
         self.cand = {}  # node -> nodes tangent-compatible with it
+        self.pairs = _PairTest(k)
         self.seen = set()  # nodes expanded in a bounded search (tested over part only)
         self.leg_memo = {}  # (x, y, clearance) -> leg status per node, for the goal
 
@@ -141,19 +142,55 @@ class _Roadmap:
         Return the nodes v whose line to node u is tangent at both ends.
 
         Over every node (memoised), or over the nodes of ``view`` (a :class:`_View`).
+        A search that expands many nodes gets the test of all pairs at once
+        (:class:`_PairTest`), the same answers for less numpy overhead.
         """
         cand = self.cand.get(u)
         if cand is None and (view is None or u in self.seen):
             # Over every node, remembered: a node expanded again (a replan on the same
             # obstacles) then costs a lookup.
-            cand = self._tangent_index(u, self._x, self._y, self._ax, self._ay, self._bx,
-                                       self._by, u)
+            rows = self.pairs.rows(lambda: self.tangent_matrix(
+                self._x, self._y, self._ax, self._ay, self._bx, self._by))
+            cand = np.flatnonzero(rows[u]) if rows is not None else self._tangent_index(
+                u, self._x, self._y, self._ax, self._ay, self._bx, self._by, u)
             self.cand[u] = cand
         if cand is not None:
             return cand if view is None else cand[view.member[cand]]
         self.seen.add(u)
+        own = view.local.get(u)
+        rows = None if own is None else view.pairs.rows(lambda: self.tangent_matrix(
+            view.x, view.y, view.ax, view.ay, view.bx, view.by))
+        if rows is not None:
+            return view.index[np.flatnonzero(rows[own])]
         return view.index[self._tangent_index(u, view.x, view.y, view.ax, view.ay, view.bx,
-                                              view.by, view.local.get(u))]
+                                              view.by, own)]
+
+    def tangent_matrix(self, x, y, ax, ay, bx, by) -> np.ndarray:
+        """
+        Return the (k, k) table of :meth:`_tangent_index` over nodes ``x, y, ...``.
+
+        Row i tells which nodes are tangent-compatible with node i (False on the
+        diagonal), by the same floating-point operations element by element, so a row
+        equals the per-node answer.
+        """
+        k = len(x)
+        dx = x[None, :] - x[:, None]
+        dy = y[None, :] - y[:, None]
+        ca = dx * ay[:, None] - dy * ax[:, None]
+        cb = dx * by[:, None] - dy * bx[:, None]
+        # The cheap test at the first end, then the full test on the pairs that pass it.
+        pre = ca * cb >= -self._noise
+        np.fill_diagonal(pre, False)
+        i, j = np.nonzero(pre)
+        dx, dy, ca, cb = dx[i, j], dy[i, j], ca[i, j], cb[i, j]
+        tol = TANGENT_TOLERANCE * (np.abs(dx) + np.abs(dy))
+        bad = (ca * cb < 0) & (np.abs(ca) > tol) & (np.abs(cb) > tol)
+        ca = dx * ay[j] - dy * ax[j]
+        cb = dx * by[j] - dy * bx[j]
+        bad |= (ca * cb < 0) & (np.abs(ca) > tol) & (np.abs(cb) > tol)
+        out = np.zeros((k, k), dtype=bool)
+        out[i[~bad], j[~bad]] = True
+        return out
 
     def _tangent_index(self, u, x, y, ax, ay, bx, by, own):
         """
@@ -654,6 +691,36 @@ def _direct_clear(a: _End, b: _End, checker) -> bool:
                                        min(a.legs.extra, b.legs.extra))[0])
 
 
+class _PairTest:
+    """
+    When to test all pairs of k nodes for tangency at once instead of node by node.
+
+    One node's test costs about ``PER_CALL + PER_NODE * k`` and the table of all pairs
+    about ``BASE + PER_PAIR * k**2`` (microseconds, numpy overhead included); the table is
+    made once the per-node tests so far have cost as much (so at most about twice the
+    cheaper way), and never for more than ``MAX_NODES`` nodes (its memory).
+    """
+
+    PER_CALL, PER_NODE, BASE, PER_PAIR = 20.0, 0.005, 20.0, 0.012
+    MAX_NODES = 400
+
+    def __init__(self, k: int):
+        self.k = int(k)
+        self.calls = 0
+        self.table = None
+        self.worth = (self.BASE + self.PER_PAIR * self.k * self.k) / (
+            self.PER_CALL + self.PER_NODE * self.k) if self.k <= self.MAX_NODES else math.inf
+
+    def rows(self, make) -> Optional[np.ndarray]:
+        """Count one node's test; return the table (``make()``) once worth it, else None."""
+        if self.table is None:
+            self.calls += 1
+            if self.calls < self.worth:
+                return None
+            self.table = make()
+        return self.table
+
+
 class _View:
     """
     The graph nodes a bounded search may use (global indices and their local copies).
@@ -670,6 +737,7 @@ class _View:
         self.local = {int(g): k for k, g in enumerate(index)}
         self.member = np.zeros(len(rm.nodes), dtype=bool)
         self.member[index] = True
+        self.pairs = _PairTest(len(index))
 
 
 def _astar(rm: _Roadmap, start, goal, checker, margin):

@@ -437,3 +437,54 @@ def test_provably_disconnected_for_an_enclosed_goal_and_not_for_an_open_field():
     assert provably_disconnected(enclosed.replace(robot_radius=0.2))
     assert not provably_disconnected(enclosed.replace(goal=(9.5, 3.0)))
     assert not provably_disconnected(enclosed.replace(goal=(9.5, 3.0), robot_radius=0.3))
+
+
+def test_tangent_table_rows_equal_the_per_node_test():
+    from cfs_planner.initialization import _View
+    scene = load_scene(os.path.join(SCENES, 'dense_field.yaml'))
+    rm = _roadmap(scene, scene.robot_radius + search_margin(CFG), search_excess(scene, CFG))
+    k = len(rm.nodes)
+    assert k > 50
+    table = rm.tangent_matrix(rm._x, rm._y, rm._ax, rm._ay, rm._bx, rm._by)
+    assert table.shape == (k, k) and not table.diagonal().any()
+    for u in range(k):
+        per_node = rm._tangent_index(u, rm._x, rm._y, rm._ax, rm._ay, rm._bx, rm._by, u)
+        np.testing.assert_array_equal(np.flatnonzero(table[u]), per_node)
+    view = _View(rm, np.arange(1, k, 3))
+    table = rm.tangent_matrix(view.x, view.y, view.ax, view.ay, view.bx, view.by)
+    for own, u in enumerate(view.index):
+        per_node = rm._tangent_index(u, view.x, view.y, view.ax, view.ay, view.bx, view.by,
+                                     own)
+        np.testing.assert_array_equal(np.flatnonzero(table[own]), per_node)
+
+
+def test_pair_table_is_made_once_when_the_node_tests_have_cost_as_much():
+    from cfs_planner.initialization import _PairTest
+    made = []
+    pairs = _PairTest(100)
+    assert 1 < pairs.worth < 100
+    for _ in range(int(math.ceil(pairs.worth)) - 1):
+        assert pairs.rows(lambda: made.append(1) or 'table') is None
+    assert pairs.rows(lambda: made.append(1) or 'table') == 'table'
+    assert pairs.rows(lambda: made.append(1) or 'other') == 'table'
+    assert made == [1]
+    assert _PairTest(_PairTest.MAX_NODES + 1).worth == math.inf
+
+
+@pytest.mark.parametrize('name', ['dense_field', 'maze', 'u_trap', 'thin_walls'])
+def test_search_finds_the_same_path_with_and_without_the_pair_table(name, monkeypatch):
+    from cfs_planner import initialization
+    scene = load_scene(os.path.join(SCENES, name + '.yaml'))
+    checker = CollisionChecker(scene)
+    paths = []
+    for max_nodes, per_call in ((0, 20.0), (10 ** 6, 1e9)):   # never / at the first node
+        monkeypatch.setattr(initialization._PairTest, 'MAX_NODES', max_nodes)
+        monkeypatch.setattr(initialization._PairTest, 'PER_CALL', per_call)
+        initialization.clear_caches()
+        first = shortest_polyline(scene, CFG, checker)
+        again = shortest_polyline(scene, CFG, checker)   # memoised candidates
+        np.testing.assert_array_equal(first, again)
+        paths.append(first)
+    initialization.clear_caches()
+    np.testing.assert_array_equal(paths[0], paths[1])
+    assert checker.first_collision(paths[0]) is None
