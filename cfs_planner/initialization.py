@@ -301,7 +301,16 @@ def free_space(box, grown):
     tree = shapely.STRtree(grown)
     a, b = tree.query(grown, predicate='intersects')
     n = len(grown)
-    inside = shapely.contains_properly(box, grown)
+    x0, y0, x1, y1 = shapely.bounds(box)
+    corners = shapely.get_coordinates(box)
+    if (len(corners) == 5 and shapely.get_num_interior_rings(box) == 0
+            and np.all((corners[:, 0] == x0) | (corners[:, 0] == x1))
+            and np.all((corners[:, 1] == y0) | (corners[:, 1] == y1))):
+        # An axis-aligned rectangle: a polygon lies in its interior when its bounds do.
+        gb = shapely.bounds(grown)
+        inside = (gb[:, 0] > x0) & (gb[:, 1] > y0) & (gb[:, 2] < x1) & (gb[:, 3] < y1)
+    else:
+        inside = shapely.contains_properly(box, grown)
     simple = inside & (shapely.get_num_interior_rings(grown) == 0) \
         & (shapely.get_type_id(grown) == 3)
     alone = np.bincount(a, minlength=n) == 1  # intersects only itself
@@ -373,36 +382,41 @@ def ring_neighbours(rings):
     ring size)``, one row per vertex, without the closing points.
     """
     coords, ring_id = shapely.get_coordinates(rings, return_index=True)
-    if len(coords) == 0:
+    n = len(coords)
+    if n == 0:
         empty = np.zeros((0, 2))
         return empty, empty, empty, np.zeros(0, dtype=int), np.zeros(0, dtype=int)
-    keep = np.r_[ring_id[1:] == ring_id[:-1], False]  # drop each closing point
-    c, rid = coords[keep], ring_id[keep]
-    starts = np.flatnonzero(np.r_[True, rid[1:] != rid[:-1]])
-    lengths = np.diff(np.r_[starts, len(c)])
-    first = np.repeat(starts, lengths)
-    size = np.repeat(lengths, lengths)
-    idx = np.arange(len(c))
-    prev = c[first + (idx - first - 1) % size]
-    nxt = c[first + (idx - first + 1) % size]
-    return c, prev, nxt, rid, size
+    # Each ring runs from ``start`` to its closing point ``close`` (a copy of the first):
+    # a vertex's next is the coordinate after it, the first vertex's previous is the last.
+    close = np.append(np.flatnonzero(ring_id[1:] != ring_id[:-1]), n - 1)
+    start = np.empty_like(close)
+    start[0] = 0
+    start[1:] = close[:-1] + 1
+    keep = np.ones(n, dtype=bool)
+    keep[close] = False
+    before = np.arange(-1, n - 1)
+    before[start] = close - 1
+    idx = np.flatnonzero(keep)
+    lengths = close - start
+    return (coords[idx], coords[before[idx]], coords[idx + 1], ring_id[idx],
+            np.repeat(lengths, lengths))
 
 
 def _has_sharp_corner(polys, limit: float) -> np.ndarray:
     """Tell for each polygon whether a convex corner has a mitre ratio above ``limit``."""
     parts, part_owner = shapely.get_parts(shapely.orient_polygons(polys), return_index=True)
     ring_geoms, ring_owner = shapely.get_rings(parts, return_index=True)
-    owner = part_owner[ring_owner]
     out = np.zeros(len(polys), dtype=bool)
     c, p, n, rid, _ = ring_neighbours(ring_geoms)
     if len(c) == 0:
         return out
     e1, e2 = c - p, n - c
-    turn = np.arctan2(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0], np.sum(e1 * e2, axis=1))
+    turn = np.arctan2(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0],
+                      e1[:, 0] * e2[:, 0] + e1[:, 1] * e2[:, 1])
     # Interior on the left: a left turn is a convex corner; its mitre ratio is
     # 1 / cos(turn / 2).
     sharp_vertex = np.cos(0.5 * np.clip(turn, 0.0, math.pi)) < 1.0 / limit
-    np.logical_or.at(out, owner[rid[sharp_vertex]], True)
+    out[part_owner[ring_owner[rid[sharp_vertex]]]] = True
     return out
 
 

@@ -488,3 +488,19 @@ def test_search_finds_the_same_path_with_and_without_the_pair_table(name, monkey
     initialization.clear_caches()
     np.testing.assert_array_equal(paths[0], paths[1])
     assert checker.first_collision(paths[0]) is None
+
+
+@pytest.mark.parametrize('box', [shapely.box(0, 0, 10, 10),
+                                 shapely.Polygon([(0, 0), (10, 0), (10, 10), (0, 10)]),
+                                 shapely.Polygon([(0, 0), (10, 0), (0, 10)]),   # no rectangle
+                                 shapely.box(0, 0, 10, 10).buffer(-0.5, quad_segs=1)])
+def test_free_space_holes_only_for_polygons_strictly_inside_the_box(box):
+    grown = [shapely.box(1, 1, 2, 2),         # inside every box
+             shapely.box(0, 4, 1, 5),         # touches the rectangle's side from inside
+             shapely.box(6, 3, 7, 4.5),       # outside the triangle's hypotenuse
+             shapely.box(4.5, 4.5, 5.4, 5.4)]   # crosses the hypotenuse
+    fast = free_space(box, np.array(grown, dtype=object))
+    slow = box.difference(shapely.union_all(grown))
+    assert fast.is_valid
+    assert fast.symmetric_difference(slow).area < 1e-12
+    assert shapely.get_num_interior_rings(fast) == shapely.get_num_interior_rings(slow)
