@@ -12,6 +12,7 @@ import math
 import threading
 from typing import Optional
 
+from cfs_planner.geometry import wkb_keys
 import numpy as np
 import shapely
 from shapely.geometry import Polygon
@@ -39,7 +40,7 @@ def _shrunk(polygons: np.ndarray) -> np.ndarray:
     """Return the polygons shrunk by TOLERANCE, cached per geometry (replans reuse them)."""
     if not len(polygons):
         return polygons
-    keys = [bytes(w) for w in shapely.to_wkb(polygons)]
+    keys = wkb_keys(polygons)
     out = np.empty(len(polygons), dtype=object)
     missing = []
     with _shrunk_lock:

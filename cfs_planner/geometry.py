@@ -12,6 +12,8 @@ floats, which is faster there than numpy's per-call overhead; rings of at least
 ``_NUMPY_MIN_VERTICES`` vertices are tested with numpy on the whole ring at once. Both
 paths evaluate the same orientation test with the same floating-point operations.
 """
+from collections import OrderedDict
+import threading
 from typing import List, Sequence
 
 import numpy as np
@@ -28,6 +30,47 @@ COLLINEAR_TOL = 1e-12
 # Rings with at least this many vertices get their turns from numpy, shorter ones from
 # a plain Python loop.
 _NUMPY_MIN_VERTICES = 48
+# Geometries whose WKB (the key of every per-obstacle cache) is remembered.
+WKB_MEMO_SIZE = 4096
+
+_wkb_memo = OrderedDict()   # id(geometry) -> (geometry, its WKB bytes)
+_wkb_lock = threading.Lock()
+
+
+def clear_caches():
+    """Forget the remembered WKB keys (benchmarks, tests)."""
+    with _wkb_lock:
+        _wkb_memo.clear()
+
+
+def wkb_keys(geometries) -> List[bytes]:
+    """
+    Return the WKB of each shapely geometry as bytes, remembered per geometry object.
+
+    The per-obstacle caches (convex pieces, shrunk polygons, the search free space) are
+    keyed by the geometry's WKB, and each plan asks for the keys of the same obstacles
+    several times; shapely geometries are immutable, so the bytes of one object never
+    change (the memo holds the object, so its id is not reused while remembered).
+    """
+    geoms = list(geometries)
+    out = [None] * len(geoms)
+    missing = []
+    with _wkb_lock:
+        for k, g in enumerate(geoms):
+            hit = _wkb_memo.get(id(g))
+            if hit is not None and hit[0] is g:
+                out[k] = hit[1]
+            else:
+                missing.append(k)
+    if missing:
+        made = [bytes(w) for w in shapely.to_wkb([geoms[k] for k in missing])]
+        with _wkb_lock:
+            for k, w in zip(missing, made):
+                out[k] = w
+                _wkb_memo[id(geoms[k])] = (geoms[k], w)
+            while len(_wkb_memo) > WKB_MEMO_SIZE:
+                _wkb_memo.popitem(last=False)
+    return out
 
 
 def cross2(o, a, b) -> float:

@@ -24,6 +24,7 @@ from typing import Optional
 
 from cfs_planner.collision import CollisionChecker
 from cfs_planner.config import PlannerConfig
+from cfs_planner.geometry import wkb_keys
 from cfs_planner.obstacle_model import build_obstacle_model
 import numpy as np
 import shapely
@@ -470,8 +471,7 @@ def _prepared(geom):
 
 
 def _roadmap(scene, inflation: float, max_excess: float) -> _Roadmap:
-    wkb = tuple(bytes(w) for w in shapely.to_wkb([ob.polygon for ob in scene.obstacles])) \
-        if scene.obstacles else ()
+    wkb = tuple(wkb_keys([ob.polygon for ob in scene.obstacles]))
     key = (tuple(scene.bounds.as_list()), float(scene.robot_radius), inflation, max_excess, wkb)
     return _roadmaps.get_or_build(key, lambda: _Roadmap(scene, inflation, max_excess))
 

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import threading
 from typing import List, Sequence, Tuple
 
-from cfs_planner.geometry import convex_decomposition
+from cfs_planner.geometry import convex_decomposition, wkb_keys
 import numpy as np
 import shapely
 from shapely.geometry import Polygon
@@ -154,8 +154,7 @@ def build_obstacle_model(scene, config) -> ObstacleModel:
     obstacles = scene.obstacles
     if not obstacles:
         return empty_model(kind)
-    wkbs = shapely.to_wkb([ob.polygon for ob in obstacles])
-    keys = [(bytes(w), kind, edge) for w in wkbs]
+    keys = [(w, kind, edge) for w in wkb_keys([ob.polygon for ob in obstacles])]
     model_key = (kind, edge, tuple(zip((ob.id for ob in obstacles), (k[0] for k in keys))))
     model = _model_cache.get(model_key)
     if model is not None:

@@ -21,7 +21,7 @@ from dataclasses import replace
 import time
 from typing import Optional
 
-from cfs_planner import collision, feasible_set, initialization, obstacle_model
+from cfs_planner import collision, feasible_set, geometry, initialization, obstacle_model
 from cfs_planner.collision import CollisionChecker
 from cfs_planner.config import PlannerConfig
 from cfs_planner.feasible_set import point_halfplanes, segment_halfplanes
@@ -56,10 +56,11 @@ def clear_caches():
     """
     Forget everything cached per obstacle set, so the next plan is a first plan.
 
-    Convex pieces, shrunk polygons, the search's free space and visibility graph. The
-    pooled QP problems stay: they depend only on the waypoint count and the weights.
+    Convex pieces, shrunk polygons, the search's free space and visibility graph, the
+    obstacles' remembered WKB keys. The pooled QP problems stay: they depend only on the
+    waypoint count and the weights.
     """
-    for module in (obstacle_model, collision, initialization, feasible_set):
+    for module in (geometry, obstacle_model, collision, initialization, feasible_set):
         module.clear_caches()
 
 

@@ -310,3 +310,20 @@ def test_vertices_within_the_collinear_tolerance_are_dropped():
         assert {bulges[0], bulges[3], bulges[4]} <= kept
         for max_vertices in (4, 12, None):
             _check_contract(poly, convex_decomposition(poly, max_vertices), max_vertices)
+
+
+def test_wkb_keys_are_the_geometries_wkb_and_remembered_per_object():
+    from cfs_planner import geometry
+    a = shapely.box(0, 0, 1, 1)
+    b = shapely.Polygon([(0, 0), (2, 0), (0, 2)])
+    same_as_a = shapely.box(0, 0, 1, 1)   # equal geometry, another object
+    geometry.clear_caches()
+    keys = geometry.wkb_keys([a, b, same_as_a])
+    assert keys == [bytes(w) for w in shapely.to_wkb([a, b, same_as_a])]
+    assert keys[0] == keys[2] and keys[0] != keys[1]
+    assert len(geometry._wkb_memo) == 3
+    assert geometry.wkb_keys([b, a]) == [keys[1], keys[0]]   # remembered, same bytes
+    assert geometry.wkb_keys([]) == []
+    geometry.clear_caches()
+    assert not geometry._wkb_memo
+    assert geometry.wkb_keys([b]) == [keys[1]]
