@@ -119,6 +119,8 @@ class _Roadmap:
             self.nodes, self.prev, self.next = c[reflex], p[reflex], n[reflex]
         self.rel_a = self.prev - self.nodes
         self.rel_b = self.next - self.nodes
+        self.size_a = np.hypot(self.rel_a[:, 0], self.rel_a[:, 1])
+        self.size_b = np.hypot(self.rel_b[:, 0], self.rel_b[:, 1])
         # Unit neighbour directions, one contiguous array per component, for the fused
         # tangent test of :meth:`tangent_candidates` (the hot loop of the search).
         self._x, self._y = (np.ascontiguousarray(v) for v in self.nodes.T)
@@ -499,24 +501,27 @@ def _cross(d, e):
     return d[..., 0] * e[..., 1] - d[..., 1] * e[..., 0]
 
 
-def _tangent_at(rel_a, rel_b, d) -> np.ndarray:
+def _tangent_at(rel_a, rel_b, d, size_a=None, size_b=None) -> np.ndarray:
     """
     Tell whether lines leaving nodes along ``d`` are tangent to the obstacle there.
 
-    ``rel_a``/``rel_b`` are the ring neighbours of the nodes relative to them; a line
-    through a convex corner is tangent when both neighbours lie on one side of it (a
-    shortest path never enters an obstacle at a corner).
+    ``rel_a``/``rel_b`` are the ring neighbours of the nodes relative to them (``size_a``
+    / ``size_b`` their lengths, computed when not given); a line through a convex corner
+    is tangent when both neighbours lie on one side of it (a shortest path never enters
+    an obstacle at a corner).
     """
+    rel_a = np.asarray(rel_a, dtype=float)
+    rel_b = np.asarray(rel_b, dtype=float)
+    if size_a is None:
+        size_a = np.hypot(rel_a[..., 0], rel_a[..., 1])
+    if size_b is None:
+        size_b = np.hypot(rel_b[..., 0], rel_b[..., 1])
     ca = _cross(d, rel_a)
     cb = _cross(d, rel_b)
     # A line along an edge (a start or goal on the inflated boundary, collinear nodes) is
     # tangent: crosses within float noise of zero count as zero.
-    size = np.hypot(d[..., 0], d[..., 1])
-    ca = np.where(np.abs(ca) <= TANGENT_TOLERANCE * size * np.hypot(*np.moveaxis(
-        np.asarray(rel_a, dtype=float), -1, 0)), 0.0, ca)
-    cb = np.where(np.abs(cb) <= TANGENT_TOLERANCE * size * np.hypot(*np.moveaxis(
-        np.asarray(rel_b, dtype=float), -1, 0)), 0.0, cb)
-    return ca * cb >= 0
+    tol = TANGENT_TOLERANCE * np.hypot(d[..., 0], d[..., 1])
+    return (ca * cb >= 0) | (np.abs(ca) <= tol * size_a) | (np.abs(cb) <= tol * size_b)
 
 
 def shortest_polyline(scene, config=None, checker: Optional[CollisionChecker] = None,
@@ -823,13 +828,14 @@ def _search(rm: _Roadmap, sources, targets, goal, checker, view: Optional[_View]
                 cost = src.cost + tgt.cost + float(np.hypot(*(src.point - tgt.point)))
                 heap.append((cost, -1, _DIRECT, cost, s, t))
     h = np.hypot(nodes[:, 0] - goal[0], nodes[:, 1] - goal[1])
-    to_goal = [_tangent_at(rel_a, rel_b, tgt.point - nodes) for tgt in targets]
+    to_goal = [_tangent_at(rel_a, rel_b, tgt.point - nodes, rm.size_a, rm.size_b)
+               for tgt in targets]
     g = np.full(n, np.inf)
     parent = np.full(n, -1, dtype=np.int64)
     origin = np.zeros(n, dtype=np.int64)
     closed = np.zeros(n, dtype=bool)
     for s, src in enumerate(sources):
-        ok = _tangent_at(rel_a, rel_b, src.point - nodes)
+        ok = _tangent_at(rel_a, rel_b, src.point - nodes, rm.size_a, rm.size_b)
         if view is not None:
             ok &= view.member
         cand = np.flatnonzero(ok)
