@@ -2,11 +2,13 @@
 The ROS 2 node ``cfs_planner``: obstacles and poses in, a collision-free nav_msgs/Path out.
 
 A thin adapter over the planning core. Messages are checked and turned into core values
-(:mod:`cfs_planner.ros_convert`); the world is marked changed, and a timer in its own
-callback group plans once the changes have settled (``plan_quiet_period``) or have waited
-``plan_max_delay``, so a burst of obstacle messages gives a few plans, the last one with
-every obstacle. The core (:func:`cfs_planner.planner.plan`) does all the planning and
-guarantees that an ok path is collision-free; the node only publishes.
+(:mod:`cfs_planner.ros_convert`); the world is marked changed, and the planning callback
+group plans once the changes have settled (``plan_quiet_period``: a one-shot wake timer,
+armed by the first change of a burst, fires that long after the last one) or have waited
+``plan_max_delay`` (a 20 ms tick, which also withdraws plans that new obstacles cross), so
+a burst of obstacle messages gives a few plans, the last one with every obstacle. The core
+(:func:`cfs_planner.planner.plan`) does all the planning and guarantees that an ok path is
+collision-free; the node only publishes.
 
 Safety rules kept here:
 
@@ -45,7 +47,7 @@ from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescr
                                 SetParametersResult)
 import rclpy
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
-from rclpy.exceptions import ParameterException
+from rclpy.exceptions import InvalidHandle, ParameterException
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -56,6 +58,11 @@ from visualization_msgs.msg import MarkerArray
 NODE_NAME = 'cfs_planner'
 # How often the planning timer looks for settled changes (s).
 TICK_PERIOD = 0.02
+# Shortest period of the wake timer (s): with plan_quiet_period 0 a change wakes the planner
+# this soon.
+MIN_WAKE_PERIOD = 0.0005
+# When the wake timer finds a ~/replan planning, it looks again this much later (s).
+BUSY_RETRY = 0.005
 # A bad message on one topic is reported at most this often (s); the rest are counted.
 WARN_PERIOD = 2.0
 # Largest plan_quiet_period / plan_max_delay accepted (s).
@@ -302,6 +309,12 @@ class PlannerNode(Node):
                             callback_group=MutuallyExclusiveCallbackGroup())
         self._timer = self.create_timer(TICK_PERIOD, self._on_tick,
                                         callback_group=self._plan_group)
+        # A one-shot timer that every change restarts: it fires one quiet period after the
+        # last change, so a settled change is planned at once rather than at the next tick
+        # (the tick still handles plan_max_delay during a storm of changes).
+        period = 1e-9 * self._wake_period_ns(self._settings.quiet_period)
+        self._wake = self.create_timer(period, self._on_wake, callback_group=self._plan_group,
+                                       autostart=False)
         self.add_pre_set_parameters_callback(coerce_parameters)
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
@@ -391,6 +404,29 @@ class PlannerNode(Node):
         if self._first_change is None:
             self._first_change = now
         self._last_change = now
+        # Armed once per burst (not on every message of a storm): when it fires it looks at
+        # the last change and waits again if that was too recent.
+        self._arm_wake(self._settings.quiet_period, only_if_idle=True)
+
+    def _arm_wake(self, seconds: float, only_if_idle: bool = False) -> None:
+        """Make the wake timer fire once, ``seconds`` from now (call with the lock held)."""
+        wake = getattr(self, '_wake', None)
+        if wake is None:
+            return
+        try:
+            if only_if_idle and not wake.is_canceled():
+                return
+            wake.timer_period_ns = self._wake_period_ns(seconds)
+            wake.reset()
+        except InvalidHandle:  # the node is being destroyed: nothing more to plan
+            return
+        executor = self.executor
+        if executor is not None:
+            executor.wake()  # its wait began before the timer was armed: wait again
+
+    @staticmethod
+    def _wake_period_ns(seconds: float) -> int:
+        return int(round(1e9 * max(seconds, MIN_WAKE_PERIOD)))
 
     def _on_obstacle(self, msg: PolygonInstanceStamped) -> None:
         topic = 'obstacles'
@@ -517,19 +553,42 @@ class PlannerNode(Node):
         return response
 
     def _on_tick(self) -> None:
+        self._planning_step(check_published=True)
+
+    def _on_wake(self) -> None:
+        with self._lock:
+            left = self._settings.quiet_period - (time.monotonic() - self._last_change)
+            if left > MIN_WAKE_PERIOD:   # a change came in meanwhile: wake again then
+                self._arm_wake(left)
+                return
+            try:
+                self._wake.cancel()
+            except InvalidHandle:  # the node is being destroyed
+                return
+        if not self._planning_step(check_published=False):
+            with self._lock:   # a ~/replan is planning: look again soon
+                self._arm_wake(BUSY_RETRY)
+
+    def _planning_step(self, check_published: bool) -> bool:
+        """Plan if due; return False when a plan of ~/replan held the planner."""
         try:
-            self._check_published_plan()
+            if check_published:
+                self._check_published_plan()
             with self._lock:
                 if self._replans_waiting:
-                    return  # a ~/replan call goes first; it plans with every change
-            if self._plan_mutex.acquire(blocking=False):
-                try:
-                    self._plan_if_due()
-                finally:
-                    self._plan_mutex.release()
+                    return True  # a ~/replan call goes first; it plans with every change
+            if not self._plan_mutex.acquire(blocking=False):
+                return False
+            try:
+                self._plan_if_due()
+            finally:
+                self._plan_mutex.release()
+        except InvalidHandle:  # destroyed while planning (shutdown): nothing to report
+            pass
         except Exception as err:  # never let one bad plan take the node down
             self.get_logger().error(f'planning step failed: {type(err).__name__}: {err}',
                                     throttle_duration_sec=WARN_PERIOD)
+        return True
 
     def _plan_if_due(self) -> None:
         with self._lock:
@@ -538,7 +597,9 @@ class PlannerNode(Node):
                 return
             now = time.monotonic()
             settings = self._settings
-            settled = now - self._last_change >= settings.quiet_period
+            # (less a wake period: the wake timer runs on the node's clock; _on_wake waits
+            # again only when more than that is left)
+            settled = now - self._last_change >= settings.quiet_period - MIN_WAKE_PERIOD
             overdue = now - (self._first_change or now) >= settings.max_delay
             if not (settled or overdue):
                 return

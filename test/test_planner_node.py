@@ -529,3 +529,22 @@ def test_a_plan_crossed_by_an_obstacle_received_while_planning_is_not_published(
     assert diag['obstacle_count'] == '1', 'the plan made without obstacle 1 was dropped'
     assert len(points) > 0 and crossing(points, [blocker]) is None
     assert len(slow.scenes) >= 2 and not slow.scenes[0].obstacles
+
+
+def test_a_settled_change_is_planned_by_the_wake_timer_without_the_tick(ros_harness,
+                                                                        monkeypatch):
+    # No planning tick within the test: every plan comes from the wake timer, once per
+    # burst of changes (the quiet period), and the last plan has every obstacle.
+    monkeypatch.setattr(planner_node, 'TICK_PERIOD', 3600.0)
+    h = ros_harness(PlannerNode, plan_quiet_period=0.1, plan_max_delay=60.0)
+    points, _, diag = send_seed(h)
+    assert diag['trigger'] == 'change' and crossing(points, SEED_POLYGONS) is None
+    before, plans = len(h.probe.paths), h.planner.plan_count
+    blockers = [square(3.0 + 1.5 * k, 5.5, 0.1) for k in range(3)]
+    for k, blocker in enumerate(blockers):
+        h.probe.send_obstacle(60 + k, blocker)
+    new, _, diag = h.next_plan(before, lambda p, d: d['obstacle_count'] == '7',
+                               'the plan after the burst')
+    assert diag['status'] == 'ok' and crossing(new, SEED_POLYGONS + blockers) is None
+    h.wait_for(lambda: h.planner._version == h.planner._planned_version, 'the node idle')
+    assert h.planner.plan_count - plans <= 3
