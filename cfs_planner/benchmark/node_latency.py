@@ -3,8 +3,8 @@ Replan latency through the ROS node, in-process: obstacle published -> new Path 
 
 The planner node and a client node share one private rclpy Context on a random
 ROS_DOMAIN_ID (loopback only), spun by one multi-threaded executor. The node plans on the
-seed scene (scene_file) with ``plan_quiet_period`` 0, so the latency is the node's tick, the
-plan and the transport both ways. Each replan publishes one obstacle (alternately placed on
+seed scene (scene_file) with ``plan_quiet_period`` 0, so the latency is the node's wake
+timer (half a millisecond), the plan, the node's bookkeeping and the transport both ways. Each replan publishes one obstacle (alternately placed on
 and off the current path) and waits for the next non-empty Path.
 """
 import os
@@ -160,7 +160,8 @@ def measure(replans: int = 20, scene_path: Optional[str] = None) -> Dict:
         out = {'scene': os.path.basename(scene_path), 'replans': int(len(arr)), 'lost': lost,
                'median_s': float(np.median(arr)), 'p95_s': float(np.percentile(arr, 95)),
                'max_s': float(arr.max()), 'domain_id': domain, 'latencies_s': arr.tolist(),
-               'note': "Includes up to one planning tick (20 ms period) of the node's timer."}
+               'note': "plan_quiet_period 0: the node plans half a millisecond after the "
+                       "change (its wake timer)."}
         own = plan_ms[plans_before or 0:]
         if own:
             out['node_planning_median_ms'] = float(np.median(own))
