@@ -4,8 +4,9 @@ Replan latency through the ROS node, in-process: obstacle published -> new Path 
 The planner node and a client node share one private rclpy Context on a random
 ROS_DOMAIN_ID (loopback only), spun by one multi-threaded executor. The node plans on the
 seed scene (scene_file) with ``plan_quiet_period`` 0, so the latency is the node's wake
-timer (half a millisecond), the plan, the node's bookkeeping and the transport both ways. Each replan publishes one obstacle (alternately placed on
-and off the current path) and waits for the next non-empty Path.
+timer (half a millisecond), the plan, the node's bookkeeping and the transport both ways.
+Each replan publishes one obstacle (alternately placed on and off the current path) and
+waits for the next non-empty Path.
 """
 import os
 import random
