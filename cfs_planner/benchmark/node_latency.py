@@ -161,8 +161,8 @@ def measure(replans: int = 20, scene_path: Optional[str] = None) -> Dict:
         out = {'scene': os.path.basename(scene_path), 'replans': int(len(arr)), 'lost': lost,
                'median_s': float(np.median(arr)), 'p95_s': float(np.percentile(arr, 95)),
                'max_s': float(arr.max()), 'domain_id': domain, 'latencies_s': arr.tolist(),
-               'note': "plan_quiet_period 0: the node plans half a millisecond after the "
-                       "change (its wake timer)."}
+               'note': 'plan_quiet_period 0: the node plans half a millisecond after the '
+                       'change (its wake timer).'}
         own = plan_ms[plans_before or 0:]
         if own:
             out['node_planning_median_ms'] = float(np.median(own))
