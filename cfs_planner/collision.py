@@ -80,17 +80,17 @@ class CollisionChecker:
         self.polygons = np.array([ob.polygon for ob in scene.obstacles], dtype=object)
         if self.radius > TOLERANCE:
             # Collision when closer than radius - TOLERANCE to the original polygon.
-            self._targets = self.polygons
             self._predicate = 'dwithin'
             self._distance = self.radius - TOLERANCE
         else:
             # Collision when meeting the polygon shrunk by TOLERANCE (its interior, robustly).
-            self._targets = _shrunk(self.polygons)
+            # The shrunk polygons lie inside the originals, so the tree over the originals
+            # finds every candidate; each obstacle is shrunk only when first a candidate
+            # (a start or goal check then shrinks one obstacle, not all).
             self._predicate = 'intersects'
             self._distance = None
-        self.tree = shapely.STRtree(self._targets)
-        self.tree_exact = shapely.STRtree(self.polygons) if self._targets is not self.polygons \
-            else self.tree
+            self._shrunk_of = np.full(len(self.polygons), None, dtype=object)
+        self.tree = self.tree_exact = shapely.STRtree(self.polygons)
 
     # ---- points ---------------------------------------------------------------------
 
@@ -132,11 +132,24 @@ class CollisionChecker:
     # ---- paths ----------------------------------------------------------------------
 
     def _query(self, geoms):
-        if len(self._targets) == 0 or len(geoms) == 0:
+        """Return the (geometry, obstacle) index pairs in collision, shape (2, K)."""
+        if len(self.polygons) == 0 or len(geoms) == 0:
             return np.zeros((2, 0), dtype=np.int64)
         if self._predicate == 'dwithin':
             return self.tree.query(geoms, predicate='dwithin', distance=self._distance)
-        return self.tree.query(geoms, predicate='intersects')
+        pairs = self.tree.query(geoms, predicate='intersects')
+        if pairs.shape[1] == 0:
+            return pairs
+        shrunk = self._shrunk_targets(np.unique(pairs[1]))
+        hit = shapely.intersects(np.asarray(geoms, dtype=object)[pairs[0]], shrunk[pairs[1]])
+        return pairs[:, hit]
+
+    def _shrunk_targets(self, needed) -> np.ndarray:
+        """Shrink the obstacles ``needed`` that are not yet (cached); return them all."""
+        todo = needed[shapely.is_missing(self._shrunk_of[needed])] if len(needed) else needed
+        if len(todo):
+            self._shrunk_of[todo] = _shrunk(self.polygons[todo])
+        return self._shrunk_of
 
     def first_collision(self, path) -> Optional[str]:
         """
@@ -212,7 +225,7 @@ class CollisionChecker:
             if d > 0:
                 hits = self.tree_exact.query(geom, predicate='dwithin', distance=d)
             else:
-                hits = self.tree.query(geom, predicate='intersects')
+                hits = self._query(np.array([geom], dtype=object))[1]
             return np.array([hits.size == 0])
         out = np.all(np.isfinite(a), axis=1) & np.all(np.isfinite(b), axis=1)
         if not len(self.polygons) or not out.any():

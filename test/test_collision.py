@@ -130,3 +130,22 @@ def test_clearance_and_segments_clear():
     assert checker.segments_clear([[0, 5]], [[9, 5]], extra=0.6).tolist() == [False]
     assert checker.segments_clear([[3, 1.6]], [[3, 1.6]]).tolist() == [False]
     assert CollisionChecker(scene(obstacles=())).clearance((1, 1)) == float('inf')
+
+
+def test_point_robot_shrinks_only_the_obstacles_a_query_meets():
+    boxes = [make_obstacle(i, [(2 * i, 1), (2 * i + 1, 1), (2 * i + 1, 2), (2 * i, 2)])
+             for i in range(5)]
+    scene = Scene(Bounds(0, 0, 10, 4), (0.5, 0.5), (9.5, 3.5), tuple(boxes))
+    checker = CollisionChecker(scene)
+    assert checker.point_is_free(scene.start)
+    assert checker.point_collision((4.5, 1.5)) == 'point [4.5, 1.5] lies inside obstacle 2'
+    assert checker.point_is_free((4.0, 1.5))            # on obstacle 2's edge: touching
+    made = [k for k, g in enumerate(checker._shrunk_of) if g is not None]
+    assert made == [2]                                  # the only one ever a candidate
+    # Along obstacle 3's bottom edge: touching, free; 1e-6 inside: a collision.
+    assert checker.path_is_free([[5.5, 1.0], [7.5, 1.0]])
+    assert checker.first_collision([[5.5, 1.0 + 1e-6], [7.5, 1.0 + 1e-6]]) == (
+        'segment 0 ([5.5, 1] -> [7.5, 1]) enters obstacle 3')
+    assert checker.segments_clear([[5.5, 1.0]], [[7.5, 1.0]]).tolist() == [True]
+    assert checker.segments_clear([[5.5, 1.5]], [[7.5, 1.5]]).tolist() == [False]
+    assert sorted(k for k, g in enumerate(checker._shrunk_of) if g is not None) == [2, 3]
