@@ -12,7 +12,7 @@ import math
 import threading
 from typing import Optional
 
-from cfs_planner.geometry import wkb_keys
+from cfs_planner.geometry import object_array, wkb_keys
 import numpy as np
 import shapely
 from shapely.geometry import Polygon
@@ -77,7 +77,7 @@ class CollisionChecker:
         r = self.radius
         self.inner = (b.min_x + r, b.min_y + r, b.max_x - r, b.max_y - r)
         self.ids = [ob.id for ob in scene.obstacles]
-        self.polygons = np.array([ob.polygon for ob in scene.obstacles], dtype=object)
+        self.polygons = object_array(ob.polygon for ob in scene.obstacles)
         if self.radius > TOLERANCE:
             # Collision when closer than radius - TOLERANCE to the original polygon.
             self._predicate = 'dwithin'
@@ -114,7 +114,7 @@ class CollisionChecker:
         problem = self._bounds_problem(None, p)
         if problem:
             return problem
-        hits = self._query(np.array([shapely.Point(p)], dtype=object))[1]
+        hits = self._query(object_array([shapely.Point(p)]))[1]
         if hits.size == 0:
             return None
         k = int(hits.min())
@@ -225,7 +225,7 @@ class CollisionChecker:
             if d > 0:
                 hits = self.tree_exact.query(geom, predicate='dwithin', distance=d)
             else:
-                hits = self._query(np.array([geom], dtype=object))[1]
+                hits = self._query(object_array([geom]))[1]
             return np.array([hits.size == 0])
         out = np.all(np.isfinite(a), axis=1) & np.all(np.isfinite(b), axis=1)
         if not len(self.polygons) or not out.any():

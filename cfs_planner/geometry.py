@@ -37,6 +37,23 @@ _wkb_memo = OrderedDict()   # id(geometry) -> (geometry, its WKB bytes)
 _wkb_lock = threading.Lock()
 
 
+def object_array(items) -> np.ndarray:
+    """
+    Return a 1-D object array of ``items`` (shapely geometries), made element by element.
+
+    ``np.array(list_of_geometries, dtype=object)`` probes every element for the array
+    protocols (about 1 us a geometry, more than many GEOS calls on them); filling an
+    empty array does not. An object ndarray is returned as it is.
+    """
+    if isinstance(items, np.ndarray) and items.dtype == object and items.ndim == 1:
+        return items
+    items = list(items)
+    out = np.empty(len(items), dtype=object)
+    for k, item in enumerate(items):
+        out[k] = item
+    return out
+
+
 def clear_caches():
     """Forget the remembered WKB keys (benchmarks, tests)."""
     with _wkb_lock:
@@ -63,7 +80,7 @@ def wkb_keys(geometries) -> List[bytes]:
             else:
                 missing.append(k)
     if missing:
-        made = [bytes(w) for w in shapely.to_wkb([geoms[k] for k in missing])]
+        made = [bytes(w) for w in shapely.to_wkb(object_array([geoms[k] for k in missing]))]
         with _wkb_lock:
             for k, w in zip(missing, made):
                 out[k] = w

@@ -24,7 +24,7 @@ from typing import Optional
 
 from cfs_planner.collision import CollisionChecker
 from cfs_planner.config import PlannerConfig
-from cfs_planner.geometry import wkb_keys
+from cfs_planner.geometry import object_array, wkb_keys
 from cfs_planner.obstacle_model import build_obstacle_model
 import numpy as np
 import shapely
@@ -274,7 +274,7 @@ def provably_disconnected(scene) -> bool:
         return True
     box = shapely.box(b.min_x + r - eps, b.min_y + r - eps, b.max_x - r + eps,
                       b.max_y - r + eps)
-    polys = np.asarray([ob.polygon for ob in scene.obstacles], dtype=object)
+    polys = object_array(ob.polygon for ob in scene.obstacles)
     if len(polys) == 0:
         return False
     grown = shapely.buffer(polys, r, quad_segs=MAX_QUAD_SEGS) if r > 0 else polys
@@ -298,7 +298,7 @@ def free_space(box, grown):
     boolean overlay; an isolated polygon strictly inside the box becomes a hole directly
     (the common case in a field of separate obstacles, and much faster).
     """
-    grown = np.asarray(grown, dtype=object)
+    grown = object_array(grown)
     if len(grown) == 0:
         return box
     tree = shapely.STRtree(grown)
@@ -355,7 +355,7 @@ def inflate(polygons, distance: float, max_excess: float):
     ``distance`` and exceeds it by at most ``max_excess`` (mitre corners when that allows,
     else round corners of the needed number of segments, at a slightly larger distance).
     """
-    polys = np.asarray(polygons, dtype=object)
+    polys = object_array(polygons)
     if distance <= 0:
         return polys
     mitre_excess = distance * (MITRE_LIMIT - 1.0)
@@ -1045,7 +1045,7 @@ def inflated_pieces(model, extra: float, max_excess: Optional[float] = None):
                                            (rho + extra) * stretch, quad_segs=k // 4))
         else:
             out.append(shapely.Polygon(ring))
-    polys = np.array(out, dtype=object)
+    polys = object_array(out)
     plain = model.radii[:len(polys)] <= 0 if len(polys) else np.zeros(0, dtype=bool)
     if extra > 0 and plain.any():
         polys[plain] = inflate(polys[plain], extra, max_excess)

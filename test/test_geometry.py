@@ -327,3 +327,15 @@ def test_wkb_keys_are_the_geometries_wkb_and_remembered_per_object():
     geometry.clear_caches()
     assert not geometry._wkb_memo
     assert geometry.wkb_keys([b]) == [keys[1]]
+
+
+def test_object_array_holds_each_geometry_as_one_element():
+    from cfs_planner.geometry import object_array
+    geoms = [shapely.box(0, 0, 1, 1), shapely.MultiPolygon([shapely.box(2, 2, 3, 3)]),
+             shapely.Point(1, 1)]
+    arr = object_array(g for g in geoms)
+    assert arr.dtype == object and arr.shape == (3,)
+    assert all(a is g for a, g in zip(arr, geoms))
+    assert object_array(arr) is arr
+    assert object_array([]).shape == (0,)
+    np.testing.assert_array_equal(shapely.area(arr), [1.0, 1.0, 0.0])
