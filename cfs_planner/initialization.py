@@ -330,7 +330,8 @@ def free_space(box, grown):
         owner = np.zeros(len(holes), dtype=np.int64)
     else:
         probe = shapely.get_point(shapely.get_exterior_ring(holes), 0)
-        h_idx, p_idx = shapely.STRtree(parts).query(probe, predicate='intersects')
+        h_idx, p_idx = shapely.STRtree(object_array(parts)).query(probe,
+                                                                  predicate='intersects')
         owner = np.full(len(holes), -1, dtype=np.int64)
         owner[h_idx] = p_idx
         if np.any(owner < 0):  # a hole outside every part: should not happen; be exact
@@ -343,7 +344,7 @@ def free_space(box, grown):
             out.append(part)
             continue
         rings = [part.exterior] + list(part.interiors) + list(mine)
-        out.append(shapely.polygons(rings[0], holes=rings[1:]))
+        out.append(shapely.polygons(rings[0], holes=object_array(rings[1:])))
     return out[0] if len(out) == 1 else shapely.MultiPolygon(out)
 
 
