@@ -142,6 +142,7 @@ def run(args: argparse.Namespace) -> int:
     if not args.no_node:
         from cfs_planner.benchmark import node_latency
         progress.note('replan latency through the ROS node ...')
+        _quiet_gc()
         node = node_latency.measure(replans=10 if args.quick else 20)
         progress.note(f'node: {node.get("summary", node.get("error"))}')
 
