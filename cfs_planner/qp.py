@@ -392,7 +392,10 @@ class PathQP:
                 solver.update_settings(polishing=wanted[0], max_iter=wanted[1])
                 self._run_settings = wanted
             if self._fresh:
-                solver.warm_start(x=np.concatenate([ref.reshape(-1), np.zeros(n)]))
+                # A new plan (a pooled problem may come from another scene): start from
+                # the reference, and from zero multipliers rather than another problem's.
+                solver.warm_start(x=np.concatenate([ref.reshape(-1), np.zeros(n)]),
+                                  y=np.zeros(self._m))
                 self._fresh = False
             res = solver.solve(raise_error=False)
         except Exception as exc:  # OSQP raising is a solver failure, not a crash
