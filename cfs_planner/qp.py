@@ -37,7 +37,10 @@ _DEFAULT_SETTINGS = {
     'verbose': False,
     'eps_abs': 1e-5,
     'eps_rel': 1e-5,
-    'max_iter': 4000,
+    # Past this many ADMM iterations a hard step's approximate answer becomes the next
+    # reference (no path is returned without the exact check). Only a few steps of dense
+    # fields (thousands of half-planes) get there; letting them run to 4000 cost seconds.
+    'max_iter': 1000,
     'polishing': True,
     'warm_starting': True,
     'scaling': 0,
