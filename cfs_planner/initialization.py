@@ -185,12 +185,7 @@ class _Roadmap:
         pre = ca * cb >= -self._noise
         np.fill_diagonal(pre, False)
         i, j = np.nonzero(pre)
-        dx, dy, ca, cb = dx[i, j], dy[i, j], ca[i, j], cb[i, j]
-        tol = TANGENT_TOLERANCE * (np.abs(dx) + np.abs(dy))
-        bad = (ca * cb < 0) & (np.abs(ca) > tol) & (np.abs(cb) > tol)
-        ca = dx * ay[j] - dy * ax[j]
-        cb = dx * by[j] - dy * bx[j]
-        bad |= (ca * cb < 0) & (np.abs(ca) > tol) & (np.abs(cb) > tol)
+        bad = _not_tangent(dx[i, j], dy[i, j], ca[i, j], cb[i, j], ax[j], ay[j], bx[j], by[j])
         out = np.zeros((k, k), dtype=bool)
         out[i[~bad], j[~bad]] = True
         return out
@@ -213,12 +208,8 @@ class _Roadmap:
         pre = np.flatnonzero(ca * cb >= -self._noise)
         if own is not None:
             pre = pre[pre != own]
-        dx, dy, ca, cb = dx[pre], dy[pre], ca[pre], cb[pre]
-        tol = TANGENT_TOLERANCE * (np.abs(dx) + np.abs(dy))
-        bad = (ca * cb < 0) & (np.abs(ca) > tol) & (np.abs(cb) > tol)
-        ca = dx * ay[pre] - dy * ax[pre]
-        cb = dx * by[pre] - dy * bx[pre]
-        bad |= (ca * cb < 0) & (np.abs(ca) > tol) & (np.abs(cb) > tol)
+        bad = _not_tangent(dx[pre], dy[pre], ca[pre], cb[pre], ax[pre], ay[pre], bx[pre],
+                           by[pre])
         return pre[~bad]
 
     def covers_point(self, p) -> bool:
@@ -483,6 +474,22 @@ def search_margin(config) -> float:
     """Return the clearance beyond the radius that the global search keeps."""
     sm = float(getattr(config, 'safety_margin', 1e-3)) if config is not None else 1e-3
     return max(SEARCH_MARGIN_FACTOR * sm, MIN_SEARCH_MARGIN)
+
+
+def _not_tangent(dx, dy, ca, cb, ax, ay, bx, by) -> np.ndarray:
+    """
+    Tell for each pair (u, v) whether the line u -> v is not tangent at u or at v.
+
+    ``dx, dy``: v - u; ``ca, cb``: its crosses with u's unit neighbour directions; ``ax ..
+    by``: v's unit neighbour directions. Not tangent at a node: its neighbours lie
+    strictly (beyond float noise) on opposite sides of the line.
+    """
+    tol = TANGENT_TOLERANCE * (np.abs(dx) + np.abs(dy))
+    bad = (ca * cb < 0) & (np.abs(ca) > tol) & (np.abs(cb) > tol)
+    ca = dx * ay - dy * ax
+    cb = dx * by - dy * bx
+    bad |= (ca * cb < 0) & (np.abs(ca) > tol) & (np.abs(cb) > tol)
+    return bad
 
 
 def _unit(v):
