@@ -309,9 +309,10 @@ class PlannerNode(Node):
                             callback_group=MutuallyExclusiveCallbackGroup())
         self._timer = self.create_timer(TICK_PERIOD, self._on_tick,
                                         callback_group=self._plan_group)
-        # A one-shot timer that every change restarts: it fires one quiet period after the
-        # last change, so a settled change is planned at once rather than at the next tick
-        # (the tick still handles plan_max_delay during a storm of changes).
+        # A one-shot timer, armed by the first change of a burst, that fires one quiet period
+        # after the last change (it re-arms itself while changes keep coming), so a settled
+        # change is planned at once rather than at the next tick (the tick still handles
+        # plan_max_delay during a storm of changes).
         period = 1e-9 * self._wake_period_ns(self._settings.quiet_period)
         self._wake = self.create_timer(period, self._on_wake, callback_group=self._plan_group,
                                        autostart=False)
