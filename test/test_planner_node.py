@@ -101,24 +101,24 @@ def test_obstacles_are_replaced_and_removed_by_id(ros_harness):
     h.probe.send_goal(9.0, 3.0)
     h.next_plan(0, lambda p, d: len(p) > 0, 'the first plan')
     first = square(5.0, 3.0, 0.5)
+    n = len(h.probe.paths)   # before the change: its plan may come at once
     h.probe.send_obstacle(7, first)
-    n = len(h.probe.paths)
     p1, _, d1 = h.next_plan(n, lambda p, d: len(p) > 0 and d['obstacle_count'] == '1',
                             'the plan around obstacle 7')
     assert crossing(p1, [first]) is None
     # the same id again, elsewhere: a replacement, not a second obstacle
     second = square(3.0, 3.0, 0.5)
-    h.probe.send_obstacle(7, second)
     n = len(h.probe.paths)
+    h.probe.send_obstacle(7, second)
     p2, _, d2 = h.next_plan(n, lambda p, d: len(p) > 0 and crossing(p, [second]) is None,
                             'the plan around the replaced obstacle 7')
     assert d2['obstacle_count'] == '1'
     assert [ob.polygon.centroid.x for ob in h.planner._dynamic.values()] == \
         pytest.approx([3.0])
     # removal: an empty polygon with the id; a removal of an unknown id changes nothing
+    n = len(h.probe.paths)
     h.probe.send_obstacle(12345, [])
     h.probe.send_obstacle(7, [])
-    n = len(h.probe.paths)
     p3, _, d3 = h.next_plan(n, lambda p, d: d['obstacle_count'] == '0', 'the plan after removal')
     assert len(p3) > 0 and d3['status'] == 'ok'
     assert h.planner._dynamic == {}
@@ -238,10 +238,10 @@ def test_a_valid_parameter_change_applies_from_the_next_plan(ros_harness):
     assert len(points) == 12 and len(first) == 52
     # an integer for a double parameter (as `ros2 param set ... robot_radius 1` sends) is
     # taken as a double; the radius applies to the next plan
+    n = len(h.probe.paths)
     result = h.planner.set_parameters([Parameter('robot_radius', value=1)])[0]
     assert result.successful, result.reason
     assert h.planner.get_parameter('robot_radius').value == 1.0
-    n = len(h.probe.paths)
     points, _, _ = h.next_plan(n, lambda p, d: len(p) > 0, 'the replan with a radius')
     assert np.all(points[:, 1] >= 1.0 - 1e-9) and np.all(points[:, 1] <= 5.0 + 1e-9)
 
@@ -276,17 +276,17 @@ def test_replan_and_clear_obstacles_services_keep_the_static_map(ros_harness, tm
     h.probe.send_goal(9.0, 3.0)
     h.next_plan(0, lambda p, d: len(p) > 0, 'the first plan')
     wall = square(2.5, 1.0, 0.5)
-    h.probe.send_obstacle(2, wall)
     n = len(h.probe.paths)
+    h.probe.send_obstacle(2, wall)
     h.next_plan(n, lambda p, d: d['obstacle_count'] == '2', 'the plan with obstacle 2')
     n = len(h.probe.paths)
     response = h.call(h.probe.replan)
     assert response.success and 'plan ok' in response.message
     points, _, diag = h.next_plan(n, lambda p, d: d['trigger'] == '~/replan', 'the replan')
     assert crossing(points, [square(5, 3, 1), wall]) is None
+    n = len(h.probe.paths)   # the plan after the clear may come before the answer is read
     response = h.call(h.probe.clear)
     assert response.success and 'cleared 1' in response.message
-    n = len(h.probe.paths)
     points, _, diag = h.next_plan(n, lambda p, d: d['obstacle_count'] == '1',
                                   'the plan after clearing')
     assert len(points) > 0 and crossing(points, [square(5, 3, 1)]) is None
@@ -349,8 +349,8 @@ def test_malformed_messages_are_dropped_with_a_warning_and_obstacles_kept(ros_ha
                and h.planner.rejected.get('start_pose', 0) >= 1
                and h.planner.rejected.get('odom', 0) >= 1, 'every bad message to be counted')
     # a bow-tie is repaired (and said so); the seed obstacles are all still held
-    h.probe.send_obstacle(16, [(1, 5), (1.5, 5.5), (1.5, 5), (1, 5.5)])
     n = len(h.probe.paths)
+    h.probe.send_obstacle(16, [(1, 5), (1.5, 5.5), (1.5, 5), (1, 5.5)])
     points, _, diag = h.next_plan(n, lambda p, d: d['obstacle_count'] == '5',
                                   'the plan with the repaired bow-tie')
     assert sorted(h.planner._dynamic) == [1, 2, 3, 4, 16]

@@ -187,11 +187,11 @@ def test_unknown_removals_change_nothing_and_one_id_replaced_many_times_is_one_o
     barrier(h)
     assert h.planner._version == version + 2, 'only the marker add and removal count'
     last = None
+    n = len(h.probe.paths)
     for k in range(300):  # one id wandering over the map; the last copy blocks the line
         x = 0.5 + (k * 0.37) % 9.0
         last = square(x, 5.3, 0.2) if k < 299 else square(5.0, 3.0, 0.5)
         h.probe.send_obstacle(8, last)
-    n = len(h.probe.paths)
     points, _, diag = h.next_plan(
         n, lambda p, d: len(p) > 0 and crossing(p, [last]) is None, 'the plan around the last')
     assert diag['obstacle_count'] == '1' and list(h.planner._dynamic) == [8]
@@ -428,7 +428,9 @@ def test_a_storm_of_obstacles_keeps_the_node_responsive_bounded_and_complete(ros
     h = ros_harness(PlannerNode, obstacles_qos_depth=10000, plan_quiet_period=0.05,
                     plan_max_delay=0.3)
     start_and_plan(h, start=(0.3, 3.0), goal=(9.7, 3.0))
-    storm = Storm(h.probe_node, total=3600, rate=1200)
+    # 4.5 s of storm (Fast DDS holds about 5000 samples, so not more messages): the two
+    # service calls have about 2.7 s to be answered in it.
+    storm = Storm(h.probe_node, total=3600, rate=800)
     h.wait_for(lambda: storm.pub.get_subscription_count() > 0, 'the storm publisher matched')
     rss_before = _rss_kib()
     plans_before = h.planner.plan_count
