@@ -90,7 +90,7 @@ class CollisionChecker:
             self._predicate = 'intersects'
             self._distance = None
             self._shrunk_of = np.full(len(self.polygons), None, dtype=object)
-        self.tree = self.tree_exact = shapely.STRtree(self.polygons)
+        self.tree = shapely.STRtree(self.polygons)
 
     # ---- points ---------------------------------------------------------------------
 
@@ -223,7 +223,7 @@ class CollisionChecker:
                 return np.zeros(1, dtype=bool)
             geom = shapely.Point(p) if (p == q).all() else shapely.LineString((p, q))
             if d > 0:
-                hits = self.tree_exact.query(geom, predicate='dwithin', distance=d)
+                hits = self.tree.query(geom, predicate='dwithin', distance=d)
             else:
                 hits = self._query(object_array([geom]))[1]
             return np.array([hits.size == 0])
@@ -238,7 +238,7 @@ class CollisionChecker:
         if line.any():
             geoms[line] = shapely.linestrings(np.stack([a[line], b[line]], axis=1))
         if d > 0:
-            hits = self.tree_exact.query(geoms, predicate='dwithin', distance=d)[0]
+            hits = self.tree.query(geoms, predicate='dwithin', distance=d)[0]
         else:
             hits = self._query(geoms)[0]
         out[hits] = False
