@@ -411,9 +411,7 @@ class PlannerNode(Node):
 
     def _arm_wake(self, seconds: float, only_if_idle: bool = False) -> None:
         """Make the wake timer fire once, ``seconds`` from now (call with the lock held)."""
-        wake = getattr(self, '_wake', None)
-        if wake is None:
-            return
+        wake = self._wake
         try:
             if only_if_idle and not wake.is_canceled():
                 return
