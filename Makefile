@@ -43,7 +43,7 @@ clean:
 
 # The demo: the installed planner_node and scenario_publisher as two processes (see README).
 demo: install/.built
-	$(ROS_ENV) && python -m cfs_planner.demo
+	$(ROS_ENV) && python -m cfs_planner.ros.demo
 
 # The benchmark lives in its own environment (its baselines pin numpy<2); see README.
 BENCH_VENV := .venv-bench

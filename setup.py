@@ -23,8 +23,8 @@ setup(
     tests_require=['pytest'],
     entry_points={
         'console_scripts': [
-            'planner_node = cfs_planner.planner_node:main',
-            'scenario_publisher = cfs_planner.scenario_publisher:main',
+            'planner_node = cfs_planner.ros.node:main',
+            'scenario_publisher = cfs_planner.ros.scenario_publisher:main',
         ],
     },
 )

@@ -16,8 +16,8 @@ import os
 import sys
 from typing import List, Optional, Sequence
 
-from cfs_planner.config import INITIALIZATIONS, OBSTACLE_MODELS, PlannerConfig
-from cfs_planner.scene import SceneError
+from cfs_planner.core.config import INITIALIZATIONS, OBSTACLE_MODELS, PlannerConfig
+from cfs_planner.core.scene import SceneError
 
 EXIT_OK = 0          # every scene planned: each has a collision-free path
 EXIT_NO_PATH = 1     # some scene has no valid path; its status says why
@@ -265,7 +265,7 @@ def result_line(scene_path: str, result) -> str:
 
 def run_plan(args) -> int:
     """Run the ``plan`` subcommand on parsed arguments; return the exit status."""
-    from cfs_planner.scene_file import load_scene
+    from cfs_planner.core.scene_file import load_scene
 
     config = config_from_args(args)
     if args.plot:
@@ -278,7 +278,7 @@ def run_plan(args) -> int:
         scenes.append(scene)
     pictures = plot_paths(args.plot, args.scenes) if args.plot else [None] * len(scenes)
 
-    from cfs_planner.planner import plan  # after the input checks: it is the heavy import
+    from cfs_planner.core.planner import plan  # after the input checks: it is the heavy import
     status = EXIT_OK
     for path, scene, picture in zip(args.scenes, scenes, pictures):
         try:

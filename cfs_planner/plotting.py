@@ -14,7 +14,7 @@ import os
 import textwrap
 from typing import Iterable, Optional, Sequence
 
-from cfs_planner.config import PlannerConfig
+from cfs_planner.core.config import PlannerConfig
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.collections import PolyCollection
 from matplotlib.figure import Figure
@@ -67,7 +67,7 @@ def _geometry_path(*geoms) -> Optional[Path]:
 def _model_for(scene, model, config):
     if model is not None or not scene.obstacles:
         return model
-    from cfs_planner.obstacle_model import build_obstacle_model
+    from cfs_planner.core.obstacle_model import build_obstacle_model
     return build_obstacle_model(scene, config or PlannerConfig())
 
 

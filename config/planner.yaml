@@ -12,7 +12,7 @@ cfs_planner:
     # The closed rectangle the robot stays in: [min_x, min_y, max_x, max_y] in metres, min
     # below max on both axes. Ignored when scene_file is set (the file's bounds are used).
     bounds: [0.0, 0.0, 10.0, 6.0]
-    # Optional scene YAML (the cfs_planner.scene_file format): bounds and static obstacles
+    # Optional scene YAML (the cfs_planner.core.scene_file format): bounds and static obstacles
     # that stay through ~/clear_obstacles; its start, goal and robot_radius are ignored.
     # Topic obstacles may not reuse a static obstacle's id. Empty: no static map.
     scene_file: ''

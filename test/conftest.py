@@ -3,7 +3,6 @@ import os
 import random
 
 from hypothesis import settings
-import pytest
 
 # Property tests are reproducible by default: the same examples on every run, so CI does not
 # flake on a newly drawn case. HYPOTHESIS_PROFILE=explore draws new examples (for hunting).
@@ -17,24 +16,3 @@ settings.load_profile(os.environ.get('HYPOTHESIS_PROFILE', 'ci'))
 os.environ.setdefault('ROS_DOMAIN_ID', str(random.SystemRandom().randint(1, 100)))
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 os.environ.pop('ROS_LOCALHOST_ONLY', None)
-
-
-@pytest.fixture
-def ros_harness():
-    """
-    Make a fresh rclpy context with a node under test and a probe node, torn down after.
-
-    ``ros_harness(node_factory, **parameters)`` returns a :class:`ros_fixtures.Harness`;
-    several may be made in one test (each has its own context).
-    """
-    from ros_fixtures import Harness  # rclpy is imported only by the tests that need it
-    made = []
-
-    def make(node_factory=None, **parameters):
-        harness = Harness(node_factory, parameters)
-        made.append(harness)
-        return harness
-
-    yield make
-    for harness in made:
-        harness.close()

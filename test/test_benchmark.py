@@ -8,7 +8,7 @@ from cfs_planner.benchmark import report
 from cfs_planner.benchmark.baselines import MethodResult, straight_points
 from cfs_planner.benchmark.runner import judge
 from cfs_planner.benchmark.scenes import shipped_scenes
-from cfs_planner.collision import CollisionChecker
+from cfs_planner.core.collision import CollisionChecker
 import numpy as np
 
 

@@ -6,7 +6,7 @@ import sys
 import types
 
 from cfs_planner import cli
-from cfs_planner.scene_file import load_scene
+from cfs_planner.core.scene_file import load_scene
 import pytest
 import shapely
 from shapely.geometry import LineString, Point
@@ -205,7 +205,7 @@ def test_bench_hands_over_arguments_and_exit_status(monkeypatch):
 
 
 def test_library_chatter_on_stdout_does_not_corrupt_json(monkeypatch, capsys):
-    import cfs_planner.planner as planner
+    import cfs_planner.core.planner as planner
     real_plan = planner.plan
 
     def chatty_plan(scene, config=None, warm_start=None):

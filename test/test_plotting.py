@@ -2,12 +2,12 @@
 import pathlib
 import struct
 
-from cfs_planner.config import PlannerConfig
-from cfs_planner.obstacle_model import assemble, build_obstacle_model
+from cfs_planner.core.config import PlannerConfig
+from cfs_planner.core.obstacle_model import assemble, build_obstacle_model
+from cfs_planner.core.result import PlanResult, Status
+from cfs_planner.core.scene import make_obstacle, Obstacle, Scene
+from cfs_planner.core.scene_file import load_scene
 from cfs_planner.plotting import Panel, plot_plan, plot_plans
-from cfs_planner.result import PlanResult, Status
-from cfs_planner.scene import make_obstacle, Obstacle, Scene
-from cfs_planner.scene_file import load_scene
 from matplotlib.patches import Circle, PathPatch
 import numpy as np
 import pytest

@@ -204,8 +204,8 @@ def _quiet_gc():
 def _seed_replan(suite, settings, progress):
     """Time the seed scene at 50 waypoints, default configuration: cold plan, then replans."""
     import numpy as np
-    from cfs_planner.config import PlannerConfig
-    from cfs_planner.planner import plan
+    from cfs_planner.core.config import PlannerConfig
+    from cfs_planner.core.planner import plan
     seed = next((s for s in suite if s.kind == 'seed'), None)
     if seed is None:
         return None
@@ -241,8 +241,8 @@ def _large_first_plans(suite, settings, progress):
     and the median replan, or None without such scenes.
     """
     import numpy as np
-    from cfs_planner.config import PlannerConfig
-    from cfs_planner.planner import clear_caches, plan
+    from cfs_planner.core.config import PlannerConfig
+    from cfs_planner.core.planner import clear_caches, plan
     scenes = [s for s in suite if s.kind == LARGE_KIND and s.feasible]
     if not scenes:
         return None
@@ -353,7 +353,7 @@ def _markdown(report, rows, labels, target_items, available, refs, settings, nod
 
 def _definitions():
     return ('Success: on a feasible scene, the method said it found a path and the path passes '
-            'the exact segment check (cfs_planner.collision.CollisionChecker); on an '
+            'the exact segment check (cfs_planner.core.collision.CollisionChecker); on an '
             'infeasible scene, the method returned no path. Collision-free: share of returned '
             'paths that pass the check. Length / optimum: over successful runs, against the '
             'exact visibility graph (the core visibility graph where it was skipped). Times are '
@@ -365,11 +365,11 @@ def _definitions():
 
 
 def _method_notes():
-    from cfs_planner.config import PlannerConfig
+    from cfs_planner.core.config import PlannerConfig
     cfg = PlannerConfig()
     return '\n'.join([
         'How each method is set up:', '',
-        '- CFS default: `cfs_planner.planner.plan(scene, PlannerConfig())` (exact convex '
+        '- CFS default: `cfs_planner.core.planner.plan(scene, PlannerConfig())` (exact convex '
         'pieces, visibility-graph initialisation).',
         "- CFS seed-faithful: the same planner with the seed's circles "
         '(`obstacle_model=circle`) and straight initialisation, under a time budget.',
@@ -393,7 +393,7 @@ def _method_notes():
         'a goal outside it is "no path" without calling the library), store/prepare and the '
         'query. Its length is '
         "the optimum the ratios use, cross-checked against the core's own visibility graph "
-        '(`cfs_planner.initialization.shortest_polyline`, margin 0) on every scene.',
+        '(`cfs_planner.core.initialization.shortest_polyline`, margin 0) on every scene.',
     ])
 
 

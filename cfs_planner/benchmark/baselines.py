@@ -5,7 +5,7 @@ The baselines a user would reach for, each behind one small interface.
   Clarabel: the objective ``a * sum ||x_i - x_{i-1}|| + b * ||x - ref||`` (norms, not
   squares), the seed's circles, one tangent half-plane per (point, circle), straight
   initialisation with points moved vertically out of the circles, and the stop rule of
-  :mod:`cfs_planner.planner` (relative decrease of the optimal value below the tolerance).
+  :mod:`cfs_planner.core.planner` (relative decrease of the optimal value below the tolerance).
 * :class:`Slsqp`: scipy's SLSQP on the original non-convex problem: minimise the path
   length subject to a signed-distance constraint per (segment, obstacle).
 * :class:`ExactVisibility`: the exact Euclidean shortest path among the polygons
@@ -21,9 +21,9 @@ import math
 import time
 from typing import Optional, Tuple
 
-from cfs_planner.collision import CollisionChecker
-from cfs_planner.config import PlannerConfig
-from cfs_planner.geometry import convex_decomposition
+from cfs_planner.core.collision import CollisionChecker
+from cfs_planner.core.config import PlannerConfig
+from cfs_planner.core.geometry import convex_decomposition
 import numpy as np
 import scipy.sparse
 import shapely
@@ -106,7 +106,7 @@ class SeedCvxpy(Method):
 
     def circles(self, scene):
         """Return the seed's circles, centres (M, 2) and radii (M,), from the circle model."""
-        from cfs_planner.obstacle_model import build_obstacle_model
+        from cfs_planner.core.obstacle_model import build_obstacle_model
         config = self.config
         if config.obstacle_model != 'circle':
             config = PlannerConfig(**{**config.__dict__, 'obstacle_model': 'circle'})

@@ -36,7 +36,7 @@ def measure(replans: int = 20, scene_path: Optional[str] = None) -> Dict:
         from diagnostic_msgs.msg import DiagnosticArray
         from geometry_msgs.msg import Point32, PolygonInstanceStamped, PoseStamped
         from nav_msgs.msg import Path
-        from cfs_planner.planner_node import PlannerNode
+        from cfs_planner.ros.node import PlannerNode
     except Exception as exc:  # noqa: BLE001 - no ROS here: say so in the report
         return {'error': f'the node cannot be imported ({type(exc).__name__}: {exc})'}
     from cfs_planner.benchmark.scenes import default_scene_dir

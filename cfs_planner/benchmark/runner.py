@@ -16,8 +16,8 @@ from typing import Callable, Dict, List, Optional, Sequence
 from cfs_planner.benchmark.baselines import (ExactVisibility, Method, MethodResult, SeedCvxpy,
                                              Slsqp)
 from cfs_planner.benchmark.scenes import BenchScene
-from cfs_planner.collision import CollisionChecker
-from cfs_planner.config import PlannerConfig
+from cfs_planner.core.collision import CollisionChecker
+from cfs_planner.core.config import PlannerConfig
 import numpy as np
 
 DEFAULT = 'cfs_default'
@@ -25,7 +25,7 @@ SEED_CONFIG = 'cfs_seed'
 
 
 class PlannerMethod(Method):
-    """This project's planner, :func:`cfs_planner.planner.plan`, with one configuration."""
+    """This project's planner, :func:`cfs_planner.core.planner.plan`, with one configuration."""
 
     def __init__(self, name: str, label: str, config: PlannerConfig,
                  time_cap: Optional[float] = None):
@@ -37,14 +37,14 @@ class PlannerMethod(Method):
     def availability(self):
         """Report an import problem of the planner, if there is one."""
         try:
-            from cfs_planner import planner  # noqa: F401
+            from cfs_planner.core import planner  # noqa: F401
         except Exception as exc:  # noqa: BLE001
-            return False, f'cfs_planner.planner does not import ({type(exc).__name__}: {exc})'
+            return False, f'cfs_planner.core.planner does not import ({type(exc).__name__}: {exc})'
         return True, ''
 
     def run(self, scene) -> MethodResult:
-        """Plan with :func:`cfs_planner.planner.plan`."""
-        from cfs_planner.planner import plan
+        """Plan with :func:`cfs_planner.core.planner.plan`."""
+        from cfs_planner.core.planner import plan
         result = plan(scene, self.config)
         timed_out = bool(self.time_cap and 'time budget' in (result.reason or ''))
         return MethodResult(claimed=result.ok, path=result.path if result.ok else None,
@@ -137,7 +137,7 @@ def _clock(seconds: float) -> str:
 
 def _clear_planner_caches():
     """Forget what the core caches per obstacle set, so every method starts cold."""
-    from cfs_planner.planner import clear_caches
+    from cfs_planner.core.planner import clear_caches
     clear_caches()
 
 
@@ -209,7 +209,7 @@ def reference_lengths(suite: Sequence[BenchScene], records: List[Dict]) -> Dict[
 
     Also cross-checks the two where both exist (``check`` holds both lengths).
     """
-    from cfs_planner.initialization import shortest_polyline
+    from cfs_planner.core.initialization import shortest_polyline
     exact = {}
     for r in records:
         if r['method'] == 'exact_vg' and r['success'] and r['feasible'] and r['length']:

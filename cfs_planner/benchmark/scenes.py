@@ -11,8 +11,8 @@ import math
 import os
 from typing import Callable, List, Optional, Sequence
 
-from cfs_planner.collision import CollisionChecker
-from cfs_planner.scene import Bounds, make_obstacle, Scene
+from cfs_planner.core.collision import CollisionChecker
+from cfs_planner.core.scene import Bounds, make_obstacle, Scene
 import numpy as np
 from shapely.geometry import Point, Polygon
 
@@ -334,7 +334,7 @@ def generate_suite(per_kind: int = 3, seed: int = DEFAULT_SEED,
 
 def shipped_scenes(directory: Optional[str] = None) -> List[BenchScene]:
     """Load the scenes shipped in config/scenes/*.yaml (kind 'shipped'; 'seed' for seed.yaml)."""
-    from cfs_planner.scene_file import load_scene
+    from cfs_planner.core.scene_file import load_scene
     directory = directory or default_scene_dir()
     out = []
     for path in sorted(glob.glob(os.path.join(directory, '*.yaml'))):

@@ -1,0 +1,256 @@
+"""
+The exact final check of a path against the original obstacles, with shapely.
+
+A path (M, 2) is free when every point lies in the bounds shrunk by the robot radius and
+every segment keeps a distance of at least the radius from every original obstacle
+polygon. For a point robot (radius 0) a segment may touch a corner or run along an edge,
+but must not enter an obstacle's interior. The only tolerance is ``TOLERANCE`` (1e-9 m),
+for float noise: nothing that the check accepts penetrates by more than that.
+"""
+from collections import OrderedDict
+import math
+import threading
+from typing import Optional
+
+from cfs_planner.core.geometry import object_array, wkb_keys
+import numpy as np
+import shapely
+from shapely.geometry import Polygon
+
+# Float-noise tolerance of every test, in metres.
+TOLERANCE = 1e-9
+
+
+def _fmt(p) -> str:
+    return f'[{p[0]:.6g}, {p[1]:.6g}]'
+
+
+_shrunk_cache = OrderedDict()
+_shrunk_lock = threading.Lock()
+SHRUNK_CACHE_SIZE = 4096
+
+
+def clear_caches():
+    """Forget the cached shrunk polygons (benchmarks, tests)."""
+    with _shrunk_lock:
+        _shrunk_cache.clear()
+
+
+def _shrunk(polygons: np.ndarray) -> np.ndarray:
+    """Return the polygons shrunk by TOLERANCE, cached per geometry (replans reuse them)."""
+    if not len(polygons):
+        return polygons
+    keys = wkb_keys(polygons)
+    out = np.empty(len(polygons), dtype=object)
+    missing = []
+    with _shrunk_lock:
+        for k, key in enumerate(keys):
+            geom = _shrunk_cache.get(key)
+            if geom is None:
+                missing.append(k)
+            else:
+                _shrunk_cache.move_to_end(key)
+                out[k] = geom
+    if missing:
+        made = shapely.buffer(polygons[missing], -TOLERANCE, join_style='mitre',
+                              mitre_limit=10.0)
+        with _shrunk_lock:
+            for k, geom in zip(missing, made):
+                out[k] = geom
+                _shrunk_cache[keys[k]] = geom
+            while len(_shrunk_cache) > SHRUNK_CACHE_SIZE:
+                _shrunk_cache.popitem(last=False)
+    return out
+
+
+class CollisionChecker:
+    """
+    Exact collision checks of points and paths in one scene.
+
+    Build once per scene (it holds an STRtree of the obstacles); every query is vectorised.
+    """
+
+    def __init__(self, scene):
+        self.scene = scene
+        self.radius = float(scene.robot_radius)
+        b = scene.bounds
+        r = self.radius
+        self.inner = (b.min_x + r, b.min_y + r, b.max_x - r, b.max_y - r)
+        self.ids = [ob.id for ob in scene.obstacles]
+        self.polygons = object_array(ob.polygon for ob in scene.obstacles)
+        if self.radius > TOLERANCE:
+            # Collision when closer than radius - TOLERANCE to the original polygon.
+            self._predicate = 'dwithin'
+            self._distance = self.radius - TOLERANCE
+        else:
+            # Collision when meeting the polygon shrunk by TOLERANCE (its interior, robustly).
+            # The shrunk polygons lie inside the originals, so the tree over the originals
+            # finds every candidate; each obstacle is shrunk only when first a candidate
+            # (a start or goal check then shrinks one obstacle, not all).
+            self._predicate = 'intersects'
+            self._distance = None
+            self._shrunk_of = np.full(len(self.polygons), None, dtype=object)
+        self.tree = shapely.STRtree(self.polygons)
+
+    # ---- points ---------------------------------------------------------------------
+
+    def _bounds_problem(self, index: Optional[int], p) -> Optional[str]:
+        lo_x, lo_y, hi_x, hi_y = self.inner
+        t = TOLERANCE
+        if lo_x - t <= p[0] <= hi_x + t and lo_y - t <= p[1] <= hi_y + t:
+            return None
+        what = 'point' if index is None else f'point {index}'
+        b = self.scene.bounds
+        if not b.contains(p):
+            return f'{what} {_fmt(p)} lies outside the bounds {b.as_list()}'
+        return (f'{what} {_fmt(p)} lies within the robot radius {self.radius:g} of the '
+                f'bounds {b.as_list()}')
+
+    def point_collision(self, p) -> Optional[str]:
+        """Return why the robot cannot stand at ``p`` (bounds or an obstacle), or None."""
+        p = np.asarray(p, dtype=float).reshape(-1)
+        if p.shape != (2,) or not np.all(np.isfinite(p)):
+            return f'point {p.tolist()} is not a finite [x, y]'
+        problem = self._bounds_problem(None, p)
+        if problem:
+            return problem
+        hits = self._query(object_array([shapely.Point(p)]))[1]
+        if hits.size == 0:
+            return None
+        k = int(hits.min())
+        poly = self.polygons[k]
+        d = float(shapely.distance(poly, shapely.Point(p)))
+        if d <= TOLERANCE:
+            return f'point {_fmt(p)} lies inside obstacle {self.ids[k]}'
+        return (f'point {_fmt(p)} lies within the robot radius {self.radius:g} of '
+                f'obstacle {self.ids[k]} (distance {d:.6g})')
+
+    def point_is_free(self, p) -> bool:
+        """Tell whether the robot can stand at ``p``."""
+        return self.point_collision(p) is None
+
+    # ---- paths ----------------------------------------------------------------------
+
+    def _query(self, geoms):
+        """Return the (geometry, obstacle) index pairs in collision, shape (2, K)."""
+        if len(self.polygons) == 0 or len(geoms) == 0:
+            return np.zeros((2, 0), dtype=np.int64)
+        if self._predicate == 'dwithin':
+            return self.tree.query(geoms, predicate='dwithin', distance=self._distance)
+        pairs = self.tree.query(geoms, predicate='intersects')
+        if pairs.shape[1] == 0:
+            return pairs
+        shrunk = self._shrunk_targets(np.unique(pairs[1]))
+        hit = shapely.intersects(np.asarray(geoms, dtype=object)[pairs[0]], shrunk[pairs[1]])
+        return pairs[:, hit]
+
+    def _shrunk_targets(self, needed) -> np.ndarray:
+        """Shrink the obstacles ``needed`` that are not yet (cached); return them all."""
+        todo = needed[shapely.is_missing(self._shrunk_of[needed])] if len(needed) else needed
+        if len(todo):
+            self._shrunk_of[todo] = _shrunk(self.polygons[todo])
+        return self._shrunk_of
+
+    def first_collision(self, path) -> Optional[str]:
+        """
+        Return a readable reason why ``path`` (M, 2) is not free, or None when it is.
+
+        Names the first offending point or segment (by index) and the obstacle id.
+        """
+        try:
+            path = np.asarray(path, dtype=float)
+        except (TypeError, ValueError):
+            return 'path is not an array of numbers'
+        if path.ndim != 2 or path.shape[1] != 2 or path.shape[0] == 0:
+            return f'path must be a non-empty (M, 2) array, got shape {path.shape}'
+        bad = ~np.all(np.isfinite(path), axis=1)
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            return f'point {i} {path[i].tolist()} is not finite'
+        lo_x, lo_y, hi_x, hi_y = self.inner
+        t = TOLERANCE
+        out = ((path[:, 0] < lo_x - t) | (path[:, 0] > hi_x + t)
+               | (path[:, 1] < lo_y - t) | (path[:, 1] > hi_y + t))
+        if out.any():
+            i = int(np.flatnonzero(out)[0])
+            return self._bounds_problem(i, path[i])
+        if len(path) == 1:
+            problem = self.point_collision(path[0])
+            return None if problem is None else 'point 0: ' + problem
+        seg = np.stack([path[:-1], path[1:]], axis=1)
+        degenerate = np.all(seg[:, 0] == seg[:, 1], axis=1)
+        geoms = np.empty(len(seg), dtype=object)
+        if (~degenerate).any():
+            geoms[~degenerate] = shapely.linestrings(seg[~degenerate])
+        if degenerate.any():
+            geoms[degenerate] = shapely.points(seg[degenerate, 0])
+        seg_idx, ob_idx = self._query(geoms)
+        if seg_idx.size == 0:
+            return None
+        order = np.lexsort((ob_idx, seg_idx))
+        i, k = int(seg_idx[order[0]]), int(ob_idx[order[0]])
+        d = float(shapely.distance(geoms[i], self.polygons[k]))
+        where = f'segment {i} ({_fmt(seg[i, 0])} -> {_fmt(seg[i, 1])})'
+        if d <= TOLERANCE:
+            return f'{where} enters obstacle {self.ids[k]}'
+        return (f'{where} passes within the robot radius {self.radius:g} of obstacle '
+                f'{self.ids[k]} (distance {d:.6g})')
+
+    def path_is_free(self, path) -> bool:
+        """Tell whether every point and segment of ``path`` is free."""
+        return self.first_collision(path) is None
+
+    def clearance(self, p) -> float:
+        """Return the distance from ``p`` to the nearest obstacle minus the radius (or inf)."""
+        if not len(self.polygons):
+            return math.inf
+        d = shapely.distance(self.polygons, shapely.Point(float(p[0]), float(p[1])))
+        return float(np.min(d)) - self.radius
+
+    def segments_clear(self, a, b, extra: float = 0.0) -> np.ndarray:
+        """
+        Tell for each segment a[i] -> b[i] whether it keeps radius + ``extra`` from obstacles.
+
+        Only the obstacles are checked (not the bounds), vectorised; with radius + extra at
+        most the tolerance, a segment is clear when it does not enter any obstacle interior.
+        """
+        a = np.asarray(a, dtype=float).reshape(-1, 2)
+        b = np.asarray(b, dtype=float).reshape(-1, 2)
+        d = self.radius + max(float(extra), 0.0) - TOLERANCE
+        if len(a) == 1 and len(self.polygons):  # the common single leg, without overhead
+            p, q = a[0], b[0]
+            if not (math.isfinite(p[0] + p[1] + q[0] + q[1])):
+                return np.zeros(1, dtype=bool)
+            geom = shapely.Point(p) if (p == q).all() else shapely.LineString((p, q))
+            if d > 0:
+                hits = self.tree.query(geom, predicate='dwithin', distance=d)
+            else:
+                hits = self._query(object_array([geom]))[1]
+            return np.array([hits.size == 0])
+        out = np.all(np.isfinite(a), axis=1) & np.all(np.isfinite(b), axis=1)
+        if not len(self.polygons) or not out.any():
+            return out
+        same = np.all(a == b, axis=1) & out
+        line = ~same & out
+        geoms = np.full(len(a), None, dtype=object)
+        if same.any():
+            geoms[same] = shapely.points(a[same])
+        if line.any():
+            geoms[line] = shapely.linestrings(np.stack([a[line], b[line]], axis=1))
+        if d > 0:
+            hits = self.tree.query(geoms, predicate='dwithin', distance=d)[0]
+        else:
+            hits = self._query(geoms)[0]
+        out[hits] = False
+        return out
+
+    def free_space(self) -> Polygon:
+        """Return the region the robot centre may occupy (for pictures and tests)."""
+        lo_x, lo_y, hi_x, hi_y = self.inner
+        if lo_x > hi_x or lo_y > hi_y:
+            return Polygon()
+        box = shapely.box(lo_x, lo_y, hi_x, hi_y)
+        if not len(self.polygons):
+            return box
+        grown = shapely.buffer(self.polygons, self.radius) if self.radius > 0 else self.polygons
+        return box.difference(shapely.union_all(grown))

@@ -1,0 +1,201 @@
+"""
+The obstacles as the CFS loop sees them: padded arrays of convex pieces.
+
+A piece is a convex polygon plus a disc of radius ``radii[p]`` (a Minkowski sum). The
+``polygon`` model keeps the exact convex pieces of every obstacle (radius 0); the
+``circle`` model is the seed's: small pieces enclosed in their smallest circles, stored as
+the centre (one vertex) and the radius. Building the pieces is cached per obstacle
+geometry, because the node replans often with mostly unchanged obstacles.
+"""
+from collections import OrderedDict
+from dataclasses import dataclass
+import threading
+from typing import List, Sequence, Tuple
+
+from cfs_planner.core.geometry import convex_decomposition, wkb_keys
+import numpy as np
+import shapely
+from shapely.geometry import Polygon
+
+KINDS = ('polygon', 'circle')
+
+# Cached pieces per obstacle geometry; an obstacle with many vertices costs milliseconds
+# to decompose, an unchanged one costs a dictionary look-up.
+PIECE_CACHE_SIZE = 4096
+MODEL_CACHE_SIZE = 64
+
+
+@dataclass(frozen=True, eq=False)
+class ObstacleModel:
+    """
+    Convex pieces of all obstacles as padded arrays (read-only).
+
+    ``vertices`` (P, V, 2): piece vertices, CCW, padded by repeating the last real vertex;
+    ``counts`` (P,): real vertex counts; ``radii`` (P,): disc radius added to each piece
+    (0 for polygon pieces); ``owner`` (P,): the obstacle id of each piece; ``bbox`` (P, 4):
+    ``[min_x, min_y, max_x, max_y]`` of each piece including its radius.
+    """
+
+    kind: str
+    vertices: np.ndarray
+    counts: np.ndarray
+    radii: np.ndarray
+    owner: np.ndarray
+    bbox: np.ndarray
+
+    @property
+    def num_pieces(self) -> int:
+        """P, the number of pieces."""
+        return int(self.counts.shape[0])
+
+    def piece(self, p: int) -> np.ndarray:
+        """Return the real vertices of piece ``p`` as a (k, 2) array."""
+        return self.vertices[p, :self.counts[p]]
+
+
+def _readonly(a: np.ndarray) -> np.ndarray:
+    a.setflags(write=False)
+    return a
+
+
+def assemble(kind: str, pieces: Sequence[np.ndarray], radii: Sequence[float],
+             owners: Sequence[int]) -> ObstacleModel:
+    """Pad a list of (k, 2) CCW pieces into an :class:`ObstacleModel`."""
+    if kind not in KINDS:
+        raise ValueError(f'kind: must be one of {", ".join(KINDS)}, got {kind!r}')
+    n = len(pieces)
+    counts = np.array([len(p) for p in pieces], dtype=np.int64).reshape(n)
+    width = int(counts.max()) if n else 1
+    vertices = np.empty((n, width, 2), dtype=float)
+    for p, ring in enumerate(pieces):
+        k = len(ring)
+        vertices[p, :k] = ring
+        vertices[p, k:] = ring[k - 1]
+    radii = np.asarray(radii, dtype=float).reshape(n)
+    owner = np.asarray(owners, dtype=np.int64).reshape(n)
+    if n:
+        lo = vertices.min(axis=1) - radii[:, None]
+        hi = vertices.max(axis=1) + radii[:, None]
+        bbox = np.hstack([lo, hi])
+    else:
+        bbox = np.zeros((0, 4))
+    return ObstacleModel(kind, _readonly(vertices), _readonly(counts), _readonly(radii),
+                         _readonly(owner), _readonly(bbox))
+
+
+def empty_model(kind: str = 'polygon') -> ObstacleModel:
+    """Return a model with no pieces (P = 0) and correctly shaped arrays."""
+    return assemble(kind, [], [], [])
+
+
+class _LRU:
+    """A small thread-safe least-recently-used cache."""
+
+    def __init__(self, size: int):
+        self.size = size
+        self.data = OrderedDict()
+        self.lock = threading.Lock()
+
+    def get(self, key):
+        with self.lock:
+            value = self.data.get(key)
+            if value is not None:
+                self.data.move_to_end(key)
+            return value
+
+    def put(self, key, value):
+        with self.lock:
+            self.data[key] = value
+            self.data.move_to_end(key)
+            while len(self.data) > self.size:
+                self.data.popitem(last=False)
+
+    def clear(self):
+        with self.lock:
+            self.data.clear()
+
+
+_pieces_cache = _LRU(PIECE_CACHE_SIZE)
+_model_cache = _LRU(MODEL_CACHE_SIZE)
+
+
+def clear_caches():
+    """Forget every cached decomposition (tests and memory pressure)."""
+    _pieces_cache.clear()
+    _model_cache.clear()
+
+
+def obstacle_pieces(geometry, kind: str, circle_max_edge: float
+                    ) -> Tuple[Tuple[np.ndarray, ...], Tuple[float, ...]]:
+    """Return the pieces and radii of one obstacle geometry under ``kind`` (uncached)."""
+    if kind == 'polygon':
+        pieces = tuple(_readonly(np.ascontiguousarray(p))
+                       for p in convex_decomposition(geometry))
+        return pieces, (0.0,) * len(pieces)
+    if kind == 'circle':
+        from cfs_planner.core.circles import enclosing_circles
+        centres, radii = enclosing_circles(geometry, circle_max_edge)
+        pieces = tuple(_readonly(c.reshape(1, 2).copy()) for c in centres)
+        return pieces, tuple(float(r) for r in radii)
+    raise ValueError(f'obstacle_model: must be one of {", ".join(KINDS)}, got {kind!r}')
+
+
+def build_obstacle_model(scene, config) -> ObstacleModel:
+    """
+    Build the pieces of every obstacle of ``scene`` under ``config.obstacle_model``.
+
+    Cached per obstacle (keyed by its geometry, the model kind and, for circles,
+    ``config.circle_max_edge``) and per whole scene.
+    """
+    kind = config.obstacle_model
+    if kind not in KINDS:
+        raise ValueError(f'obstacle_model: must be one of {", ".join(KINDS)}, got {kind!r}')
+    edge = float(config.circle_max_edge) if kind == 'circle' else 0.0
+    obstacles = scene.obstacles
+    if not obstacles:
+        return empty_model(kind)
+    keys = [(w, kind, edge) for w in wkb_keys([ob.polygon for ob in obstacles])]
+    model_key = (kind, edge, tuple(zip((ob.id for ob in obstacles), (k[0] for k in keys))))
+    model = _model_cache.get(model_key)
+    if model is not None:
+        return model
+    pieces: List[np.ndarray] = []
+    radii: List[float] = []
+    owners: List[int] = []
+    for ob, key in zip(obstacles, keys):
+        entry = _pieces_cache.get(key)
+        if entry is None:
+            try:
+                entry = obstacle_pieces(ob.polygon, kind, edge)
+            except Exception as exc:  # name the obstacle, keep the cause
+                raise ValueError(f'obstacle {ob.id}: cannot build its {kind} pieces: '
+                                 f'{exc}') from exc
+            _pieces_cache.put(key, entry)
+        pieces.extend(entry[0])
+        radii.extend(entry[1])
+        owners.extend([ob.id] * len(entry[0]))
+    model = assemble(kind, pieces, radii, owners)
+    _model_cache.put(model_key, model)
+    return model
+
+
+def pieces_as_polygons(model: ObstacleModel, resolution: int = 16) -> List[Polygon]:
+    """
+    Every piece as a shapely polygon (discs buffered with ``resolution`` per quarter).
+
+    For drawing and markers; the CFS loop works on the arrays.
+    """
+    out = []
+    for p in range(model.num_pieces):
+        ring = model.piece(p)
+        r = float(model.radii[p])
+        if len(ring) >= 3:
+            geom = Polygon(ring)
+        elif len(ring) == 2:
+            geom = shapely.LineString(ring)
+        else:
+            geom = shapely.Point(ring[0])
+        if r > 0:
+            geom = geom.buffer(r, quad_segs=resolution)
+        out.append(geom)
+    return out

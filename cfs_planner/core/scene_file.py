@@ -1,0 +1,348 @@
+"""
+Scene files: the YAML form of a planning problem shared by tests, command line and node.
+
+The format::
+
+    frame_id: map                                # optional, default 'map'
+    bounds: {min: [0.0, 0.0], max: [10.0, 6.0]}  # required
+    start: [0.0, 0.0]                            # required by load_scene
+    goal: [10.0, 0.0]                            # required by load_scene
+    robot_radius: 0.0                            # optional, default 0
+    name: seed                                   # optional, default the file's stem
+    obstacles:                                   # optional, default none
+      - {id: 1, points: [[2, 0], [3, 4], [4, 4], [5, 0]]}   # id optional: index + 1
+
+:func:`load_scene_file` reads a file where start, goal and radius are optional (the node's
+static map); :func:`load_scene` requires start and goal and returns a validated
+:class:`~cfs_planner.core.scene.Scene`. Every problem raises
+:class:`~cfs_planner.core.scene.SceneError` with one line naming the file, the field
+(``obstacles[2].points``, ``bounds.min``) and the problem. Unknown keys are errors (they
+are usually typos), and so are duplicate keys.
+No ROS here.
+"""
+from dataclasses import dataclass
+import difflib
+import json
+import math
+import os
+import re
+from typing import Any, Mapping, Optional, Tuple
+
+from cfs_planner.core.scene import Bounds, make_obstacle, Obstacle, Point, Scene, SceneError
+import yaml
+
+TOP_KEYS = ('frame_id', 'bounds', 'start', 'goal', 'robot_radius', 'name', 'obstacles')
+BOUNDS_KEYS = ('min', 'max')
+OBSTACLE_KEYS = ('id', 'points')
+
+
+class _Loader(yaml.SafeLoader):
+    """Safe YAML with two fixes: ``1e3`` is a float, and a repeated key is an error."""
+
+    def construct_mapping(self, node, deep=False):
+        if isinstance(node, yaml.MappingNode):
+            seen = {}
+            for key_node, _ in node.value:
+                key = self.construct_object(key_node, deep=True)
+                try:
+                    hash(key)
+                except TypeError:
+                    continue  # the base class reports unhashable keys
+                if key in seen:
+                    raise yaml.constructor.ConstructorError(
+                        None, None, f'duplicate key {key!r}', key_node.start_mark)
+                seen[key] = True
+        return super().construct_mapping(node, deep=deep)
+
+
+# YAML 1.1 (PyYAML) reads 1e3 or 1E-3 as strings; accept them as the numbers users mean.
+_Loader.add_implicit_resolver(
+    'tag:yaml.org,2002:float',
+    re.compile(r'^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?'
+               r'|[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)'
+               r'|\.[0-9_]+(?:[eE][-+]?[0-9]+)?'
+               r'|[-+]?\.(?:inf|Inf|INF)'
+               r'|\.(?:nan|NaN|NAN))$'),
+    list('-+0123456789.'))
+
+
+@dataclass(frozen=True)
+class SceneFile:
+    """What a scene file holds; start, goal, radius and frame are None when absent."""
+
+    source: str
+    bounds: Bounds
+    obstacles: Tuple[Obstacle, ...]
+    start: Optional[Point] = None
+    goal: Optional[Point] = None
+    robot_radius: Optional[float] = None
+    frame_id: Optional[str] = None
+    name: Optional[str] = None
+
+    def to_scene(self, start=None, goal=None, robot_radius=None) -> Scene:
+        """Build a validated Scene; arguments override the file's start, goal and radius."""
+        start = self.start if start is None else start
+        goal = self.goal if goal is None else goal
+        for what, value in (('start', start), ('goal', goal)):
+            if value is None:
+                raise SceneError(f'{self.source}: {what}: missing field '
+                                 f'(expected {what}: [x, y])')
+        radius = self.robot_radius if robot_radius is None else robot_radius
+        try:
+            return Scene(self.bounds, start, goal, self.obstacles,
+                         0.0 if radius is None else radius,
+                         self.frame_id or 'map', self.name)
+        except SceneError as err:
+            raise SceneError(f'{self.source}: {err}') from None
+
+
+def _one_line(text: str) -> str:
+    return ' '.join(str(text).split())
+
+
+def _type_name(value) -> str:
+    if value is None:
+        return 'nothing (null)'
+    return {bool: 'a boolean', str: 'a string', list: 'a list', dict: 'a mapping',
+            int: 'an integer', float: 'a number'}.get(type(value), type(value).__name__)
+
+
+def _short(value) -> str:
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + '...'
+
+
+class _Reader:
+    """Checks one parsed document, naming fields relative to the file."""
+
+    def __init__(self, source: str):
+        self.source = source
+
+    def error(self, where: str, problem: str) -> SceneError:
+        return SceneError(_one_line(f'{self.source}: {where}: {problem}' if where
+                                    else f'{self.source}: {problem}'))
+
+    def mapping(self, value, where: str, keys) -> Mapping:
+        if not isinstance(value, dict):
+            raise self.error(where, f'expected a mapping, got {_type_name(value)} '
+                                    f'{_short(value)}')
+        for key in value:
+            if key not in keys:
+                close = difflib.get_close_matches(str(key), keys, n=1)
+                hint = f'did you mean {close[0]}? ' if close else ''
+                raise self.error(f'{where}.{key}' if where else str(key),
+                                 f'unknown key ({hint}allowed: {", ".join(keys)})')
+        return value
+
+    def number(self, value, where: str) -> float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise self.error(where, f'expected a number, got {_type_name(value)} '
+                                    f'{_short(value)}')
+        x = float(value)
+        if not math.isfinite(x):
+            raise self.error(where, f'must be a finite number, got {x}')
+        return x
+
+    def point(self, value, where: str) -> Point:
+        if not isinstance(value, (list, tuple)) or len(value) != 2:
+            raise self.error(where, f'expected [x, y], got {_type_name(value)} {_short(value)}')
+        return (self.number(value[0], f'{where}[0]'), self.number(value[1], f'{where}[1]'))
+
+    def bounds(self, value) -> Bounds:
+        data = self.mapping(value, 'bounds', BOUNDS_KEYS)
+        for key in BOUNDS_KEYS:
+            if key not in data:
+                raise self.error(f'bounds.{key}', 'missing field (expected bounds: '
+                                                  '{min: [x, y], max: [x, y]})')
+        lo = self.point(data['min'], 'bounds.min')
+        hi = self.point(data['max'], 'bounds.max')
+        for axis, name in ((0, 'x'), (1, 'y')):
+            if not lo[axis] < hi[axis]:
+                raise self.error('bounds', f'min {name} ({lo[axis]:g}) must be below max '
+                                           f'{name} ({hi[axis]:g})')
+        try:
+            return Bounds(lo[0], lo[1], hi[0], hi[1])
+        except SceneError as err:  # huge coordinates
+            raise self.error('bounds', str(err).replace('bounds ', '', 1)) from None
+
+    def obstacle(self, value, index: int, repair: bool) -> Obstacle:
+        where = f'obstacles[{index}]'
+        data = self.mapping(value, where, OBSTACLE_KEYS)
+        oid = data.get('id', index + 1)
+        if isinstance(oid, bool) or not isinstance(oid, int):
+            raise self.error(f'{where}.id', f'expected an integer, got {_type_name(oid)} '
+                                            f'{_short(oid)}')
+        if not -2 ** 31 <= oid < 2 ** 31:
+            raise self.error(f'{where}.id', f'must fit in 32 bits (as ROS message ids do), '
+                                            f'got {oid}')
+        if 'points' not in data:
+            raise self.error(f'{where}.points', 'missing field (expected points: '
+                                                '[[x, y], [x, y], [x, y], ...])')
+        raw = data['points']
+        if not isinstance(raw, list):
+            raise self.error(f'{where}.points', f'expected a list of [x, y], got '
+                                                f'{_type_name(raw)} {_short(raw)}')
+        points = [self.point(p, f'{where}.points[{k}]') for k, p in enumerate(raw)]
+        try:
+            return make_obstacle(oid, points, repair=repair)
+        except SceneError as err:
+            text = str(err)
+            match = re.match(r'obstacle -?\d+ vertex (\d+): (.*)', text)
+            if match:
+                raise self.error(f'{where}.points[{match.group(1)}]', match.group(2)) from None
+            problem = re.sub(r'^obstacle -?\d+: ', '', text)
+            raise self.error(f'{where}.points (id {oid})', problem) from None
+
+    def document(self, data, repair: bool) -> SceneFile:
+        data = self.mapping(data, '', TOP_KEYS)
+        if 'bounds' not in data:
+            raise self.error('bounds', 'missing field (expected bounds: '
+                                       '{min: [x, y], max: [x, y]})')
+        bounds = self.bounds(data['bounds'])
+        start = goal = radius = frame = name = None
+        if data.get('start') is not None:
+            start = self.point(data['start'], 'start')
+        if data.get('goal') is not None:
+            goal = self.point(data['goal'], 'goal')
+        for what, p in (('start', start), ('goal', goal)):
+            if p is not None and not bounds.contains(p):
+                raise self.error(what, f'[{p[0]:g}, {p[1]:g}] lies outside the bounds '
+                                       f'min [{bounds.min_x:g}, {bounds.min_y:g}] '
+                                       f'max [{bounds.max_x:g}, {bounds.max_y:g}]')
+        if data.get('robot_radius') is not None:
+            radius = self.number(data['robot_radius'], 'robot_radius')
+            if radius < 0:
+                raise self.error('robot_radius', f'must be >= 0, got {radius:g}')
+        for key in ('frame_id', 'name'):
+            value = data.get(key)
+            if value is not None and (not isinstance(value, str) or not value.strip()):
+                raise self.error(key, f'expected a non-empty string, got {_type_name(value)} '
+                                      f'{_short(value)}')
+        frame = data.get('frame_id')
+        name = data.get('name')
+        raw = data.get('obstacles')
+        if raw is None:
+            raw = []
+        if not isinstance(raw, list):
+            raise self.error('obstacles', f'expected a list of {{id, points}}, got '
+                                          f'{_type_name(raw)} {_short(raw)}')
+        obstacles = []
+        first_index = {}
+        for index, item in enumerate(raw):
+            ob = self.obstacle(item, index, repair)
+            if ob.id in first_index:
+                raise self.error(f'obstacles[{index}].id',
+                                 f'id {ob.id} is already used by obstacles[{first_index[ob.id]}]')
+            first_index[ob.id] = index
+            obstacles.append(ob)
+        return SceneFile(self.source, bounds, tuple(obstacles), start, goal, radius, frame, name)
+
+
+def _stem(source: str) -> str:
+    base = os.path.basename(str(source))
+    return os.path.splitext(base)[0] or base
+
+
+def scene_file_from_dict(data: Any, source: str = '<scene>', repair: bool = False) -> SceneFile:
+    """Check a parsed document (start, goal and radius optional); raise SceneError."""
+    scene_file = _Reader(str(source)).document(data, repair)
+    if scene_file.name is None:
+        scene_file = SceneFile(**{**scene_file.__dict__, 'name': _stem(source)})
+    return scene_file
+
+
+def scene_from_dict(data: Any, source: str = '<scene>', repair: bool = False) -> Scene:
+    """Build a validated Scene from a parsed document (start and goal required)."""
+    return scene_file_from_dict(data, source, repair).to_scene()
+
+
+def _read_yaml(path) -> Any:
+    source = str(path)
+    try:
+        with open(path, 'r', encoding='utf-8') as handle:
+            text = handle.read()
+    except OSError as err:
+        raise SceneError(f'{source}: cannot read the file ({err.strerror or err})') from None
+    except UnicodeDecodeError as err:
+        raise SceneError(f'{source}: not a text file (not UTF-8 at byte {err.start})') from None
+    try:
+        data = yaml.load(text, Loader=_Loader)  # noqa: S506 (a SafeLoader subclass)
+    except yaml.YAMLError as err:
+        mark = getattr(err, 'problem_mark', None) or getattr(err, 'context_mark', None)
+        problem = getattr(err, 'problem', None) or str(err).splitlines()[0]
+        where = f' at line {mark.line + 1}, column {mark.column + 1}' if mark else ''
+        raise SceneError(_one_line(f'{source}: not valid YAML{where}: {problem}')) from None
+    if data is None:
+        raise SceneError(f'{source}: the file is empty (expected a mapping with bounds, '
+                         f'start, goal, obstacles)')
+    return data
+
+
+def load_scene_file(path, repair: bool = False) -> SceneFile:
+    """Read a scene file where start, goal and radius may be absent (a static map)."""
+    return scene_file_from_dict(_read_yaml(path), str(path), repair)
+
+
+def load_scene(path, repair: bool = False) -> Scene:
+    """Read a scene file into a validated Scene (start and goal required)."""
+    return load_scene_file(path, repair).to_scene()
+
+
+def _ring(ob: Obstacle):
+    poly = ob.polygon
+    if poly.geom_type != 'Polygon' or len(poly.interiors) > 0:
+        raise SceneError(f'obstacle {ob.id}: a {poly.geom_type} with holes or several parts '
+                         f'(a repaired ring) has no scene-file form')
+    return [[float(x), float(y)] for x, y in list(poly.exterior.coords)[:-1]]
+
+
+def scene_to_dict(scene: Scene) -> dict:
+    """Turn the scene into a plain document (floats, lists): the inverse of scene_from_dict."""
+    data = {
+        'frame_id': scene.frame_id,
+        'bounds': {'min': [scene.bounds.min_x, scene.bounds.min_y],
+                   'max': [scene.bounds.max_x, scene.bounds.max_y]},
+        'start': [float(scene.start[0]), float(scene.start[1])],
+        'goal': [float(scene.goal[0]), float(scene.goal[1])],
+        'robot_radius': float(scene.robot_radius),
+        'obstacles': [{'id': int(ob.id), 'points': _ring(ob)} for ob in scene.obstacles],
+    }
+    if scene.name:
+        data['name'] = scene.name
+    return data
+
+
+def _flow(value) -> str:
+    if isinstance(value, list):
+        return '[' + ', '.join(_flow(v) for v in value) + ']'
+    if isinstance(value, float):
+        return repr(value)
+    if isinstance(value, str):
+        plain = re.fullmatch(r'[A-Za-z_][A-Za-z0-9_./-]*', value) is not None
+        if plain and yaml.load(value, Loader=_Loader) == value:  # noqa: S506
+            return value
+        return json.dumps(value)  # a JSON string is a YAML double-quoted scalar
+    return str(value)
+
+
+def dump_scene(scene: Scene, path, comment: Optional[str] = None) -> None:
+    """Write the scene as a scene file (one obstacle per line, floats written exactly)."""
+    data = scene_to_dict(scene)
+    lines = [f'# {line}' if line else '#' for line in (comment or '').splitlines()]
+    if 'name' in data:
+        lines.append(f'name: {_flow(data["name"])}')
+    lines += [
+        f'frame_id: {_flow(data["frame_id"])}',
+        f'bounds: {{min: {_flow(data["bounds"]["min"])}, max: {_flow(data["bounds"]["max"])}}}',
+        f'start: {_flow(data["start"])}',
+        f'goal: {_flow(data["goal"])}',
+        f'robot_radius: {_flow(data["robot_radius"])}',
+    ]
+    if data['obstacles']:
+        lines.append('obstacles:')
+        lines += [f'  - {{id: {ob["id"]}, points: {_flow(ob["points"])}}}'
+                  for ob in data['obstacles']]
+    else:
+        lines.append('obstacles: []')
+    with open(path, 'w', encoding='utf-8') as handle:
+        handle.write('\n'.join(lines) + '\n')

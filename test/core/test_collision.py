@@ -1,0 +1,151 @@
+"""The exact final check: corners, radius, touching, bounds, bad numbers."""
+from cfs_planner.core.collision import CollisionChecker
+from cfs_planner.core.scene import Bounds, make_obstacle, Scene
+from hypothesis import given, settings, strategies as st
+import numpy as np
+import shapely
+
+BOX = [(2, 2), (4, 2), (4, 4), (2, 4)]
+
+
+def scene(radius=0.0, obstacles=((1, BOX),)):
+    return Scene(Bounds(0, 0, 10, 10), (0, 0), (10, 10),
+                 tuple(make_obstacle(i, p) for i, p in obstacles), robot_radius=radius)
+
+
+def test_segment_cutting_a_corner_between_free_points():
+    checker = CollisionChecker(scene())
+    path = np.array([[1.0, 3.0], [3.0, 5.0]])  # both ends free, the segment cuts (2, 4)
+    assert checker.point_is_free(path[0]) and checker.point_is_free(path[1])
+    assert checker.path_is_free(path)  # touches the corner (2, 4) only: allowed
+    path = np.array([[1.0, 3.0], [3.0, 4.5]])  # cuts the corner region
+    reason = checker.first_collision(path)
+    assert reason is not None
+    assert 'segment 0' in reason and 'obstacle 1' in reason
+
+
+def test_touching_allowed_for_point_robot():
+    checker = CollisionChecker(scene())
+    along_edge = np.array([[0.0, 2.0], [2.0, 2.0], [4.0, 2.0], [6.0, 2.0]])
+    assert checker.first_collision(along_edge) is None
+    corner = np.array([[0.0, 0.0], [2.0, 2.0], [0.0, 4.0]])
+    assert checker.path_is_free(corner)
+    through = np.array([[0.0, 0.0], [1.0, 1.0], [5.0, 5.0]])
+    reason = checker.first_collision(through)
+    assert reason.startswith('segment 1') and 'enters obstacle 1' in reason
+
+
+def test_radius_is_respected():
+    checker = CollisionChecker(scene(radius=0.5))
+    near = np.array([[1.0, 1.7], [5.0, 1.7]])  # 0.3 below the box
+    reason = checker.first_collision(near)
+    assert 'within the robot radius 0.5 of obstacle 1' in reason
+    assert 'distance 0.3' in reason
+    clear = np.array([[1.0, 1.5], [5.0, 1.5]])  # exactly the radius: allowed
+    assert checker.path_is_free(clear)
+    # Around the corner the true clearance is Euclidean, not a square.
+    diag = 2 - 0.5 / np.sqrt(2) - 1e-6
+    assert checker.path_is_free(np.array([[diag - 1, diag + 1], [diag + 1, diag - 1]]))
+
+
+def test_bounds_shrunk_by_radius():
+    checker = CollisionChecker(scene(radius=0.5))
+    reason = checker.first_collision(np.array([[1.0, 1.0], [9.8, 1.0]]))
+    assert reason.startswith('point 1') and 'within the robot radius 0.5 of the bounds' in reason
+    assert checker.point_collision((0.2, 5.0)).endswith('of the bounds [0.0, 0.0, 10.0, 10.0]')
+    assert CollisionChecker(scene()).first_collision(
+        np.array([[0, 0], [10.5, 0]])).startswith('point 1 [10.5, 0] lies outside the bounds')
+
+
+def test_point_status_names_obstacle():
+    checker = CollisionChecker(scene(radius=0.5))
+    assert 'inside obstacle 1' in checker.point_collision((3, 3))
+    assert 'within the robot radius 0.5 of obstacle 1' in checker.point_collision((3, 4.2))
+    assert checker.point_collision((3, 4.6)) is None
+    assert CollisionChecker(scene()).point_is_free((2, 3))  # on the edge, point robot
+
+
+def test_non_finite_and_malformed_paths_are_rejected():
+    checker = CollisionChecker(scene())
+    assert 'not finite' in checker.first_collision(np.array([[0, 0], [np.nan, 1]]))
+    assert 'not finite' in checker.first_collision(np.array([[0, 0], [np.inf, 1]]))
+    assert 'shape' in checker.first_collision(np.zeros((3, 3)))
+    assert 'shape' in checker.first_collision(np.zeros((0, 2)))
+    assert not checker.path_is_free([[0, 0], [np.nan, np.nan]])
+    assert not checker.point_is_free((np.nan, 0))
+
+
+def test_repeated_points_and_single_point():
+    checker = CollisionChecker(scene())
+    assert checker.path_is_free([[1, 1], [1, 1], [1, 5]])
+    assert not checker.path_is_free([[3, 3]])
+    assert not checker.path_is_free([[1, 1], [3, 3], [3, 3]])
+
+
+def test_first_collision_is_lowest_segment_and_names_right_obstacle():
+    checker = CollisionChecker(scene(obstacles=((1, BOX), (7, [(6, 6), (8, 6), (7, 8)]))))
+    path = np.array([[0, 7], [9, 7], [9, 3], [0, 3]])
+    reason = checker.first_collision(path)
+    assert reason.startswith('segment 0') and 'obstacle 7' in reason
+
+
+def test_empty_scene():
+    checker = CollisionChecker(scene(obstacles=()))
+    assert checker.path_is_free([[0, 0], [10, 10]])
+    assert checker.free_space().area == 100
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.floats(0, 10), st.floats(0, 10), st.floats(0, 10), st.floats(0, 10),
+       st.sampled_from([0.0, 0.3]))
+def test_agrees_with_buffered_shapely(x0, y0, x1, y1, radius):
+    sc = scene(radius=radius, obstacles=((1, BOX), (2, [(6, 1), (9, 2), (7, 4)])))
+    checker = CollisionChecker(sc)
+    seg = shapely.LineString([(x0, y0), (x1, y1)]) if (x0, y0) != (x1, y1) \
+        else shapely.Point(x0, y0)
+    free = checker.path_is_free([[x0, y0], [x1, y1]])
+    if free:
+        # Accepted: no penetration beyond the tolerance.
+        for ob in sc.obstacles:
+            assert seg.distance(ob.polygon) >= radius - 1e-8
+            if radius == 0:
+                assert seg.intersection(ob.polygon).area == 0
+                assert shapely.intersection(seg, ob.polygon.buffer(-1e-6)).is_empty
+        inner = shapely.box(radius, radius, 10 - radius, 10 - radius).buffer(1e-8)
+        assert inner.covers(seg)
+    else:
+        inner = shapely.box(radius, radius, 10 - radius, 10 - radius)
+        blocked = not inner.buffer(-1e-8).covers(seg) or any(
+            seg.distance(ob.polygon) < radius + 1e-8 if radius
+            else seg.intersects(ob.polygon.buffer(1e-8)) for ob in sc.obstacles)
+        assert blocked
+
+
+def test_clearance_and_segments_clear():
+    checker = CollisionChecker(scene(radius=0.5))
+    assert checker.clearance((3, 5)) == 0.5  # 1.0 from the box, minus the radius
+    ok = checker.segments_clear([[0, 5], [0, 5], [0, 1.2], [np.nan, 0]],
+                                [[9, 5], [9, 5], [9, 1.2], [1, 1]], extra=0.2)
+    assert ok.tolist() == [True, True, True, False]
+    assert checker.segments_clear([[0, 5]], [[9, 5]], extra=0.6).tolist() == [False]
+    assert checker.segments_clear([[3, 1.6]], [[3, 1.6]]).tolist() == [False]
+    assert CollisionChecker(scene(obstacles=())).clearance((1, 1)) == float('inf')
+
+
+def test_point_robot_shrinks_only_the_obstacles_a_query_meets():
+    boxes = [make_obstacle(i, [(2 * i, 1), (2 * i + 1, 1), (2 * i + 1, 2), (2 * i, 2)])
+             for i in range(5)]
+    scene = Scene(Bounds(0, 0, 10, 4), (0.5, 0.5), (9.5, 3.5), tuple(boxes))
+    checker = CollisionChecker(scene)
+    assert checker.point_is_free(scene.start)
+    assert checker.point_collision((4.5, 1.5)) == 'point [4.5, 1.5] lies inside obstacle 2'
+    assert checker.point_is_free((4.0, 1.5))            # on obstacle 2's edge: touching
+    made = [k for k, g in enumerate(checker._shrunk_of) if g is not None]
+    assert made == [2]                                  # the only one ever a candidate
+    # Along obstacle 3's bottom edge: touching, free; 1e-6 inside: a collision.
+    assert checker.path_is_free([[5.5, 1.0], [7.5, 1.0]])
+    assert checker.first_collision([[5.5, 1.0 + 1e-6], [7.5, 1.0 + 1e-6]]) == (
+        'segment 0 ([5.5, 1] -> [7.5, 1]) enters obstacle 3')
+    assert checker.segments_clear([[5.5, 1.0]], [[7.5, 1.0]]).tolist() == [True]
+    assert checker.segments_clear([[5.5, 1.5]], [[7.5, 1.5]]).tolist() == [False]
+    assert sorted(k for k, g in enumerate(checker._shrunk_of) if g is not None) == [2, 3]

@@ -1,0 +1,267 @@
+"""The OSQP path problem: objective assembly, bounds and half-plane updates, rebuilds, pool."""
+from cfs_planner.core.feasible_set import HalfPlanes
+from cfs_planner.core.qp import PathQP, QPPool
+from hypothesis import given, settings, strategies as st
+import numpy as np
+import pytest
+
+
+def direct_objective(start, x, goal, ref, a, b, c):
+    """Evaluate the objective term by term, independently of the module."""
+    z = [np.asarray(start)] + list(x) + [np.asarray(goal)]
+    total = 0.0
+    for i in range(1, len(z)):
+        total += a * float(np.sum((z[i] - z[i - 1]) ** 2))
+    for i in range(len(x)):
+        total += b * float(np.sum((x[i] - ref[i]) ** 2))
+    for i in range(1, len(z) - 1):
+        total += c * float(np.sum((z[i + 1] - 2 * z[i] + z[i - 1]) ** 2))
+    return total
+
+
+def halfplanes(segments, normals, offsets):
+    segments = np.asarray(segments, dtype=np.int64)
+    order = np.argsort(segments, kind='stable')
+    k = len(segments)
+    normals = np.asarray(normals, dtype=float).reshape(k, 2)
+    normals = normals / np.linalg.norm(normals, axis=1, keepdims=True)
+    return HalfPlanes(segments[order], np.zeros(k, dtype=np.int64), normals[order],
+                      np.asarray(offsets, dtype=float)[order], np.zeros(k),
+                      np.zeros(k, dtype=bool))
+
+
+NONE = halfplanes([], np.zeros((0, 2)), [])
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(1, 9), st.floats(0.1, 3.0), st.floats(0.0, 2.0), st.floats(0.0, 2.0),
+       st.integers(0, 2**31 - 1))
+def test_objective_matches_a_direct_evaluation(n, a, b, c, seed):
+    rng = np.random.default_rng(seed)
+    start, goal = rng.normal(size=2), rng.normal(size=2)
+    qp = PathQP(start, goal, n, a, b, c, [-10, -10], [10, 10])
+    x = rng.normal(size=(n, 2))
+    ref = rng.normal(size=(n, 2))
+    assert qp.objective(x, ref) == pytest.approx(
+        direct_objective(start, x, goal, ref, a, b, c), rel=1e-12, abs=1e-12)
+
+
+@pytest.mark.parametrize('c', [0.0, 0.5])
+def test_unconstrained_solution_is_the_evenly_spaced_straight_line(c):
+    start, goal = np.array([0.0, 0.0]), np.array([6.0, 3.0])
+    n = 5
+    qp = PathQP(start, goal, n, 1.0, 0.0, c, [-10, -10], [10, 10])
+    ref = np.random.default_rng(1).uniform(-2, 2, size=(n, 2))
+    sol = qp.solve(ref, NONE, 100.0)
+    assert sol.ok and sol.status == 'solved'
+    expect = start + np.arange(1, n + 1)[:, None] / (n + 1) * (goal - start)
+    np.testing.assert_allclose(sol.x, expect, atol=1e-4)
+    assert sol.objective == pytest.approx(qp.objective(sol.x, ref), rel=1e-6)
+
+
+def test_bounds_update_changes_the_solution():
+    # Regression for the osqp 1.x pitfall: l and u must be updated together.
+    start, goal = np.array([0.0, 5.0]), np.array([10.0, 5.0])
+    n = 9
+    ref = np.linspace(start, goal, n + 2)[1:-1]
+    qp = PathQP(start, goal, n, 1.0, 0.1, 0.0, [0, 0], [10, 10])
+    first = qp.solve(ref, NONE, 100.0)
+    assert np.allclose(first.x[:, 1], 5.0, atol=1e-4)
+    qp.upper = np.array([10.0, 4.0])        # the box drops below the line
+    second = qp.solve(ref, NONE, 100.0)
+    assert second.ok
+    assert np.all(second.x[:, 1] <= 4.0 + 1e-6)
+    np.testing.assert_allclose(second.x[:, 1], 4.0, atol=1e-4)
+    qp.upper = np.array([10.0, 10.0])
+    third = qp.solve(ref, NONE, 100.0)
+    np.testing.assert_allclose(third.x, first.x, atol=1e-4)
+
+
+def test_trust_region_bounds_every_move():
+    start, goal = np.array([0.0, 0.0]), np.array([10.0, 0.0])
+    n = 4
+    ref = np.array([[2.0, 3.0], [4.0, 3.0], [6.0, 3.0], [8.0, 3.0]])
+    qp = PathQP(start, goal, n, 1.0, 0.0, 0.0, [-20, -20], [20, 20])
+    sol = qp.solve(ref, NONE, 0.5)
+    assert sol.ok
+    assert np.max(np.abs(sol.x - ref)) <= 0.5 + 1e-4
+    np.testing.assert_allclose(sol.x[:, 1], 2.5, atol=1e-4)   # pulled down as far as allowed
+
+
+def test_half_planes_constrain_both_ends_of_their_segment_and_then_release():
+    start, goal = np.array([0.0, 0.0]), np.array([4.0, 0.0])
+    n = 3
+    ref = np.array([[1.0, 1.0], [2.0, 1.5], [3.0, 1.0]])
+    qp = PathQP(start, goal, n, 1.0, 0.1, 0.0, [-10, -10], [10, 10])
+    # Segment 1 joins points 1 and 2 (interior indices 0 and 1): both must have y >= 1.
+    hp = halfplanes([1], [[0.0, 1.0]], [1.0])
+    sol = qp.solve(ref, hp, 10.0)
+    assert sol.ok
+    assert sol.x[0, 1] >= 1.0 - 1e-4 and sol.x[1, 1] >= 1.0 - 1e-4
+    assert sol.x[2, 1] < 0.9                 # point 3 is not constrained by segment 1
+    # Segment 0 joins the fixed start and point 1: only point 1 is constrained.
+    ref = np.array([[0.5, 1.5], [2.0, 1.5], [3.0, 1.0]])
+    hp = halfplanes([0], [[-1.0, 1.0]], [0.5])
+    sol = qp.solve(ref, hp, 10.0)
+    assert sol.ok
+    assert -sol.x[0, 0] + sol.x[0, 1] >= 0.5 * np.sqrt(2.0) - 1e-4
+    # No half-planes: the inactive slots really are inactive.
+    sol = qp.solve(ref, NONE, 10.0)
+    fresh = PathQP(start, goal, n, 1.0, 0.1, 0.0, [-10, -10], [10, 10]).solve(ref, NONE, 10.0)
+    np.testing.assert_allclose(sol.x, fresh.x, atol=1e-4)
+    assert sol.x[0, 1] < 0.9
+
+
+def test_more_half_planes_than_slots_rebuilds_and_honours_all():
+    start, goal = np.array([0.0, 0.0]), np.array([4.0, 0.0])
+    n = 3
+    ref = np.array([[1.0, 10.0], [2.0, 10.0], [3.0, 10.0]])
+    qp = PathQP(start, goal, n, 1.0, 0.1, 0.0, [-20, -20], [20, 20], slots=1)
+    angles = np.linspace(0.5, np.pi - 0.5, 6)
+    normals = np.stack([np.cos(angles), np.sin(angles)], axis=1)
+    hp = halfplanes([2] * 6, normals, [1.0] * 6)
+    builds = qp.rebuilds
+    sol = qp.solve(ref, hp, 10.0)
+    assert qp.rebuilds == builds + 1 and qp.slots >= 6
+    assert sol.ok
+    for point in (sol.x[1], sol.x[2]):
+        assert np.all(normals @ point >= 1.0 - 1e-6)
+
+
+def test_violated_reference_gets_slack_and_is_pushed_out():
+    start, goal = np.array([0.0, 0.0]), np.array([4.0, 0.0])
+    ref = np.array([[2.0, 0.5]])
+    qp = PathQP(start, goal, 1, 1.0, 0.1, 0.0, [-10, -10], [10, 10])
+    # The reference violates y >= 1: the slack is free, but the penalty moves the point out
+    # (nearly: the quadratic penalty leaves force / penalty_quadratic = 3 / 1000).
+    hp = halfplanes([0], [[0.0, 1.0]], [1.0])
+    sol = qp.solve(ref, hp, 10.0)
+    assert sol.ok
+    assert sol.x[0, 1] == pytest.approx(0.997, abs=1e-4)
+    assert qp.slack[0] == pytest.approx(0.003, abs=1e-4)
+    # Below soft_above the same miss is corrected exactly.
+    sol = qp.solve(ref, hp, 10.0, soft_above=0.6)
+    assert sol.x[0, 1] >= 1.0 - 1e-4 and qp.slack[0] < 1e-6
+    # Contradictory half-planes (y >= 1 and y <= -1): still solvable, with a slack.
+    hp = halfplanes([0, 0], [[0.0, 1.0], [0.0, -1.0]], [1.0, 1.0])
+    sol = qp.solve(ref, hp, 10.0)
+    assert sol.ok and qp.slack[0] >= 1.0 - 1e-4     # one slack relaxes both
+
+
+def test_satisfied_reference_keeps_its_half_planes_hard():
+    start, goal = np.array([0.0, 0.0]), np.array([4.0, 0.0])
+    ref = np.array([[2.0, 1.5]])
+    # A penalty so small that a slack would be cheaper than the detour, if it were allowed.
+    qp = PathQP(start, goal, 1, 1.0, 0.0, 0.0, [-10, -10], [10, 10], penalty=1e-3)
+    hp = halfplanes([0], [[0.0, 1.0]], [1.0])
+    sol = qp.solve(ref, hp, 10.0)
+    assert sol.ok
+    assert sol.x[0, 1] >= 1.0 - 1e-4 and qp.slack[0] == pytest.approx(0.0, abs=1e-9)
+
+
+def test_pool_reuses_a_problem_with_new_ends_and_bounds():
+    pool = QPPool()
+    qp = pool.acquire([0, 0], [4, 0], 3, 1.0, 0.1, 0.0, [-10, -10], [10, 10])
+    pool.release(qp)
+    again = pool.acquire([0, 1], [4, 1], 3, 1.0, 0.1, 0.0, [-10, -10], [10, 0.5])
+    assert again is qp
+    ref = np.array([[1.0, 1.0], [2.0, 1.0], [3.0, 1.0]])
+    sol = again.solve(ref, NONE, 10.0)
+    np.testing.assert_allclose(sol.x[:, 1], 0.5, atol=1e-4)
+    other = pool.acquire([0, 1], [4, 1], 3, 1.0, 0.2, 0.0, [-10, -10], [10, 10])
+    assert other is not qp          # different weights: a new problem
+
+
+def test_osqp_raising_is_a_failed_solution_and_the_next_solve_recovers(monkeypatch):
+    start, goal = np.array([0.0, 0.0]), np.array([4.0, 0.0])
+    ref = np.array([[1.0, 1.0], [2.0, 1.0], [3.0, 1.0]])
+    qp = PathQP(start, goal, 3, 1.0, 0.1, 0.0, [-10, -10], [10, 10])
+    real = type(qp._solver).solve
+
+    def raising(self, *args, **kwargs):
+        raise RuntimeError('workspace allocation failed')
+    monkeypatch.setattr(type(qp._solver), 'solve', raising)
+    sol = qp.solve(ref, NONE, 10.0)
+    assert not sol.ok and not sol.usable
+    assert 'workspace allocation failed' in sol.status
+    monkeypatch.setattr(type(qp._solver), 'solve', real)
+    again = qp.solve(ref, NONE, 10.0)
+    assert again.ok and np.all(np.isfinite(again.x))
+
+
+def test_a_half_plane_binding_one_end_leaves_the_other_free():
+    start, goal = np.array([0.0, 0.0]), np.array([3.0, 0.0])
+    qp = PathQP(start, goal, 2, 1.0, 0.0, 0.0, [-10, -10], [10, 10])
+    hp = halfplanes([1], [[0.0, 1.0]], [0.5])
+    one = HalfPlanes(hp.segment, hp.piece, hp.normal, hp.offset, hp.distance,
+                     hp.penetrating, np.array([1]))  # point 1 only
+    ref = np.array([[1.0, 1.0], [2.0, 1.0]])
+    sol = qp.solve(ref, one, 10.0)
+    assert sol.ok
+    assert sol.x[0, 1] == pytest.approx(0.5, abs=1e-4)
+    assert sol.x[1, 1] < 0.4  # not bound: pulled down towards the straight line
+    both = qp.solve(ref, hp, 10.0)
+    assert both.x[1, 1] == pytest.approx(0.5, abs=1e-4)
+
+
+def test_osqp_prints_nothing_with_or_without_active_constraints(capfd):
+    """OSQP prints 'Polishing not needed' (verbose off) when it polishes with no active row."""
+    start, goal = np.array([0.0, 0.0]), np.array([3.0, 0.0])
+    qp = PathQP(start, goal, 3, 1.0, 0.01, 0.0, [-10, -10], [10, 10],
+                settings={'polishing': True})
+    ref = np.array([[1.0, 0.5], [2.0, 0.5], [2.5, 0.2]])
+    assert qp.solve(ref, NONE, 10.0).ok                              # no half-plane
+    far = halfplanes([1, 2], [[0.0, 1.0], [0.0, 1.0]], [-5.0, -5.0])
+    assert qp.solve(ref, far, 10.0).ok                               # none active
+    near = halfplanes([1], [[0.0, 1.0]], [0.4])
+    assert qp.solve(ref, near, 10.0).ok                              # active
+    assert qp.solve(ref, near, 10.0, soft_above=-np.inf).usable      # every point soft
+    out, _ = capfd.readouterr()  # Python's sys.stdout (where OSQP prints) and fd 1
+    assert out == ''
+
+
+def test_an_approximate_hard_answer_is_usable_only_after_a_real_effort(monkeypatch):
+    """Large scenes: ADMM may stop at its limit; after 1000+ iterations the answer is kept."""
+    import types
+    import osqp
+    start, goal = np.array([0.0, 0.0]), np.array([3.0, 0.0])
+    ref = np.array([[1.0, 0.6], [2.0, 0.6]])
+    hp = halfplanes([0, 1, 2], [[0.0, 1.0], [0.1, 1.0], [0.0, 1.0]], [0.5, 0.45, 0.5])
+    for iterations, usable in ((5, False), (4000, True)):
+        qp = PathQP(start, goal, 2, 1.0, 0.01, 0.0, [-10, -10], [10, 10])
+        info = types.SimpleNamespace(status='maximum iterations reached', iter=iterations,
+                                     status_val=osqp.SolverStatus.OSQP_MAX_ITER_REACHED)
+        answer = types.SimpleNamespace(x=np.array([1.0, 0.5, 2.0, 0.5, 0.0, 0.0]), info=info)
+        monkeypatch.setattr(qp._solver, 'solve', lambda raise_error=False: answer)
+        sol = qp.solve(ref, hp, 10.0)
+        assert not sol.ok and sol.usable is usable
+        np.testing.assert_allclose(sol.x, [[1.0, 0.5], [2.0, 0.5]])
+
+
+def test_direct_setup_solves_like_the_public_osqp_setup():
+    import osqp
+    import scipy.sparse as sp
+    from cfs_planner.core.qp import _setup
+    P = sp.triu(sp.csc_matrix(np.array([[4.0, 1.0], [1.0, 2.0]])), format='csc')
+    q = np.array([1.0, 1.0])
+    A = sp.csc_matrix(np.array([[1.0, 1.0], [1.0, 0.0], [0.0, 1.0]]))
+    lower = np.array([1.0, 0.0, -np.inf])
+    upper = np.array([1.0, 0.7, 0.7])
+    settings = {'verbose': False, 'eps_abs': 1e-9, 'eps_rel': 1e-9, 'polishing': True}
+    direct = _setup(P, q, A, lower, upper, settings)
+    assert not direct._derivative_cache   # the extension's solver made directly
+    assert direct.settings.eps_abs == 1e-9 and direct.settings.polishing
+    public = osqp.OSQP()
+    public.setup(P, q, A, lower, upper, **settings)
+    a, b = direct.solve(raise_error=False), public.solve(raise_error=False)
+    assert a.info.status_val == b.info.status_val == osqp.SolverStatus.OSQP_SOLVED
+    np.testing.assert_allclose(a.x, [0.3, 0.7], atol=1e-7)
+    np.testing.assert_allclose(a.x, b.x, atol=1e-12)
+    # A setting the extension does not know takes the public way (which rejects it).
+    with pytest.raises(ValueError):
+        _setup(P, q, A, lower, upper, {'no_such_setting': 1})
+    # Settings are applied: one ADMM iteration cannot solve it.
+    capped = _setup(P, q, A, lower, upper, {'verbose': False, 'max_iter': 1,
+                                            'polishing': False})
+    res = capped.solve(raise_error=False)
+    assert res.info.status_val == osqp.SolverStatus.OSQP_MAX_ITER_REACHED

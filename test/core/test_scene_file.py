@@ -1,0 +1,253 @@
+"""Scene files: the shipped scenes load, and every kind of bad file names file and field."""
+import copy
+import math
+import pathlib
+import re
+
+from cfs_planner.core.scene import make_obstacle, Scene, SceneError
+from cfs_planner.core.scene_file import (dump_scene, load_scene, load_scene_file,
+                                         scene_file_from_dict, scene_from_dict, scene_to_dict)
+import pytest
+import shapely
+from shapely.geometry import Point
+import yaml
+
+ROOT = pathlib.Path(__file__).resolve().parents[2]
+SCENES = ROOT / 'config' / 'scenes'
+SHIPPED = sorted(SCENES.glob('*.yaml'))
+SEED_SOURCE = pathlib.Path('/work/shared/seed/seed-scene.yaml')
+
+EXPECTED = {'seed', 'u_trap', 'thin_walls', 'dense_field', 'nonconvex', 'maze', 'touching',
+            'disc_robot'}
+
+
+def seed_dict():
+    return yaml.safe_load((SCENES / 'seed.yaml').read_text())
+
+
+def test_every_expected_scene_is_shipped():
+    assert EXPECTED <= {p.stem for p in SHIPPED}
+
+
+def test_seed_file_matches_the_seed_and_loads_exactly():
+    if SEED_SOURCE.exists():
+        assert (SCENES / 'seed.yaml').read_bytes() == SEED_SOURCE.read_bytes()
+    scene = load_scene(SCENES / 'seed.yaml')
+    assert scene.name == 'seed'
+    assert scene.frame_id == 'map'
+    assert scene.start == (0.0, 0.0) and scene.goal == (10.0, 0.0)
+    assert scene.bounds.as_list() == [0.0, 0.0, 10.0, 6.0]
+    assert scene.robot_radius == 0.0
+    assert [ob.id for ob in scene.obstacles] == [1, 2, 3, 4]
+    # The seed's o1 is the trapezoid (2,0) (3,4) (4,4) (5,0): area (3 + 1) / 2 * 4 = 8.
+    assert scene.obstacles[0].polygon.area == pytest.approx(8.0)
+    assert scene.obstacles[1].polygon.area == pytest.approx(3.0)  # 2x2 square minus a notch
+    assert not any(ob.repaired for ob in scene.obstacles)
+
+
+@pytest.mark.parametrize('path', SHIPPED, ids=[p.stem for p in SHIPPED])
+def test_shipped_scene_loads_and_has_a_path(path):
+    text = path.read_text()
+    assert text.startswith('#'), f'{path.name} should open with a comment saying what it shows'
+    scene = load_scene(path)
+    assert scene.name == path.stem and scene.obstacles
+    # Independent feasibility: start and goal lie in one component of the free space
+    # (bounds shrunk by the radius minus obstacles grown by it, with a hair of margin so
+    # touching obstacles really close their seam).
+    r = scene.robot_radius
+    b = scene.bounds
+    inner = shapely.box(b.min_x + r, b.min_y + r, b.max_x - r, b.max_y - r)
+    blocked = shapely.union_all([ob.polygon for ob in scene.obstacles]).buffer(r + 1e-3)
+    free = inner.difference(blocked)
+    parts = list(getattr(free, 'geoms', [free]))
+    home = [i for i, part in enumerate(parts) if part.covers(Point(scene.start))]
+    away = [i for i, part in enumerate(parts) if part.covers(Point(scene.goal))]
+    assert home and home == away
+
+
+def test_disc_robot_radius_closes_the_narrow_gap():
+    scene = load_scene(SCENES / 'disc_robot.yaml')
+    assert scene.robot_radius > 0
+    # The first wall's gap (between obstacles 1 and 2) is narrower than the robot.
+    gap = scene.obstacles[0].polygon.distance(scene.obstacles[1].polygon)
+    assert 0 < gap < 2 * scene.robot_radius
+
+
+def test_touching_scene_really_touches():
+    scene = load_scene(SCENES / 'touching.yaml')
+    polys = [ob.polygon for ob in scene.obstacles]
+    touching_pairs = sum(1 for i, a in enumerate(polys) for b in polys[i + 1:] if a.touches(b))
+    assert touching_pairs >= 3
+    border = scene.bounds.polygon.exterior
+    assert sum(1 for p in polys if p.intersects(border)) >= 3
+
+
+def test_round_trip_dict_scene_dict(tmp_path):
+    for path in SHIPPED:
+        scene = load_scene(path)
+        data = scene_to_dict(scene)
+        again = scene_from_dict(copy.deepcopy(data), 'copy')
+        assert again == scene
+        assert scene_to_dict(again) == data
+        for ob, raw in zip(scene.obstacles, yaml.safe_load(path.read_text())['obstacles']):
+            original = make_obstacle(raw.get('id', 0), raw['points']).polygon
+            assert ob.polygon.equals(original)
+        out = tmp_path / path.name
+        dump_scene(scene, out, comment=f'copy of {path.name}\nsecond line')
+        assert out.read_text().startswith('# copy of')
+        assert load_scene(out) == scene
+
+
+def test_dump_quotes_strange_frame_ids(tmp_path):
+    scene = load_scene(SCENES / 'seed.yaml').replace(frame_id='yes', name='a: b')
+    dump_scene(scene, tmp_path / 'odd.yaml')
+    again = load_scene(tmp_path / 'odd.yaml')
+    assert again.frame_id == 'yes' and again.name == 'a: b'
+
+
+def test_repaired_obstacle_cannot_be_written():
+    bowtie = make_obstacle(7, [[0, 0], [1, 1], [1, 0], [0, 1]], repair=True)
+    scene = Scene(load_scene(SCENES / 'seed.yaml').bounds, (0, 0), (10, 0), (bowtie,))
+    with pytest.raises(SceneError, match='obstacle 7'):
+        scene_to_dict(scene)
+
+
+def test_optional_fields_and_default_ids():
+    data = {'bounds': {'min': [0, 0], 'max': [4, 3]},
+            'obstacles': [{'points': [[1, 1], [2, 1], [2, 2]]},
+                          {'points': [[3, 0], [4, 0], [4, 1]]}]}
+    static_map = scene_file_from_dict(data, 'map.yaml')
+    assert static_map.start is None and static_map.goal is None
+    assert static_map.robot_radius is None and static_map.frame_id is None
+    assert [ob.id for ob in static_map.obstacles] == [1, 2]
+    scene = static_map.to_scene(start=(0, 0), goal=(4, 3), robot_radius=0.1)
+    assert scene.robot_radius == 0.1 and scene.frame_id == 'map' and scene.name == 'map'
+    with pytest.raises(SceneError, match=r'^map\.yaml: start: missing field'):
+        static_map.to_scene()
+    assert scene_from_dict({**data, 'start': [0, 0], 'goal': [1, 0],
+                            'obstacles': None}, 'x').obstacles == ()
+
+
+def test_exponent_floats_and_repair_option(tmp_path):
+    path = tmp_path / 'exp.yaml'
+    path.write_text('bounds: {min: [0, 0], max: [1e1, 6E0]}\nstart: [0, 0]\ngoal: [1.0e1, 0]\n'
+                    'obstacles:\n  - {points: [[2, 2], [3, 3], [3, 2], [2, 3]]}\n')
+    with pytest.raises(SceneError, match=r'obstacles\[0\]\.points \(id 1\): polygon is not sim'):
+        load_scene(path)
+    scene = load_scene(path, repair=True)
+    assert scene.bounds.max_x == 10.0 and scene.goal == (10.0, 0.0)
+    assert scene.obstacles[0].repaired
+    assert load_scene_file(path, repair=True).start == (0.0, 0.0)
+
+
+def _set(path, value):
+    def change(data):
+        target = data
+        for key in path[:-1]:
+            target = target[key]
+        target[path[-1]] = value
+    return change
+
+
+def _drop(path):
+    def change(data):
+        target = data
+        for key in path[:-1]:
+            target = target[key]
+        del target[path[-1]]
+    return change
+
+
+BAD_DOCUMENTS = {
+    'missing bounds': (_drop(['bounds']), 'bounds', 'missing field'),
+    'missing bounds.max': (_drop(['bounds', 'max']), 'bounds.max', 'missing field'),
+    'missing goal': (_drop(['goal']), 'goal', 'missing field'),
+    'missing points': (_drop(['obstacles', 1, 'points']), r'obstacles\[1\]\.points',
+                       'missing field'),
+    'start is a string': (_set(['start'], 'origin'), 'start', 'expected \\[x, y\\]'),
+    'start has three numbers': (_set(['start'], [0, 0, 0]), 'start', 'expected \\[x, y\\]'),
+    'bounds.min not a pair': (_set(['bounds', 'min'], [0]), 'bounds.min', 'expected'),
+    'bounds is a list': (_set(['bounds'], [0, 0, 10, 6]), 'bounds', 'expected a mapping'),
+    'bounds inverted': (_set(['bounds', 'min'], [20, 0]), 'bounds', 'must be below'),
+    'radius is a string': (_set(['robot_radius'], 'big'), 'robot_radius', 'expected a number'),
+    'negative radius': (_set(['robot_radius'], -0.5), 'robot_radius', 'must be >= 0'),
+    'NaN radius': (_set(['robot_radius'], math.nan), 'robot_radius', 'finite'),
+    'NaN vertex': (_set(['obstacles', 2, 'points', 1], [math.nan, 2]),
+                   r'obstacles\[2\]\.points\[1\]\[0\]', 'finite'),
+    'infinite vertex': (_set(['obstacles', 0, 'points', 0, 1], math.inf),
+                        r'obstacles\[0\]\.points\[0\]\[1\]', 'finite'),
+    'huge vertex': (_set(['obstacles', 3, 'points', 2], [1e300, 1]),
+                    r'obstacles\[3\]\.points\[2\]', 'not supported'),
+    'boolean vertex': (_set(['obstacles', 3, 'points', 2], [True, 1]),
+                       r'obstacles\[3\]\.points\[2\]\[0\]', 'boolean'),
+    'points not a list': (_set(['obstacles', 1, 'points'], 5), r'obstacles\[1\]\.points',
+                          'expected a list'),
+    'two distinct vertices': (_set(['obstacles', 2, 'points'], [[5, 1], [6, 2], [5, 1]]),
+                              r'obstacles\[2\]\.points \(id 3\)', '3 distinct'),
+    'collinear': (_set(['obstacles', 2, 'points'], [[5, 1], [6, 2], [7, 3]]),
+                  r'obstacles\[2\]\.points \(id 3\)', 'zero area'),
+    'bow tie': (_set(['obstacles', 2, 'points'], [[5, 1], [6, 2], [5, 2], [6, 1]]),
+                r'obstacles\[2\]\.points \(id 3\)', 'not simple'),
+    'goal outside': (_set(['goal'], [11, 0]), 'goal', 'outside the bounds'),
+    'start outside': (_set(['start'], [0, -0.1]), 'start', 'outside the bounds'),
+    'unknown top key': (_set(['robot_raduis'], 0.2), 'robot_raduis',
+                        'unknown key \\(did you mean robot_radius'),
+    'unknown obstacle key': (_set(['obstacles', 0, 'vertices'], []),
+                             r'obstacles\[0\]\.vertices', 'unknown key'),
+    'unknown bounds key': (_set(['bounds', 'mid'], [1, 1]), 'bounds.mid', 'unknown key'),
+    'id not an integer': (_set(['obstacles', 1, 'id'], 'two'), r'obstacles\[1\]\.id',
+                          'expected an integer'),
+    'id too large': (_set(['obstacles', 1, 'id'], 2 ** 40), r'obstacles\[1\]\.id',
+                     'must fit in 32 bits'),
+    'duplicate id': (_set(['obstacles', 3, 'id'], 1), r'obstacles\[3\]\.id',
+                     r'already used by obstacles\[0\]'),
+    'obstacles a mapping': (_set(['obstacles'], {'a': 1}), 'obstacles', 'expected a list'),
+    'obstacle a list': (_set(['obstacles', 0], [[2, 0], [3, 4], [4, 4]]), r'obstacles\[0\]',
+                        'expected a mapping'),
+    'frame_id a number': (_set(['frame_id'], 3), 'frame_id', 'expected a non-empty string'),
+}
+
+
+@pytest.mark.parametrize('change, field, problem', BAD_DOCUMENTS.values(), ids=BAD_DOCUMENTS)
+def test_bad_file_names_file_and_field(tmp_path, change, field, problem):
+    data = seed_dict()
+    change(data)
+    path = tmp_path / 'bad.yaml'
+    path.write_text(yaml.safe_dump(data))
+    with pytest.raises(SceneError) as info:
+        load_scene(path)
+    message = str(info.value)
+    assert '\n' not in message
+    assert message.startswith(f'{path}: ')
+    assert re.search(f'^{re.escape(str(path))}: {field}: .*{problem}', message), message
+
+
+BAD_TEXTS = {
+    'not yaml': ('bounds: {min: [0, 0], max: [1, 1]\nstart: [0, 0]\n', 'not valid YAML at line'),
+    'tab indentation': ('bounds:\n\tmin: [0, 0]\n', 'not valid YAML'),
+    'a list': ('- 1\n- 2\n', 'expected a mapping, got a list'),
+    'a scalar': ('hello\n', 'expected a mapping, got a string'),
+    'empty': ('# only a comment\n', 'the file is empty'),
+    'duplicate key': ('start: [0, 0]\nstart: [1, 1]\n', "duplicate key 'start'"),
+}
+
+
+@pytest.mark.parametrize('text, problem', BAD_TEXTS.values(), ids=BAD_TEXTS)
+def test_bad_text_names_the_file(tmp_path, text, problem):
+    path = tmp_path / 'broken.yaml'
+    path.write_text(text)
+    with pytest.raises(SceneError) as info:
+        load_scene(path)
+    message = str(info.value)
+    assert message.startswith(f'{path}: ') and problem in message and '\n' not in message
+
+
+def test_unreadable_files(tmp_path):
+    with pytest.raises(SceneError, match='cannot read the file'):
+        load_scene(tmp_path / 'missing.yaml')
+    with pytest.raises(SceneError, match='cannot read the file'):
+        load_scene(tmp_path)
+    binary = tmp_path / 'binary.yaml'
+    binary.write_bytes(b'\xff\xfe\x00\x01')
+    with pytest.raises(SceneError, match='not a text file'):
+        load_scene(binary)
