@@ -67,7 +67,7 @@ def _geometry_path(*geoms) -> Optional[Path]:
 def _model_for(scene, model, config):
     if model is not None or not scene.obstacles:
         return model
-    from cfs_planner.core.obstacle_model import build_obstacle_model
+    from cfs_planner.core.obstacles.model import build_obstacle_model
     return build_obstacle_model(scene, config or PlannerConfig())
 
 

@@ -3,7 +3,7 @@ import pathlib
 import struct
 
 from cfs_planner.core.config import PlannerConfig
-from cfs_planner.core.obstacle_model import assemble, build_obstacle_model
+from cfs_planner.core.obstacles.model import assemble, build_obstacle_model
 from cfs_planner.core.result import PlanResult, Status
 from cfs_planner.core.scene import make_obstacle, Obstacle, Scene
 from cfs_planner.core.scene_file import load_scene

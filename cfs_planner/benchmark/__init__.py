@@ -393,7 +393,7 @@ def _method_notes():
         'a goal outside it is "no path" without calling the library), store/prepare and the '
         'query. Its length is '
         "the optimum the ratios use, cross-checked against the core's own visibility graph "
-        '(`cfs_planner.core.initialization.shortest_polyline`, margin 0) on every scene.',
+        '(`cfs_planner.core.search.astar.shortest_polyline`, margin 0) on every scene.',
     ])
 
 

@@ -23,7 +23,7 @@ from typing import Optional, Tuple
 
 from cfs_planner.core.collision import CollisionChecker
 from cfs_planner.core.config import PlannerConfig
-from cfs_planner.core.geometry import convex_decomposition
+from cfs_planner.core.geometry.decomposition import convex_decomposition
 import numpy as np
 import scipy.sparse
 import shapely
@@ -106,7 +106,7 @@ class SeedCvxpy(Method):
 
     def circles(self, scene):
         """Return the seed's circles, centres (M, 2) and radii (M,), from the circle model."""
-        from cfs_planner.core.obstacle_model import build_obstacle_model
+        from cfs_planner.core.obstacles.model import build_obstacle_model
         config = self.config
         if config.obstacle_model != 'circle':
             config = PlannerConfig(**{**config.__dict__, 'obstacle_model': 'circle'})

@@ -209,7 +209,7 @@ def reference_lengths(suite: Sequence[BenchScene], records: List[Dict]) -> Dict[
 
     Also cross-checks the two where both exist (``check`` holds both lengths).
     """
-    from cfs_planner.core.initialization import shortest_polyline
+    from cfs_planner.core.search.astar import shortest_polyline
     exact = {}
     for r in records:
         if r['method'] == 'exact_vg' and r['success'] and r['feasible'] and r['length']:

@@ -7,12 +7,11 @@ polygon. For a point robot (radius 0) a segment may touch a corner or run along 
 but must not enter an obstacle's interior. The only tolerance is ``TOLERANCE`` (1e-9 m),
 for float noise: nothing that the check accepts penetrates by more than that.
 """
-from collections import OrderedDict
 import math
-import threading
 from typing import Optional
 
-from cfs_planner.core.geometry import object_array, wkb_keys
+from cfs_planner.core.cache import bounded_cache, wkb_keys
+from cfs_planner.core.geometry.polygon import object_array
 import numpy as np
 import shapely
 from shapely.geometry import Polygon
@@ -25,15 +24,8 @@ def _fmt(p) -> str:
     return f'[{p[0]:.6g}, {p[1]:.6g}]'
 
 
-_shrunk_cache = OrderedDict()
-_shrunk_lock = threading.Lock()
 SHRUNK_CACHE_SIZE = 4096
-
-
-def clear_caches():
-    """Forget the cached shrunk polygons (benchmarks, tests)."""
-    with _shrunk_lock:
-        _shrunk_cache.clear()
+_shrunk_cache = bounded_cache('shrunk obstacles', SHRUNK_CACHE_SIZE)
 
 
 def _shrunk(polygons: np.ndarray) -> np.ndarray:
@@ -43,23 +35,18 @@ def _shrunk(polygons: np.ndarray) -> np.ndarray:
     keys = wkb_keys(polygons)
     out = np.empty(len(polygons), dtype=object)
     missing = []
-    with _shrunk_lock:
-        for k, key in enumerate(keys):
-            geom = _shrunk_cache.get(key)
-            if geom is None:
-                missing.append(k)
-            else:
-                _shrunk_cache.move_to_end(key)
-                out[k] = geom
+    for k, key in enumerate(keys):
+        geom = _shrunk_cache.get(key)
+        if geom is None:
+            missing.append(k)
+        else:
+            out[k] = geom
     if missing:
         made = shapely.buffer(polygons[missing], -TOLERANCE, join_style='mitre',
                               mitre_limit=10.0)
-        with _shrunk_lock:
-            for k, geom in zip(missing, made):
-                out[k] = geom
-                _shrunk_cache[keys[k]] = geom
-            while len(_shrunk_cache) > SHRUNK_CACHE_SIZE:
-                _shrunk_cache.popitem(last=False)
+        for k, geom in zip(missing, made):
+            out[k] = geom
+            _shrunk_cache.put(keys[k], geom)
     return out
 
 

@@ -2,7 +2,7 @@
 Convex feasible sets of a reference path: one half-plane per (segment, nearby piece).
 
 A piece is a convex polygon plus a disc of radius ``radii[p]`` (see
-:class:`cfs_planner.core.obstacle_model.ObstacleModel`). For a segment ``[a, b]`` of the reference
+:class:`cfs_planner.core.obstacles.model.ObstacleModel`). For a segment ``[a, b]`` of the reference
 path and a piece within reach we take a unit normal ``n`` and the offset
 ``h = max_v n.v + radii[p] + inflation`` (the support of the piece inflated by the robot
 radius and the safety margin). Constraining BOTH endpoints of the new segment to
@@ -21,6 +21,7 @@ building constraints would otherwise cost more than solving them.
 from dataclasses import dataclass
 from typing import Optional
 
+from cfs_planner.core.cache import bounded_cache
 import numpy as np
 
 # Below this distance (relative to the scene scale) the closest-point normal is unreliable
@@ -142,12 +143,8 @@ class PieceArrays:
         self.scale = float(np.abs(verts).max()) if verts.size else 0.0
 
 
-_piece_cache = {}
-
-
-def clear_caches():
-    """Forget the cached piece arrays (benchmarks, tests)."""
-    _piece_cache.clear()
+# Keyed by id(model); the entry holds the model, so the id is not reused while cached.
+_piece_cache = bounded_cache('piece arrays', 64)
 
 
 def piece_arrays(model) -> PieceArrays:
@@ -157,9 +154,7 @@ def piece_arrays(model) -> PieceArrays:
     if hit is not None and hit[0] is model:
         return hit[1]
     arrays = PieceArrays(model.vertices, model.counts)
-    if len(_piece_cache) >= 64:
-        _piece_cache.clear()
-    _piece_cache[key] = (model, arrays)
+    _piece_cache.put(key, (model, arrays))
     return arrays
 
 

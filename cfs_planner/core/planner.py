@@ -21,13 +21,18 @@ from dataclasses import replace
 import time
 from typing import Optional
 
-from cfs_planner.core import collision, feasible_set, geometry, initialization, obstacle_model
+from cfs_planner.core.cache import clear_caches  # noqa: F401 (part of the core's entry API)
 from cfs_planner.core.collision import CollisionChecker
 from cfs_planner.core.config import PlannerConfig
 from cfs_planner.core.feasible_set import point_halfplanes, segment_halfplanes
-from cfs_planner.core.obstacle_model import build_obstacle_model
+from cfs_planner.core.init.global_path import global_init
+from cfs_planner.core.init.straight import straight_init
+from cfs_planner.core.obstacles.model import build_obstacle_model
 from cfs_planner.core.qp import path_objective, POOL
 from cfs_planner.core.result import PlanResult, Status
+from cfs_planner.core.search.disconnection import provably_disconnected
+from cfs_planner.core.search.margins import search_margin
+from cfs_planner.core.warm_start import path_length, warm_start_path
 import numpy as np
 
 # Trust region half-width (per axis, per iteration) in waypoint spacings of the initial path.
@@ -47,68 +52,10 @@ SOFT_SPACINGS = 0.1
 MOVE_TOLERANCE = 1e-7
 # Relative slack of the reach test beyond the trust region (QP tolerance).
 REACH_SLACK = 1e-6
-# A warm start is dropped for the global search when the search is shorter by more than this
-# fraction (a new, shorter homotopy class, e.g. after an obstacle was removed).
-WARM_START_SLACK = 1e-3
-
-
-def clear_caches():
-    """
-    Forget everything cached per obstacle set, so the next plan is a first plan.
-
-    Convex pieces, shrunk polygons, the search's free space and visibility graph, the
-    obstacles' remembered WKB keys. The pooled QP problems stay: they depend only on the
-    waypoint count and the weights.
-    """
-    for module in (geometry, obstacle_model, collision, initialization, feasible_set):
-        module.clear_caches()
-
-
-def path_length(path: np.ndarray) -> float:
-    """Sum of segment lengths of an (M, 2) path."""
-    path = np.asarray(path, dtype=float)
-    if path.shape[0] < 2:
-        return 0.0
-    return float(np.sum(np.linalg.norm(np.diff(path, axis=0), axis=1)))
 
 
 def _failure(status: Status, reason: str, t0: float, **extra) -> PlanResult:
     return PlanResult(status=status, reason=reason, time_s=time.perf_counter() - t0, **extra)
-
-
-def trim_warm_start(previous, start, goal, goal_tolerance: float = 1e-6) -> Optional[np.ndarray]:
-    """
-    Cut a previous path to start at ``start``: drop what lies behind its closest point.
-
-    Returns ``[start, remaining points..., goal]`` or None when ``previous`` is unusable
-    (not an (M, 2) finite array with M >= 2, or not ending at ``goal``).
-    """
-    try:
-        w = np.asarray(previous, dtype=float)
-    except (TypeError, ValueError):
-        return None
-    if w.ndim != 2 or w.shape[1] != 2 or w.shape[0] < 2 or not np.all(np.isfinite(w)):
-        return None
-    start = np.asarray(start, dtype=float)
-    goal = np.asarray(goal, dtype=float)
-    if np.linalg.norm(w[-1] - goal) > goal_tolerance * (1.0 + np.abs(goal).max()):
-        return None
-    a, b = w[:-1], w[1:]
-    d = b - a
-    dd = np.einsum('kd,kd->k', d, d)
-    t = np.clip(np.einsum('kd,kd->k', start - a, d) / np.where(dd > 0, dd, 1.0), 0.0, 1.0)
-    closest = a + t[:, None] * d
-    j = int(np.argmin(np.einsum('kd,kd->k', closest - start, closest - start)))
-    rest = w[j + 1:]
-    out = np.vstack([start[None, :], rest])
-    out[-1] = goal
-    # Drop points that coincide with their predecessor (e.g. the start itself).
-    keep = np.concatenate([[True], np.any(np.diff(out, axis=0) != 0.0, axis=1)])
-    keep[-1] = True
-    out = out[keep]
-    if out.shape[0] < 2:
-        out = np.vstack([start, goal])
-    return out
 
 
 class Planner:
@@ -129,26 +76,12 @@ class Planner:
         config = self.config
         n = config.num_waypoints
         if warm_start is not None:
-            trimmed = trim_warm_start(warm_start, scene.start, scene.goal)
-            if trimmed is not None and checker.path_is_free(trimmed):
-                # Exactly n points when dropping the flattest corners keeps it free, else
-                # as few more as the obstacles allow (still free).
-                path = initialization.resample_keep_corners(
-                    initialization.reduce_corners(trimmed, n, checker), n)
-                if config.initialization == 'straight':
-                    return path, 'warm start'
-                # A removed or moved obstacle may have opened a shorter way that the old
-                # plan's homotopy class cannot reach; the (cached, cheap) global search
-                # tells, and the warm start is kept only when it is as short.
-                searched = initialization.global_init(scene, n, config, checker=checker)
-                if (searched is None or path_length(searched)
-                        >= path_length(path) * (1.0 - WARM_START_SLACK)):
-                    return path, 'warm start'
-                return searched, 'global search'
+            kept = warm_start_path(scene, config, checker, warm_start)
+            if kept is not None:
+                return kept
         if config.initialization == 'straight':
-            return initialization.straight_init(scene, n, config, model=model), 'straight line'
-        path = initialization.global_init(scene, n, config, checker=checker)
-        return path, 'global search'
+            return straight_init(scene, n, config, model=model), 'straight line'
+        return global_init(scene, n, config, checker=checker), 'global search'
 
     # -- the loop -----------------------------------------------------------------------
 
@@ -168,7 +101,7 @@ class Planner:
             return _failure(Status.GOAL_IN_COLLISION, f'The goal is not free: {problem}.', t0)
         model = build_obstacle_model(scene, config)
         init, how = self._initial_path(scene, model, checker, warm_start)
-        if init is None and initialization.provably_disconnected(scene):
+        if init is None and provably_disconnected(scene):
             return _failure(Status.NO_PATH, 'No collision-free path joins the start and the '
                             'goal: they lie in different free regions (obstacles grown by '
                             'the robot radius cut them apart).', t0)
@@ -177,7 +110,7 @@ class Planner:
             # goal wedged in a corner, or a gap just wider than the robot, can defeat it.
             # The straight initialisation may still get through; if not, there is no path.
             result = self._run(scene, model, checker, deadline, t0, how='straight line',
-                               init=initialization.straight_init(
+                               init=straight_init(
                                    scene, config.num_waypoints, config, model=model),
                                max_iterations=min(config.max_iterations,
                                                   FALLBACK_ITERATIONS))
@@ -185,7 +118,7 @@ class Planner:
                 result.reason += (' The global search found no path with its extra '
                                   'clearance; the straight initialisation did.')
                 return result
-            margin = initialization.search_margin(config)
+            margin = search_margin(config)
             return _failure(Status.NO_PATH, 'No collision-free path joins the start and the '
                             'goal: they lie in different free regions (the global search '
                             f'keeps the robot radius plus {margin:g} from every obstacle, '

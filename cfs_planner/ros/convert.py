@@ -212,7 +212,7 @@ def marker_array(frame_id: str, stamp, static_obstacles: Sequence = (),
     Build the RViz markers: DELETEALL, obstacles, pieces or circles, path, start, goal.
 
     ``static_obstacles`` and ``obstacles`` are core Obstacles (grey and red outlines);
-    ``model`` an :class:`~cfs_planner.core.obstacle_model.ObstacleModel` (convex pieces, or the
+    ``model`` an :class:`~cfs_planner.core.obstacles.model.ObstacleModel` (convex pieces, or the
     circle model's circles, as orange outlines). Each group of outlines is ONE LINE_LIST
     marker, so ten thousand obstacles stay a handful of markers.
     """

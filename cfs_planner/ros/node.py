@@ -34,7 +34,7 @@ from typing import Dict, Optional, Tuple
 
 from cfs_planner.core.collision import CollisionChecker
 from cfs_planner.core.config import INITIALIZATIONS, OBSTACLE_MODELS, PlannerConfig
-from cfs_planner.core.obstacle_model import build_obstacle_model
+from cfs_planner.core.obstacles.model import build_obstacle_model
 from cfs_planner.core.planner import plan
 from cfs_planner.core.scene import Bounds, make_obstacle, Obstacle, Scene, SceneError
 from cfs_planner.core.scene_file import load_scene_file

@@ -1,11 +1,12 @@
 """The seed's circle model: cutting into small pieces, smallest enclosing circles."""
 import math
 
-from cfs_planner.core.circles import (
-    circles_contain, cut_pieces, enclosing_circles, smallest_enclosing_circle)
 from cfs_planner.core.config import PlannerConfig
-from cfs_planner.core.geometry import is_convex_ring, pieces_union, signed_area
-from cfs_planner.core.obstacle_model import build_obstacle_model, pieces_as_polygons
+from cfs_planner.core.geometry.decomposition import pieces_union
+from cfs_planner.core.geometry.polygon import is_convex_ring, signed_area
+from cfs_planner.core.obstacles.circles import (
+    circles_contain, cut_pieces, enclosing_circles, smallest_enclosing_circle)
+from cfs_planner.core.obstacles.model import build_obstacle_model, pieces_as_polygons
 from cfs_planner.core.scene import Bounds, make_obstacle, Scene
 from hypothesis import given, settings, strategies as st
 import numpy as np

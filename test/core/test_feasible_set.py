@@ -2,7 +2,7 @@
 import math
 
 from cfs_planner.core.feasible_set import pair_geometry, segment_halfplanes
-from cfs_planner.core.obstacle_model import assemble
+from cfs_planner.core.obstacles.model import assemble
 from hypothesis import given, settings, strategies as st
 import numpy as np
 import pytest

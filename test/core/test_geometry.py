@@ -1,7 +1,7 @@
 """Convex decomposition: exact cover, convex pieces, for every kind of input polygon."""
-from cfs_planner.core.geometry import (
-    ccw, convex_decomposition, drop_collinear, is_convex_ring, pieces_union, signed_area,
-    split_convex)
+from cfs_planner.core.geometry.decomposition import (convex_decomposition, pieces_union,
+                                                     split_convex)
+from cfs_planner.core.geometry.polygon import ccw, drop_collinear, is_convex_ring, signed_area
 from cfs_planner.core.scene import make_obstacle
 from hypothesis import given, settings, strategies as st
 import numpy as np
@@ -312,25 +312,8 @@ def test_vertices_within_the_collinear_tolerance_are_dropped():
             _check_contract(poly, convex_decomposition(poly, max_vertices), max_vertices)
 
 
-def test_wkb_keys_are_the_geometries_wkb_and_remembered_per_object():
-    from cfs_planner.core import geometry
-    a = shapely.box(0, 0, 1, 1)
-    b = shapely.Polygon([(0, 0), (2, 0), (0, 2)])
-    same_as_a = shapely.box(0, 0, 1, 1)   # equal geometry, another object
-    geometry.clear_caches()
-    keys = geometry.wkb_keys([a, b, same_as_a])
-    assert keys == [bytes(w) for w in shapely.to_wkb([a, b, same_as_a])]
-    assert keys[0] == keys[2] and keys[0] != keys[1]
-    assert len(geometry._wkb_memo) == 3
-    assert geometry.wkb_keys([b, a]) == [keys[1], keys[0]]   # remembered, same bytes
-    assert geometry.wkb_keys([]) == []
-    geometry.clear_caches()
-    assert not geometry._wkb_memo
-    assert geometry.wkb_keys([b]) == [keys[1]]
-
-
 def test_object_array_holds_each_geometry_as_one_element():
-    from cfs_planner.core.geometry import object_array
+    from cfs_planner.core.geometry.polygon import object_array
     geoms = [shapely.box(0, 0, 1, 1), shapely.MultiPolygon([shapely.box(2, 2, 3, 3)]),
              shapely.Point(1, 1)]
     arr = object_array(g for g in geoms)

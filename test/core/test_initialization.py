@@ -2,15 +2,22 @@
 import math
 import os
 
+from cfs_planner.core.cache import clear_caches
 from cfs_planner.core.collision import CollisionChecker
 from cfs_planner.core.config import PlannerConfig
-from cfs_planner.core.initialization import (
-    _roadmap, ARC_EXCESS, free_space, global_init, inflate, inflated_pieces,
-    provably_disconnected, reduce_corners, resample_keep_corners, search_excess,
-    search_margin, shortest_polyline, straight_init)
-from cfs_planner.core.obstacle_model import build_obstacle_model
+from cfs_planner.core.geometry.offset import inflate
+from cfs_planner.core.geometry.region import box_minus_union
+from cfs_planner.core.init.global_path import global_init
+from cfs_planner.core.init.resample import reduce_corners, resample_keep_corners
+from cfs_planner.core.init.straight import inflated_pieces, straight_init
+from cfs_planner.core.obstacles.model import build_obstacle_model
 from cfs_planner.core.scene import Bounds, make_obstacle, Obstacle, Scene
 from cfs_planner.core.scene_file import load_scene
+from cfs_planner.core.search import tangency
+from cfs_planner.core.search.astar import shortest_polyline, View
+from cfs_planner.core.search.disconnection import provably_disconnected
+from cfs_planner.core.search.margins import ARC_EXCESS, search_excess, search_margin
+from cfs_planner.core.search.roadmap import roadmap_for
 from hypothesis import given, settings, strategies as st
 import numpy as np
 import pytest
@@ -29,7 +36,7 @@ def length(path):
 def brute_force_length(scene, config=CFG, margin=None):
     """All-pairs visibility graph over EVERY vertex of the same free space (no pruning)."""
     margin = search_margin(config) if margin is None else max(margin, 4e-9 * 10)
-    rm = _roadmap(scene, scene.robot_radius + margin, max(margin, 1e-6))
+    rm = roadmap_for(scene, scene.robot_radius + margin, max(margin, 1e-6))
     free = rm.free_tol
     verts = shapely.get_coordinates(rm.free)
     pts = np.vstack([scene.start, scene.goal, verts])
@@ -114,7 +121,7 @@ def test_free_space_matches_the_boolean_difference():
              shapely.box(6, 6, 9, 9).difference(shapely.box(7, 7, 8, 8)),  # with a pocket
              shapely.box(7.2, 7.2, 7.8, 7.8),  # isolated, inside the pocket
              shapely.Point(3, 7).buffer(0.5)]
-    fast = free_space(box, np.array(grown, dtype=object))
+    fast = box_minus_union(box, np.array(grown, dtype=object))
     slow = box.difference(shapely.union_all(grown))
     assert fast.is_valid
     assert fast.symmetric_difference(slow).area < 1e-12
@@ -125,7 +132,7 @@ def test_free_space_matches_the_boolean_difference():
 def test_free_space_edges_are_visible(name):
     """Every edge of the search free space lies inside its tolerance band."""
     scene = load_scene(os.path.join(SCENES, name + '.yaml'))
-    rm = _roadmap(scene, scene.robot_radius + search_margin(CFG), search_margin(CFG))
+    rm = roadmap_for(scene, scene.robot_radius + search_margin(CFG), search_margin(CFG))
     rings = shapely.get_rings(shapely.get_parts(rm.free))
     for ring in rings:
         c = shapely.get_coordinates(ring)
@@ -440,52 +447,48 @@ def test_provably_disconnected_for_an_enclosed_goal_and_not_for_an_open_field():
 
 
 def test_tangent_table_rows_equal_the_per_node_test():
-    from cfs_planner.core.initialization import _View
     scene = load_scene(os.path.join(SCENES, 'dense_field.yaml'))
-    rm = _roadmap(scene, scene.robot_radius + search_margin(CFG), search_excess(scene, CFG))
+    rm = roadmap_for(scene, scene.robot_radius + search_margin(CFG), search_excess(scene, CFG))
     k = len(rm.nodes)
     assert k > 50
-    table = rm.tangent_matrix(rm._x, rm._y, rm._ax, rm._ay, rm._bx, rm._by)
+    table = rm.directions.matrix()
     assert table.shape == (k, k) and not table.diagonal().any()
     for u in range(k):
-        per_node = rm._tangent_index(u, rm._x, rm._y, rm._ax, rm._ay, rm._bx, rm._by, u)
+        per_node = rm.directions.compatible(rm.directions.node(u), u)
         np.testing.assert_array_equal(np.flatnonzero(table[u]), per_node)
-    view = _View(rm, np.arange(1, k, 3))
-    table = rm.tangent_matrix(view.x, view.y, view.ax, view.ay, view.bx, view.by)
+    view = View(rm, np.arange(1, k, 3))
+    table = view.directions.matrix()
     for own, u in enumerate(view.index):
-        per_node = rm._tangent_index(u, view.x, view.y, view.ax, view.ay, view.bx, view.by,
-                                     own)
+        per_node = view.directions.compatible(rm.directions.node(u), own)
         np.testing.assert_array_equal(np.flatnonzero(table[own]), per_node)
 
 
 def test_pair_table_is_made_once_when_the_node_tests_have_cost_as_much():
-    from cfs_planner.core.initialization import _PairTest
     made = []
-    pairs = _PairTest(100)
+    pairs = tangency.PairTest(100)
     assert 1 < pairs.worth < 100
     for _ in range(int(math.ceil(pairs.worth)) - 1):
         assert pairs.rows(lambda: made.append(1) or 'table') is None
     assert pairs.rows(lambda: made.append(1) or 'table') == 'table'
     assert pairs.rows(lambda: made.append(1) or 'other') == 'table'
     assert made == [1]
-    assert _PairTest(_PairTest.MAX_NODES + 1).worth == math.inf
+    assert tangency.PairTest(tangency.PairTest.MAX_NODES + 1).worth == math.inf
 
 
 @pytest.mark.parametrize('name', ['dense_field', 'maze', 'u_trap', 'thin_walls'])
 def test_search_finds_the_same_path_with_and_without_the_pair_table(name, monkeypatch):
-    from cfs_planner.core import initialization
     scene = load_scene(os.path.join(SCENES, name + '.yaml'))
     checker = CollisionChecker(scene)
     paths = []
     for max_nodes, per_call in ((0, 20.0), (10 ** 6, 1e9)):   # never / at the first node
-        monkeypatch.setattr(initialization._PairTest, 'MAX_NODES', max_nodes)
-        monkeypatch.setattr(initialization._PairTest, 'PER_CALL', per_call)
-        initialization.clear_caches()
+        monkeypatch.setattr(tangency.PairTest, 'MAX_NODES', max_nodes)
+        monkeypatch.setattr(tangency.PairTest, 'PER_CALL', per_call)
+        clear_caches()
         first = shortest_polyline(scene, CFG, checker)
         again = shortest_polyline(scene, CFG, checker)   # memoised candidates
         np.testing.assert_array_equal(first, again)
         paths.append(first)
-    initialization.clear_caches()
+    clear_caches()
     np.testing.assert_array_equal(paths[0], paths[1])
     assert checker.first_collision(paths[0]) is None
 
@@ -499,7 +502,7 @@ def test_free_space_holes_only_for_polygons_strictly_inside_the_box(box):
              shapely.box(0, 4, 1, 5),         # touches the rectangle's side from inside
              shapely.box(6, 3, 7, 4.5),       # outside the triangle's hypotenuse
              shapely.box(4.5, 4.5, 5.4, 5.4)]   # crosses the hypotenuse
-    fast = free_space(box, np.array(grown, dtype=object))
+    fast = box_minus_union(box, np.array(grown, dtype=object))
     slow = box.difference(shapely.union_all(grown))
     assert fast.is_valid
     assert fast.symmetric_difference(slow).area < 1e-12

@@ -1,8 +1,8 @@
 """The padded piece arrays, their cache and the empty scene."""
+from cfs_planner.core.cache import clear_caches
 from cfs_planner.core.config import PlannerConfig
-from cfs_planner.core.geometry import signed_area
-from cfs_planner.core.obstacle_model import (
-    build_obstacle_model, clear_caches, empty_model, pieces_as_polygons)
+from cfs_planner.core.geometry.polygon import signed_area
+from cfs_planner.core.obstacles.model import build_obstacle_model, empty_model, pieces_as_polygons
 from cfs_planner.core.scene import Bounds, make_obstacle, Scene
 import numpy as np
 import pytest

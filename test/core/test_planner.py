@@ -4,10 +4,11 @@ import pathlib
 
 from cfs_planner.core import planner, qp
 from cfs_planner.core.config import PlannerConfig
-from cfs_planner.core.planner import plan, trim_warm_start
+from cfs_planner.core.planner import plan
 from cfs_planner.core.result import Status
 from cfs_planner.core.scene import Bounds, make_obstacle, Scene
 from cfs_planner.core.scene_file import load_scene
+from cfs_planner.core.warm_start import trim_warm_start
 from hypothesis import given, HealthCheck, settings, strategies as st
 import numpy as np
 import pytest
@@ -440,12 +441,13 @@ def test_random_scenes_ok_paths_are_free_and_statuses_right(scene, model, init):
 
 
 def test_clear_caches_forgets_every_obstacle_cache_and_plans_the_same_again(seed):
-    from cfs_planner.core import collision, feasible_set, initialization, obstacle_model
+    from cfs_planner.core import cache
     first = plan(seed)
-    held = (obstacle_model._pieces_cache.data, collision._shrunk_cache,
-            initialization._roadmaps.data, feasible_set._piece_cache)
-    assert all(len(cache) > 0 for cache in held)
+    held = cache.registered()
+    filled = {c.name for c in held if len(c)}
+    assert {'wkb keys', 'obstacle pieces', 'obstacle models', 'search roadmaps',
+            'piece arrays'} <= filled
     planner.clear_caches()
-    assert all(len(cache) == 0 for cache in held)
+    assert all(len(c) == 0 for c in held)
     again = plan(seed)
     assert again.ok and np.array_equal(again.path, first.path)

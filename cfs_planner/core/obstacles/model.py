@@ -7,12 +7,11 @@ A piece is a convex polygon plus a disc of radius ``radii[p]`` (a Minkowski sum)
 the centre (one vertex) and the radius. Building the pieces is cached per obstacle
 geometry, because the node replans often with mostly unchanged obstacles.
 """
-from collections import OrderedDict
 from dataclasses import dataclass
-import threading
 from typing import List, Sequence, Tuple
 
-from cfs_planner.core.geometry import convex_decomposition, wkb_keys
+from cfs_planner.core.cache import bounded_cache, wkb_keys
+from cfs_planner.core.geometry.decomposition import convex_decomposition
 import numpy as np
 import shapely
 from shapely.geometry import Polygon
@@ -88,41 +87,8 @@ def empty_model(kind: str = 'polygon') -> ObstacleModel:
     return assemble(kind, [], [], [])
 
 
-class _LRU:
-    """A small thread-safe least-recently-used cache."""
-
-    def __init__(self, size: int):
-        self.size = size
-        self.data = OrderedDict()
-        self.lock = threading.Lock()
-
-    def get(self, key):
-        with self.lock:
-            value = self.data.get(key)
-            if value is not None:
-                self.data.move_to_end(key)
-            return value
-
-    def put(self, key, value):
-        with self.lock:
-            self.data[key] = value
-            self.data.move_to_end(key)
-            while len(self.data) > self.size:
-                self.data.popitem(last=False)
-
-    def clear(self):
-        with self.lock:
-            self.data.clear()
-
-
-_pieces_cache = _LRU(PIECE_CACHE_SIZE)
-_model_cache = _LRU(MODEL_CACHE_SIZE)
-
-
-def clear_caches():
-    """Forget every cached decomposition (tests and memory pressure)."""
-    _pieces_cache.clear()
-    _model_cache.clear()
+_pieces_cache = bounded_cache('obstacle pieces', PIECE_CACHE_SIZE)
+_model_cache = bounded_cache('obstacle models', MODEL_CACHE_SIZE)
 
 
 def obstacle_pieces(geometry, kind: str, circle_max_edge: float
@@ -133,7 +99,7 @@ def obstacle_pieces(geometry, kind: str, circle_max_edge: float
                        for p in convex_decomposition(geometry))
         return pieces, (0.0,) * len(pieces)
     if kind == 'circle':
-        from cfs_planner.core.circles import enclosing_circles
+        from cfs_planner.core.obstacles.circles import enclosing_circles
         centres, radii = enclosing_circles(geometry, circle_max_edge)
         pieces = tuple(_readonly(c.reshape(1, 2).copy()) for c in centres)
         return pieces, tuple(float(r) for r in radii)

@@ -12,7 +12,8 @@ import math
 import random
 from typing import List, Sequence, Tuple
 
-from cfs_planner.core.geometry import ccw, convex_decomposition, drop_collinear
+from cfs_planner.core.geometry.decomposition import convex_decomposition
+from cfs_planner.core.geometry.polygon import ccw, drop_collinear
 import numpy as np
 import shapely
 

@@ -1,0 +1,124 @@
+"""
+The core's memory between plans: one bounded cache type, one registry, one way to forget.
+
+Replans mostly see the obstacles of the plan before, so the expensive per-obstacle work
+(convex pieces, shrunk polygons, the search's free space and graph) is kept in
+:class:`BoundedCache` instances made with :func:`bounded_cache`. :func:`clear_caches`
+forgets all of them at once, so a benchmark can time a true first plan. The caches are
+keyed by the obstacles' WKB (:func:`wkb_keys`): shapely geometries are immutable, so equal
+bytes mean an equal obstacle.
+"""
+from collections import OrderedDict
+import threading
+from typing import Callable, Hashable, List
+
+from cfs_planner.core.geometry.polygon import object_array
+import shapely
+
+# Geometries whose WKB is remembered (by object identity, see wkb_keys).
+WKB_MEMO_SIZE = 4096
+
+
+class BoundedCache:
+    """A thread-safe least-recently-used map of at most ``size`` entries."""
+
+    def __init__(self, name: str, size: int):
+        self.name = name
+        self.size = int(size)
+        self._data = OrderedDict()
+        self._lock = threading.Lock()
+
+    def __len__(self) -> int:
+        return len(self._data)
+
+    def get(self, key: Hashable, default=None):
+        """Return the value of ``key`` (now the most recently used), or ``default``."""
+        with self._lock:
+            value = self._data.get(key, default)
+            if key in self._data:
+                self._data.move_to_end(key)
+            return value
+
+    def put(self, key: Hashable, value) -> None:
+        """Store ``value`` under ``key``, dropping the least recently used beyond the size."""
+        with self._lock:
+            self._data[key] = value
+            self._data.move_to_end(key)
+            while len(self._data) > self.size:
+                self._data.popitem(last=False)
+
+    def get_or_build(self, key: Hashable, build: Callable[[], object]):
+        """
+        Return the value of ``key``, building and storing it when missing.
+
+        ``build`` runs outside the lock (it may take milliseconds); two threads missing the
+        same key at once both build, and the later value is kept.
+        """
+        value = self.get(key)
+        if value is None:
+            value = build()
+            self.put(key, value)
+        return value
+
+    def clear(self) -> None:
+        """Forget every entry."""
+        with self._lock:
+            self._data.clear()
+
+
+_registry: List[BoundedCache] = []
+_registry_lock = threading.Lock()
+
+
+def bounded_cache(name: str, size: int) -> BoundedCache:
+    """Make a :class:`BoundedCache` that :func:`clear_caches` forgets."""
+    cache = BoundedCache(name, size)
+    with _registry_lock:
+        _registry.append(cache)
+    return cache
+
+
+def registered() -> List[BoundedCache]:
+    """Return every cache made by :func:`bounded_cache` (tests, introspection)."""
+    with _registry_lock:
+        return list(_registry)
+
+
+def clear_caches() -> None:
+    """
+    Forget everything cached per obstacle set, so the next plan is a first plan.
+
+    The pooled QP problems (:data:`cfs_planner.core.qp.POOL`) stay: they depend only on the
+    waypoint count and the weights, not on obstacles.
+    """
+    for cache in registered():
+        cache.clear()
+
+
+# id(geometry) -> (geometry, its WKB); the entry holds the geometry, so its id is not reused
+# while remembered.
+_wkb_memo = bounded_cache('wkb keys', WKB_MEMO_SIZE)
+
+
+def wkb_keys(geometries) -> List[bytes]:
+    """
+    Return the WKB of each shapely geometry as bytes, remembered per geometry object.
+
+    Each plan asks for the keys of the same obstacles several times (pieces, shrunk
+    polygons, the search's free space); serialising them once per object saves that.
+    """
+    geoms = list(geometries)
+    out = [None] * len(geoms)
+    missing = []
+    for k, g in enumerate(geoms):
+        hit = _wkb_memo.get(id(g))
+        if hit is not None and hit[0] is g:
+            out[k] = hit[1]
+        else:
+            missing.append(k)
+    if missing:
+        made = [bytes(w) for w in shapely.to_wkb(object_array([geoms[k] for k in missing]))]
+        for k, w in zip(missing, made):
+            out[k] = w
+            _wkb_memo.put(id(geoms[k]), (geoms[k], w))
+    return out

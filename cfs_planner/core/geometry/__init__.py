@@ -1,0 +1,1 @@
+"""Planar geometry of the core: polygons, convex pieces, offsets, regions."""

@@ -1,0 +1,77 @@
+"""
+Growing polygons by a distance with polygonal arcs that lie outside the true ones.
+
+The global search needs obstacles grown by the robot radius (and a margin) as polygons
+that contain the true Minkowski sums, yet with few vertices; :func:`inflate` picks mitre
+or round corners to keep the excess below a bound.
+"""
+import math
+
+from cfs_planner.core.geometry.polygon import object_array, ring_neighbours
+import numpy as np
+import shapely
+
+# Mitre ratio limit of the inflation (corners sharper than this are inflated round).
+MITRE_LIMIT = 2.0
+
+# Cap on the quadrant segments of the round inflation.
+MAX_QUAD_SEGS = 8
+
+
+def inflate(polygons, distance: float, max_excess: float):
+    """
+    Grow polygons by ``distance`` with polygonal arcs that circumscribe the true arcs.
+
+    The result contains the Minkowski sum of each polygon with a disc of radius
+    ``distance`` and exceeds it by at most ``max_excess`` (mitre corners when that allows,
+    else round corners of the needed number of segments, at a slightly larger distance).
+    """
+    polys = object_array(polygons)
+    if distance <= 0:
+        return polys
+    mitre_excess = distance * (MITRE_LIMIT - 1.0)
+    if mitre_excess <= max_excess:
+        # A mitre corner is exact offset lines meeting beyond the corner (circumscribing);
+        # GEOS bevels corners sharper than the limit with a chord that can cut the true
+        # offset, so polygons with such corners (or odd geometry) take the round way.
+        sharp = _has_sharp_corner(polys, MITRE_LIMIT * 0.98)
+        out = np.empty(len(polys), dtype=object)
+        if (~sharp).any():
+            out[~sharp] = shapely.buffer(polys[~sharp], distance, join_style='mitre',
+                                         mitre_limit=MITRE_LIMIT)
+        bad = sharp.copy()
+        bad[~sharp] = ~np.all(np.isfinite(shapely.bounds(out[~sharp])), axis=1) \
+            | shapely.is_empty(out[~sharp])
+        if bad.any():
+            out[bad] = _round_inflate(polys[bad], distance, mitre_excess)
+        return out
+    return _round_inflate(polys, distance, max_excess)
+
+
+def _has_sharp_corner(polys, limit: float) -> np.ndarray:
+    """Tell for each polygon whether a convex corner has a mitre ratio above ``limit``."""
+    parts, part_owner = shapely.get_parts(shapely.orient_polygons(polys), return_index=True)
+    ring_geoms, ring_owner = shapely.get_rings(parts, return_index=True)
+    out = np.zeros(len(polys), dtype=bool)
+    c, p, n, rid, _ = ring_neighbours(ring_geoms)
+    if len(c) == 0:
+        return out
+    e1, e2 = c - p, n - c
+    turn = np.arctan2(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0],
+                      e1[:, 0] * e2[:, 0] + e1[:, 1] * e2[:, 1])
+    # Interior on the left: a left turn is a convex corner; its mitre ratio is
+    # 1 / cos(turn / 2).
+    sharp_vertex = np.cos(0.5 * np.clip(turn, 0.0, math.pi)) < 1.0 / limit
+    out[part_owner[ring_owner[rid[sharp_vertex]]]] = True
+    return out
+
+
+def _round_inflate(polys, distance, max_excess):
+    # GEOS splits a corner of angle A into round(A / quantum) chords (quantum = pi / 2q),
+    # none when A < quantum / 2, so a chord spans at most 1.5 quanta: growing by
+    # distance / cos(0.75 quantum) puts every chord outside the true arc.
+    ratio = 1.0 / (1.0 + max_excess / distance)
+    q = int(math.ceil(3.0 * math.pi / (8.0 * math.acos(ratio))))
+    q = max(1, min(q, MAX_QUAD_SEGS))
+    grow = distance / math.cos(3.0 * math.pi / (8.0 * q))
+    return shapely.buffer(polys, grow, quad_segs=q)

@@ -1,0 +1,188 @@
+"""
+Polygon primitives: the one orientation (turn) test of the core and small ring tools.
+
+Every question "does this vertex turn left, right or go straight" in the core is answered
+here, with one tolerance, ``COLLINEAR_TOL``. Obstacle rings are small (a handful of
+vertices), so the per-vertex forms run on plain Python floats, faster there than numpy's
+per-call overhead; rings of at least ``NUMPY_MIN_VERTICES`` vertices and batches of
+vertices use the numpy forms. All forms evaluate the same floating-point operations.
+"""
+from typing import List
+
+import numpy as np
+import shapely
+
+# Relative tolerance of the orientation test: |cross| <= COLLINEAR_TOL * |e1| * |e2| is
+# treated as collinear (float noise of exact inputs only; |e| is the L1 edge length).
+COLLINEAR_TOL = 1e-12
+
+# Rings with at least this many vertices get their turns from numpy, shorter ones from
+# a plain Python loop.
+NUMPY_MIN_VERTICES = 48
+
+
+def object_array(items) -> np.ndarray:
+    """
+    Return a 1-D object array of ``items`` (shapely geometries), made element by element.
+
+    ``np.array(list_of_geometries, dtype=object)`` probes every element for the array
+    protocols (about 1 us a geometry, more than many GEOS calls on them); filling an
+    empty array does not. An object ndarray is returned as it is.
+    """
+    if isinstance(items, np.ndarray) and items.dtype == object and items.ndim == 1:
+        return items
+    items = list(items)
+    out = np.empty(len(items), dtype=object)
+    for k, item in enumerate(items):
+        out[k] = item
+    return out
+
+
+def turn(o, a, b) -> int:
+    """+1 for a left turn, -1 for a right turn, 0 for (numerically) collinear points."""
+    ox, oy = o[0], o[1]
+    ax, ay = a[0], a[1]
+    bx, by = b[0], b[1]
+    c = (ax - ox) * (by - oy) - (ay - oy) * (bx - ox)
+    if abs(c) <= COLLINEAR_TOL * (abs(ax - ox) + abs(ay - oy)) * (abs(bx - ax) + abs(by - ay)):
+        return 0
+    return 1 if c > 0 else -1
+
+
+def turns_list(pts) -> List[int]:
+    """Turn (+1, -1, 0 as :func:`turn`) at every vertex of a ring of float pairs."""
+    tol = COLLINEAR_TOL
+    out = []
+    for (ox, oy), (ax, ay), (bx, by) in zip(pts[-1:] + pts[:-1], pts, pts[1:] + pts[:1]):
+        c = (ax - ox) * (by - oy) - (ay - oy) * (bx - ox)
+        if abs(c) <= tol * (abs(ax - ox) + abs(ay - oy)) * (abs(bx - ax) + abs(by - ay)):
+            out.append(0)
+        else:
+            out.append(1 if c > 0 else -1)
+    return out
+
+
+def turns_array(ring: np.ndarray) -> np.ndarray:
+    """Turn (+1, -1, 0 as :func:`turn`) at every vertex of an (n, 2) ring, vectorised."""
+    if len(ring) == 0:
+        return np.zeros(0, dtype=int)
+    return turn_signs(np.concatenate((ring[-1:], ring[:-1])), ring,
+                      np.concatenate((ring[1:], ring[:1])))
+
+
+def turn_signs(prev, cur, nxt) -> np.ndarray:
+    """Turn (+1, -1, 0 as :func:`turn`) at each vertex ``cur[i]``, ``prev[i]`` to ``nxt[i]``."""
+    o = np.asarray(prev, dtype=float).reshape(-1, 2)
+    a = np.asarray(cur, dtype=float).reshape(-1, 2)
+    b = np.asarray(nxt, dtype=float).reshape(-1, 2)
+    ox, oy = o[:, 0], o[:, 1]
+    ax, ay = a[:, 0], a[:, 1]
+    bx, by = b[:, 0], b[:, 1]
+    c = (ax - ox) * (by - oy) - (ay - oy) * (bx - ox)
+    bound = COLLINEAR_TOL * (np.abs(ax - ox) + np.abs(ay - oy)) * (np.abs(bx - ax)
+                                                                   + np.abs(by - ay))
+    return np.where(np.abs(c) <= bound, 0, np.where(c > 0, 1, -1))
+
+
+def turning_angles(prev, cur, nxt) -> np.ndarray:
+    """Signed turning angle (rad, > 0 to the left) at each vertex ``cur[i]``."""
+    e1 = np.asarray(cur, dtype=float) - np.asarray(prev, dtype=float)
+    e2 = np.asarray(nxt, dtype=float) - np.asarray(cur, dtype=float)
+    return np.arctan2(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0],
+                      e1[:, 0] * e2[:, 0] + e1[:, 1] * e2[:, 1])
+
+
+def corner_angles(polyline: np.ndarray) -> np.ndarray:
+    """Unsigned turning angle at each interior vertex of an (m, 2) polyline."""
+    pts = np.asarray(polyline, dtype=float)
+    return np.abs(turning_angles(pts[:-2], pts[1:-1], pts[2:]))
+
+
+def clean_list(pts: list):
+    """Drop repeated, then collinear vertices of a ring of float pairs; return it and its turns."""
+    d = [p for i, p in enumerate(pts) if i == 0 or p != pts[i - 1]]
+    while len(d) > 1 and d[-1] == d[0]:
+        d.pop()
+    turns = turns_list(d)
+    while len(d) > 3 and 0 in turns:
+        d = [p for p, t in zip(d, turns) if t]
+        turns = turns_list(d)
+    return d, turns
+
+
+def clean_array(ring: np.ndarray):
+    """Do :func:`clean_list` on an (n, 2) array with numpy; return the array and its turns."""
+    if len(ring) > 1:
+        moved = np.any(ring[1:] != ring[:-1], axis=1)
+        ring = ring[np.concatenate(([True], moved))]
+        if len(ring) > 1 and (ring[-1] == ring[0]).all():
+            ring = ring[:-1]
+    turns = turns_array(ring)
+    while len(ring) > 3 and not turns.all():
+        ring = ring[turns != 0]
+        turns = turns_array(ring)
+    return ring, turns
+
+
+def signed_area(ring: np.ndarray) -> float:
+    """Shoelace area of a ring given without its closing point (> 0 when CCW)."""
+    ring = np.asarray(ring, dtype=float)
+    x = ring[:, 0]
+    y = ring[:, 1]
+    x_next = np.concatenate((x[1:], x[:1]))
+    y_next = np.concatenate((y[1:], y[:1]))
+    return 0.5 * float(np.dot(x, y_next) - np.dot(y, x_next))
+
+
+def drop_collinear(ring: np.ndarray) -> np.ndarray:
+    """Remove repeated and collinear vertices of a ring given without its closing point."""
+    ring = np.asarray(ring, dtype=float).reshape(-1, 2)
+    if len(ring) >= NUMPY_MIN_VERTICES:
+        return clean_array(ring)[0]
+    return np.asarray(clean_list(ring.tolist())[0], dtype=float).reshape(-1, 2)
+
+
+def is_convex_ring(ring: np.ndarray) -> bool:
+    """Tell whether the ring (no closing point, CCW or CW) turns only one way."""
+    ring = np.asarray(ring, dtype=float).reshape(-1, 2)
+    if len(ring) < 3:
+        return False
+    if len(ring) >= NUMPY_MIN_VERTICES:
+        turns = turns_array(ring)
+        return not ((turns > 0).any() and (turns < 0).any())
+    turns = turns_list(ring.tolist())
+    return not (1 in turns and -1 in turns)
+
+
+def ccw(ring: np.ndarray) -> np.ndarray:
+    """Return the ring in counter-clockwise order."""
+    ring = np.asarray(ring, dtype=float)
+    return ring[::-1].copy() if signed_area(ring) < 0 else ring
+
+
+def ring_neighbours(rings):
+    """
+    Return every ring vertex with its ring neighbours, vectorised over many rings.
+
+    ``rings`` are shapely LinearRings. Returns ``(vertices, previous, next, ring index,
+    ring size)``, one row per vertex, without the closing points.
+    """
+    coords, ring_id = shapely.get_coordinates(rings, return_index=True)
+    n = len(coords)
+    if n == 0:
+        empty = np.zeros((0, 2))
+        return empty, empty, empty, np.zeros(0, dtype=int), np.zeros(0, dtype=int)
+    # Each ring runs from ``start`` to its closing point ``close`` (a copy of the first):
+    # a vertex's next is the coordinate after it, the first vertex's previous is the last.
+    close = np.append(np.flatnonzero(ring_id[1:] != ring_id[:-1]), n - 1)
+    start = np.empty_like(close)
+    start[0] = 0
+    start[1:] = close[:-1] + 1
+    keep = np.ones(n, dtype=bool)
+    keep[close] = False
+    before = np.arange(-1, n - 1)
+    before[start] = close - 1
+    idx = np.flatnonzero(keep)
+    lengths = close - start
+    return (coords[idx], coords[before[idx]], coords[idx + 1], ring_id[idx],
+            np.repeat(lengths, lengths))

@@ -1,0 +1,1 @@
+"""The CFS loop's first reference path: straight, or from the global search, resampled."""

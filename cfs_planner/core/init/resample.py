@@ -1,0 +1,87 @@
+"""
+Fitting a polyline to the waypoint count: keep its corners, spread the rest, drop surplus.
+
+The CFS loop works on N interior points; the search returns a polyline with however many
+corners the way needs. :func:`resample_keep_corners` spreads points over its legs;
+:func:`reduce_corners` drops the flattest corners while the shortcut is collision-free.
+"""
+from cfs_planner.core.collision import CollisionChecker
+from cfs_planner.core.geometry.polygon import corner_angles, turn_signs
+import numpy as np
+
+
+def resample_keep_corners(polyline, n: int, exact: bool = False) -> np.ndarray:
+    """
+    Resample a polyline to ``n`` interior points, keeping every corner as a waypoint.
+
+    Returns an (m + 2, 2) array from the first to the last vertex of ``polyline``. The
+    corners (interior vertices) are always kept and the remaining ``n - corners`` points
+    are spread over the legs in proportion to their lengths, evenly within each leg, so
+    m = n; when the polyline has more corners than ``n``, all of them are kept and the
+    result has more than ``n`` interior points (m = corners). Collinear vertices (by
+    :func:`cfs_planner.core.geometry.polygon.turn_signs`) are not corners. With ``exact``
+    the result always has m = n: surplus corners with the smallest turning angles are dropped first
+    (the polyline then changes, so check it again). Repeated vertices are merged; a
+    zero-length polyline gives ``n`` copies of its point.
+    """
+    pts = np.asarray(polyline, dtype=float).reshape(-1, 2)
+    if len(pts) == 0:
+        raise ValueError('polyline: needs at least one point')
+    if n < 0:
+        raise ValueError(f'n: must be >= 0, got {n}')
+    keep = np.ones(len(pts), dtype=bool)
+    keep[1:] = np.any(pts[1:] != pts[:-1], axis=1)
+    pts = pts[keep]
+    if len(pts) == 1:
+        return np.repeat(pts, n + 2, axis=0)
+    if len(pts) > 2:
+        # Collinear vertices (the evenly spread points of a previous path) are no corners.
+        e = np.diff(pts, axis=0)
+        dot = np.sum(e[:-1] * e[1:], axis=1)
+        straight = (turn_signs(pts[:-2], pts[1:-1], pts[2:]) == 0) & (dot > 0)
+        if straight.any():
+            pts = pts[np.r_[True, ~straight, True]]
+    if exact and len(pts) - 2 > n:
+        turn = corner_angles(pts)
+        keep = np.ones(len(pts), dtype=bool)
+        keep[1 + np.argsort(turn, kind='stable')[:len(pts) - 2 - n]] = False
+        pts = pts[keep]
+    legs = np.hypot(*np.diff(pts, axis=0).T)
+    corners = len(pts) - 2
+    extra = max(n - corners, 0)
+    # Largest-remainder allocation of the extra points over the legs.
+    share = legs / legs.sum() * extra
+    alloc = np.floor(share).astype(int)
+    rest = extra - alloc.sum()
+    if rest > 0:
+        order = np.argsort(-(share - alloc), kind='stable')
+        alloc[order[:rest]] += 1
+    out = [pts[:1]]
+    for k in range(len(legs)):
+        m = alloc[k]
+        if m:
+            t = (np.arange(1, m + 1) / (m + 1))[:, None]
+            out.append(pts[k] + t * (pts[k + 1] - pts[k]))
+        out.append(pts[k + 1:k + 2])
+    return np.vstack(out)
+
+
+def reduce_corners(polyline, n: int, checker: CollisionChecker) -> np.ndarray:
+    """
+    Drop corners of ``polyline``, flattest first, while it has more than ``n`` of them.
+
+    A corner is dropped only when the segment that replaces it is collision-free
+    (``checker``), so the result stays free if the input is; it has more than ``n``
+    corners only when no remaining corner can go.
+    """
+    pts = np.asarray(polyline, dtype=float).reshape(-1, 2)
+    while len(pts) - 2 > n:
+        turn = corner_angles(pts)
+        order = np.argsort(turn, kind='stable') + 1
+        # The new segment joins two points inside the (convex) bounds: only the
+        # obstacles can block it.
+        ok = np.flatnonzero(checker.segments_clear(pts[order - 1], pts[order + 1]))
+        if ok.size == 0:
+            break
+        pts = np.delete(pts, int(order[ok[0]]), axis=0)
+    return pts

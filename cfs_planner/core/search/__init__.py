@@ -1,0 +1,1 @@
+"""The global search: a visibility graph of the inflated free space and A* over it."""

@@ -1,0 +1,237 @@
+"""
+Shortest paths over the visibility graph: A* inside a growing ellipse around start and goal.
+
+:func:`shortest_polyline` is the search's entry point: the exact optimum of the visibility
+graph of the free space with obstacles grown by the radius plus a margin.
+"""
+import heapq
+import math
+from typing import Optional
+
+from cfs_planner.core.collision import CollisionChecker
+from cfs_planner.core.search.endpoints import direct_clear, ends
+from cfs_planner.core.search.margins import MIN_SEARCH_MARGIN, search_margin, ZERO_WIDTH_FACTOR
+from cfs_planner.core.search.roadmap import Roadmap, roadmap_for
+from cfs_planner.core.search.tangency import PairTest, tangent_at
+import numpy as np
+
+# The bounded search: first ellipse bound, straight distance * (1 + ELLIPSE_SLACK); growth
+# factor of the slack after a failed bound; a bound whose ellipse holds this share of the
+# nodes searches them all.
+ELLIPSE_SLACK = 0.02
+ELLIPSE_GROWTH = 4.0
+ELLIPSE_FULL = 0.6
+
+# Kinds of heap entries.
+_REGULAR, _FROM_START, _TO_GOAL, _DIRECT = 0, 1, 2, 3
+
+
+def shortest_polyline(scene, config=None, checker: Optional[CollisionChecker] = None,
+                      margin: Optional[float] = None, max_excess: Optional[float] = None):
+    """
+    Return the shortest start -> goal polyline around the inflated obstacles, or None.
+
+    Obstacles are grown by ``robot_radius + margin`` (``margin`` defaults to
+    :func:`search_margin` of ``config``) with circumscribing polygonal arcs (at most
+    ``max_excess`` too large, default ``margin``), the bounds shrunk by the same amount.
+    The result is the exact optimum of the visibility graph of that free space: with
+    ``margin=0`` and a point robot it is the true shortest path (``margin`` is raised to
+    a few float tolerances, so zero-width passages, which the exact collision rule would
+    allow along an obstacle that touches the bounds, are not used). Returns a (K, 2) array
+    from start to goal, or None when no path exists. A start or goal that is free for the
+    robot but closer than the margin to an obstacle is connected with legs that are
+    checked exactly (``checker``) instead.
+    """
+    if margin is None:
+        margin = search_margin(config)
+    b = scene.bounds
+    # A few float tolerances at least: zero-width passages (along an obstacle touching the
+    # bounds, between touching obstacles) are closed rather than half open.
+    floor = ZERO_WIDTH_FACTOR * 1e-9 * max(b.max_x - b.min_x, b.max_y - b.min_y, 1.0)
+    margin = max(float(margin), floor)
+    if max_excess is None:
+        max_excess = max(margin, MIN_SEARCH_MARGIN)
+    r = float(scene.robot_radius)
+    start = np.asarray(scene.start, dtype=float)
+    goal = np.asarray(scene.goal, dtype=float)
+    if checker is None:
+        checker = CollisionChecker(scene)
+    if not (checker.point_is_free(start) and checker.point_is_free(goal)):
+        return None
+    if np.array_equal(start, goal):
+        return np.vstack([start, goal])
+    rm = roadmap_for(scene, r + margin, max_excess)
+    return astar(rm, start, goal, checker, margin)
+
+
+class View:
+    """
+    The graph nodes a bounded search may use (global indices and their local copies).
+
+    Contiguous copies of the node coordinates and unit neighbour directions, so the
+    tangent test of every expansion runs over the subset only.
+    """
+
+    def __init__(self, rm: Roadmap, index: np.ndarray):
+        self.index = index
+        self.directions = rm.directions.subset(index)
+        self.local = {int(g): k for k, g in enumerate(index)}
+        self.member = np.zeros(len(rm.nodes), dtype=bool)
+        self.member[index] = True
+        self.pairs = PairTest(len(index))
+
+
+def astar(rm: Roadmap, start, goal, checker, margin):
+    """
+    Search the visibility graph with A*, over nodes in a growing ellipse around start/goal.
+
+    A node v on a path of cost c satisfies |start v| + |v goal| <= c, so a search over
+    the nodes in the ellipse of bound ``ub`` that finds a path of cost <= ``ub`` has found
+    the optimum of the whole graph. The bound starts just above the straight distance
+    (in open fields the shortest path is barely longer, and the ellipse holds a small
+    share of the nodes) and grows by ``ELLIPSE_GROWTH`` (or to the cost of the path
+    found, which then suffices) until the search succeeds or the ellipse holds every
+    node. See :func:`_search` for the search itself.
+    """
+    nodes = rm.nodes
+    sources = ends(rm, start, checker, margin, memo=False)
+    targets = ends(rm, goal, checker, margin, memo=True)
+    if direct_clear(sources[0], targets[0], checker):
+        return np.vstack([start, goal])
+    if sources[0].legs.inside and targets[0].legs.inside:
+        # Both in the search free space (so no exit points): a path needs them in one part.
+        part = rm.component_of(start)
+        if part is None or part != rm.component_of(goal):
+            return None
+    direct = float(np.hypot(*(goal - start)))
+    ellipse = np.hypot(nodes[:, 0] - start[0], nodes[:, 1] - start[1]) \
+        + np.hypot(nodes[:, 0] - goal[0], nodes[:, 1] - goal[1])
+    slack = ELLIPSE_SLACK * max(direct, 1e-9)
+    while True:
+        ub = direct + slack
+        inside = ellipse <= ub
+        if np.count_nonzero(inside) >= ELLIPSE_FULL * len(nodes):
+            found = _search(rm, sources, targets, goal, checker, None)
+            return None if found is None else found[0]
+        found = _search(rm, sources, targets, goal, checker,
+                        View(rm, np.flatnonzero(inside)))
+        if found is not None and found[1] <= ub:
+            return found[0]
+        slack *= ELLIPSE_GROWTH
+        if found is not None:
+            # Every node of the path found lies in the ellipse of its cost.
+            slack = min(slack, found[1] - direct)
+
+
+def _search(rm: Roadmap, sources, targets, goal, checker, view: Optional[View]):
+    """
+    Run A* over the graph nodes (those of ``view`` only, when given), edges checked lazily.
+
+    Edges between nodes are checked in one vectorised call per expanded node (only those
+    that are tangent at both ends, turn towards the obstacle at the expanded node and
+    improve the best known cost) and remembered in the roadmap. Legs from the start and
+    to the goal are checked in small batches, only when the search reaches them in cost
+    order (see :class:`Legs`). A start or goal inside the search margin of an obstacle
+    is joined both directly (exact legs) and through its exit point (see
+    :func:`exit_point`): the search has several sources and targets and returns the
+    shortest way through any of them. Returns ``(path, cost)`` or None.
+    """
+    nodes, rel_a, rel_b = rm.nodes, rm.rel_a, rm.rel_b
+    n = len(nodes)
+
+    def chain_of(s, t, mid):
+        pts = sources[s].chain + mid + targets[t].chain[::-1]
+        return np.asarray(pts, dtype=float)
+
+    heap = []
+    for s, src in enumerate(sources):
+        for t, tgt in enumerate(targets):
+            if s or t:
+                cost = src.cost + tgt.cost + float(np.hypot(*(src.point - tgt.point)))
+                heap.append((cost, -1, _DIRECT, cost, s, t))
+    h = np.hypot(nodes[:, 0] - goal[0], nodes[:, 1] - goal[1])
+    to_goal = [tangent_at(rel_a, rel_b, tgt.point - nodes, rm.size_a, rm.size_b)
+               for tgt in targets]
+    g = np.full(n, np.inf)
+    parent = np.full(n, -1, dtype=np.int64)
+    origin = np.zeros(n, dtype=np.int64)
+    closed = np.zeros(n, dtype=bool)
+    for s, src in enumerate(sources):
+        ok = tangent_at(rel_a, rel_b, src.point - nodes, rm.size_a, rm.size_b)
+        if view is not None:
+            ok &= view.member
+        cand = np.flatnonzero(ok)
+        d0 = src.cost + np.hypot(nodes[cand, 0] - src.point[0], nodes[cand, 1] - src.point[1])
+        heap.extend((float(d + h[k]), int(k), _FROM_START, float(d), s, 0)
+                    for k, d in zip(cand, d0))
+        src.legs.order = cand[np.argsort(d0 + h[cand], kind='stable')]
+        src.legs.cursor = 0
+    heapq.heapify(heap)
+    vis = rm.vis
+    xs, ys, hs = rm.directions.x.tolist(), rm.directions.y.tolist(), h.tolist()
+    rax, ray = rel_a[:, 0].tolist(), rel_a[:, 1].tolist()
+    rbx, rby = rel_b[:, 0].tolist(), rel_b[:, 1].tolist()
+    tgt_xy = [(float(tgt.point[0]), float(tgt.point[1])) for tgt in targets]
+    while heap:
+        f, u, kind, gu, s, t = heapq.heappop(heap)
+        if kind == _DIRECT:
+            if direct_clear(sources[s], targets[t], checker):
+                return chain_of(s, t, []), f
+            continue
+        if kind == _TO_GOAL:
+            if targets[t].legs.free(u):
+                mid = []
+                while u >= 0:
+                    mid.append(nodes[u])
+                    u = parent[u]
+                return chain_of(s, t, mid[::-1]), f
+            continue
+        if closed[u] or gu > g[u]:
+            continue
+        if kind == _FROM_START:
+            if not sources[s].legs.free(u):
+                continue
+            g[u], parent[u], origin[u] = gu, -2, s
+        closed[u] = True
+        # Scalars as Python floats: numpy on 2-vectors costs more than the arithmetic.
+        hx, hy = xs[u], ys[u]
+        if parent[u] == -2:
+            p = sources[origin[u]].point
+            ix, iy = hx - float(p[0]), hy - float(p[1])
+        else:
+            ix, iy = hx - xs[parent[u]], hy - ys[parent[u]]
+        side = ix * (ray[u] + rby[u]) - iy * (rax[u] + rbx[u])
+        for t, tgt in enumerate(targets):
+            if to_goal[t][u]:
+                tx, ty = tgt_xy[t][0] - hx, tgt_xy[t][1] - hy
+                if (ix * ty - iy * tx) * side >= 0:
+                    gt = gu + math.hypot(tx, ty)
+                    heapq.heappush(heap, (gt + tgt.cost, u, _TO_GOAL, gu, origin[u], t))
+        idx = rm.tangent_candidates(u, view)
+        idx = idx[~closed[idx]]
+        dx = rm.directions.x[idx] - hx
+        dy = rm.directions.y[idx] - hy
+        keep = (ix * dy - iy * dx) * side >= 0
+        idx, dx, dy = idx[keep], dx[keep], dy[keep]
+        if idx.size == 0:
+            continue
+        newg = gu + np.hypot(dx, dy)
+        better = newg < g[idx]
+        idx, newg = idx[better], newg[better]
+        if idx.size == 0:
+            continue
+        with rm.lock:
+            unknown = idx[vis[u, idx] == 0]
+            if unknown.size:
+                ok = rm.node_edges_visible(u, unknown)
+                vals = np.where(ok, 1, 2).astype(np.int8)
+                vis[u, unknown] = vals
+                vis[unknown, u] = vals
+            visible = vis[u, idx] == 1
+        idx, newg = idx[visible], newg[visible]
+        g[idx] = newg
+        parent[idx] = u
+        origin[idx] = origin[u]
+        for k, gk in zip(idx.tolist(), newg.tolist()):
+            heapq.heappush(heap, (gk + hs[k], k, _REGULAR, gk, 0, 0))
+    return None

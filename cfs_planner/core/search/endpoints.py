@@ -1,0 +1,162 @@
+"""
+Joining the start and the goal to the visibility graph.
+
+A start or goal inside the search free space is joined by legs tested against it; one
+closer than the search margin to an obstacle (the normal case of a replan from a pose on
+the previous plan) is joined by legs checked exactly, and also through its exit point into
+the search free space, whichever gives the shorter path.
+"""
+import math
+
+from cfs_planner.core.collision import CollisionChecker
+from cfs_planner.core.search.roadmap import Roadmap
+import numpy as np
+import shapely
+
+# Rays cast from a start or goal inside the search margin to find its way into free space.
+EXIT_RAYS = 32
+
+
+class Legs:
+    """
+    Legs between one point (the start or the goal) and the graph nodes.
+
+    A point inside the search free space has its legs tested against it; a point closer
+    than the margin to an obstacle (but free for the robot) has them checked exactly
+    against the original obstacles, keeping half its own clearance (so legs never come
+    closer than the point itself is). Legs are checked in small batches in the order the
+    search asks for them, and remembered (for the goal, across replans: see ``memo``).
+    """
+
+    BATCH = 16
+
+    def __init__(self, rm: Roadmap, point, checker: CollisionChecker, margin: float,
+                 memo: bool = False):
+        self.rm = rm
+        self.point = point
+        self.inside = rm.covers_point(point)
+        self.extra = margin if self.inside else \
+            min(max(checker.clearance(point), 0.0) / 2.0, margin)
+        self.checker = checker
+        n = len(rm.nodes)
+        key = (float(point[0]), float(point[1]), self.extra)
+        status = rm.leg_memo.get(key) if memo else None
+        if status is None:
+            status = np.zeros(n, dtype=np.int8)  # 0 unknown, 1 free, 2 blocked
+            if memo:
+                with rm.lock:
+                    rm.leg_memo[key] = status
+                    while len(rm.leg_memo) > 8:
+                        rm.leg_memo.pop(next(iter(rm.leg_memo)))
+        self.status = status
+        self.order = np.zeros(0, dtype=np.int64)
+        self.cursor = 0
+
+    def segments(self, b) -> np.ndarray:
+        """Tell for each end b[i] whether the leg point -> b[i] is free."""
+        a = np.broadcast_to(self.point, (len(b), 2))
+        if self.inside:
+            return self.rm.segments_visible(a, b)
+        return self.checker.segments_clear(a, b, self.extra)
+
+    def free(self, u: int) -> bool:
+        """Tell whether the leg to node ``u`` is clear (checking a batch around it)."""
+        st = self.status[u]
+        if st:
+            return st == 1
+        batch = [u]
+        order, k = self.order, self.cursor
+        while k < len(order) and len(batch) < self.BATCH:
+            v = order[k]
+            k += 1
+            if self.status[v] == 0 and v != u:
+                batch.append(v)
+        self.cursor = k
+        batch = np.asarray(batch, dtype=np.int64)
+        ok = self.segments(self.rm.nodes[batch])
+        self.status[batch] = np.where(ok, 1, 2)
+        return bool(ok[0])
+
+
+def exit_point(rm: Roadmap, point, checker: CollisionChecker, extra: float):
+    """
+    Return a point of the search free space that ``point`` reaches by a clear leg, or None.
+
+    For a start or goal closer than the search margin to an obstacle (the normal case of a
+    replan from a pose on the previous plan): no line from it is tangent to the inflated
+    obstacle it sits in, so it is joined to the graph through this point instead. The
+    nearest point of the search free space is tried first; when its leg is blocked (in a
+    narrow wedge the nearest free point can lie behind the tip), the first free point
+    along each of ``EXIT_RAYS`` rays, in growing radii, and the nearest one with a clear
+    leg is taken. Legs are checked exactly, keeping ``extra`` beyond the radius.
+    """
+    if rm.free.is_empty:
+        return None
+    point = np.asarray(point, dtype=float)
+    p = shapely.Point(float(point[0]), float(point[1]))
+    q = np.asarray(shapely.get_coordinates(shapely.shortest_line(p, rm.free))[-1],
+                   dtype=float)
+    if not np.all(np.isfinite(q)):
+        return None
+    if rm.covers_point(q) and checker.segments_clear(point[None], q[None], extra)[0]:
+        return q
+    angles = np.arange(EXIT_RAYS) * (2.0 * math.pi / EXIT_RAYS)
+    unit = np.c_[np.cos(angles), np.sin(angles)]
+    x0, y0, x1, y1 = shapely.bounds(rm.free)
+    size = max(x1 - x0, y1 - y0, abs(point[0] - x0), abs(point[0] - x1),
+               abs(point[1] - y0), abs(point[1] - y1))
+    reach = max(4.0 * float(np.hypot(*(q - point))), 4.0 * rm.inflation)
+    while True:
+        local = shapely.clip_by_rect(rm.free, point[0] - reach, point[1] - reach,
+                                     point[0] + reach, point[1] + reach)
+        rays = shapely.linestrings(np.stack(
+            [np.broadcast_to(point, unit.shape), point + reach * unit], axis=1))
+        cut = shapely.intersection(rays, local)
+        hit = ~shapely.is_empty(cut)
+        if hit.any():
+            entry = shapely.get_coordinates(shapely.shortest_line(p, cut[hit])).reshape(
+                -1, 2, 2)[:, 1]
+            entry = entry[np.argsort(np.hypot(*(entry - point).T), kind='stable')]
+            ok = checker.segments_clear(np.broadcast_to(point, entry.shape), entry, extra)
+            for e in entry[ok]:
+                if rm.covers_point(e):
+                    return e
+        if reach >= size:
+            return None
+        reach *= 4.0
+
+
+class End:
+    """
+    One way to join the start or the goal to the graph: the point itself or its exit.
+
+    ``point`` is where the legs to the graph nodes begin, ``chain`` the fixed points
+    between it and the real start or goal (ordered from the real end), ``cost`` their
+    length, ``legs`` the :class:`Legs` of ``point``.
+    """
+
+    def __init__(self, legs: 'Legs', chain, cost: float):
+        self.legs = legs
+        self.point = legs.point
+        self.chain = chain
+        self.cost = cost
+
+
+def ends(rm, point, checker, margin, memo):
+    """Return the :class:`End` options of a start or goal (its exit point as well)."""
+    legs = Legs(rm, point, checker, margin, memo=memo)
+    out = [End(legs, [point], 0.0)]
+    if not legs.inside:
+        q = exit_point(rm, point, checker, legs.extra)
+        if q is not None:
+            out.append(End(Legs(rm, q, checker, margin, memo=memo), [point, q],
+                           float(np.hypot(*(q - point)))))
+    return out
+
+
+def direct_clear(a: End, b: End, checker) -> bool:
+    """Tell whether the line between two end points is clear (exactly where needed)."""
+    if a.legs.inside and b.legs.inside:
+        return bool(a.legs.rm.segments_visible(a.point[None], b.point[None])[0])
+    return bool(checker.segments_clear(a.point[None], b.point[None],
+                                       min(a.legs.extra, b.legs.extra))[0])

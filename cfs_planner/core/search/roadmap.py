@@ -1,0 +1,161 @@
+"""
+The search's free space and its visibility graph, built once per obstacle set and cached.
+
+Free space is the bounds shrunk by the inflation minus the obstacles grown by it; its
+reflex vertices are the graph nodes. Edges are tested lazily (only those an A* search
+asks for) and remembered in the roadmap, so a replan on unchanged obstacles costs little
+more than joining the new start.
+"""
+import threading
+
+from cfs_planner.core.cache import bounded_cache, wkb_keys
+from cfs_planner.core.geometry.offset import inflate
+from cfs_planner.core.geometry.polygon import ring_neighbours, turn_signs
+from cfs_planner.core.geometry.region import box_minus_union
+from cfs_planner.core.search.tangency import NodeDirections, PairTest
+import numpy as np
+import shapely
+
+# Roadmaps kept (per obstacle set, bounds, radius and inflation).
+ROADMAP_CACHE_SIZE = 16
+
+
+class Roadmap:
+    """
+    Free space of one scene at one inflation, with the visibility graph nodes.
+
+    Free space is the bounds shrunk by ``inflation`` minus the union of the inflated
+    obstacles (touching obstacles leave no gap); its reflex vertices are the graph nodes.
+    Visibility is tested against the free space grown by a float tolerance, so touching
+    or running along its boundary is allowed: a segment is visible when its first end lies
+    in that grown free space and the segment does not meet its boundary (one vectorised,
+    prepared ``intersects``).
+    """
+
+    def __init__(self, scene, inflation: float, max_excess: float):
+        b = scene.bounds
+        self.inflation = inflation
+        lo_x, lo_y = b.min_x + inflation, b.min_y + inflation
+        hi_x, hi_y = b.max_x - inflation, b.max_y - inflation
+        scale = max(b.max_x - b.min_x, b.max_y - b.min_y, 1.0)
+        eps = 1e-9 * scale
+        if lo_x > hi_x or lo_y > hi_y:
+            self.free = self.free_tol = shapely.Polygon()
+        else:
+            box = shapely.box(lo_x, lo_y, hi_x, hi_y)
+            box_tol = shapely.box(lo_x - eps, lo_y - eps, hi_x + eps, hi_y + eps)
+            polys = [ob.polygon for ob in scene.obstacles]
+            if polys:
+                self.free = box_minus_union(box, inflate(polys, inflation, max_excess))
+                # Free space grown by a float tolerance: visibility is tested against it,
+                # so segments between nodes (vertices of ``free``) never meet its boundary
+                # (robust, and in GEOS much faster than boundary contact).
+                self.free_tol = self.free.buffer(eps, join_style='mitre')
+            else:
+                self.free, self.free_tol = box, box_tol
+        shapely.prepare(self.free_tol)
+        # Its boundary, prepared: a segment that starts inside and never meets it stays
+        # inside (GEOS answers that through a segment index and stops at the first hit,
+        # several times faster than ``covers`` of a line with a free space of many holes).
+        self.edge = shapely.boundary(self.free_tol)
+        shapely.prepare(self.edge)
+        self.parts = shapely.get_parts(self.free_tol)
+        if len(self.parts) > 1:
+            shapely.prepare(self.parts)
+        self._nodes()
+        self.lock = threading.Lock()
+
+    def _nodes(self):
+        """Reflex vertices of free space, with their ring neighbours for the tangent test."""
+        if self.free.is_empty:
+            self.nodes = self.prev = self.next = np.zeros((0, 2))
+            self.rel_a = self.rel_b = self.nodes
+        else:
+            oriented = shapely.orient_polygons(self.free)  # exterior CCW, holes CW
+            rings = shapely.get_rings(shapely.get_parts(oriented))
+            c, p, n, _, size = ring_neighbours(rings)
+            reflex = (turn_signs(p, c, n) < 0) & (size >= 3)  # right turn, free on the left
+            self.nodes, self.prev, self.next = c[reflex], p[reflex], n[reflex]
+        self.rel_a = self.prev - self.nodes
+        self.rel_b = self.next - self.nodes
+        self.size_a = np.hypot(self.rel_a[:, 0], self.rel_a[:, 1])
+        self.size_b = np.hypot(self.rel_b[:, 0], self.rel_b[:, 1])
+        # Unit neighbour directions for the fused tangent test (the search's hot loop).
+        self.directions = NodeDirections.of_nodes(self.nodes, self.rel_a, self.rel_b)
+        k = len(self.nodes)
+        self.vis = np.zeros((k, k), dtype=np.int8)  # 0 unknown, 1 visible, 2 blocked
+        self.cand = {}  # node -> nodes tangent-compatible with it
+        self.pairs = PairTest(k)
+        self.seen = set()  # nodes expanded in a bounded search (tested over part only)
+        self.leg_memo = {}  # (x, y, clearance) -> leg status per node, for the goal
+
+    def tangent_candidates(self, u: int, view=None) -> np.ndarray:
+        """
+        Return the nodes v whose line to node u is tangent at both ends.
+
+        Over every node (memoised), or over the nodes of ``view`` (a
+        :class:`cfs_planner.core.search.astar.View`). A search that expands many nodes
+        gets the test of all pairs at once (:class:`PairTest`), the same answers for less
+        numpy overhead.
+        """
+        cand = self.cand.get(u)
+        if cand is None and (view is None or u in self.seen):
+            # Over every node, remembered: a node expanded again (a replan on the same
+            # obstacles) then costs a lookup.
+            rows = self.pairs.rows(self.directions.matrix)
+            cand = np.flatnonzero(rows[u]) if rows is not None else \
+                self.directions.compatible(self.directions.node(u), u)
+            self.cand[u] = cand
+        if cand is not None:
+            return cand if view is None else cand[view.member[cand]]
+        self.seen.add(u)
+        own = view.local.get(u)
+        rows = None if own is None else view.pairs.rows(view.directions.matrix)
+        if rows is not None:
+            return view.index[np.flatnonzero(rows[own])]
+        return view.index[view.directions.compatible(self.directions.node(u), own)]
+
+    def covers_point(self, p) -> bool:
+        return bool(self.free_tol.covers(shapely.Point(float(p[0]), float(p[1]))))
+
+    def node_edges_visible(self, u: int, idx: np.ndarray) -> np.ndarray:
+        """Tell for each node v of ``idx`` whether the segment from node ``u`` is visible."""
+        lines = np.empty((len(idx), 2, 2))
+        lines[:, 0] = self.nodes[u]
+        lines[:, 1] = self.nodes[idx]
+        # Nodes lie inside the grown free space: meeting its boundary is all to test.
+        return ~shapely.intersects(self.edge, shapely.linestrings(lines))
+
+    def component_of(self, p):
+        """Return the index of the free-space part that covers ``p``, or None."""
+        parts = self.parts
+        if len(parts) == 1:
+            return 0 if self.covers_point(p) else None
+        hit = np.flatnonzero(shapely.covers(parts, shapely.Point(float(p[0]), float(p[1]))))
+        return int(hit[0]) if hit.size else None
+
+    def segments_visible(self, a, b) -> np.ndarray:
+        """Tell for each segment a[i] -> b[i] whether it stays in free space."""
+        a = np.asarray(a, dtype=float).reshape(-1, 2)
+        b = np.asarray(b, dtype=float).reshape(-1, 2)
+        if len(a) == 0 or self.free.is_empty:
+            return np.zeros(len(a), dtype=bool)
+        same = np.all(a == b, axis=1)
+        out = np.empty(len(a), dtype=bool)
+        if same.any():
+            out[same] = shapely.covers(self.free_tol, shapely.points(a[same]))
+        if (~same).any():
+            lines = shapely.linestrings(np.stack([a[~same], b[~same]], axis=1))
+            out[~same] = ~shapely.intersects(self.edge, lines) \
+                & shapely.covers(self.free_tol, shapely.points(a[~same]))
+        return out
+
+
+_roadmaps = bounded_cache('search roadmaps', ROADMAP_CACHE_SIZE)
+
+
+def roadmap_for(scene, inflation: float, max_excess: float) -> Roadmap:
+    """Return the (cached) roadmap of ``scene``'s obstacles grown by ``inflation``."""
+    wkb = tuple(wkb_keys([ob.polygon for ob in scene.obstacles]))
+    key = (tuple(scene.bounds.as_list()), float(scene.robot_radius), inflation, max_excess, wkb)
+    return _roadmaps.get_or_build(key, lambda: Roadmap(scene, inflation, max_excess))

@@ -1,0 +1,178 @@
+"""
+The tangent test of the visibility graph: which lines can be part of a shortest path.
+
+A shortest path around polygons only bends at reflex corners of free space, and leaves
+and meets each corner along a line that is tangent there: both ring neighbours of the
+corner lie on one side of it. Lines that fail the test are never checked for visibility,
+which is most of the work the search saves.
+"""
+import math
+from typing import Optional, Tuple
+
+import numpy as np
+
+# Relative size (sine of the angle) below which a line counts as running along an edge.
+TANGENT_TOLERANCE = 1e-9
+
+
+def unit(v):
+    """Return the rows of ``v`` scaled to unit length (zero rows stay zero)."""
+    v = np.asarray(v, dtype=float).reshape(-1, 2)
+    size = np.hypot(v[:, 0], v[:, 1])
+    return v / np.where(size > 0, size, 1.0)[:, None]
+
+
+def cross(d, e):
+    """Return the z components of d x e (broadcasting over rows)."""
+    return d[..., 0] * e[..., 1] - d[..., 1] * e[..., 0]
+
+
+def tangent_at(rel_a, rel_b, d, size_a=None, size_b=None) -> np.ndarray:
+    """
+    Tell whether lines leaving nodes along ``d`` are tangent to the obstacle there.
+
+    ``rel_a``/``rel_b`` are the ring neighbours of the nodes relative to them (``size_a``
+    / ``size_b`` their lengths, computed when not given); a line through a convex corner
+    is tangent when both neighbours lie on one side of it (a shortest path never enters
+    an obstacle at a corner).
+    """
+    rel_a = np.asarray(rel_a, dtype=float)
+    rel_b = np.asarray(rel_b, dtype=float)
+    if size_a is None:
+        size_a = np.hypot(rel_a[..., 0], rel_a[..., 1])
+    if size_b is None:
+        size_b = np.hypot(rel_b[..., 0], rel_b[..., 1])
+    ca = cross(d, rel_a)
+    cb = cross(d, rel_b)
+    # A line along an edge (a start or goal on the inflated boundary, collinear nodes) is
+    # tangent: crosses within float noise of zero count as zero.
+    tol = TANGENT_TOLERANCE * np.hypot(d[..., 0], d[..., 1])
+    return (ca * cb >= 0) | (np.abs(ca) <= tol * size_a) | (np.abs(cb) <= tol * size_b)
+
+
+def not_tangent(dx, dy, ca, cb, ax, ay, bx, by) -> np.ndarray:
+    """
+    Tell for each pair (u, v) whether the line u -> v is not tangent at u or at v.
+
+    ``dx, dy``: v - u; ``ca, cb``: its crosses with u's unit neighbour directions; ``ax ..
+    by``: v's unit neighbour directions. Not tangent at a node: its neighbours lie
+    strictly (beyond float noise) on opposite sides of the line.
+    """
+    tol = TANGENT_TOLERANCE * (np.abs(dx) + np.abs(dy))
+    bad = (ca * cb < 0) & (np.abs(ca) > tol) & (np.abs(cb) > tol)
+    ca = dx * ay - dy * ax
+    cb = dx * by - dy * bx
+    bad |= (ca * cb < 0) & (np.abs(ca) > tol) & (np.abs(cb) > tol)
+    return bad
+
+
+class NodeDirections:
+    """
+    Graph nodes with their unit ring-neighbour directions, one contiguous array each.
+
+    The layout of the fused tangent test (the hot loop of the search). ``noise`` is the
+    largest float-noise allowance of the test over any pair of the nodes:
+    |cross| <= TANGENT_TOLERANCE * (|dx| + |dy|) with unit neighbours and
+    |dx| + |dy| <= 2 * span, so a rejected pair has a product below -noise.
+    """
+
+    def __init__(self, x, y, ax, ay, bx, by, noise: float):
+        self.x, self.y = x, y
+        self.ax, self.ay, self.bx, self.by = ax, ay, bx, by
+        self.noise = noise
+
+    @classmethod
+    def of_nodes(cls, nodes, rel_a, rel_b) -> 'NodeDirections':
+        """Build them from node coordinates and their neighbours relative to them."""
+        x, y = (np.ascontiguousarray(v) for v in np.asarray(nodes, dtype=float).T)
+        ax, ay = (np.ascontiguousarray(v) for v in unit(rel_a).T)
+        bx, by = (np.ascontiguousarray(v) for v in unit(rel_b).T)
+        span = float(np.ptp(nodes, axis=0).max()) if len(nodes) else 0.0
+        return cls(x, y, ax, ay, bx, by, TANGENT_TOLERANCE * 2.0 * (2.0 * span) ** 2)
+
+    def __len__(self) -> int:
+        return len(self.x)
+
+    def subset(self, index: np.ndarray) -> 'NodeDirections':
+        """Return the nodes at ``index`` (copies), with the same noise allowance."""
+        return NodeDirections(self.x[index], self.y[index], self.ax[index], self.ay[index],
+                              self.bx[index], self.by[index], self.noise)
+
+    def node(self, u: int) -> Tuple[float, ...]:
+        """Node ``u``'s coordinates and unit neighbour directions."""
+        return (self.x[u], self.y[u], self.ax[u], self.ay[u], self.bx[u], self.by[u])
+
+    def matrix(self) -> np.ndarray:
+        """
+        Return the (k, k) table of :meth:`compatible` over all the nodes.
+
+        Row i tells which nodes are tangent-compatible with node i (False on the
+        diagonal), by the same floating-point operations element by element, so a row
+        equals the per-node answer.
+        """
+        x, y, ax, ay, bx, by = self.x, self.y, self.ax, self.ay, self.bx, self.by
+        k = len(x)
+        dx = x[None, :] - x[:, None]
+        dy = y[None, :] - y[:, None]
+        ca = dx * ay[:, None] - dy * ax[:, None]
+        cb = dx * by[:, None] - dy * bx[:, None]
+        # The cheap test at the first end, then the full test on the pairs that pass it.
+        pre = ca * cb >= -self.noise
+        np.fill_diagonal(pre, False)
+        i, j = np.nonzero(pre)
+        bad = not_tangent(dx[i, j], dy[i, j], ca[i, j], cb[i, j], ax[j], ay[j], bx[j], by[j])
+        out = np.zeros((k, k), dtype=bool)
+        out[i[~bad], j[~bad]] = True
+        return out
+
+    def compatible(self, node: Tuple[float, ...], own: Optional[int]) -> np.ndarray:
+        """
+        Return the positions of the nodes whose line to ``node`` is tangent at both ends.
+
+        ``node`` is as :meth:`node` gives it; ``own`` its position here (left out), or
+        None. At most nodes (the vertices of round corners) few directions are tangent,
+        so a cheap test at ``node`` alone (a superset: its float-noise allowance is the
+        largest any pair can have) comes first and the full test only runs on what
+        passes it.
+        """
+        ux, uy, uax, uay, ubx, uby = node
+        dx = self.x - ux
+        dy = self.y - uy
+        ca = dx * uay - dy * uax
+        cb = dx * uby - dy * ubx
+        pre = np.flatnonzero(ca * cb >= -self.noise)
+        if own is not None:
+            pre = pre[pre != own]
+        bad = not_tangent(dx[pre], dy[pre], ca[pre], cb[pre], self.ax[pre], self.ay[pre],
+                          self.bx[pre], self.by[pre])
+        return pre[~bad]
+
+
+class PairTest:
+    """
+    When to test all pairs of k nodes for tangency at once instead of node by node.
+
+    One node's test costs about ``PER_CALL + PER_NODE * k`` and the table of all pairs
+    about ``BASE + PER_PAIR * k**2`` (microseconds, numpy overhead included); the table is
+    made once the per-node tests so far have cost as much (so at most about twice the
+    cheaper way), and never for more than ``MAX_NODES`` nodes (its memory).
+    """
+
+    PER_CALL, PER_NODE, BASE, PER_PAIR = 20.0, 0.005, 20.0, 0.012
+    MAX_NODES = 400
+
+    def __init__(self, k: int):
+        self.k = int(k)
+        self.calls = 0
+        self.table = None
+        self.worth = (self.BASE + self.PER_PAIR * self.k * self.k) / (
+            self.PER_CALL + self.PER_NODE * self.k) if self.k <= self.MAX_NODES else math.inf
+
+    def rows(self, make) -> Optional[np.ndarray]:
+        """Count one node's test; return the table (``make()``) once worth it, else None."""
+        if self.table is None:
+            self.calls += 1
+            if self.calls < self.worth:
+                return None
+            self.table = make()
+        return self.table

@@ -1,0 +1,46 @@
+"""The core's caches: bounded, least recently used out first, all forgotten by clear_caches."""
+from cfs_planner.core import cache
+import shapely
+
+
+def test_a_bounded_cache_drops_the_least_recently_used_entry():
+    c = cache.BoundedCache('test', 2)
+    c.put('a', 1)
+    c.put('b', 2)
+    assert c.get('a') == 1          # 'a' is now the most recently used
+    c.put('c', 3)
+    assert c.get('b') is None and c.get('a') == 1 and c.get('c') == 3
+    assert len(c) == 2
+
+
+def test_get_or_build_builds_once_per_key():
+    c = cache.BoundedCache('test', 4)
+    built = []
+    for _ in range(3):
+        assert c.get_or_build('k', lambda: built.append(1) or 'value') == 'value'
+    assert built == [1]
+
+
+def test_clear_caches_forgets_every_registered_cache():
+    mine = cache.bounded_cache('test registry', 4)
+    mine.put('k', 'v')
+    assert mine in cache.registered()
+    cache.clear_caches()
+    assert len(mine) == 0
+    assert all(len(c) == 0 for c in cache.registered())
+
+
+def test_wkb_keys_are_the_geometries_wkb_and_remembered_per_object():
+    a = shapely.box(0, 0, 1, 1)
+    b = shapely.Polygon([(0, 0), (2, 0), (0, 2)])
+    same_as_a = shapely.box(0, 0, 1, 1)   # equal geometry, another object
+    cache.clear_caches()
+    keys = cache.wkb_keys([a, b, same_as_a])
+    assert keys == [bytes(w) for w in shapely.to_wkb([a, b, same_as_a])]
+    assert keys[0] == keys[2] and keys[0] != keys[1]
+    assert len(cache._wkb_memo) == 3
+    assert cache.wkb_keys([b, a]) == [keys[1], keys[0]]   # remembered, same bytes
+    assert cache.wkb_keys([]) == []
+    cache.clear_caches()
+    assert len(cache._wkb_memo) == 0
+    assert cache.wkb_keys([b]) == [keys[1]]
