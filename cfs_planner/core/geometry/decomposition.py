@@ -10,7 +10,8 @@ convex (Hertel-Mehlhorn), never letting a piece grow beyond ``max_vertices`` cor
 from typing import List, Sequence
 
 from cfs_planner.core.geometry.polygon import (ccw, clean_array, clean_list, COLLINEAR_TOL,
-                                               NUMPY_MIN_VERTICES, signed_area, turns_list)
+                                               NUMPY_MIN_VERTICES, signed_area, turn,
+                                               turns_list)
 import numpy as np
 import shapely
 from shapely.geometry import MultiPolygon, Polygon
@@ -182,17 +183,12 @@ def _merge(pp, qq, u, v, pts, cap):
     q_rot = qq[j + 1:] + qq[:j + 1]        # starts at u, ends at v
     # At u: ... p_rot[-2] -> u -> q_rot[1]; at v: q_rot[-2] -> v -> p_rot[1]. A right
     # turn (as :func:`turn` tells it) at either would make the union non-convex.
-    tol = COLLINEAR_TOL
     straight = False
     for o, a, b in ((p_rot[-2], u, q_rot[1]), (q_rot[-2], v, p_rot[1])):
-        ox, oy = pts[o]
-        ax, ay = pts[a]
-        bx, by = pts[b]
-        c = (ax - ox) * (by - oy) - (ay - oy) * (bx - ox)
-        bound = tol * (abs(ax - ox) + abs(ay - oy)) * (abs(bx - ax) + abs(by - ay))
-        if abs(c) <= bound:
+        t = turn(pts[o], pts[a], pts[b])
+        if t == 0:
             straight = True
-        elif c < 0:
+        elif t < 0:
             return None
     merged = p_rot + q_rot[1:-1]
     if cap is not None and len(merged) > cap:  # only then can its corners exceed the cap
