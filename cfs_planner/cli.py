@@ -16,7 +16,7 @@ import os
 import sys
 from typing import List, Optional, Sequence
 
-from cfs_planner.core.config import INITIALIZATIONS, OBSTACLE_MODELS, PlannerConfig
+from cfs_planner.core.config import INITIALIZATIONS, OBJECTIVES, OBSTACLE_MODELS, PlannerConfig
 from cfs_planner.core.scene import SceneError
 
 EXIT_OK = 0          # every scene planned: each has a collision-free path
@@ -28,6 +28,7 @@ OPTION_OF_FIELD = {
     'num_waypoints': '--waypoints',
     'obstacle_model': '--obstacle-model',
     'initialization': '--initialization',
+    'objective': '--objective',
     'weight_length': '--weight-length',
     'weight_reference': '--weight-reference',
     'weight_smoothness': '--weight-smoothness',
@@ -66,7 +67,7 @@ examples:
   python -m cfs_planner plan config/scenes/seed.yaml
   python -m cfs_planner plan config/scenes/*.yaml --json
   python -m cfs_planner plan config/scenes/seed.yaml --obstacle-model circle \\
-      --initialization straight --waypoints 10 --plot seed.png
+      --initialization straight --objective squared --waypoints 10 --plot seed.png
   python -m cfs_planner plan config/scenes/disc_robot.yaml --robot-radius 0.2
 
 exit status:
@@ -149,6 +150,11 @@ def add_plan_arguments(parser: argparse.ArgumentParser) -> None:
                        default=defaults.initialization,
                        help='global: a collision-free path from a visibility-graph search; '
                             "straight: the seed paper's straight line (default %(default)s)")
+    group.add_argument('--objective', choices=OBJECTIVES, default=defaults.objective,
+                       help='length: each QP weights the squared segment lengths so that '
+                            "the loop shortens the path; squared: the seed paper's sum of "
+                            'squared segment lengths, which evens out the spacing '
+                            '(default %(default)s)')
     group.add_argument('--robot-radius', type=_non_negative, metavar='R',
                        help='radius of the disc robot in metres (overrides the files)')
     group.add_argument('--weight-length', type=_number, default=defaults.weight_length,
@@ -197,6 +203,7 @@ def config_from_args(args) -> PlannerConfig:
                            weight_smoothness=args.weight_smoothness,
                            obstacle_model=args.obstacle_model,
                            initialization=args.initialization,
+                           objective=args.objective,
                            max_iterations=args.max_iterations, tolerance=args.tolerance,
                            time_budget=args.time_budget)
     try:

@@ -101,7 +101,8 @@ class SeedCvxpy(Method):
 
     def __init__(self, config: Optional[PlannerConfig] = None, time_cap: float = 20.0):
         self.config = (config or PlannerConfig(obstacle_model='circle',
-                                               initialization='straight')).validate()
+                                               initialization='straight',
+                                               objective='squared')).validate()
         self.time_cap = time_cap
 
     def circles(self, scene):

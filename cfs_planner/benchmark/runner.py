@@ -80,10 +80,11 @@ def make_methods(settings: Settings, num_waypoints: int = 50) -> List[Method]:
     """Return the methods under test, in table order; the project's default first."""
     base = PlannerConfig(num_waypoints=num_waypoints)
     seed_cfg = PlannerConfig(num_waypoints=num_waypoints, obstacle_model='circle',
-                             initialization='straight')
+                             initialization='straight', objective='squared')
     cvx = SeedCvxpy(seed_cfg, time_cap=settings.cvxpy_cap)
     seed_capped = PlannerConfig(num_waypoints=num_waypoints, obstacle_model='circle',
-                                initialization='straight', time_budget=settings.seed_budget)
+                                initialization='straight', objective='squared',
+                                time_budget=settings.seed_budget)
     cvx.repeats = settings.slow_repeats
     sl = Slsqp(num_waypoints=num_waypoints, max_iterations=settings.slsqp_iterations,
                time_cap=settings.slsqp_cap)

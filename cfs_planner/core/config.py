@@ -5,6 +5,7 @@ from typing import Optional
 
 OBSTACLE_MODELS = ('polygon', 'circle')
 INITIALIZATIONS = ('global', 'straight')
+OBJECTIVES = ('length', 'squared')
 
 
 @dataclass(frozen=True)
@@ -12,9 +13,11 @@ class PlannerConfig:
     """
     How to plan.
 
-    The objective is ``a * sum ||x_i - x_{i-1}||^2 + b * ||x - x_ref||^2
+    The objective of each QP is ``a * sum w_i ||x_i - x_{i-1}||^2 + b * ||x - x_ref||^2
     + c * sum ||x_{i+1} - 2 x_i + x_{i-1}||^2`` with ``a = weight_length``,
-    ``b = weight_reference`` and ``c = weight_smoothness``.
+    ``b = weight_reference`` and ``c = weight_smoothness``. With ``objective='squared'``
+    (the seed's) every ``w_i`` is 1; with ``'length'`` ``w_i`` is the reference's mean
+    spacing over its segment's length, so a path that stops moving minimises its length.
     """
 
     num_waypoints: int = 50            # interior points between start and goal
@@ -28,6 +31,7 @@ class PlannerConfig:
     time_budget: Optional[float] = None  # seconds; None means no budget
     safety_margin: float = 1e-3        # planned clearance beyond the radius (absorbs QP tolerance)
     circle_max_edge: float = math.sqrt(2.0) / 2.0  # the seed's piece size for the circle model
+    objective: str = 'length'          # 'length' (reweighted: shortest) or 'squared' (the seed's)
 
     def validate(self) -> 'PlannerConfig':
         """Raise ValueError naming the field and the problem; return self when valid."""
@@ -50,6 +54,9 @@ class PlannerConfig:
         if self.initialization not in INITIALIZATIONS:
             raise ValueError(f'initialization: must be one of {", ".join(INITIALIZATIONS)}, '
                              f'got {self.initialization!r}')
+        if self.objective not in OBJECTIVES:
+            raise ValueError(f'objective: must be one of {", ".join(OBJECTIVES)}, '
+                             f'got {self.objective!r}')
         if (not isinstance(self.max_iterations, int) or isinstance(self.max_iterations, bool)
                 or not 1 <= self.max_iterations <= 10000):
             raise ValueError(f'max_iterations: must be an integer in [1, 10000], '

@@ -5,7 +5,11 @@ The CFS loop: initial path, convex feasible sets, one QP per iteration, exact fi
 benchmark and the tests all call it). Each iteration builds, from the reference path, one
 half-plane per (segment, nearby piece) with both endpoints of the segment constrained to it
 (:mod:`cfs_planner.core.feasible_set`), and a trust region that bounds how far every point may
-move; pieces out of reach of the trust region cannot be hit and are left out. The QP
+move; pieces out of reach of the trust region cannot be hit and are left out. Each QP
+weights the segments' squared lengths by the reference's mean spacing over their own
+length (``objective='length'``, iteratively reweighted least squares), so the loop
+shortens the path rather than evening out its spacing; ``'squared'`` keeps the seed's
+unweighted sum. The QP
 (:mod:`cfs_planner.core.qp`) returns the next reference. From a collision-free reference (the
 global initialisation, a warm start) every QP solution is free of every piece by
 construction; from an infeasible one (the straight line) the points that violate their
@@ -36,7 +40,11 @@ from cfs_planner.core.warm_start import path_length, warm_start_path
 import numpy as np
 
 # Trust region half-width (per axis, per iteration) in waypoint spacings of the initial path.
-TRUST_SPACINGS = 1.5
+# The global search's path (and a still-free previous plan) is already within a few
+# millimetres of the shortest one: with the length objective the loop converges in one or
+# two steps that move every point far less than this, and a small region keeps few pieces
+# in reach (on a warehouse map 5x fewer QP rows than 1.5 spacings, same lengths).
+TRUST_SPACINGS = 0.25
 # The straight initialisation starts far from a solution: a wider trust region.
 TRUST_SPACINGS_STRAIGHT = 3.0
 # A point that must move farther than the trust region to reach its half-planes gets a wider
@@ -52,6 +60,8 @@ SOFT_SPACINGS = 0.1
 MOVE_TOLERANCE = 1e-7
 # Relative slack of the reach test beyond the trust region (QP tolerance).
 REACH_SLACK = 1e-6
+# A segment shorter than this share of the mean spacing is weighted as if this long.
+MIN_WEIGHTED_SPACING = 0.05
 
 
 def _failure(status: Status, reason: str, t0: float, **extra) -> PlanResult:
@@ -162,6 +172,8 @@ class _Loop:
         n = init.shape[0] - 2
         self.n = n
         spacing = max(path_length(init) / (n + 1), 1e-3 * self.scale)
+        self.spacing = spacing
+        self.length_objective = config.objective == 'length'
         factor = TRUST_SPACINGS_STRAIGHT if how == 'straight line' else TRUST_SPACINGS
         self.delta = factor * spacing
         self.qp_settings = qp_settings
@@ -237,6 +249,27 @@ class _Loop:
                     self.violated_above), ref)
         return hp, delta
 
+    def _weights(self, ref):
+        """
+        Length weights of the segments of ``ref`` (None: the seed's squared lengths).
+
+        Each segment's squared length is weighted by the mean spacing over its own length
+        in the reference (iteratively reweighted least squares): where the path stops
+        moving, the QP's length term has the gradient of the path length itself, so the
+        loop shortens the path instead of evening out its spacing.
+        """
+        if not self.length_objective:
+            return None
+        size = np.hypot(*np.diff(ref, axis=0).T)
+        return self.spacing / np.maximum(size, MIN_WEIGHTED_SPACING * self.spacing)
+
+    def _cost(self, path) -> float:
+        """Return the objective the loop descends on (without the reference term)."""
+        a, c = self.config.weight_length, self.config.weight_smoothness
+        if not self.length_objective:
+            return path_objective(path, path, a, 0.0, c)
+        return a * self.spacing * path_length(path) + path_objective(path, path, 0.0, 0.0, c)
+
     def run(self) -> PlanResult:
         """Iterate to a result (a pooled QP is taken for the run and given back)."""
         config = self.config
@@ -250,12 +283,11 @@ class _Loop:
 
     def _iterate(self, qp) -> PlanResult:
         config = self.config
-        a, c = config.weight_length, config.weight_smoothness
         start, goal = self.init[0], self.init[-1]
         n = self.n
         ref = self.init.copy()
         costs = []
-        candidates = [(path_objective(ref, ref, a, 0.0, c), 0, ref)]  # (cost, iteration, path)
+        candidates = [(self._cost(ref), 0, ref)]  # (cost, iteration, path)
         base = np.full(n, self.delta)
         prev_cost = candidates[0][0]
         iterations = 0
@@ -267,6 +299,7 @@ class _Loop:
                 return self._finish(candidates, iterations, costs,
                                     f'the time budget ({config.time_budget:g} s) ran out')
             hp, delta = self._halfplanes(qp, ref, base)
+            qp.set_length_weights(self._weights(ref))
             sol = qp.solve(ref[1:-1], hp, delta, soft_above=self.soft_above)
             if not sol.usable and sol.status.startswith('primal infeasible'):
                 # Hard half-planes that conflict (small misses kept exact, a piece's
@@ -283,7 +316,7 @@ class _Loop:
                     reason=f'The QP solver failed at iteration {iterations} '
                            f'(OSQP status: {sol.status}).', initial_path=self.init)
             new = np.vstack([start[None, :], sol.x, goal[None, :]])
-            cost = path_objective(new, new, a, 0.0, c)
+            cost = self._cost(new)
             costs.append(cost)
             moved = float(np.max(np.abs(new - ref)))
             ref = new

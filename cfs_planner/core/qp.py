@@ -124,21 +124,24 @@ class QPSolution:
         self.usable = bool(self.usable or self.ok)
 
 
-def quadratic_bands(num_points: int, a: float, b: float, c: float) -> np.ndarray:
+def quadratic_bands(num_points: int, a: float, b: float, c: float,
+                    weights=None) -> np.ndarray:
     """
     Bands of the per-coordinate quadratic form ``Q`` over the sequence (start, x, goal).
 
     The objective of one coordinate sequence ``z`` (length N + 2) without its linear
     reference part is ``z' Q z``; ``Q`` is symmetric with bandwidth 2 and includes ``b`` on
-    the interior diagonal. Returns ``bands`` (3, N + 2) with ``bands[o, i] = Q[i, i + o]``
-    (zero past the end).
+    the interior diagonal. ``weights`` (N + 1,) scale the length term of each segment
+    (default 1). Returns ``bands`` (3, N + 2) with ``bands[o, i] = Q[i, i + o]`` (zero past
+    the end).
     """
     n = num_points + 2
     bands = np.zeros((3, n))
-    # a * sum (z_{i+1} - z_i)^2
-    bands[0, :-1] += a
-    bands[0, 1:] += a
-    bands[1, :-1] -= a
+    # a * sum w_i (z_{i+1} - z_i)^2
+    aw = a if weights is None else a * np.asarray(weights, dtype=float).reshape(n - 1)
+    bands[0, :-1] += aw
+    bands[0, 1:] += aw
+    bands[1, :-1] -= aw
     # c * sum (z_r - 2 z_{r+1} + z_{r+2})^2, r = 0 .. N - 1
     if c > 0 and num_points >= 1:
         w = (1.0, -2.0, 1.0)
@@ -231,6 +234,8 @@ class PathQP:
         data = np.concatenate([hessian.data, np.full(self.n, self.penalty_quadratic)])
         self.P = sp.csc_matrix((data, indices, indptr), shape=(cols, cols))
         self._hessian_full = sp.csr_matrix(hessian + sp.triu(hessian, 1).T)
+        self._weights = None
+        self._solver = None
         self.set_ends(start, goal)
         self.slots = 0
         self.rebuilds = 0
@@ -244,6 +249,36 @@ class PathQP:
         """Set the fixed start and goal (only the linear term and the constant change)."""
         self.start = np.asarray(start, dtype=float).reshape(2)
         self.goal = np.asarray(goal, dtype=float).reshape(2)
+        self._end_terms()
+        self._fresh = True
+
+    def set_length_weights(self, weights) -> None:
+        """
+        Weight the length term of each segment (N + 1,); None or all ones: unweighted.
+
+        Only P's values and the terms of the fixed ends change (same sparsity), so the
+        solver keeps its set-up and its warm start.
+        """
+        w = None if weights is None else np.asarray(weights, dtype=float).reshape(self.n + 1)
+        if w is None and self._weights is None:
+            return
+        if w is not None and self._weights is not None and np.array_equal(w, self._weights):
+            return
+        self._weights = w
+        self._bands = quadratic_bands(self.n, self.a, self.b, self.c, w)
+        hessian = _upper_hessian(self._bands)
+        self.P.data[:hessian.indptr[-1]] = hessian.data
+        self._hessian_full = sp.csr_matrix(hessian + sp.triu(hessian, 1).T)
+        self._end_terms()
+        if self._solver is not None:
+            ext = getattr(self._solver, '_solver', None)
+            if ext is not None and hasattr(ext, 'update_data_mat'):
+                ext.update_data_mat(P_x=self.P.data, P_i=None, A_x=None, A_i=None)
+            else:
+                self._solver.update(Px=self.P.data)
+
+    def _end_terms(self):
+        """Compute the linear term and the constant that the fixed start and goal give."""
         bands, n = self._bands, self.n
         # Q[i, 0] for interior i = 1, 2 and Q[i, N + 1] for i = N, N - 1.
         q_xs = np.zeros(n)
@@ -257,7 +292,6 @@ class PathQP:
         self._const = float(bands[0, 0] * self.start @ self.start
                             + bands[0, n + 1] * self.goal @ self.goal
                             + 2.0 * q_sg * self.start @ self.goal)
-        self._fresh = True
 
     def _build(self, capacity):
         """

@@ -87,7 +87,7 @@ def test_seed_faithful_configuration_converges_like_the_seed(seed, n):
     """Circles and the straight line (the seed's own method), at its 10 waypoints and 50."""
     qp.POOL.clear()
     result = plan(seed, PlannerConfig(obstacle_model='circle', initialization='straight',
-                                      num_waypoints=n))
+                                      objective='squared', num_waypoints=n))
     assert result.status is Status.OK, result.reason
     assert_collision_free(seed, result.path)
     assert result.path.shape == (n + 2, 2)
@@ -136,6 +136,21 @@ def test_few_waypoints_from_the_global_search_converge_quickly(name):
     assert result.status is Status.OK, result.reason
     assert result.converged and result.iterations <= 15, result.reason
     assert_collision_free(scene, result.path)
+
+
+def test_the_length_objective_finds_the_shortest_way_around_a_box():
+    # Around the box [4, 6] x [-1, 1] from (0, 0) to (10, 0), a point robot's shortest
+    # path touches the corners (4, 1) and (6, 1): 2 * sqrt(17) + 2. The seed's squared
+    # lengths even out the spacing of 50 points and so cut those corners wide.
+    scene = Scene(Bounds(-1, -3, 11, 3), (0, 0), (10, 0), (box(1, 4, -1, 6, 1),))
+    optimum = 2.0 * math.sqrt(17.0) + 2.0
+    shortest = plan(scene, PlannerConfig(objective='length'))
+    seeds = plan(scene, PlannerConfig(objective='squared'))
+    for result in (shortest, seeds):
+        assert result.status is Status.OK, result.reason
+        assert_collision_free(scene, result.path)
+    assert shortest.length <= optimum * (1 + 1e-4)
+    assert seeds.length > shortest.length
 
 
 def test_disc_robot_keeps_its_radius():

@@ -6,12 +6,13 @@ import numpy as np
 import pytest
 
 
-def direct_objective(start, x, goal, ref, a, b, c):
+def direct_objective(start, x, goal, ref, a, b, c, weights=None):
     """Evaluate the objective term by term, independently of the module."""
     z = [np.asarray(start)] + list(x) + [np.asarray(goal)]
     total = 0.0
     for i in range(1, len(z)):
-        total += a * float(np.sum((z[i] - z[i - 1]) ** 2))
+        w = 1.0 if weights is None else weights[i - 1]
+        total += a * w * float(np.sum((z[i] - z[i - 1]) ** 2))
     for i in range(len(x)):
         total += b * float(np.sum((x[i] - ref[i]) ** 2))
     for i in range(1, len(z) - 1):
@@ -44,6 +45,37 @@ def test_objective_matches_a_direct_evaluation(n, a, b, c, seed):
     ref = rng.normal(size=(n, 2))
     assert qp.objective(x, ref) == pytest.approx(
         direct_objective(start, x, goal, ref, a, b, c), rel=1e-12, abs=1e-12)
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(1, 9), st.floats(0.1, 3.0), st.floats(0.0, 2.0), st.floats(0.0, 2.0),
+       st.integers(0, 2**31 - 1))
+def test_weighted_objective_matches_a_direct_evaluation(n, a, b, c, seed):
+    rng = np.random.default_rng(seed)
+    start, goal = rng.normal(size=2), rng.normal(size=2)
+    qp = PathQP(start, goal, n, a, b, c, [-10, -10], [10, 10])
+    weights = rng.uniform(0.05, 20.0, size=n + 1)
+    qp.set_length_weights(weights)
+    x = rng.normal(size=(n, 2))
+    ref = rng.normal(size=(n, 2))
+    assert qp.objective(x, ref) == pytest.approx(
+        direct_objective(start, x, goal, ref, a, b, c, weights), rel=1e-12, abs=1e-12)
+    qp.set_length_weights(None)   # back to the seed's squared lengths
+    assert qp.objective(x, ref) == pytest.approx(
+        direct_objective(start, x, goal, ref, a, b, c), rel=1e-12, abs=1e-12)
+
+
+def test_weighted_lengths_space_the_unconstrained_points_inversely_to_the_weights():
+    # Minimising sum w_i d_i^2 with sum d_i fixed gives d_i proportional to 1 / w_i: the
+    # weights reach the solver (a set-up kept from before the change would space evenly).
+    start, goal = np.array([0.0, 0.0]), np.array([7.0, 0.0])
+    qp = PathQP(start, goal, 2, 1.0, 0.0, 0.0, [-10, -10], [10, 10])
+    ref = np.array([[1.0, 0.5], [2.0, -0.5]])
+    assert qp.solve(ref, NONE, 100.0).ok
+    qp.set_length_weights([4.0, 2.0, 1.0])      # spacings 1 : 2 : 4 of the 7 m
+    sol = qp.solve(ref, NONE, 100.0)
+    assert sol.ok
+    np.testing.assert_allclose(sol.x, [[1.0, 0.0], [3.0, 0.0]], atol=1e-4)
 
 
 @pytest.mark.parametrize('c', [0.0, 0.5])
