@@ -12,6 +12,7 @@ from typing import Optional
 
 from cfs_planner.core.cache import bounded_cache, wkb_keys
 from cfs_planner.core.geometry.polygon import object_array
+from cfs_planner.core.geometry.region import tiles
 import numpy as np
 import shapely
 from shapely.geometry import Polygon
@@ -26,6 +27,27 @@ def _fmt(p) -> str:
 
 SHRUNK_CACHE_SIZE = 4096
 _shrunk_cache = bounded_cache('shrunk obstacles', SHRUNK_CACHE_SIZE)
+# Polygons with more vertices than this are queried through tiles of about this size.
+TILE_VERTICES = 64
+_tile_cache = bounded_cache('obstacle tiles', SHRUNK_CACHE_SIZE)
+
+
+def _tiles(polygons: np.ndarray):
+    """Return the query parts of ``polygons`` and their owners (tiles cached per geometry)."""
+    counts = shapely.get_num_coordinates(polygons) if len(polygons) else np.zeros(0)
+    if not np.any(counts > TILE_VERTICES):
+        return polygons, np.arange(len(polygons))
+    parts, owner = [], []
+    keys = wkb_keys(polygons)
+    for k, poly in enumerate(polygons):
+        if counts[k] <= TILE_VERTICES:
+            parts.append(poly)
+            owner.append(k)
+            continue
+        mine = _tile_cache.get_or_build(keys[k], lambda: tiles([poly], TILE_VERTICES)[0])
+        parts.extend(mine)
+        owner.extend([k] * len(mine))
+    return object_array(parts), np.asarray(owner, dtype=np.int64)
 
 
 def _shrunk(polygons: np.ndarray) -> np.ndarray:
@@ -65,6 +87,8 @@ class CollisionChecker:
         self.inner = (b.min_x + r, b.min_y + r, b.max_x - r, b.max_y - r)
         self.ids = [ob.id for ob in scene.obstacles]
         self.polygons = object_array(ob.polygon for ob in scene.obstacles)
+        # Queries run on tiles of the large polygons (see _tiles); _query maps them back.
+        self.parts, self.owner = _tiles(self.polygons)
         if self.radius > TOLERANCE:
             # Collision when closer than radius - TOLERANCE to the original polygon.
             self._predicate = 'dwithin'
@@ -76,8 +100,8 @@ class CollisionChecker:
             # (a start or goal check then shrinks one obstacle, not all).
             self._predicate = 'intersects'
             self._distance = None
-            self._shrunk_of = np.full(len(self.polygons), None, dtype=object)
-        self.tree = shapely.STRtree(self.polygons)
+            self._shrunk_of = np.full(len(self.parts), None, dtype=object)
+        self.tree = shapely.STRtree(self.parts)
 
     # ---- points ---------------------------------------------------------------------
 
@@ -123,19 +147,21 @@ class CollisionChecker:
         if len(self.polygons) == 0 or len(geoms) == 0:
             return np.zeros((2, 0), dtype=np.int64)
         if self._predicate == 'dwithin':
-            return self.tree.query(geoms, predicate='dwithin', distance=self._distance)
-        pairs = self.tree.query(geoms, predicate='intersects')
-        if pairs.shape[1] == 0:
-            return pairs
-        shrunk = self._shrunk_targets(np.unique(pairs[1]))
-        hit = shapely.intersects(np.asarray(geoms, dtype=object)[pairs[0]], shrunk[pairs[1]])
-        return pairs[:, hit]
+            pairs = self.tree.query(geoms, predicate='dwithin', distance=self._distance)
+        else:
+            pairs = self.tree.query(geoms, predicate='intersects')
+            if pairs.shape[1]:
+                shrunk = self._shrunk_targets(np.unique(pairs[1]))
+                hit = shapely.intersects(np.asarray(geoms, dtype=object)[pairs[0]],
+                                         shrunk[pairs[1]])
+                pairs = pairs[:, hit]
+        return np.stack([pairs[0], self.owner[pairs[1]]])
 
     def _shrunk_targets(self, needed) -> np.ndarray:
         """Shrink the obstacles ``needed`` that are not yet (cached); return them all."""
         todo = needed[shapely.is_missing(self._shrunk_of[needed])] if len(needed) else needed
         if len(todo):
-            self._shrunk_of[todo] = _shrunk(self.polygons[todo])
+            self._shrunk_of[todo] = _shrunk(self.parts[todo])
         return self._shrunk_of
 
     def first_collision(self, path) -> Optional[str]:

@@ -23,7 +23,10 @@ from typing import Optional
 
 from cfs_planner.core.cache import bounded_cache
 import numpy as np
+import shapely
 
+# Models with more pieces than this find the pieces near a segment through an STRtree.
+TREE_PIECES = 256
 # Below this distance (relative to the scene scale) the closest-point normal is unreliable
 # and the separating-axis normal is used instead.
 _TOUCH = 1e-9
@@ -93,23 +96,36 @@ def _empty() -> HalfPlanes:
                       np.zeros(0, dtype=bool))
 
 
-def candidate_pairs(path: np.ndarray, bbox: np.ndarray, reach) -> tuple:
+def candidate_pairs(path: np.ndarray, bbox: np.ndarray, reach, tree=None) -> tuple:
     """
     Return (segment, piece) index arrays whose bounding boxes are within ``reach``.
 
     ``bbox`` is (P, 4) ``[min_x, min_y, max_x, max_y]`` of the pieces including their
     discs; ``reach`` a scalar or (S,) per segment. A cheap superset of the pairs whose true
-    distance is within reach (the box gap never exceeds the true distance).
+    distance is within reach (the box gap never exceeds the true distance). ``tree``, an
+    STRtree over the piece boxes, finds the pairs near each segment without testing all
+    of them (a real map has thousands of pieces); the answer is the same.
     """
     a = path[:-1]
     b = path[1:]
     lo = np.minimum(a, b)
     hi = np.maximum(a, b)
+    r = np.broadcast_to(np.asarray(reach, dtype=float), (a.shape[0],))
+    if tree is not None and np.all(np.isfinite(r)):
+        seg, piece = tree.query(shapely.box(lo[:, 0] - r, lo[:, 1] - r, hi[:, 0] + r,
+                                            hi[:, 1] + r), predicate='intersects')
+        gx = np.maximum(0.0, np.maximum(bbox[piece, 0] - hi[seg, 0],
+                                        lo[seg, 0] - bbox[piece, 2]))
+        gy = np.maximum(0.0, np.maximum(bbox[piece, 1] - hi[seg, 1],
+                                        lo[seg, 1] - bbox[piece, 3]))
+        keep = gx * gx + gy * gy <= r[seg] * r[seg]
+        seg, piece = seg[keep], piece[keep]
+        order = np.lexsort((piece, seg))          # the order of the full test below
+        return seg[order], piece[order]
     gx = np.maximum(0.0, np.maximum(bbox[None, :, 0] - hi[:, None, 0],
                                     lo[:, None, 0] - bbox[None, :, 2]))
     gy = np.maximum(0.0, np.maximum(bbox[None, :, 1] - hi[:, None, 1],
                                     lo[:, None, 1] - bbox[None, :, 3]))
-    r = np.broadcast_to(np.asarray(reach, dtype=float), (a.shape[0],))
     seg, piece = np.nonzero(gx * gx + gy * gy <= (r * r)[:, None])
     return seg, piece
 
@@ -126,7 +142,7 @@ class PieceArrays:
     touching tolerance).
     """
 
-    def __init__(self, verts: np.ndarray, counts: np.ndarray):
+    def __init__(self, verts: np.ndarray, counts: np.ndarray, bbox=None):
         verts = np.asarray(verts, dtype=float)
         vx, vy = verts[:, :, 0], verts[:, :, 1]
         ex = np.roll(vx, -1, axis=1) - vx
@@ -141,6 +157,11 @@ class PieceArrays:
             np.stack([vx, vy, ex, ey, inv_ee, inv_len, no_axis], axis=1))
         self.polygon = np.asarray(counts) >= 3
         self.scale = float(np.abs(verts).max()) if verts.size else 0.0
+        # Above this many pieces the candidate pairs come from a tree over their boxes.
+        self.tree = None
+        if bbox is not None and len(bbox) > TREE_PIECES:
+            self.tree = shapely.STRtree(shapely.box(bbox[:, 0], bbox[:, 1], bbox[:, 2],
+                                                    bbox[:, 3]))
 
 
 # Keyed by id(model); the entry holds the model, so the id is not reused while cached.
@@ -153,7 +174,7 @@ def piece_arrays(model) -> PieceArrays:
     hit = _piece_cache.get(key)
     if hit is not None and hit[0] is model:
         return hit[1]
-    arrays = PieceArrays(model.vertices, model.counts)
+    arrays = PieceArrays(model.vertices, model.counts, model.bbox)
     _piece_cache.put(key, (model, arrays))
     return arrays
 
@@ -271,11 +292,11 @@ def segment_halfplanes(path: np.ndarray, model, inflation: float, reach=np.inf,
     if model.num_pieces == 0 or num_segments <= 0:
         return _empty()
     reach = np.broadcast_to(np.asarray(reach, dtype=float), (num_segments,))
+    arrays = piece_arrays(model)
     # The boxes include the discs, so the box gap only needs the inflation and the reach.
-    seg, piece = candidate_pairs(path, model.bbox, float(inflation) + reach)
+    seg, piece = candidate_pairs(path, model.bbox, float(inflation) + reach, arrays.tree)
     if seg.size == 0:
         return _empty()
-    arrays = piece_arrays(model)
     scale = 1.0 + max(arrays.scale, float(np.abs(path).max()))
     distance, normal, support, penetrating = _pair_geometry(
         path[seg], path[seg + 1], arrays.data[piece], arrays.polygon[piece], scale)
@@ -315,13 +336,13 @@ def point_halfplanes(path: np.ndarray, model, inflation: float, reach=np.inf,
     pts = path[1:-1]
     reach = np.broadcast_to(np.asarray(reach, dtype=float), (n,))
     both = np.stack([pts, pts], axis=1).reshape(-1, 2)       # zero-length "segments"
+    arrays = piece_arrays(model)
     idx, piece = candidate_pairs(both, model.bbox,
-                                 np.repeat(float(inflation) + reach, 2)[:-1])
+                                 np.repeat(float(inflation) + reach, 2)[:-1], arrays.tree)
     keep = idx % 2 == 0
     idx, piece = idx[keep] // 2, piece[keep]
     if idx.size == 0:
         return _empty()
-    arrays = piece_arrays(model)
     scale = 1.0 + max(arrays.scale, float(np.abs(path).max()))
     distance, normal, support, penetrating = _pair_geometry(
         pts[idx], pts[idx], arrays.data[piece], arrays.polygon[piece], scale)

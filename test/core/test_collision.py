@@ -149,3 +149,41 @@ def test_point_robot_shrinks_only_the_obstacles_a_query_meets():
     assert checker.segments_clear([[5.5, 1.0]], [[7.5, 1.0]]).tolist() == [True]
     assert checker.segments_clear([[5.5, 1.5]], [[7.5, 1.5]]).tolist() == [False]
     assert sorted(k for k, g in enumerate(checker._shrunk_of) if g is not None) == [2, 3]
+
+
+def _ring_wall():
+    """Return a wall 0.5 m thick around [1, 9]^2, many vertices: a polygon with a hole."""
+    ring = shapely.box(1, 1, 9, 9).difference(shapely.box(1.5, 1.5, 8.5, 8.5))
+    return shapely.segmentize(ring, 0.05)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.tuples(st.floats(0.0, 10.0), st.floats(0.0, 10.0)), min_size=2,
+                max_size=6),
+       st.sampled_from([0.0, 0.2]))
+def test_a_large_polygon_checked_through_tiles_answers_like_shapely(points, radius):
+    from cfs_planner.core.scene import Obstacle
+    wall = _ring_wall()
+    assert shapely.get_num_coordinates(wall) > 300 and wall.is_valid
+    sc = Scene(Bounds(0, 0, 10, 10), (0.5, 0.5), (5, 5), (Obstacle(7, wall),),
+               robot_radius=radius)
+    checker = CollisionChecker(sc)
+    assert len(checker.parts) > 4          # the wall is queried through tiles
+    path = np.asarray(points)
+    inner = shapely.box(radius, radius, 10 - radius, 10 - radius)
+    distinct = len(np.unique(path, axis=0)) > 1
+    line = shapely.LineString(path) if distinct else shapely.Point(path[0])
+    # The oracle: shapely on the original polygon, with the checker's 1e-9 tolerance band.
+    d = shapely.distance(line, wall)
+    in_bounds = inner.buffer(1e-9).covers(shapely.MultiPoint(path))
+    if radius > 0:
+        clear = d >= radius - 1e-9 + 1e-12
+        blocked = d < radius - 1e-9 - 1e-12
+    else:
+        clear = not line.intersects(wall.buffer(-1e-9 - 1e-12, join_style='mitre'))
+        blocked = line.intersects(wall.buffer(-1e-9 + 1e-12, join_style='mitre')) and d == 0
+    if in_bounds and clear:
+        assert checker.path_is_free(path), checker.first_collision(path)
+    if blocked:
+        problem = checker.first_collision(path)
+        assert problem is not None and ('obstacle 7' in problem or 'bounds' in problem)

@@ -1,7 +1,7 @@
 """Half-planes of the convex feasible set: offsets, separation, penetration, reach."""
 import math
 
-from cfs_planner.core.feasible_set import pair_geometry, segment_halfplanes
+from cfs_planner.core.feasible_set import candidate_pairs, pair_geometry, segment_halfplanes
 from cfs_planner.core.obstacles.model import assemble
 from hypothesis import given, settings, strategies as st
 import numpy as np
@@ -314,3 +314,26 @@ def test_point_halfplanes_near_the_origin_raise_no_warning():
     hp = no_runtime_warning(point_halfplanes, path, model, 0.5)
     assert len(hp) == 1 and np.all(np.isfinite(hp.normal)) and np.all(np.isfinite(hp.offset))
     assert hp.offset[0] - hp.normal[0] @ path[1] == pytest.approx(0.5, abs=1e-12)
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 2**31 - 1), st.integers(300, 600), st.floats(0.0, 2.0))
+def test_candidate_pairs_from_the_box_tree_are_those_of_the_full_test(seed, pieces, reach):
+    rng = np.random.default_rng(seed)
+    lo = rng.uniform(0, 50, size=(pieces, 2))
+    bbox = np.hstack([lo, lo + rng.uniform(0.01, 3.0, size=(pieces, 2))])
+    path = rng.uniform(-5, 55, size=(30, 2))
+    per_segment = rng.uniform(0, reach, size=29)
+    tree = shapely.STRtree(shapely.box(*bbox.T))
+    for r in (reach, per_segment):
+        full = candidate_pairs(path, bbox, r)
+        fast = candidate_pairs(path, bbox, r, tree)
+        # The full test, written out: the gap between the segment's box and the piece's.
+        a, b = path[:-1], path[1:]
+        lo_s, hi_s = np.minimum(a, b), np.maximum(a, b)
+        rr = np.broadcast_to(r, (29,))
+        expect = [(s, p) for s in range(29) for p in range(pieces)
+                  if max(0, bbox[p, 0] - hi_s[s, 0], lo_s[s, 0] - bbox[p, 2]) ** 2
+                  + max(0, bbox[p, 1] - hi_s[s, 1], lo_s[s, 1] - bbox[p, 3]) ** 2 <= rr[s] ** 2]
+        assert list(zip(*full)) == expect
+        assert list(zip(*fast)) == expect

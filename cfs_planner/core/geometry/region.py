@@ -1,4 +1,10 @@
-"""Boolean regions: a box minus the union of many polygons, fast for fields of obstacles."""
+"""
+Regions made of many polygons: a box minus their union, and large polygons cut into tiles.
+
+Both serve speed on real maps and fields of obstacles while keeping the geometry exact.
+"""
+import math
+
 from cfs_planner.core.geometry.polygon import object_array
 import numpy as np
 import shapely
@@ -60,3 +66,48 @@ def box_minus_union(box, grown):
         rings = [part.exterior] + list(part.interiors) + list(mine)
         out.append(shapely.polygons(rings[0], holes=object_array(rings[1:])))
     return out[0] if len(out) == 1 else shapely.MultiPolygon(out)
+
+
+def tiles(polygons, max_vertices: int):
+    """
+    Split polygons of more than ``max_vertices`` vertices into tiles; return (parts, owner).
+
+    A tile is the polygon's intersection with one cell of a grid over its bounds, the
+    cells overlapping slightly, so the tiles of one polygon cover exactly that polygon
+    (their union is the polygon; they overlap only inside it). ``owner[k]`` is the index of
+    the polygon tile ``k`` came from. A spatial index over the tiles prunes what an index
+    over a large polygon cannot (a map's outer walls span the whole map).
+    """
+    polys = object_array(polygons)
+    counts = shapely.get_num_coordinates(polys)
+    big = np.flatnonzero(counts > max_vertices)
+    if big.size == 0:
+        return polys, np.arange(len(polys))
+    parts, owner = [], []
+    small = np.ones(len(polys), dtype=bool)
+    small[big] = False
+    parts.extend(polys[small])
+    owner.extend(np.flatnonzero(small))
+    for k in big:
+        x0, y0, x1, y1 = shapely.bounds(polys[k])
+        cells = max(2, int(math.ceil(counts[k] / max_vertices)))
+        side = max(math.sqrt(max(x1 - x0, 1e-12) * max(y1 - y0, 1e-12) / cells), 1e-9)
+        nx = max(1, int(math.ceil((x1 - x0) / side)))
+        ny = max(1, int(math.ceil((y1 - y0) / side)))
+        xs = np.linspace(x0, x1, nx + 1)
+        ys = np.linspace(y0, y1, ny + 1)
+        overlap = 1e-6 * max(x1 - x0, y1 - y0, 1.0)
+        gx, gy = np.meshgrid(np.arange(nx), np.arange(ny), indexing='ij')
+        gx, gy = gx.ravel(), gy.ravel()
+        boxes = shapely.box(xs[gx] - overlap, ys[gy] - overlap, xs[gx + 1] + overlap,
+                            ys[gy + 1] + overlap)
+        cut = shapely.intersection(polys[k], boxes)
+        keep = ~shapely.is_empty(cut) & (shapely.area(cut) > 0)
+        for geom in cut[keep]:
+            # Keep the polygonal parts only (a cut can leave lines along a cell edge).
+            pieces = [p for g in shapely.get_parts(geom) for p in shapely.get_parts(g)
+                      if p.geom_type == 'Polygon']
+            if pieces:
+                parts.append(pieces[0] if len(pieces) == 1 else shapely.MultiPolygon(pieces))
+                owner.append(k)
+    return object_array(parts), np.asarray(owner, dtype=np.int64)
