@@ -39,6 +39,25 @@ class BoundedCache:
                 self._data.move_to_end(key)
             return value
 
+    def get_many(self, keys) -> List:
+        """Return the values of ``keys`` (None where missing), under one lock."""
+        with self._lock:
+            data = self._data
+            out = [data.get(key) for key in keys]
+            for key, value in zip(keys, out):
+                if value is not None:
+                    data.move_to_end(key)
+            return out
+
+    def put_many(self, items) -> None:
+        """Store several ``(key, value)`` pairs under one lock."""
+        with self._lock:
+            for key, value in items:
+                self._data[key] = value
+                self._data.move_to_end(key)
+            while len(self._data) > self.size:
+                self._data.popitem(last=False)
+
     def put(self, key: Hashable, value) -> None:
         """Store ``value`` under ``key``, dropping the least recently used beyond the size."""
         with self._lock:
@@ -110,8 +129,7 @@ def wkb_keys(geometries) -> List[bytes]:
     geoms = list(geometries)
     out = [None] * len(geoms)
     missing = []
-    for k, g in enumerate(geoms):
-        hit = _wkb_memo.get(id(g))
+    for k, (g, hit) in enumerate(zip(geoms, _wkb_memo.get_many([id(g) for g in geoms]))):
         if hit is not None and hit[0] is g:
             out[k] = hit[1]
         else:
@@ -120,5 +138,5 @@ def wkb_keys(geometries) -> List[bytes]:
         made = [bytes(w) for w in shapely.to_wkb(object_array([geoms[k] for k in missing]))]
         for k, w in zip(missing, made):
             out[k] = w
-            _wkb_memo.put(id(geoms[k]), (geoms[k], w))
+        _wkb_memo.put_many((id(geoms[k]), (geoms[k], w)) for k, w in zip(missing, made))
     return out

@@ -29,25 +29,16 @@ SHRUNK_CACHE_SIZE = 4096
 _shrunk_cache = bounded_cache('shrunk obstacles', SHRUNK_CACHE_SIZE)
 # Polygons with more vertices than this are queried through tiles of about this size.
 TILE_VERTICES = 64
-_tile_cache = bounded_cache('obstacle tiles', SHRUNK_CACHE_SIZE)
+_tile_cache = bounded_cache('obstacle tiles', 16)
 
 
 def _tiles(polygons: np.ndarray):
-    """Return the query parts of ``polygons`` and their owners (tiles cached per geometry)."""
+    """Return the query parts of ``polygons`` and their owners (cached per obstacle set)."""
     counts = shapely.get_num_coordinates(polygons) if len(polygons) else np.zeros(0)
     if not np.any(counts > TILE_VERTICES):
         return polygons, np.arange(len(polygons))
-    parts, owner = [], []
-    keys = wkb_keys(polygons)
-    for k, poly in enumerate(polygons):
-        if counts[k] <= TILE_VERTICES:
-            parts.append(poly)
-            owner.append(k)
-            continue
-        mine = _tile_cache.get_or_build(keys[k], lambda: tiles([poly], TILE_VERTICES)[0])
-        parts.extend(mine)
-        owner.extend([k] * len(mine))
-    return object_array(parts), np.asarray(owner, dtype=np.int64)
+    key = tuple(wkb_keys(polygons))
+    return _tile_cache.get_or_build(key, lambda: tiles(polygons, TILE_VERTICES))
 
 
 def _shrunk(polygons: np.ndarray) -> np.ndarray:
