@@ -29,41 +29,11 @@ import re
 from typing import Any, Mapping, Optional, Tuple
 
 from cfs_planner.core.scene import Bounds, make_obstacle, Obstacle, Point, Scene, SceneError
-import yaml
+from cfs_planner.core.yaml_file import load_yaml_text, one_line, read_yaml
 
 TOP_KEYS = ('frame_id', 'bounds', 'start', 'goal', 'robot_radius', 'name', 'obstacles')
 BOUNDS_KEYS = ('min', 'max')
 OBSTACLE_KEYS = ('id', 'points')
-
-
-class _Loader(yaml.SafeLoader):
-    """Safe YAML with two fixes: ``1e3`` is a float, and a repeated key is an error."""
-
-    def construct_mapping(self, node, deep=False):
-        if isinstance(node, yaml.MappingNode):
-            seen = {}
-            for key_node, _ in node.value:
-                key = self.construct_object(key_node, deep=True)
-                try:
-                    hash(key)
-                except TypeError:
-                    continue  # the base class reports unhashable keys
-                if key in seen:
-                    raise yaml.constructor.ConstructorError(
-                        None, None, f'duplicate key {key!r}', key_node.start_mark)
-                seen[key] = True
-        return super().construct_mapping(node, deep=deep)
-
-
-# YAML 1.1 (PyYAML) reads 1e3 or 1E-3 as strings; accept them as the numbers users mean.
-_Loader.add_implicit_resolver(
-    'tag:yaml.org,2002:float',
-    re.compile(r'^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?'
-               r'|[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)'
-               r'|\.[0-9_]+(?:[eE][-+]?[0-9]+)?'
-               r'|[-+]?\.(?:inf|Inf|INF)'
-               r'|\.(?:nan|NaN|NAN))$'),
-    list('-+0123456789.'))
 
 
 @dataclass(frozen=True)
@@ -96,10 +66,6 @@ class SceneFile:
             raise SceneError(f'{self.source}: {err}') from None
 
 
-def _one_line(text: str) -> str:
-    return ' '.join(str(text).split())
-
-
 def _type_name(value) -> str:
     if value is None:
         return 'nothing (null)'
@@ -119,8 +85,8 @@ class _Reader:
         self.source = source
 
     def error(self, where: str, problem: str) -> SceneError:
-        return SceneError(_one_line(f'{self.source}: {where}: {problem}' if where
-                                    else f'{self.source}: {problem}'))
+        return SceneError(one_line(f'{self.source}: {where}: {problem}' if where
+                                   else f'{self.source}: {problem}'))
 
     def mapping(self, value, where: str, keys) -> Mapping:
         if not isinstance(value, dict):
@@ -256,31 +222,10 @@ def scene_from_dict(data: Any, source: str = '<scene>', repair: bool = False) ->
     return scene_file_from_dict(data, source, repair).to_scene()
 
 
-def _read_yaml(path) -> Any:
-    source = str(path)
-    try:
-        with open(path, 'r', encoding='utf-8') as handle:
-            text = handle.read()
-    except OSError as err:
-        raise SceneError(f'{source}: cannot read the file ({err.strerror or err})') from None
-    except UnicodeDecodeError as err:
-        raise SceneError(f'{source}: not a text file (not UTF-8 at byte {err.start})') from None
-    try:
-        data = yaml.load(text, Loader=_Loader)  # noqa: S506 (a SafeLoader subclass)
-    except yaml.YAMLError as err:
-        mark = getattr(err, 'problem_mark', None) or getattr(err, 'context_mark', None)
-        problem = getattr(err, 'problem', None) or str(err).splitlines()[0]
-        where = f' at line {mark.line + 1}, column {mark.column + 1}' if mark else ''
-        raise SceneError(_one_line(f'{source}: not valid YAML{where}: {problem}')) from None
-    if data is None:
-        raise SceneError(f'{source}: the file is empty (expected a mapping with bounds, '
-                         f'start, goal, obstacles)')
-    return data
-
-
 def load_scene_file(path, repair: bool = False) -> SceneFile:
     """Read a scene file where start, goal and radius may be absent (a static map)."""
-    return scene_file_from_dict(_read_yaml(path), str(path), repair)
+    return scene_file_from_dict(
+        read_yaml(path, 'a mapping with bounds, start, goal, obstacles'), str(path), repair)
 
 
 def load_scene(path, repair: bool = False) -> Scene:
@@ -319,7 +264,7 @@ def _flow(value) -> str:
         return repr(value)
     if isinstance(value, str):
         plain = re.fullmatch(r'[A-Za-z_][A-Za-z0-9_./-]*', value) is not None
-        if plain and yaml.load(value, Loader=_Loader) == value:  # noqa: S506
+        if plain and load_yaml_text(value) == value:
             return value
         return json.dumps(value)  # a JSON string is a YAML double-quoted scalar
     return str(value)

@@ -1,0 +1,79 @@
+"""
+Reading the project's YAML files (scene files, map_server map files) with one safe loader.
+
+The loader is PyYAML's SafeLoader with two fixes: ``1e3`` is a float (YAML 1.1 reads it as
+a string, which no user means), and a repeated key is an error (usually a typo). Every
+problem raises :class:`~cfs_planner.core.scene.SceneError` with one line naming the file.
+No ROS here.
+"""
+import re
+from typing import Any
+
+from cfs_planner.core.scene import SceneError
+import yaml
+
+
+def one_line(text) -> str:
+    """Collapse whitespace and newlines, so that an error message stays on one line."""
+    return ' '.join(str(text).split())
+
+
+class SafeLoader(yaml.SafeLoader):
+    """Safe YAML with two fixes: ``1e3`` is a float, and a repeated key is an error."""
+
+    def construct_mapping(self, node, deep=False):
+        if isinstance(node, yaml.MappingNode):
+            seen = {}
+            for key_node, _ in node.value:
+                key = self.construct_object(key_node, deep=True)
+                try:
+                    hash(key)
+                except TypeError:
+                    continue  # the base class reports unhashable keys
+                if key in seen:
+                    raise yaml.constructor.ConstructorError(
+                        None, None, f'duplicate key {key!r}', key_node.start_mark)
+                seen[key] = True
+        return super().construct_mapping(node, deep=deep)
+
+
+# YAML 1.1 (PyYAML) reads 1e3 or 1E-3 as strings; accept them as the numbers users mean.
+SafeLoader.add_implicit_resolver(
+    'tag:yaml.org,2002:float',
+    re.compile(r'^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?'
+               r'|[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)'
+               r'|\.[0-9_]+(?:[eE][-+]?[0-9]+)?'
+               r'|[-+]?\.(?:inf|Inf|INF)'
+               r'|\.(?:nan|NaN|NAN))$'),
+    list('-+0123456789.'))
+
+
+def load_yaml_text(text: str) -> Any:
+    """Parse YAML text with :class:`SafeLoader` (raises yaml.YAMLError)."""
+    return yaml.load(text, Loader=SafeLoader)  # noqa: S506 (a SafeLoader subclass)
+
+
+def read_yaml(path, expected: str) -> Any:
+    """
+    Read and parse one YAML file; raise SceneError naming the file.
+
+    ``expected`` completes the message for an empty file ("expected a mapping with ...").
+    """
+    source = str(path)
+    try:
+        with open(path, 'r', encoding='utf-8') as handle:
+            text = handle.read()
+    except OSError as err:
+        raise SceneError(f'{source}: cannot read the file ({err.strerror or err})') from None
+    except UnicodeDecodeError as err:
+        raise SceneError(f'{source}: not a text file (not UTF-8 at byte {err.start})') from None
+    try:
+        data = load_yaml_text(text)
+    except yaml.YAMLError as err:
+        mark = getattr(err, 'problem_mark', None) or getattr(err, 'context_mark', None)
+        problem = getattr(err, 'problem', None) or str(err).splitlines()[0]
+        where = f' at line {mark.line + 1}, column {mark.column + 1}' if mark else ''
+        raise SceneError(one_line(f'{source}: not valid YAML{where}: {problem}')) from None
+    if data is None:
+        raise SceneError(f'{source}: the file is empty (expected {expected})')
+    return data
