@@ -13,6 +13,10 @@ setup(
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/config', glob('config/*.yaml')),
         ('share/' + package_name + '/config/scenes', glob('config/scenes/*.yaml')),
+        ('share/' + package_name + '/config/scenes/maps', glob('config/scenes/maps/*.yaml')),
+        # Nav2's maps (Apache-2.0, see maps/README.md): map scenes, tests, demo, benchmark.
+        ('share/' + package_name + '/maps',
+         glob('maps/*.yaml') + glob('maps/*.pgm') + glob('maps/*.png') + ['maps/README.md']),
     ],
     install_requires=['setuptools'],
     zip_safe=True,

@@ -9,6 +9,7 @@ No ROS here.
 """
 import argparse
 import contextlib
+from dataclasses import replace
 import importlib
 import json
 import math
@@ -34,6 +35,7 @@ OPTION_OF_FIELD = {
     'max_iterations': '--max-iterations',
     'tolerance': '--tolerance',
     'time_budget': '--time-budget',
+    'path_resolution': '--path-resolution',
 }
 
 DESCRIPTION = """\
@@ -47,16 +49,25 @@ JSON object per line). Every scene file is read and checked before any planning.
 PLAN_EPILOG = """\
 scene file (YAML):
   frame_id: map                                  # optional, default map
-  bounds: {min: [0.0, 0.0], max: [10.0, 6.0]}
+  map: ../maps/depot.yaml                        # optional map_server map, relative to
+                                                 # this file's folder
+  allow_unknown: false                           # optional: unknown cells are obstacles
+  bounds: {min: [0.0, 0.0], max: [10.0, 6.0]}    # optional with a map (its extent)
   start: [0.0, 0.0]
   goal: [10.0, 0.0]
   robot_radius: 0.0                              # optional, default 0 (a point)
-  obstacles:                                     # polygons, either orientation
-    - {id: 1, points: [[2, 0], [3, 4], [4, 4], [5, 0]]}
+  obstacles:                                     # polygons, either orientation; with a
+    - {id: 1, points: [[2, 0], [3, 4], [4, 4], [5, 0]]}   # map they add to its cells
 
 --json prints one object per scene and line with the keys scene (the file), name,
 status, path ([[x, y], ...] from start to goal, empty unless ok), length (metres, null
-unless ok), iterations, time_s, converged and reason (one sentence).
+unless ok), iterations, time_s (the planning time, without reading files or converting
+a map), map_time_s (reading and converting the scene's map; 0 without a map, and 0 when
+an earlier scene of the same run had converted it), converged and reason (one sentence).
+
+--path-resolution M adds points along the path so that no segment is longer than M
+metres (after the optimisation). Default: the map's resolution on map scenes (what
+Nav2's planners return), off (the planned waypoints) on polygon scenes; 0 turns it off.
 
 --plot OUT.png with one scene writes OUT.png; with several scenes it writes
 OUT-<scene>.png for each (the scene file's name without .yaml, next to OUT.png).
@@ -68,13 +79,15 @@ examples:
   python -m cfs_planner plan config/scenes/seed.yaml --obstacle-model circle \\
       --initialization straight --waypoints 10 --plot seed.png
   python -m cfs_planner plan config/scenes/disc_robot.yaml --robot-radius 0.2
+  python -m cfs_planner plan config/scenes/maps/depot.yaml --start 3 2.5 --goal 25 11 \\
+      --plot depot.png
 
 exit status:
   0  every scene planned: each has a collision-free path
   1  some scene has no valid path (its status says why: start_in_collision,
      goal_in_collision, no_path, not_converged, solver_failed)
-  2  a bad scene file or a bad option (one line on stderr names the file or
-     option, the field and the problem); files and options are all checked
+  2  a bad scene file, map file or option (one line on stderr names the file
+     or option, the field and the problem); files and options are all checked
      before any planning"""
 
 TOP_EPILOG = """\
@@ -151,6 +164,14 @@ def add_plan_arguments(parser: argparse.ArgumentParser) -> None:
                             "straight: the seed paper's straight line (default %(default)s)")
     group.add_argument('--robot-radius', type=_non_negative, metavar='R',
                        help='radius of the disc robot in metres (overrides the files)')
+    group.add_argument('--start', type=_number, nargs=2, metavar=('X', 'Y'),
+                       help='start position in metres (overrides the files)')
+    group.add_argument('--goal', type=_number, nargs=2, metavar=('X', 'Y'),
+                       help='goal position in metres (overrides the files)')
+    group.add_argument('--path-resolution', type=_non_negative, metavar='M',
+                       help='longest segment of the returned path in metres, points '
+                            "added after the optimisation; 0: off (default: the map's "
+                            'resolution on map scenes, off otherwise)')
     group.add_argument('--weight-length', type=_number, default=defaults.weight_length,
                        metavar='A', help='weight of the squared segment lengths, > 0 '
                                          '(default %(default)s)')
@@ -198,7 +219,8 @@ def config_from_args(args) -> PlannerConfig:
                            obstacle_model=args.obstacle_model,
                            initialization=args.initialization,
                            max_iterations=args.max_iterations, tolerance=args.tolerance,
-                           time_budget=args.time_budget)
+                           time_budget=args.time_budget,
+                           path_resolution=getattr(args, 'path_resolution', None))
     try:
         return config.validate()
     except ValueError as err:
@@ -238,7 +260,7 @@ def _finite_or_none(value):
     return float(value) if value is not None and math.isfinite(value) else None
 
 
-def result_record(scene_path: str, scene, result) -> dict:
+def result_record(scene_path: str, scene, result, map_time_s: float = 0.0) -> dict:
     """Return the JSON object of one plan (the keys --json prints)."""
     return {
         'scene': scene_path,
@@ -248,55 +270,76 @@ def result_record(scene_path: str, scene, result) -> dict:
         'length': _finite_or_none(result.length) if result.ok else None,
         'iterations': int(result.iterations),
         'time_s': float(result.time_s),
+        'map_time_s': float(map_time_s),
         'converged': bool(result.converged),
         'reason': result.reason,
     }
 
 
-def result_line(scene_path: str, result) -> str:
+def result_line(scene_path: str, result, map_time_s: float = 0.0) -> str:
     """Return the human-readable line of one plan."""
     ms = result.time_s * 1e3
     its = f'{result.iterations} iteration{"" if result.iterations == 1 else "s"}'
+    timing = f'{ms:.1f} ms' + (f', map {map_time_s * 1e3:.1f} ms' if map_time_s else '')
     if result.ok:
         return (f'{scene_path}: ok, length {result.length:.3f} m, {len(result.path)} points, '
-                f'{its}, {ms:.1f} ms')
-    return f'{scene_path}: {result.status} ({its}, {ms:.1f} ms): {_one_line(result.reason)}'
+                f'{its}, {timing}')
+    return f'{scene_path}: {result.status} ({its}, {timing}): {_one_line(result.reason)}'
+
+
+def load_scenes(args, maps=None):
+    """Read every scene file (maps through ``maps``, a MapCache); return (files, scenes)."""
+    from cfs_planner.core.maps.layer import MapCache
+    from cfs_planner.core.scene_file import load_scene_file
+
+    maps = MapCache() if maps is None else maps
+    files, scenes = [], []
+    for path in args.scenes:
+        scene_file = load_scene_file(path, maps=maps)
+        files.append(scene_file)
+        scenes.append(scene_file.to_scene(start=args.start, goal=args.goal,
+                                          robot_radius=args.robot_radius))
+    return files, scenes
+
+
+def _scene_config(config: PlannerConfig, scene_file, args) -> PlannerConfig:
+    """Return the configuration of one scene: a map scene's path is as dense as its cells."""
+    if args.path_resolution is not None or scene_file.map_layer is None:
+        return config
+    return replace(config, path_resolution=scene_file.map_layer.grid.resolution).validate()
 
 
 def run_plan(args) -> int:
     """Run the ``plan`` subcommand on parsed arguments; return the exit status."""
-    from cfs_planner.core.scene_file import load_scene
-
     config = config_from_args(args)
     if args.plot:
         _check_plot_target(args.plot)
-    scenes = []
-    for path in args.scenes:
-        scene = load_scene(path)
-        if args.robot_radius is not None:
-            scene = scene.replace(robot_radius=args.robot_radius)
-        scenes.append(scene)
+    files, scenes = load_scenes(args)
     pictures = plot_paths(args.plot, args.scenes) if args.plot else [None] * len(scenes)
 
     from cfs_planner.core.planner import plan  # after the input checks: it is the heavy import
     status = EXIT_OK
-    for path, scene, picture in zip(args.scenes, scenes, pictures):
+    for path, scene_file, scene, picture in zip(args.scenes, files, scenes, pictures):
+        scene_config = _scene_config(config, scene_file, args)
         try:
             # Library chatter (OSQP writes through sys.stdout) must not corrupt --json lines.
             with contextlib.redirect_stdout(sys.stderr):
-                result = plan(scene, config)
+                result = plan(scene, scene_config)
         except SceneError as err:  # anything else is a bug and keeps its traceback
             raise UsageError(f'{path}: {err}') from None
+        map_time = scene_file.map_time_s
         if args.json:
-            print(json.dumps(result_record(path, scene, result), allow_nan=False), flush=True)
+            print(json.dumps(result_record(path, scene, result, map_time), allow_nan=False),
+                  flush=True)
         else:
-            print(result_line(path, result), flush=True)
+            print(result_line(path, result, map_time), flush=True)
         if not result.ok:
             status = EXIT_NO_PATH
         if picture is not None:
             from cfs_planner.plotting import plot_plan
             try:
-                plot_plan(scene, result, out_path=picture, config=config)
+                grid = scene_file.map_layer.grid if scene_file.map_layer is not None else None
+                plot_plan(scene, result, out_path=picture, config=scene_config, grid=grid)
             except (OSError, ValueError) as err:
                 raise UsageError(f'--plot: cannot write {picture}: {err}') from None
             if not args.json:

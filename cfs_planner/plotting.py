@@ -4,7 +4,9 @@ Pictures of plans: the scene, the obstacle model the planner used, the reference
 What the seed's pictures 1 to 6 show, in one figure: the bounds and the original obstacles,
 their convex pieces (``polygon`` model) or enclosing circles (``circle`` model), the robot
 radius as a translucent band along the path (and the obstacles grown by it, dotted), the
-initial reference (dashed) and the resulting path with its waypoints, start and goal.
+initial reference (dashed) and the resulting path with its waypoints, start and goal. A
+scene on an occupancy-grid map draws the map (free white, occupied black, unknown blue-grey)
+under its obstacle polygons.
 Matplotlib only through its object API on the Agg canvas (no pyplot, no display, no global
 state), so it is safe in a node or a thread. No ROS here.
 """
@@ -45,6 +47,7 @@ class Panel:
     model: object = None
     title: Optional[str] = None
     config: Optional[PlannerConfig] = None
+    grid: object = None
 
 
 def _geometry_path(*geoms) -> Optional[Path]:
@@ -90,6 +93,29 @@ def _status_text(result) -> str:
     return ', '.join(parts)
 
 
+UNKNOWN_RGB = (200, 208, 216)
+# Paths with more points than this are drawn without a marker per point (a dense output).
+MAX_MARKED_POINTS = 150
+
+
+def grid_image(grid) -> np.ndarray:
+    """Return an RGB image (rows, cols, 3) of a GridMap, row 0 its lowest y."""
+    data = np.asarray(grid.data)
+    shade = np.clip(255.0 * (1.0 - data / 100.0), 0, 255).astype(np.uint8)
+    rgb = np.repeat(shade[:, :, None], 3, axis=2)
+    rgb[data < 0] = UNKNOWN_RGB
+    return rgb
+
+
+def draw_grid(ax, grid):
+    """Draw a GridMap under the obstacles, in world coordinates."""
+    e = grid.extent
+    ax.imshow(grid_image(grid), origin='lower', extent=(e.min_x, e.max_x, e.min_y, e.max_y),
+              interpolation='nearest', zorder=1.5)
+    return PolygonPatch([[0, 0]], closed=True, facecolor='black', edgecolor='none',
+                        label=f'map {grid.width} x {grid.height} cells of {grid.resolution:g} m')
+
+
 def default_title(scene, result=None, config=None) -> str:
     """Return the title line(s) for a plan: scene, status, length, iterations and time."""
     head = f'{scene.name or "scene"}: {_status_text(result)}'
@@ -103,12 +129,12 @@ def default_title(scene, result=None, config=None) -> str:
 
 
 def draw_plan(ax, scene, result=None, model=None, title=None, config=None, legend=True,
-              previous=None):
+              previous=None, grid=None):
     """
     Draw one plan on a matplotlib Axes; ``result`` None draws the scene alone.
 
     ``previous`` is an earlier plan ((M, 2) points) drawn faintly under this one, to show
-    what a replan changed.
+    what a replan changed. ``grid`` is a GridMap drawn under the obstacles.
     """
     model = _model_for(scene, model, config)
     b = scene.bounds
@@ -128,12 +154,16 @@ def draw_plan(ax, scene, result=None, model=None, title=None, config=None, legen
                                b.max_y - b.min_y - 2 * r, facecolor='none', edgecolor='black',
                                linewidth=0.8, linestyle=':', zorder=2))
 
+    if grid is not None:
+        handles.append(draw_grid(ax, grid))
     if scene.obstacles:
+        # Over a map the polygons are translucent, so that the cells show through.
+        alpha = 0.85 if grid is None else 0.45
         path = _geometry_path(*(ob.polygon for ob in scene.obstacles))
         ax.add_patch(PathPatch(path, facecolor=OBSTACLE_FACE, edgecolor=OBSTACLE_EDGE,
-                               linewidth=1.0, alpha=0.85, zorder=2))
+                               linewidth=1.0 if grid is None else 0.6, alpha=alpha, zorder=2))
         handles.append(PolygonPatch([[0, 0]], closed=True, facecolor=OBSTACLE_FACE,
-                                    edgecolor=OBSTACLE_EDGE, label='obstacles'))
+                                    edgecolor=OBSTACLE_EDGE, alpha=alpha, label='obstacles'))
 
     if r > 0 and scene.obstacles:
         grown = shapely.union_all([ob.polygon for ob in scene.obstacles]).buffer(r, quad_segs=16)
@@ -185,7 +215,8 @@ def draw_plan(ax, scene, result=None, model=None, title=None, config=None, legen
                                        alpha=0.35, zorder=4))
                 handles.append(PolygonPatch([[0, 0]], closed=True, facecolor=BAND, alpha=0.5,
                                             label=f'robot (radius {r:g} m)'))
-        line, = ax.plot(path[:, 0], path[:, 1], color=PATH, linewidth=2.0, marker='o',
+        marker = 'o' if len(path) <= MAX_MARKED_POINTS else None
+        line, = ax.plot(path[:, 0], path[:, 1], color=PATH, linewidth=2.0, marker=marker,
                         markersize=2.8, zorder=5, label=f'path ({len(path)} points)')
         handles.append(line)
     elif r > 0:
@@ -230,17 +261,18 @@ def _save(fig: Figure, out_path, dpi: int):
 
 
 def plot_plan(scene, result=None, model=None, out_path=None, title=None, config=None,
-              dpi: int = 120, previous=None) -> Figure:
+              dpi: int = 120, previous=None, grid=None) -> Figure:
     """
     Draw one plan; write it to ``out_path`` (PNG, SVG or PDF by extension) when given.
 
     ``model`` is the ObstacleModel to draw; when None it is built from ``config`` (default
     configuration when that is None too). ``previous``: an earlier plan drawn faintly.
-    Returns the matplotlib Figure.
+    ``grid``: a GridMap drawn under the obstacles. Returns the matplotlib Figure.
     """
     fig = Figure(figsize=_panel_size(scene), layout='constrained')
     FigureCanvasAgg(fig)
-    draw_plan(fig.add_subplot(), scene, result, model, title, config, previous=previous)
+    draw_plan(fig.add_subplot(), scene, result, model, title, config, previous=previous,
+              grid=grid)
     if out_path is not None:
         _save(fig, out_path, dpi)
     return fig
@@ -274,7 +306,8 @@ def plot_plans(panels: Iterable, out_path=None, columns: Optional[int] = None,
     FigureCanvasAgg(fig)
     for k, panel in enumerate(items):
         ax = fig.add_subplot(rows, columns, k + 1)
-        draw_plan(ax, panel.scene, panel.result, panel.model, panel.title, panel.config)
+        draw_plan(ax, panel.scene, panel.result, panel.model, panel.title, panel.config,
+                  grid=panel.grid)
     if title:
         fig.suptitle(title, fontsize=12)
     if out_path is not None:

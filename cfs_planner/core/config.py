@@ -28,6 +28,10 @@ class PlannerConfig:
     time_budget: Optional[float] = None  # seconds; None means no budget
     safety_margin: float = 1e-3        # planned clearance beyond the radius (absorbs QP tolerance)
     circle_max_edge: float = math.sqrt(2.0) / 2.0  # the seed's piece size for the circle model
+    # Metres: the returned path gets points added along its segments, after the CFS loop,
+    # so that no segment is longer. None (or 0): the waypoints as planned. The node and the
+    # command line on map scenes default to a map cell (0.05 m), as Nav2's planners return.
+    path_resolution: Optional[float] = None
 
     def validate(self) -> 'PlannerConfig':
         """Raise ValueError naming the field and the problem; return self when valid."""
@@ -59,6 +63,13 @@ class PlannerConfig:
                 or not math.isfinite(self.time_budget) or self.time_budget <= 0):
             raise ValueError(
                 f'time_budget: must be a number > 0 or None, got {self.time_budget!r}')
+        if self.path_resolution is not None and (
+                isinstance(self.path_resolution, bool)
+                or not isinstance(self.path_resolution, (int, float))
+                or not math.isfinite(self.path_resolution)
+                or not (self.path_resolution == 0 or self.path_resolution >= 1e-3)):
+            raise ValueError(f'path_resolution: must be None, 0 (off) or a number >= 0.001 '
+                             f'(metres), got {self.path_resolution!r}')
         return self
 
     @classmethod

@@ -26,6 +26,7 @@ from cfs_planner.core.collision import CollisionChecker
 from cfs_planner.core.config import PlannerConfig
 from cfs_planner.core.feasible_set import point_halfplanes, segment_halfplanes
 from cfs_planner.core.obstacle_model import build_obstacle_model
+from cfs_planner.core.path_density import densify
 from cfs_planner.core.qp import path_objective, POOL
 from cfs_planner.core.result import PlanResult, Status
 import numpy as np
@@ -200,6 +201,8 @@ class Planner:
         if max_iterations is not None:
             loop.max_iterations = max_iterations
         result = loop.run()
+        if result.ok and self.config.path_resolution:   # after the loop: not in the QP
+            result.path = densify(result.path, self.config.path_resolution)
         result.time_s = time.perf_counter() - t0
         return result
 

@@ -4,13 +4,22 @@ Scene files: the YAML form of a planning problem shared by tests, command line a
 The format::
 
     frame_id: map                                # optional, default 'map'
-    bounds: {min: [0.0, 0.0], max: [10.0, 6.0]}  # required
+    map: ../maps/depot.yaml                      # optional: a map_server map (see below)
+    allow_unknown: false                         # optional, with map: unknown cells free?
+    bounds: {min: [0.0, 0.0], max: [10.0, 6.0]}  # required without map
     start: [0.0, 0.0]                            # required by load_scene
     goal: [10.0, 0.0]                            # required by load_scene
     robot_radius: 0.0                            # optional, default 0
     name: seed                                   # optional, default the file's stem
     obstacles:                                   # optional, default none
       - {id: 1, points: [[2, 0], [3, 4], [4, 4], [5, 0]]}   # id optional: index + 1
+
+``map`` names a map_server YAML, relative to the scene file's folder. Its blocked cells
+(occupied, and unknown unless ``allow_unknown``) become obstacles (see
+:mod:`cfs_planner.core.maps`), numbered after the largest id of the file's own
+``obstacles``, which add to them; ``bounds`` defaults to the map's extent. A map is read
+through a :class:`~cfs_planner.core.maps.layer.MapCache` when one is given, so that
+several scenes on one map convert it once.
 
 :func:`load_scene_file` reads a file where start, goal and radius are optional (the node's
 static map); :func:`load_scene` requires start and goal and returns a validated
@@ -20,7 +29,7 @@ static map); :func:`load_scene` requires start and goal and returns a validated
 are usually typos), and so are duplicate keys.
 No ROS here.
 """
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 import difflib
 import json
 import math
@@ -28,17 +37,26 @@ import os
 import re
 from typing import Any, Mapping, Optional, Tuple
 
+from cfs_planner.core.maps.layer import MapCache, MapLayer
 from cfs_planner.core.scene import Bounds, make_obstacle, Obstacle, Point, Scene, SceneError
 from cfs_planner.core.yaml_file import load_yaml_text, one_line, read_yaml
 
-TOP_KEYS = ('frame_id', 'bounds', 'start', 'goal', 'robot_radius', 'name', 'obstacles')
+TOP_KEYS = ('frame_id', 'map', 'allow_unknown', 'bounds', 'start', 'goal', 'robot_radius',
+            'name', 'obstacles')
 BOUNDS_KEYS = ('min', 'max')
 OBSTACLE_KEYS = ('id', 'points')
 
 
 @dataclass(frozen=True)
 class SceneFile:
-    """What a scene file holds; start, goal, radius and frame are None when absent."""
+    """
+    What a scene file holds; start, goal, radius and frame are None when absent.
+
+    ``obstacles`` are the file's own polygons; with a ``map``, ``map_file`` is its path,
+    ``map_layer`` the grid and its polygons, ``map_obstacles`` those polygons as Obstacles
+    (ids after the own ones) and ``map_time_s`` the seconds spent reading and converting
+    the map for this file (0 when a cache had it).
+    """
 
     source: str
     bounds: Bounds
@@ -48,6 +66,16 @@ class SceneFile:
     robot_radius: Optional[float] = None
     frame_id: Optional[str] = None
     name: Optional[str] = None
+    map_file: Optional[str] = None
+    allow_unknown: bool = False
+    map_layer: Optional[MapLayer] = field(default=None, compare=False)
+    map_obstacles: Tuple[Obstacle, ...] = field(default=(), compare=False)
+    map_time_s: float = field(default=0.0, compare=False)
+
+    @property
+    def all_obstacles(self) -> Tuple[Obstacle, ...]:
+        """Return the map's obstacles, then the file's own."""
+        return self.map_obstacles + self.obstacles
 
     def to_scene(self, start=None, goal=None, robot_radius=None) -> Scene:
         """Build a validated Scene; arguments override the file's start, goal and radius."""
@@ -59,7 +87,7 @@ class SceneFile:
                                  f'(expected {what}: [x, y])')
         radius = self.robot_radius if robot_radius is None else robot_radius
         try:
-            return Scene(self.bounds, start, goal, self.obstacles,
+            return Scene(self.bounds, start, goal, self.all_obstacles,
                          0.0 if radius is None else radius,
                          self.frame_id or 'map', self.name)
         except SceneError as err:
@@ -81,8 +109,10 @@ def _short(value) -> str:
 class _Reader:
     """Checks one parsed document, naming fields relative to the file."""
 
-    def __init__(self, source: str):
+    def __init__(self, source: str, folder: str = '.', maps: Optional[MapCache] = None):
         self.source = source
+        self.folder = folder
+        self.maps = maps
 
     def error(self, where: str, problem: str) -> SceneError:
         return SceneError(one_line(f'{self.source}: {where}: {problem}' if where
@@ -159,12 +189,41 @@ class _Reader:
             problem = re.sub(r'^obstacle -?\d+: ', '', text)
             raise self.error(f'{where}.points (id {oid})', problem) from None
 
+    def map_layer(self, data):
+        """Return (map path, allow_unknown, layer, seconds), or Nones without ``map``."""
+        value = data.get('map')
+        allow = data.get('allow_unknown')
+        if allow is not None and not isinstance(allow, bool):
+            raise self.error('allow_unknown', f'expected true or false, got '
+                                              f'{_type_name(allow)} {_short(allow)}')
+        if value is None:
+            if allow is not None:
+                raise self.error('allow_unknown', 'only means something with map')
+            return None, False, None, 0.0
+        if not isinstance(value, str) or not value.strip():
+            raise self.error('map', f'expected the path of a map_server YAML, got '
+                                    f'{_type_name(value)} {_short(value)}')
+        path = os.path.normpath(os.path.join(self.folder, os.path.expanduser(value)))
+        if not os.path.isfile(path):
+            why = 'is a directory' if os.path.isdir(path) else 'no such file'
+            raise self.error('map', f'{path}: {why}')
+        maps = self.maps if self.maps is not None else MapCache(size=1)
+        try:
+            layer, seconds = maps.load(path, allow_unknown=bool(allow))
+        except SceneError as err:
+            raise self.error('map', str(err)) from None
+        return path, bool(allow), layer, seconds
+
     def document(self, data, repair: bool) -> SceneFile:
         data = self.mapping(data, '', TOP_KEYS)
-        if 'bounds' not in data:
+        map_file, allow_unknown, layer, seconds = self.map_layer(data)
+        if 'bounds' in data:
+            bounds = self.bounds(data['bounds'])
+        elif layer is not None:
+            bounds = layer.grid.extent
+        else:
             raise self.error('bounds', 'missing field (expected bounds: '
-                                       '{min: [x, y], max: [x, y]})')
-        bounds = self.bounds(data['bounds'])
+                                       '{min: [x, y], max: [x, y]}, or a map)')
         start = goal = radius = frame = name = None
         if data.get('start') is not None:
             start = self.point(data['start'], 'start')
@@ -201,7 +260,15 @@ class _Reader:
                                  f'id {ob.id} is already used by obstacles[{first_index[ob.id]}]')
             first_index[ob.id] = index
             obstacles.append(ob)
-        return SceneFile(self.source, bounds, tuple(obstacles), start, goal, radius, frame, name)
+        map_obstacles = ()
+        if layer is not None:
+            first = max([ob.id for ob in obstacles if ob.id >= 0], default=0) + 1
+            if first + len(layer.polygons) > 2 ** 31:
+                raise self.error('obstacles', f"ids leave no room below 2**31 for the map's "
+                                              f'{len(layer.polygons)} obstacles')
+            map_obstacles = layer.obstacles(first)
+        return SceneFile(self.source, bounds, tuple(obstacles), start, goal, radius, frame, name,
+                         map_file, allow_unknown, layer, map_obstacles, seconds)
 
 
 def _stem(source: str) -> str:
@@ -209,28 +276,37 @@ def _stem(source: str) -> str:
     return os.path.splitext(base)[0] or base
 
 
-def scene_file_from_dict(data: Any, source: str = '<scene>', repair: bool = False) -> SceneFile:
-    """Check a parsed document (start, goal and radius optional); raise SceneError."""
-    scene_file = _Reader(str(source)).document(data, repair)
+def scene_file_from_dict(data: Any, source: str = '<scene>', repair: bool = False,
+                         folder: Optional[str] = None,
+                         maps: Optional[MapCache] = None) -> SceneFile:
+    """
+    Check a parsed document (start, goal and radius optional); raise SceneError.
+
+    A ``map:`` path is relative to ``folder`` (default: the folder of ``source``).
+    """
+    if folder is None:
+        folder = os.path.dirname(os.path.abspath(str(source)))
+    scene_file = _Reader(str(source), folder, maps).document(data, repair)
     if scene_file.name is None:
-        scene_file = SceneFile(**{**scene_file.__dict__, 'name': _stem(source)})
+        scene_file = replace(scene_file, name=_stem(source))
     return scene_file
 
 
-def scene_from_dict(data: Any, source: str = '<scene>', repair: bool = False) -> Scene:
+def scene_from_dict(data: Any, source: str = '<scene>', repair: bool = False,
+                    folder: Optional[str] = None, maps: Optional[MapCache] = None) -> Scene:
     """Build a validated Scene from a parsed document (start and goal required)."""
-    return scene_file_from_dict(data, source, repair).to_scene()
+    return scene_file_from_dict(data, source, repair, folder, maps).to_scene()
 
 
-def load_scene_file(path, repair: bool = False) -> SceneFile:
+def load_scene_file(path, repair: bool = False, maps: Optional[MapCache] = None) -> SceneFile:
     """Read a scene file where start, goal and radius may be absent (a static map)."""
-    return scene_file_from_dict(
-        read_yaml(path, 'a mapping with bounds, start, goal, obstacles'), str(path), repair)
+    data = read_yaml(path, 'a mapping with bounds (or map), start, goal, obstacles')
+    return scene_file_from_dict(data, str(path), repair, maps=maps)
 
 
-def load_scene(path, repair: bool = False) -> Scene:
+def load_scene(path, repair: bool = False, maps: Optional[MapCache] = None) -> Scene:
     """Read a scene file into a validated Scene (start and goal required)."""
-    return load_scene_file(path, repair).to_scene()
+    return load_scene_file(path, repair, maps).to_scene()
 
 
 def _ring(ob: Obstacle):

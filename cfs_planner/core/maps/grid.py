@@ -106,7 +106,7 @@ class GridMap:
         if values.ndim != 1 or values.size != w * h:
             raise SceneError(f'{source}: data has {values.size} values, expected width x '
                              f'height = {w} x {h} = {w * h}')
-        if values.dtype.kind not in 'iub':
+        if values.dtype.kind not in 'iu':
             # A ROS message gives array('b') or a list of ints; anything else is suspect.
             raise SceneError(f'{source}: data must be integers, got {values.dtype}')
         return cls(values.reshape(h, w), resolution, _origin_xy(origin, source), source)

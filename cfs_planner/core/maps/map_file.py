@@ -145,8 +145,8 @@ def _cells(pixels, has_alpha, top, mode, negate, occupied, free) -> np.ndarray:
     return cells
 
 
-def map_from_dict(data: Any, source: str = '<map>', folder: str = '.') -> GridMap:
-    """Build a GridMap from a parsed map YAML; ``image`` is relative to ``folder``."""
+def _read(data: Any, source: str, folder: str):
+    """Return (GridMap, image path) from a parsed map YAML."""
     if not isinstance(data, dict):
         raise SceneError(f'{source}: expected a map_server map (a mapping with '
                          f'{", ".join(REQUIRED_KEYS)}), got {type(data).__name__}')
@@ -170,12 +170,22 @@ def map_from_dict(data: Any, source: str = '<map>', folder: str = '.') -> GridMa
     pixels, has_alpha, top = _read_image(path, source)
     cells = _cells(pixels, has_alpha, top, mode, negate, occupied, free)
     # The image's top row is the highest y: the grid's row 0 is the image's last row.
-    return GridMap(cells[::-1], resolution, origin, source)
+    return GridMap(cells[::-1], resolution, origin, source), path
+
+
+def map_from_dict(data: Any, source: str = '<map>', folder: str = '.') -> GridMap:
+    """Build a GridMap from a parsed map YAML; ``image`` is relative to ``folder``."""
+    return _read(data, source, folder)[0]
+
+
+def load_map_and_image(yaml_path):
+    """Read a map_server YAML and its image: return (GridMap, the image's path)."""
+    source = str(yaml_path)
+    data = read_yaml(yaml_path, 'a map_server map: image, resolution, origin, '
+                                'occupied_thresh, free_thresh')
+    return _read(data, source, os.path.dirname(os.path.abspath(source)))
 
 
 def load_map(yaml_path) -> GridMap:
     """Read a map_server YAML and its image into a GridMap; raise SceneError on any problem."""
-    source = str(yaml_path)
-    data = read_yaml(yaml_path, 'a map_server map: image, resolution, origin, '
-                                'occupied_thresh, free_thresh')
-    return map_from_dict(data, source, os.path.dirname(os.path.abspath(source)))
+    return load_map_and_image(yaml_path)[0]

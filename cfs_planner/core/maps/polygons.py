@@ -92,7 +92,9 @@ def blocked_polygons(blocked: np.ndarray, resolution: float = 1.0,
     exact = _exact(points, rings, polygons)
     missed = ~shapely.covers(cover, exact)
     if missed.any():
-        cover[missed] = shapely.union(cover[missed], exact[missed])
+        # The check's cells stop short of cut corners: grow them past those by _EPSILON.
+        cover[missed] = shapely.union(
+            cover[missed], shapely.buffer(exact[missed], _EPSILON, join_style='mitre'))
     ox, oy = (float(v) for v in origin)
     res = float(resolution)
     return shapely.transform(cover, lambda xy: xy * res + (ox, oy))

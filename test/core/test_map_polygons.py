@@ -1,0 +1,142 @@
+"""Grid -> polygons: every blocked cell's square is covered, and not much more than that."""
+import pathlib
+
+from cfs_planner.core.maps.grid import GridMap
+from cfs_planner.core.maps.map_file import load_map
+from cfs_planner.core.maps.polygons import (blocked_polygons, CHAMFER, DEFAULT_TOLERANCE,
+                                            grid_obstacles)
+import numpy as np
+import pytest
+import shapely
+
+ROOT = pathlib.Path(__file__).resolve().parents[2]
+MAPS = ROOT / 'maps'
+
+
+def cell_boxes(blocked, resolution=1.0, origin=(0.0, 0.0)):
+    """Return the oracle: each blocked cell as its exact square, straight from the indices."""
+    rows, cols = np.nonzero(blocked)
+    ox, oy = origin
+    return shapely.box(ox + cols * resolution, oy + rows * resolution,
+                       ox + (cols + 1) * resolution, oy + (rows + 1) * resolution)
+
+
+def assert_covers_and_stays_close(polygons, blocked, resolution=1.0, origin=(0.0, 0.0),
+                                  tolerance=DEFAULT_TOLERANCE):
+    boxes = cell_boxes(blocked, resolution, origin)
+    assert all(p.is_valid and not p.is_empty for p in polygons)
+    union = shapely.union_all(polygons)
+    shapely.prepare(union)
+    uncovered = ~shapely.covers(union, boxes)
+    assert not uncovered.any(), f'{uncovered.sum()} blocked cells not covered, e.g. ' \
+                                f'{boxes[uncovered][0]}'
+    # Every boundary point lies within the promised growth of some blocked cell.
+    reach = (CHAMFER + 2 * tolerance) * resolution
+    step = resolution / 4
+    probes = shapely.get_coordinates(shapely.segmentize(shapely.boundary(union), step))
+    tree = shapely.STRtree(boxes)
+    near = tree.query(shapely.points(probes), predicate='dwithin', distance=reach + step)
+    far = np.setdiff1d(np.arange(len(probes)), near[0])
+    assert len(far) == 0, f'{len(far)} boundary points beyond {reach} of any blocked cell, ' \
+                          f'e.g. {probes[far[0]]}'
+
+
+@pytest.mark.parametrize('seed', range(12))
+def test_random_grids_are_covered(seed):
+    rng = np.random.default_rng(seed)
+    shape = tuple(rng.integers(1, 40, size=2))
+    density = [0.05, 0.3, 0.5, 0.8][seed % 4]
+    blocked = rng.random(shape) < density
+    if not blocked.any():
+        blocked[0, 0] = True
+    polygons = blocked_polygons(blocked)
+    assert_covers_and_stays_close(polygons, blocked)
+
+
+@pytest.mark.parametrize('tolerance', [0.0, 0.25, 1.0, 2.0])
+def test_other_tolerances_cover_too(tolerance):
+    rng = np.random.default_rng(7)
+    blocked = rng.random((30, 25)) < 0.35
+    assert_covers_and_stays_close(blocked_polygons(blocked, tolerance=tolerance), blocked,
+                                  tolerance=tolerance)
+
+
+def test_cells_touching_only_at_corners_are_covered():
+    blocked = (np.indices((9, 9)).sum(axis=0) % 2) == 0   # a checkerboard: saddles only
+    assert_covers_and_stays_close(blocked_polygons(blocked), blocked)
+
+
+def test_world_coordinates_follow_origin_and_resolution():
+    blocked = np.zeros((5, 6), dtype=bool)
+    blocked[2, 3] = True           # row 2 (y from 5.5 to 5.75), column 3 (x from -0.25 to 0)
+    polygons = blocked_polygons(blocked, 0.25, (-1.0, 5.0))
+    assert len(polygons) == 1
+    assert polygons[0].covers(shapely.box(-0.25, 5.5, 0.0, 5.75))
+    assert not polygons[0].intersects(shapely.Point(-0.6, 5.6))
+    assert_covers_and_stays_close(polygons, blocked, 0.25, (-1.0, 5.0))
+
+
+def test_an_outer_wall_is_one_polygon_with_a_hole():
+    blocked = np.zeros((20, 30), dtype=bool)
+    blocked[[0, -1], :] = True
+    blocked[:, [0, -1]] = True
+    blocked[8:12, 10:14] = True     # a pillar inside
+    obstacles = grid_obstacles(GridMap(np.where(blocked, 100, 0), 0.1))
+    walls = [ob for ob in obstacles if ob.polygon.geom_type == 'Polygon'
+             and len(ob.polygon.interiors) == 1]
+    assert len(obstacles) == 2 and len(walls) == 1
+    hole = shapely.Polygon(walls[0].polygon.interiors[0])
+    # The free room is 2.8 m x 1.8 m; the hole keeps it less at most the growth per side.
+    grow = (CHAMFER + 2 * DEFAULT_TOLERANCE) * 0.1
+    assert hole.area >= (2.8 - 2 * grow) * (1.8 - 2 * grow)
+    assert hole.contains(shapely.Point(0.5, 0.5))
+    assert_covers_and_stays_close([ob.polygon for ob in obstacles], blocked, 0.1)
+
+
+def test_empty_and_full_grids():
+    assert grid_obstacles(GridMap(np.zeros((4, 4), dtype=np.int8), 1.0)) == ()
+    full = grid_obstacles(GridMap(np.full((4, 5), 100, dtype=np.int8), 0.5, (1.0, 1.0)))
+    assert len(full) == 1 and full[0].polygon.covers(shapely.box(1.0, 1.0, 3.5, 3.0))
+
+
+def test_unknown_cells_block_unless_allowed_and_ids_count_from_first_id():
+    data = np.zeros((10, 10), dtype=np.int8)
+    data[2:4, 2:4] = -1
+    data[6:8, 6:8] = 100
+    data[6:8, 1:3] = 60           # below the threshold of 65
+    grid = GridMap(data, 1.0)
+    strict = grid_obstacles(grid, first_id=500)
+    assert [ob.id for ob in strict] == [500, 501]
+    lenient = grid_obstacles(grid, allow_unknown=True)
+    assert [ob.id for ob in lenient] == [1]
+    assert lenient[0].polygon.covers(shapely.box(6, 6, 8, 8))
+    assert not lenient[0].polygon.intersects(shapely.Point(3, 3))
+    low = grid_obstacles(grid, occupied_threshold=50, allow_unknown=True)
+    assert len(low) == 2
+
+
+@pytest.mark.parametrize('name', ['depot', 'tb3_sandbox', 'smoothers_world'])
+def test_shipped_maps_are_covered_with_hundreds_of_vertices_not_every_corner(name):
+    grid = load_map(MAPS / f'{name}.yaml')
+    blocked = (grid.data >= 65) | (grid.data == -1)
+    obstacles = grid_obstacles(grid)
+    polygons = [ob.polygon for ob in obstacles]
+    assert_covers_and_stays_close(polygons, blocked, grid.resolution, grid.origin)
+    vertices = sum(shapely.get_num_coordinates(p) for p in polygons)
+    corners = 4 * blocked.sum()
+    assert 50 <= vertices <= 4000 and vertices < corners / 5, (vertices, corners)
+
+
+def test_a_simplification_that_cuts_into_cells_is_caught_and_repaired(monkeypatch):
+    # The cover check must not trust GEOS: make the simplification shrink polygons by a
+    # whole cell, and the exact cells must still come out covered.
+    simplify = shapely.simplify
+    monkeypatch.setattr(shapely, 'simplify',
+                        lambda geometry, tolerance, **kw: shapely.buffer(
+                            simplify(geometry, tolerance, **kw), -1.5, join_style='mitre'))
+    rng = np.random.default_rng(11)
+    blocked = rng.random((25, 25)) < 0.4
+    polygons = blocked_polygons(blocked)
+    boxes = cell_boxes(blocked)
+    union = shapely.union_all(polygons)
+    assert shapely.covers(union, boxes).all()
