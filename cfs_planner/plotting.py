@@ -134,9 +134,10 @@ def draw_plan(ax, scene, result=None, model=None, title=None, config=None, legen
     Draw one plan on a matplotlib Axes; ``result`` None draws the scene alone.
 
     ``previous`` is an earlier plan ((M, 2) points) drawn faintly under this one, to show
-    what a replan changed. ``grid`` is a GridMap drawn under the obstacles.
+    what a replan changed. ``grid`` is a GridMap drawn under the obstacles; over a map the
+    convex pieces (hundreds) are drawn only when ``model`` is given.
     """
-    model = _model_for(scene, model, config)
+    model = _model_for(scene, model, config) if grid is None else model
     b = scene.bounds
     r = float(scene.robot_radius)
     handles = []

@@ -226,3 +226,109 @@ def test_json_record_of_a_failed_plan(tmp_path, capsys):
     record = json.loads(capsys.readouterr().out)
     assert record['status'] == 'no_path' and record['path'] == []
     assert record['length'] is None and record['reason'] and record['name'] == 'enclosed'
+
+
+# ---- map scenes -------------------------------------------------------------------------
+
+MAP_SCENES = ROOT / 'config' / 'scenes' / 'maps'
+MAPS = ROOT / 'maps'
+
+
+def exact_cells(map_name, allow_unknown=False):
+    """Return a shipped map's blocked cells as exact squares (read with Pillow, not the code)."""
+    import numpy as np
+    from PIL import Image
+    info = yaml.safe_load((MAPS / f'{map_name}.yaml').read_text())
+    pixels = np.asarray(Image.open(MAPS / info['image']), dtype=float)
+    p = pixels / 255 if info.get('negate') else 1 - pixels / 255
+    occupied = p > info['occupied_thresh']
+    unknown = ~occupied & (p >= info['free_thresh'])
+    blocked = (occupied | (unknown & (not allow_unknown)))[::-1]   # the image's top: high y
+    rows, cols = np.nonzero(blocked)
+    res = info['resolution']
+    ox, oy = info['origin'][:2]
+    return shapely.box(ox + cols * res, oy + rows * res, ox + (cols + 1) * res,
+                       oy + (rows + 1) * res), (ox, oy, ox + blocked.shape[1] * res,
+                                                oy + blocked.shape[0] * res)
+
+
+def assert_valid_on_map(path, map_name, radius):
+    cells, (x0, y0, x1, y1) = exact_cells(map_name)
+    line = LineString(path)
+    near = shapely.STRtree(cells).query(line, predicate='dwithin', distance=radius - 1e-3)
+    assert len(near) == 0, f'{len(near)} blocked cells within the radius'
+    assert shapely.box(x0 + radius - 1e-3, y0 + radius - 1e-3, x1 - radius + 1e-3,
+                       y1 - radius + 1e-3).covers(line)
+
+
+def segment_lengths(path):
+    return [LineString(path[k:k + 2]).length for k in range(len(path) - 1)]
+
+
+def test_map_scenes_plan_valid_on_the_exact_cells_and_convert_each_map_once(capsys):
+    scenes = [MAP_SCENES / 'depot.yaml', MAP_SCENES / 'tb3_sandbox.yaml',
+              MAP_SCENES / 'depot_boxes.yaml']
+    assert cli.main(['plan', *map(str, scenes), '--json']) == 0
+    records = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
+    assert [r['status'] for r in records] == ['ok'] * 3
+    depot, sandbox, boxes = records
+    assert_valid_on_map(depot['path'], 'depot', 0.2)
+    assert_valid_on_map(sandbox['path'], 'tb3_sandbox', 0.2)
+    assert_valid_on_map(boxes['path'], 'depot', 0.2)
+    # The boxes of depot_boxes.yaml (its own polygons) are avoided too.
+    own = [shapely.Polygon(o['points']) for o in
+           yaml.safe_load((MAP_SCENES / 'depot_boxes.yaml').read_text())['obstacles']]
+    assert all(LineString(boxes['path']).distance(box) >= 0.2 - 1e-3 for box in own)
+    assert boxes['length'] > depot['length']
+    # Reading and converting: paid by the first scene on each map, not by the third.
+    assert depot['map_time_s'] > 0 and sandbox['map_time_s'] > 0
+    assert boxes['map_time_s'] == 0.0
+    for record in records:
+        assert record['time_s'] > 0
+        # The default density on a map scene is the map's resolution (0.05 m).
+        assert max(segment_lengths(record['path'])) <= 0.05 + 1e-9
+
+
+def test_start_and_goal_options_query_pairs_on_a_map(capsys):
+    assert cli.main(['plan', str(MAP_SCENES / 'depot.yaml'), '--start', '1', '1', '--goal',
+                     '29', '14', '--json']) == 0
+    record = json.loads(capsys.readouterr().out)
+    assert record['status'] == 'ok'
+    assert record['path'][0] == [1.0, 1.0] and record['path'][-1] == [29.0, 14.0]
+    assert_valid_on_map(record['path'], 'depot', 0.2)
+
+
+def test_start_option_outside_the_map_exits_2(capsys):
+    assert cli.main(['plan', str(MAP_SCENES / 'depot.yaml'), '--start', '-5', '1']) == 2
+    err = capsys.readouterr().err
+    assert 'depot.yaml' in err and 'start' in err and 'outside' in err
+    assert len(err.splitlines()) == 1
+
+
+def test_path_resolution_option(capsys):
+    assert cli.main(['plan', str(MAP_SCENES / 'tb3_sandbox.yaml'), str(SEED),
+                     '--path-resolution', '0.03', '--json']) == 0
+    sandbox, seed = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
+    for record in (sandbox, seed):
+        lengths = segment_lengths(record['path'])
+        assert max(lengths) <= 0.03 + 1e-9 and len(lengths) > record['length'] / 0.03 - 1
+    assert seed['map_time_s'] == 0.0
+    assert cli.main(['plan', str(MAP_SCENES / 'tb3_sandbox.yaml'), '--path-resolution', '0',
+                     '--json']) == 0
+    sparse = json.loads(capsys.readouterr().out)
+    assert len(sparse['path']) == 52   # the planned waypoints only
+    assert sparse['length'] == pytest.approx(sandbox['length'], rel=1e-6)
+
+
+def test_polygon_scenes_keep_their_waypoints_by_default(capsys):
+    assert cli.main(['plan', str(SEED), '--json']) == 0
+    record = json.loads(capsys.readouterr().out)
+    assert len(record['path']) == 52 and record['map_time_s'] == 0.0
+
+
+def test_plot_of_a_map_scene_draws_the_map(tmp_path):
+    out = tmp_path / 'sandbox.png'
+    done = run('plan', MAP_SCENES / 'tb3_sandbox.yaml', '--plot', out)
+    assert done.returncode == 0, done.stderr
+    assert out.read_bytes().startswith(PNG_SIGNATURE) and out.stat().st_size > 20000
+    assert 'map' in done.stdout and 'ms' in done.stdout

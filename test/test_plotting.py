@@ -142,3 +142,35 @@ def test_repaired_and_holed_obstacles_are_drawn_as_they_are():
     assert is_white(3.0, 2.3)                                   # between them
     assert not is_white(6.5, 2.5)                               # the ring
     assert is_white(7.5, 2.5)                                   # its hole
+
+
+def test_a_map_is_drawn_under_the_obstacles_the_right_way_up(tmp_path):
+    from cfs_planner.core.maps.grid import GridMap
+    from cfs_planner.plotting import grid_image, UNKNOWN_RGB
+    # Row 0 (lowest y) holds an occupied and an unknown cell; row 1 is free.
+    grid = GridMap(np.array([[100, -1, 0], [0, 0, 50]], dtype=np.int8), 1.0, (2.0, 1.0))
+    rgb = grid_image(grid)
+    assert rgb[0, 0].tolist() == [0, 0, 0] and rgb[0, 1].tolist() == list(UNKNOWN_RGB)
+    assert rgb[1, 0].tolist() == [255, 255, 255] and 120 <= rgb[1, 2, 0] <= 135
+    scene = Scene(grid.extent, (4.5, 2.5), (2.5, 2.5), (), 0.0)
+    out = tmp_path / 'map.png'
+    fig = plot_plan(scene, None, grid=grid, out_path=out, dpi=40)
+    images = fig.axes[0].get_images()
+    assert len(images) == 1
+    image = images[0]
+    assert image.origin == 'lower'   # image row 0 drawn at the bottom: the lowest y
+    assert list(image.get_extent()) == [2.0, 5.0, 1.0, 3.0]
+    np.testing.assert_array_equal(image.get_array(), rgb)
+    assert 'map 3 x 2 cells of 1 m' in labels(fig)
+    assert png_size(out)[0] > 100
+
+
+def test_a_dense_path_is_drawn_as_a_line_without_a_marker_per_point():
+    scene = load_scene(SCENES / 'seed.yaml')
+    dense = np.linspace([0.0, 0.0], [10.0, 0.0], 400)
+    fig = plot_plan(scene, seed_result(path=dense))
+    line = [ln for ln in fig.axes[0].get_lines() if ln.get_label() == 'path (400 points)'][0]
+    assert line.get_marker() in (None, 'None', '')
+    sparse = plot_plan(scene, seed_result())
+    line = [ln for ln in sparse.axes[0].get_lines() if ln.get_label() == 'path (5 points)'][0]
+    assert line.get_marker() == 'o'

@@ -197,3 +197,90 @@ def test_the_process_prints_no_traceback_for_a_bad_file_or_option(tmp_path):
         assert done.returncode == 2 and done.stdout == ''
         assert len(done.stderr.splitlines()) == 1 and 'Traceback' not in done.stderr
         assert all(w in done.stderr for w in words), done.stderr
+
+
+# ---- bad map files ----------------------------------------------------------------------
+
+MAP_KEYS = {'image': 'm.pgm', 'resolution': 0.5, 'origin': [0.0, 0.0, 0.0], 'negate': 0,
+            'occupied_thresh': 0.65, 'free_thresh': 0.25}
+
+
+def map_yaml(**changes):
+    keys = dict(MAP_KEYS)
+    for key, value in changes.items():
+        if value is KeyError:
+            del keys[key]
+        else:
+            keys[key] = value
+    return yaml.safe_dump(keys)
+
+
+def pgm(rows=8, cols=8):
+    return f'P5\n{cols} {rows}\n255\n'.encode() + bytes([254] * (rows * cols))
+
+
+BAD_MAPS = {
+    'image missing': ({'map.yaml': map_yaml(image='gone.pgm')}, ['gone.pgm', 'no such file']),
+    'image not an image': ({'map.yaml': map_yaml(), 'm.pgm': b'hello, not a picture\n'},
+                           ['m.pgm', 'not an image']),
+    'image truncated': ({'map.yaml': map_yaml(), 'm.pgm': pgm()[:-20]},
+                        ['m.pgm', 'cannot read the image']),
+    'resolution missing': ({'map.yaml': map_yaml(resolution=KeyError)},
+                           ['resolution', 'missing']),
+    'resolution zero': ({'map.yaml': map_yaml(resolution=0)}, ['resolution', '> 0']),
+    'resolution not a number': ({'map.yaml': map_yaml(resolution='fine')},
+                                ['resolution', 'expected a number']),
+    'thresholds the wrong way': ({'map.yaml': map_yaml(occupied_thresh=0.2, free_thresh=0.3)},
+                                 ['occupied_thresh', 'above', 'free_thresh']),
+    'origin of two numbers': ({'map.yaml': map_yaml(origin=[0.0, 0.0])},
+                              ['origin', 'three numbers']),
+    'map not yaml': ({'map.yaml': 'image: [m.pgm\nresolution: 0.5\n'}, ['not valid YAML']),
+    'map path that does not exist': ({}, ['map:', 'map.yaml', 'no such file']),
+}
+
+
+@pytest.mark.parametrize('files, words', BAD_MAPS.values(), ids=BAD_MAPS)
+def test_a_bad_map_file_exits_2_with_one_line_naming_scene_map_and_problem(
+        tmp_path, capsys, files, words):
+    if 'm.pgm' not in files:
+        (tmp_path / 'm.pgm').write_bytes(pgm())
+    for name, content in files.items():
+        write(tmp_path, content, name)
+    good = write(tmp_path, GOOD, 'good.yaml')
+    scene = write(tmp_path, 'map: map.yaml\nstart: [1, 1]\ngoal: [3, 3]\n', 'scene.yaml')
+    code, out, err = run_main(capsys, good, scene, '--json')
+    assert_one_line_refusal(code, out, err, str(scene), *words)
+    if files:
+        assert 'map.yaml' in err
+
+
+def test_a_good_map_scene_next_to_the_bad_ones_plans(tmp_path, capsys):
+    (tmp_path / 'm.pgm').write_bytes(pgm())
+    write(tmp_path, map_yaml(), 'map.yaml')
+    scene = write(tmp_path, 'map: map.yaml\nstart: [1, 1]\ngoal: [3, 3]\n', 'scene.yaml')
+    code, out, err = run_main(capsys, scene, '--json')
+    assert code == 0, err
+    record = json.loads(out)
+    assert record['status'] == 'ok' and record['path'][-1] == [3.0, 3.0]
+
+
+def test_a_bad_map_in_a_process_prints_no_traceback(tmp_path):
+    write(tmp_path, map_yaml(resolution=-1), 'map.yaml')
+    (tmp_path / 'm.pgm').write_bytes(pgm())
+    scene = write(tmp_path, 'map: map.yaml\nstart: [1, 1]\ngoal: [3, 3]\n', 'scene.yaml')
+    done = subprocess.run([sys.executable, '-m', 'cfs_planner', 'plan', str(scene)],
+                          cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2 and done.stdout == ''
+    assert len(done.stderr.splitlines()) == 1 and 'Traceback' not in done.stderr
+    assert 'scene.yaml' in done.stderr and 'resolution' in done.stderr
+
+
+@pytest.mark.parametrize('args, option', [
+    (['--start', '1'], '--start'),
+    (['--goal', 'a', 'b'], '--goal'),
+    (['--path-resolution', '-1'], '--path-resolution'),
+    (['--path-resolution', '1e-5'], '--path-resolution'),
+])
+def test_bad_map_options_exit_2_naming_them(capsys, args, option):
+    code, out, err = run_main(capsys, SEED, *args)
+    assert_one_line_refusal(code, out, err, option)

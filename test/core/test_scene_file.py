@@ -251,3 +251,134 @@ def test_unreadable_files(tmp_path):
     binary.write_bytes(b'\xff\xfe\x00\x01')
     with pytest.raises(SceneError, match='not a text file'):
         load_scene(binary)
+
+
+# ---- scene files on occupancy-grid maps --------------------------------------------------
+
+MAP_SCENES = ROOT / 'config' / 'scenes' / 'maps'
+
+
+def tiny_map(folder, name='room', rows=None, **keys):
+    """Write a small map: an image (top row first), 0.5 m cells, origin (1, 2)."""
+    import numpy as np
+    from PIL import Image
+    folder.mkdir(parents=True, exist_ok=True)
+    pixels = rows if rows is not None else [
+        [0, 0, 0, 0, 0, 0],
+        [0, 254, 254, 254, 205, 0],
+        [0, 254, 0, 254, 205, 0],
+        [0, 254, 254, 254, 254, 0],
+        [0, 0, 0, 0, 0, 0],
+    ]
+    Image.fromarray(np.array(pixels, dtype=np.uint8)).save(folder / f'{name}.pgm')
+    values = {'image': f'{name}.pgm', 'resolution': 0.5, 'origin': [1.0, 2.0, 0.0],
+              'negate': 0, 'occupied_thresh': 0.65, 'free_thresh': 0.1}
+    values.update(keys)
+    (folder / f'{name}.yaml').write_text(yaml.safe_dump(values))
+    return folder / f'{name}.yaml'
+
+
+def test_a_map_scene_takes_the_map_extent_and_its_cells_as_obstacles():
+    scene_file = load_scene_file(MAP_SCENES / 'depot.yaml')
+    assert pathlib.Path(scene_file.map_file).samefile(ROOT / 'maps' / 'depot.yaml')
+    grid = scene_file.map_layer.grid
+    assert scene_file.bounds == grid.extent
+    assert scene_file.obstacles == () and len(scene_file.map_obstacles) > 100
+    scene = scene_file.to_scene()
+    assert scene.obstacles == scene_file.map_obstacles and scene.robot_radius == 0.2
+    assert scene.name == 'depot'
+
+
+def test_own_obstacles_add_to_the_map_and_map_ids_follow_them():
+    scene_file = load_scene_file(MAP_SCENES / 'depot_boxes.yaml')
+    own = [ob.id for ob in scene_file.obstacles]
+    assert own == [1, 2]
+    ids = [ob.id for ob in scene_file.to_scene().obstacles]
+    assert sorted(ids) == list(range(1, len(ids) + 1))
+    assert min(ob.id for ob in scene_file.map_obstacles) == 3
+
+
+def test_the_map_path_is_relative_to_the_scene_folder(tmp_path, monkeypatch):
+    tiny_map(tmp_path / 'maps')
+    scenes = tmp_path / 'scenes'
+    scenes.mkdir()
+    (scenes / 's.yaml').write_text('map: ../maps/room.yaml\nstart: [2.0, 3.5]\n'
+                                   'goal: [3.0, 3.5]\n')
+    elsewhere = tmp_path / 'elsewhere'
+    elsewhere.mkdir()
+    monkeypatch.chdir(elsewhere)
+    scene = load_scene(pathlib.Path('..') / 'scenes' / 's.yaml')
+    assert scene.bounds.as_list() == [1.0, 2.0, 4.0, 4.5]
+    # The image's pixel (row 2, col 2) is the lone black cell: grid row 2 (y 3 to 3.5).
+    inner = shapely.box(2.0, 3.0, 2.5, 3.5)
+    assert any(ob.polygon.covers(inner) for ob in scene.obstacles)
+
+
+def test_unknown_cells_are_obstacles_unless_allowed(tmp_path):
+    tiny_map(tmp_path)
+    unknown = shapely.box(3.0, 3.0, 3.5, 4.0)   # image column 4, rows 1-2: grey 205
+    for allow, blocked in ((False, True), (True, False)):
+        (tmp_path / 's.yaml').write_text(f'map: room.yaml\nallow_unknown: {str(allow).lower()}\n'
+                                         'start: [2.0, 2.75]\ngoal: [3.0, 2.75]\n')
+        scene = load_scene(tmp_path / 's.yaml')
+        covered = shapely.union_all([ob.polygon for ob in scene.obstacles]).covers(unknown)
+        assert covered == blocked, allow
+
+
+def test_bounds_given_with_a_map_win(tmp_path):
+    tiny_map(tmp_path)
+    (tmp_path / 's.yaml').write_text('map: room.yaml\nbounds: {min: [0, 0], max: [9, 9]}\n'
+                                     'start: [2.0, 2.75]\ngoal: [8.0, 8.0]\n')
+    assert load_scene(tmp_path / 's.yaml').bounds.as_list() == [0.0, 0.0, 9.0, 9.0]
+
+
+BAD_MAP_SCENES = {
+    'map missing': ('map: nowhere.yaml\n', ['map:', 'nowhere.yaml', 'no such file']),
+    'map a folder': ('map: sub\n', ['map:', 'is a directory']),
+    'map a number': ('map: 3\n', ['map:', 'expected the path']),
+    'allow_unknown a string': ('map: room.yaml\nallow_unknown: maybe\n',
+                               ['allow_unknown', 'true or false']),
+    'allow_unknown without map': ('bounds: {min: [0, 0], max: [1, 1]}\nallow_unknown: true\n',
+                                  ['allow_unknown', 'only', 'map']),
+    'start outside the map': ('map: room.yaml\nstart: [0.5, 3]\ngoal: [2, 3]\n',
+                              ['start', 'outside the bounds']),
+    'no map and no bounds': ('start: [0.5, 3]\ngoal: [2, 3]\n', ['bounds', 'missing', 'map']),
+    'map with a bad resolution': ('map: bad.yaml\n', ['s.yaml: map:', 'bad.yaml: resolution']),
+}
+
+
+@pytest.mark.parametrize('text,words', BAD_MAP_SCENES.values(), ids=BAD_MAP_SCENES)
+def test_bad_map_scenes_name_the_scene_the_map_and_the_problem(tmp_path, text, words):
+    tiny_map(tmp_path)
+    tiny_map(tmp_path, 'bad', resolution='fine')
+    (tmp_path / 'sub').mkdir()
+    (tmp_path / 's.yaml').write_text(text)
+    with pytest.raises(SceneError) as info:
+        load_scene_file(tmp_path / 's.yaml')
+    message = str(info.value)
+    assert message.startswith(str(tmp_path / 's.yaml')) and '\n' not in message
+    for word in words:
+        assert word in message, message
+
+
+def test_a_map_cache_converts_a_map_once_until_the_file_changes(tmp_path):
+    import os
+    from cfs_planner.core.maps.layer import MapCache
+    map_path = tiny_map(tmp_path)
+    for name in ('a', 'b'):
+        (tmp_path / f'{name}.yaml').write_text('map: room.yaml\n')
+    cache = MapCache()
+    first = load_scene_file(tmp_path / 'a.yaml', maps=cache)
+    second = load_scene_file(tmp_path / 'b.yaml', maps=cache)
+    assert first.map_time_s > 0 and second.map_time_s == 0.0
+    assert second.map_layer is first.map_layer
+    # allow_unknown is another conversion of the same file.
+    (tmp_path / 'c.yaml').write_text('map: room.yaml\nallow_unknown: true\n')
+    assert load_scene_file(tmp_path / 'c.yaml', maps=cache).map_time_s > 0
+    # A newer image is read again.
+    image = tmp_path / 'room.pgm'
+    stat = image.stat()
+    os.utime(image, ns=(stat.st_atime_ns, stat.st_mtime_ns + 10 ** 9))
+    third = load_scene_file(tmp_path / 'b.yaml', maps=cache)
+    assert third.map_time_s > 0 and third.map_layer is not first.map_layer
+    assert map_path.exists()
