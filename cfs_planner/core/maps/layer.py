@@ -5,13 +5,12 @@ Several scenes on one map (the command line, a benchmark) pay for the reading an
 conversion once: :class:`MapCache` keys a conversion by the map YAML's real path, size and
 modification time, its image's too, and the blocked-cell rule (threshold, unknown). No ROS.
 """
-from collections import OrderedDict
 from dataclasses import dataclass
 import os
-import threading
 import time
 from typing import Tuple
 
+from cfs_planner.core.cache import BoundedCache
 from cfs_planner.core.maps.grid import check_threshold, DEFAULT_OCCUPIED_THRESHOLD, GridMap
 from cfs_planner.core.maps.map_file import load_map_and_image
 from cfs_planner.core.maps.polygons import grid_polygons
@@ -50,12 +49,16 @@ def _stamp(path: str):
 
 
 class MapCache:
-    """Remembers the last ``size`` conversions; thread-safe."""
+    """
+    Remembers the last ``size`` conversions of one run (the command line, a benchmark).
+
+    Run-scoped, so it is not in the core's registry: the node and the planner's caches do
+    not hold map files.
+    """
 
     def __init__(self, size: int = 8):
         self.size = int(size)
-        self._entries = OrderedDict()   # key -> (image path, image stamp, layer)
-        self._lock = threading.Lock()
+        self._entries = BoundedCache('map conversions', size)  # key -> (image, stamp, layer)
 
     def load(self, path, allow_unknown: bool = False,
              occupied_threshold=DEFAULT_OCCUPIED_THRESHOLD) -> Tuple[MapLayer, float]:
@@ -67,24 +70,17 @@ class MapCache:
         threshold = check_threshold(occupied_threshold)
         real = os.path.realpath(str(path))
         key = (real, _stamp(real), bool(allow_unknown), threshold)
-        with self._lock:
-            entry = self._entries.get(key)
-            if entry is not None and _stamp(entry[0]) == entry[1]:
-                self._entries.move_to_end(key)
-                return entry[2], 0.0
+        entry = self._entries.get(key)
+        if entry is not None and _stamp(entry[0]) == entry[1]:
+            return entry[2], 0.0
         t0 = time.perf_counter()
         grid, image = load_map_and_image(str(path))
         layer = convert(grid, allow_unknown, threshold)
         seconds = time.perf_counter() - t0
         image = os.path.realpath(image)
-        with self._lock:
-            self._entries[key] = (image, _stamp(image), layer)
-            self._entries.move_to_end(key)
-            while len(self._entries) > self.size:
-                self._entries.popitem(last=False)
+        self._entries.put(key, (image, _stamp(image), layer))
         return layer, seconds
 
     def clear(self):
         """Forget every conversion."""
-        with self._lock:
-            self._entries.clear()
+        self._entries.clear()
