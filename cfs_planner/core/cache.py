@@ -79,6 +79,11 @@ class BoundedCache:
             self.put(key, value)
         return value
 
+    def items(self) -> List:
+        """Return a snapshot of the ``(key, value)`` pairs, least recently used first."""
+        with self._lock:
+            return list(self._data.items())
+
     def clear(self) -> None:
         """Forget every entry."""
         with self._lock:

@@ -29,16 +29,34 @@ SHRUNK_CACHE_SIZE = 4096
 _shrunk_cache = bounded_cache('shrunk obstacles', SHRUNK_CACHE_SIZE)
 # Polygons with more vertices than this are queried through tiles of about this size.
 TILE_VERTICES = 64
-_tile_cache = bounded_cache('obstacle tiles', 16)
+_tile_cache = bounded_cache('obstacle tiles', SHRUNK_CACHE_SIZE)
 
 
 def _tiles(polygons: np.ndarray):
-    """Return the query parts of ``polygons`` and their owners (cached per obstacle set)."""
+    """Return the query parts of ``polygons`` and their owners (tiles cached per polygon)."""
     counts = shapely.get_num_coordinates(polygons) if len(polygons) else np.zeros(0)
-    if not np.any(counts > TILE_VERTICES):
+    big = np.flatnonzero(counts > TILE_VERTICES)
+    if not big.size:
         return polygons, np.arange(len(polygons))
-    key = tuple(wkb_keys(polygons))
-    return _tile_cache.get_or_build(key, lambda: tiles(polygons, TILE_VERTICES))
+    keys = wkb_keys(polygons[big])
+    cached = _tile_cache.get_many(keys)
+    made = []
+    for i, k in enumerate(big):
+        if cached[i] is None:
+            cached[i] = tiles(polygons[k:k + 1], TILE_VERTICES)[0]
+            made.append((keys[i], cached[i]))
+    _tile_cache.put_many(made)
+    tiled = dict(zip(big.tolist(), cached))
+    parts, owner = [], []
+    for k, poly in enumerate(polygons):
+        mine = tiled.get(k)
+        if mine is None:
+            parts.append(poly)
+            owner.append(k)
+        else:
+            parts.extend(mine)
+            owner.extend([k] * len(mine))
+    return object_array(parts), np.asarray(owner, dtype=np.int64)
 
 
 def _shrunk(polygons: np.ndarray) -> np.ndarray:

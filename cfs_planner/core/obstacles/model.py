@@ -65,11 +65,13 @@ def assemble(kind: str, pieces: Sequence[np.ndarray], radii: Sequence[float],
     n = len(pieces)
     counts = np.array([len(p) for p in pieces], dtype=np.int64).reshape(n)
     width = int(counts.max()) if n else 1
-    vertices = np.empty((n, width, 2), dtype=float)
-    for p, ring in enumerate(pieces):
-        k = len(ring)
-        vertices[p, :k] = ring
-        vertices[p, k:] = ring[k - 1]
+    if n:
+        # All pieces in one array; row p takes its own vertices, then repeats its last.
+        flat = np.concatenate([np.asarray(p, dtype=float).reshape(-1, 2) for p in pieces])
+        first = np.cumsum(counts) - counts
+        vertices = flat[first[:, None] + np.minimum(np.arange(width), counts[:, None] - 1)]
+    else:
+        vertices = np.empty((0, width, 2), dtype=float)
     radii = np.asarray(radii, dtype=float).reshape(n)
     owner = np.asarray(owners, dtype=np.int64).reshape(n)
     if n:

@@ -227,6 +227,7 @@ def _search(rm: Roadmap, sources, targets, goal, checker, view: Optional[View]):
                 vals = np.where(ok, 1, 2).astype(np.int8)
                 vis[u, unknown] = vals
                 vis[unknown, u] = vals
+                rm.tested.add(u)
             visible = vis[u, idx] == 1
         idx, newg = idx[visible], newg[visible]
         g[idx] = newg

@@ -6,6 +6,7 @@ reflex vertices are the graph nodes. Edges are tested lazily (only those an A* s
 asks for) and remembered in the roadmap, so a replan on unchanged obstacles costs little
 more than joining the new start.
 """
+from collections import Counter
 import threading
 
 from cfs_planner.core.cache import bounded_cache, wkb_keys
@@ -18,6 +19,9 @@ import shapely
 
 # Roadmaps kept (per obstacle set, bounds, radius and inflation).
 ROADMAP_CACHE_SIZE = 16
+# A new obstacle set with at most this many obstacles more than a cached one is built
+# from that one (see roadmap_for).
+MAX_ADDED = 8
 
 
 class Roadmap:
@@ -35,10 +39,12 @@ class Roadmap:
     def __init__(self, scene, inflation: float, max_excess: float):
         b = scene.bounds
         self.inflation = inflation
+        self.max_excess = max_excess
         lo_x, lo_y = b.min_x + inflation, b.min_y + inflation
         hi_x, hi_y = b.max_x - inflation, b.max_y - inflation
         scale = max(b.max_x - b.min_x, b.max_y - b.min_y, 1.0)
         eps = 1e-9 * scale
+        self.eps = eps
         if lo_x > hi_x or lo_y > hi_y:
             self.free = self.free_tol = shapely.Polygon()
         else:
@@ -53,6 +59,58 @@ class Roadmap:
                 self.free_tol = self.free.buffer(eps, join_style='mitre')
             else:
                 self.free, self.free_tol = box, box_tol
+        self._finish()
+
+    @classmethod
+    def with_added(cls, base: 'Roadmap', polygons) -> 'Roadmap':
+        """
+        Return ``base``'s roadmap with more obstacles (``polygons``, not yet grown).
+
+        Adding an obstacle to a map only cuts its grown shape out of the free space: a
+        local boolean operation instead of growing and uniting every obstacle again. The
+        edges already found blocked stay blocked, and those found visible are tested
+        again against the new obstacles only.
+        """
+        rm = cls.__new__(cls)
+        rm.inflation, rm.max_excess, rm.eps = base.inflation, base.max_excess, base.eps
+        grown = shapely.union_all(inflate(polygons, base.inflation, base.max_excess))
+        if base.free.is_empty or grown.is_empty:
+            rm.free, rm.free_tol = base.free, base.free_tol
+        else:
+            rm.free = shapely.difference(base.free, grown)
+            # The grown free space loses the new obstacles shrunk by the same tolerance.
+            rm.free_tol = shapely.difference(
+                base.free_tol, shapely.buffer(grown, -rm.eps, join_style='mitre'))
+        rm._finish()
+        rm._inherit_visibility(base, grown)
+        return rm
+
+    def _inherit_visibility(self, base: 'Roadmap', grown) -> None:
+        """Take ``base``'s known edges between nodes both roadmaps have (see with_added)."""
+        if not len(self.nodes) or not len(base.nodes):
+            return
+        rows = np.fromiter(base.tested, dtype=np.int64, count=len(base.tested))
+        if not rows.size:
+            return
+        index = {(x, y): k for k, (x, y) in enumerate(self.nodes.tolist())}
+        new_of = np.array([index.get((x, y), -1) for x, y in base.nodes.tolist()])
+        r, v = np.nonzero(base.vis[rows])
+        u = rows[r]
+        values = base.vis[u, v]
+        keep = (new_of[u] >= 0) & (new_of[v] >= 0)
+        u, v, values = new_of[u[keep]], new_of[v[keep]], values[keep]
+        seen = values == 1
+        if seen.any():
+            lines = shapely.linestrings(np.stack([self.nodes[u[seen]], self.nodes[v[seen]]],
+                                                 axis=1))
+            shapely.prepare(grown)
+            values[np.flatnonzero(seen)[shapely.intersects(grown, lines)]] = 2
+        self.vis[u, v] = values
+        self.vis[v, u] = values
+        self.tested.update(u.tolist())
+
+    def _finish(self):
+        """Prepare the free space for the visibility tests and find the graph nodes."""
         shapely.prepare(self.free_tol)
         # Its boundary, prepared: a segment that starts inside and never meets it stays
         # inside (GEOS answers that through a segment index and stops at the first hit,
@@ -84,6 +142,9 @@ class Roadmap:
         self.directions = NodeDirections.of_nodes(self.nodes, self.rel_a, self.rel_b)
         k = len(self.nodes)
         self.vis = np.zeros((k, k), dtype=np.int8)  # 0 unknown, 1 visible, 2 blocked
+        # Nodes whose row of ``vis`` was filled (every known edge has an end here), so the
+        # known edges are found without reading all k * k entries.
+        self.tested = set()
         self.cand = {}  # node -> nodes tangent-compatible with it
         self.pairs = PairTest(k)
         self.seen = set()  # nodes expanded in a bounded search (tested over part only)
@@ -155,7 +216,29 @@ _roadmaps = bounded_cache('search roadmaps', ROADMAP_CACHE_SIZE)
 
 
 def roadmap_for(scene, inflation: float, max_excess: float) -> Roadmap:
-    """Return the (cached) roadmap of ``scene``'s obstacles grown by ``inflation``."""
+    """
+    Return the (cached) roadmap of ``scene``'s obstacles grown by ``inflation``.
+
+    A new obstacle set that is a cached one plus at most ``MAX_ADDED`` obstacles (an
+    obstacle message on a map) is built from that roadmap (:meth:`Roadmap.with_added`).
+    """
     wkb = tuple(wkb_keys([ob.polygon for ob in scene.obstacles]))
-    key = (tuple(scene.bounds.as_list()), float(scene.robot_radius), inflation, max_excess, wkb)
-    return _roadmaps.get_or_build(key, lambda: Roadmap(scene, inflation, max_excess))
+    setting = (tuple(scene.bounds.as_list()), float(scene.robot_radius), inflation, max_excess)
+    key = setting + (wkb,)
+    found = _roadmaps.get(key)
+    if found is not None:
+        return found
+    rm = None
+    counts = Counter(wkb)
+    for other, base in reversed(_roadmaps.items()):   # the most recent first
+        if other[:4] != setting or not 0 < len(wkb) - len(other[4]) <= MAX_ADDED:
+            continue
+        added = counts - Counter(other[4])
+        if sum(added.values()) == len(wkb) - len(other[4]):   # other's set lies in this one
+            extra = [ob.polygon for ob, k in zip(scene.obstacles, wkb) if k in added]
+            rm = Roadmap.with_added(base, extra)
+            break
+    if rm is None:
+        rm = Roadmap(scene, inflation, max_excess)
+    _roadmaps.put(key, rm)
+    return rm

@@ -1,0 +1,115 @@
+"""The search's roadmap: one built by adding obstacles to a cached one answers like a new one."""
+from cfs_planner.core.cache import clear_caches
+from cfs_planner.core.collision import CollisionChecker
+from cfs_planner.core.config import PlannerConfig
+from cfs_planner.core.scene import Bounds, make_obstacle, Scene
+from cfs_planner.core.search import roadmap
+from cfs_planner.core.search.astar import shortest_polyline
+from cfs_planner.core.search.margins import search_excess, search_margin
+import numpy as np
+import pytest
+import shapely
+
+CFG = PlannerConfig()
+
+
+def boxes(rng, count, first_id=1):
+    out = []
+    for k in range(count):
+        x, y = rng.uniform(1, 18), rng.uniform(1, 8)
+        w, h = rng.uniform(0.2, 2.0), rng.uniform(0.2, 2.0)
+        out.append(make_obstacle(first_id + k, [(x, y), (x + w, y), (x + w, y + h), (x, y + h)]))
+    return tuple(out)
+
+
+def length(path):
+    return float(np.sum(np.hypot(*np.diff(path, axis=0).T)))
+
+
+def search(scene):
+    """Run the search as the global initialisation does (its arc excess)."""
+    return shortest_polyline(scene, CFG, CollisionChecker(scene),
+                             max_excess=search_excess(scene, CFG))
+
+
+def the_roadmap(scene):
+    margin = search_margin(CFG)
+    return roadmap.roadmap_for(scene, scene.robot_radius + margin, search_excess(scene, CFG))
+
+
+def clears(scene, path, margin):
+    """Tell, with shapely alone, whether every segment keeps radius + margin from every box."""
+    line = shapely.LineString(path)
+    return all(line.distance(ob.polygon) >= scene.robot_radius + margin - 1e-9
+               for ob in scene.obstacles)
+
+
+@pytest.mark.parametrize('seed', range(6))
+@pytest.mark.parametrize('radius', [0.0, 0.25])
+def test_a_roadmap_with_added_obstacles_finds_the_paths_a_new_one_finds(seed, radius):
+    rng = np.random.default_rng(seed)
+    base = Scene(Bounds(0, 0, 20, 10), (0.5, 0.5), (19.5, 9.5), boxes(rng, 12),
+                 robot_radius=radius)
+    ends = [((0.5, 0.5), (19.5, 9.5)), ((0.5, 9.5), (19.5, 0.5)), ((0.5, 5.0), (19.5, 5.0))]
+    clear_caches()
+    for start, goal in ends:           # fill the base roadmap's known edges
+        search(base.replace(start=start, goal=goal))
+    old = the_roadmap(base)
+    assert old.tested
+    grown = base.replace(obstacles=base.obstacles + boxes(rng, 3, first_id=100))
+    added = the_roadmap(grown)
+    assert added is not old and added.tested      # built from the old one: edges inherited
+    for start, goal in ends:
+        scene = grown.replace(start=start, goal=goal)
+        checker = CollisionChecker(scene)
+        if not (checker.point_is_free(start) and checker.point_is_free(goal)):
+            continue
+        incremental = search(scene)
+        clear_caches()
+        fresh = search(scene)
+        assert (incremental is None) == (fresh is None)
+        if fresh is not None:
+            assert length(incremental) == pytest.approx(length(fresh), rel=1e-9)
+            assert clears(scene, incremental, search_margin(CFG) / 2)
+        # Back to the incremental roadmap for the next pair.
+        clear_caches()
+        for s, g in ends:
+            search(base.replace(start=s, goal=g))
+        assert the_roadmap(grown).tested
+
+
+def test_an_added_obstacle_blocks_an_edge_known_to_be_visible():
+    wall = make_obstacle(1, [(9, 0), (11, 0), (11, 6), (9, 6)])
+    base = Scene(Bounds(0, 0, 20, 10), (5, 5), (15, 5), (wall,))
+    clear_caches()
+    before = search(base)
+    assert before is not None and np.max(before[:, 1]) > 6       # over the wall's top
+    # A box right above the wall closes the way over it: the old edges must not be reused.
+    lid = make_obstacle(2, [(9, 6), (11, 6), (11, 10), (9, 10)])
+    closed = base.replace(obstacles=(wall, lid))
+    assert search(closed) is None
+    gap = make_obstacle(3, [(9, 6.5), (11, 6.5), (11, 10), (9, 10)])
+    narrow = base.replace(obstacles=(wall, gap))
+    clear_caches()
+    search(base)
+    assert the_roadmap(narrow).tested      # the edge over the wall was known: re-tested
+    path = search(narrow)
+    assert path is not None and clears(narrow, path, search_margin(CFG) / 2)
+
+
+def test_an_obstacle_on_a_known_edge_between_surviving_nodes_blocks_it():
+    a = make_obstacle(1, [(4, 0), (5, 0), (5, 4), (4, 4)])
+    b = make_obstacle(2, [(10, 0), (11, 0), (11, 4), (10, 4)])
+    base = Scene(Bounds(0, 0, 15, 10), (2, 2), (13, 2), (a, b))
+    clear_caches()
+    before = search(base)
+    assert before is not None
+    assert any(np.allclose(p, (4, 4), atol=0.01) for p in before)    # one edge over both
+    # A small box across the edge from (4, 4) to (11, 4); both its ends stay graph nodes.
+    c = make_obstacle(3, [(7, 3.5), (8, 3.5), (8, 4.5), (7, 4.5)])
+    blocked = base.replace(obstacles=(a, b, c))
+    assert the_roadmap(blocked).tested
+    path = search(blocked)
+    assert path is not None and clears(blocked, path, search_margin(CFG) / 2)
+    clear_caches()
+    assert length(path) == pytest.approx(length(search(blocked)), rel=1e-9)
