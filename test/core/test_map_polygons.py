@@ -140,3 +140,24 @@ def test_a_simplification_that_cuts_into_cells_is_caught_and_repaired(monkeypatc
     boxes = cell_boxes(blocked)
     union = shapely.union_all(polygons)
     assert shapely.covers(union, boxes).all()
+
+
+@pytest.mark.parametrize('seed', range(4))
+def test_region_by_region_tracing_covers_and_matches_the_whole_map_trace(monkeypatch, seed):
+    from cfs_planner.core.maps import polygons
+    rng = np.random.default_rng(100 + seed)
+    blocked = np.zeros((60, 80), dtype=bool)
+    for _ in range(12):   # sparse blobs, some touching at corners, one with a hole
+        r, c = rng.integers(0, 55), rng.integers(0, 75)
+        blocked[r:r + rng.integers(1, 6), c:c + rng.integers(1, 6)] = True
+    blocked[30:40, 30:40] = True
+    blocked[33:37, 33:37] = False
+    blocked[34, 34] = True           # a speck inside the hole: its own region
+    blocked[10, 10] = blocked[11, 11] = True
+    whole = blocked_polygons(blocked)
+    monkeypatch.setattr(polygons, '_SPLIT_MIN_CELLS', 0)
+    monkeypatch.setattr(polygons, '_SPLIT_MAX_AREA', 10.0)
+    split = blocked_polygons(blocked)
+    assert_covers_and_stays_close(split, blocked)
+    assert shapely.symmetric_difference(shapely.union_all(whole),
+                                        shapely.union_all(split)).area < 1e-9

@@ -382,3 +382,21 @@ def test_a_map_cache_converts_a_map_once_until_the_file_changes(tmp_path):
     third = load_scene_file(tmp_path / 'b.yaml', maps=cache)
     assert third.map_time_s > 0 and third.map_layer is not first.map_layer
     assert map_path.exists()
+
+
+@pytest.mark.parametrize('path', sorted(MAP_SCENES.glob('*.yaml')),
+                         ids=[p.stem for p in sorted(MAP_SCENES.glob('*.yaml'))])
+def test_shipped_map_scenes_load_with_start_and_goal_clear_of_the_exact_cells(path):
+    import numpy as np
+    assert path.read_text().startswith('#'), f'{path.name} should open with a comment'
+    scene_file = load_scene_file(path)
+    scene = scene_file.to_scene()
+    grid = scene_file.map_layer.grid
+    rows, cols = np.nonzero((grid.data >= 65) | (grid.data == -1))
+    ox, oy = grid.origin
+    res = grid.resolution
+    for x, y in (scene.start, scene.goal):
+        # Distance from the point to each blocked cell's square, cell by cell.
+        dx = np.maximum(np.maximum(ox + cols * res - x, x - (ox + (cols + 1) * res)), 0)
+        dy = np.maximum(np.maximum(oy + rows * res - y, y - (oy + (rows + 1) * res)), 0)
+        assert np.hypot(dx, dy).min() > scene.robot_radius, (x, y)

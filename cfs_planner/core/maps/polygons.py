@@ -4,7 +4,8 @@ Blocked cells -> obstacle polygons that cover every blocked cell, with few verti
 The steps, all vectorised (contourpy in C++, shapely/GEOS on arrays of geometries):
 
 1. Trace: contourpy's filled contour at level 0.5 of the blocked cells (centre values,
-   padded by a free ring) gives polygons with holes whose edges run along the cell edges
+   padded by a free ring; on large sparse maps region by region, scipy.ndimage labelling
+   them) gives polygons with holes whose edges run along the cell edges
    but cut each corner on a diagonal. That cut enters a blocked cell by at most half a
    cell diagonal's half, ``CHAMFER`` = 0.354 cells, and it already straightens the one-cell
    staircases of slanted walls, so the next step has far fewer vertices to keep.
@@ -26,18 +27,23 @@ from cfs_planner.core.maps.grid import blocked_cells, DEFAULT_OCCUPIED_THRESHOLD
 from cfs_planner.core.scene import Obstacle
 import contourpy
 import numpy as np
+from scipy import ndimage
 import shapely
 
 CHAMFER = 0.5 / math.sqrt(2.0)   # cells: how far a diagonal cut enters a cell's square
 DEFAULT_TOLERANCE = 0.5          # cells: the simplification tolerance
 # Cells: a margin on the growth so that the cover survives rounding to world coordinates.
 _EPSILON = 1e-6
+# Maps of at least this many cells are traced region by region when the regions' bounding
+# boxes cover at most _SPLIT_MAX_AREA of the map (Nav2's 100 m fields: 0.28, 2.6x faster).
+_SPLIT_MIN_CELLS = 10 ** 6
+_SPLIT_MAX_AREA = 0.5
 # Cells: the check's cells stop this short of a cut corner (a sliver of 4e-7 cells).
 _CORNER_GAP = 1e-6
 
 
-def _trace(blocked: np.ndarray):
-    """Return (points, ring offsets, polygon offsets) of the contour, in cell-corner units."""
+def _contour(blocked: np.ndarray):
+    """Return contourpy's (points, ring offsets, polygon offsets) of one padded grid."""
     height, width = blocked.shape
     z = np.zeros((height + 2, width + 2))
     z[1:-1, 1:-1] = blocked
@@ -48,6 +54,34 @@ def _trace(blocked: np.ndarray):
         return None
     # Node k of the padded grid is the centre of cell k - 1, at k - 0.5 in corner units.
     return points[0] - 0.5, rings[0], polygons[0]
+
+
+def _trace(blocked: np.ndarray):
+    """Return (points, ring offsets, polygon offsets) of the contour, in cell-corner units."""
+    if blocked.size < _SPLIT_MIN_CELLS:
+        return _contour(blocked)
+    # On a large, mostly free map, tracing each connected region in its own bounding box
+    # visits a fraction of the cells. 8-connected regions: cells touching at a corner stay
+    # together, so each trace decides its saddles as the whole-map trace would.
+    labels, count = ndimage.label(blocked, structure=np.ones((3, 3), dtype=bool))
+    boxes = ndimage.find_objects(labels)
+    area = sum((rows.stop - rows.start + 2) * (cols.stop - cols.start + 2)
+               for rows, cols in boxes)
+    if area > _SPLIT_MAX_AREA * blocked.size:
+        return _contour(blocked)
+    points, rings, polygons = [], [0], [0]
+    for k, (rows, cols) in enumerate(boxes):
+        traced = _contour(labels[rows, cols] == k + 1)
+        if traced is None:
+            continue
+        p, r, q = traced
+        points.append(p + (cols.start, rows.start))
+        rings.extend((r[1:] + rings[-1]).tolist())
+        polygons.extend((q[1:] + polygons[-1]).tolist())
+    if not points:
+        return None
+    return (np.concatenate(points), np.asarray(rings, dtype=np.uint32),
+            np.asarray(polygons, dtype=np.uint32))
 
 
 def _exact(points: np.ndarray, rings: np.ndarray, polygons: np.ndarray) -> np.ndarray:
