@@ -48,3 +48,24 @@ def densify(path, spacing, max_points: int = MAX_POINTS) -> np.ndarray:
     out[:-1] = path[:-1][segment] + fraction[:, None] * steps[segment]
     out[-1] = path[-1]
     return out
+
+
+def drop_collinear(path, tolerance: float = 1e-9) -> np.ndarray:
+    """
+    Return ``path`` without the interior points that lie on the segment joining neighbours.
+
+    The inverse of :func:`densify` (the polyline is the same, up to ``tolerance`` relative
+    to the segment lengths): a dense path handed back as a warm start costs the search what
+    its few corners cost, not what its hundreds of points would.
+    """
+    path = np.asarray(path, dtype=float)
+    if path.ndim != 2 or len(path) < 3:
+        return path
+    before = path[1:-1] - path[:-2]
+    after = path[2:] - path[1:-1]
+    cross = before[:, 0] * after[:, 1] - before[:, 1] * after[:, 0]
+    dot = np.einsum('kd,kd->k', before, after)
+    scale = np.hypot(*before.T) * np.hypot(*after.T)
+    on_segment = (np.abs(cross) <= tolerance * scale) & (dot > 0)
+    keep = np.concatenate([[True], ~on_segment, [True]])
+    return path[keep]

@@ -26,7 +26,7 @@ from cfs_planner.core.collision import CollisionChecker
 from cfs_planner.core.config import PlannerConfig
 from cfs_planner.core.feasible_set import point_halfplanes, segment_halfplanes
 from cfs_planner.core.obstacle_model import build_obstacle_model
-from cfs_planner.core.path_density import densify
+from cfs_planner.core.path_density import densify, drop_collinear
 from cfs_planner.core.qp import path_objective, POOL
 from cfs_planner.core.result import PlanResult, Status
 import numpy as np
@@ -130,7 +130,8 @@ class Planner:
         config = self.config
         n = config.num_waypoints
         if warm_start is not None:
-            trimmed = trim_warm_start(warm_start, scene.start, scene.goal)
+            # A dense previous path (path_resolution) is its corners again, in the same place.
+            trimmed = trim_warm_start(drop_collinear(warm_start), scene.start, scene.goal)
             if trimmed is not None and checker.path_is_free(trimmed):
                 # Exactly n points when dropping the flattest corners keeps it free, else
                 # as few more as the obstacles allow (still free).

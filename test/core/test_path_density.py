@@ -74,3 +74,30 @@ def test_plan_output_is_dense_but_the_loop_is_the_same():
     index = [int(np.argmin(np.hypot(*(dense.path - p).T))) for p in sparse.path]
     assert index == sorted(index)
     assert np.allclose(dense.path[index], sparse.path, atol=1e-12)
+
+
+def test_drop_collinear_undoes_densify_and_keeps_real_corners():
+    from cfs_planner.core.path_density import drop_collinear
+    path = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 0.25], [4.0, 4.25], [4.0, 4.0]])
+    assert np.array_equal(drop_collinear(densify(path, 0.07)), path)
+    # A point on the line but beyond its neighbours (a turn back) is a corner: kept.
+    back = np.array([[0.0, 0.0], [2.0, 0.0], [1.0, 0.0]])
+    assert np.array_equal(drop_collinear(back), back)
+    assert np.array_equal(drop_collinear(path[:2]), path[:2])
+
+
+def test_a_dense_warm_start_warm_starts_as_its_corners_do():
+    scene = load_scene(ROOT / 'config' / 'scenes' / 'seed.yaml')
+    # The straight initialisation keeps a usable warm start without asking the search.
+    dense_config = PlannerConfig(path_resolution=0.02, initialization='straight')
+    first = plan(scene, PlannerConfig(path_resolution=0.02))
+    assert first.ok and len(first.path) > 500
+    moved = scene.replace(start=(0.2, 0.1))
+    from cfs_planner.core.path_density import drop_collinear
+    from_dense = plan(moved, dense_config, warm_start=first.path)
+    from_corners = plan(moved, dense_config, warm_start=drop_collinear(first.path))
+    assert from_dense.ok and from_corners.ok
+    assert 'warm start' in from_dense.reason
+    assert np.array_equal(from_dense.initial_path, from_corners.initial_path)
+    assert len(from_dense.initial_path) == dense_config.num_waypoints + 2
+    assert np.array_equal(from_dense.path, from_corners.path)
