@@ -7,6 +7,7 @@ shorter by more than ``WARM_START_SLACK`` (an obstacle was removed or moved).
 """
 from typing import Optional
 
+from cfs_planner.core.geometry.polygon import drop_straight
 from cfs_planner.core.init.global_path import global_init
 from cfs_planner.core.init.resample import reduce_corners, resample_keep_corners
 import numpy as np
@@ -68,7 +69,9 @@ def warm_start_path(scene, config, checker, warm_start):
     more than ``WARM_START_SLACK``.
     """
     n = config.num_waypoints
-    trimmed = trim_warm_start(warm_start, scene.start, scene.goal)
+    # A dense previous path (path_resolution) is its corners again, in the same place:
+    # reduce_corners is quadratic in the points.
+    trimmed = trim_warm_start(drop_straight(warm_start), scene.start, scene.goal)
     if trimmed is None or not checker.path_is_free(trimmed):
         return None
     # Exactly n points when dropping the flattest corners keeps it free, else as few more

@@ -92,6 +92,23 @@ def turning_angles(prev, cur, nxt) -> np.ndarray:
                       e1[:, 0] * e2[:, 0] + e1[:, 1] * e2[:, 1])
 
 
+def drop_straight(polyline) -> np.ndarray:
+    """
+    Return the polyline (m, 2) without the interior vertices where it goes straight on.
+
+    Straight: collinear by :func:`turn_signs` and not turning back. The polyline is the
+    same set of points; a dense path (points spread along its segments) gets its corners
+    back.
+    """
+    pts = np.asarray(polyline, dtype=float)
+    if pts.ndim != 2 or len(pts) < 3:
+        return pts
+    e = np.diff(pts, axis=0)
+    dot = np.sum(e[:-1] * e[1:], axis=1)
+    straight = (turn_signs(pts[:-2], pts[1:-1], pts[2:]) == 0) & (dot > 0)
+    return pts[np.r_[True, ~straight, True]] if straight.any() else pts
+
+
 def corner_angles(polyline: np.ndarray) -> np.ndarray:
     """Unsigned turning angle at each interior vertex of an (m, 2) polyline."""
     pts = np.asarray(polyline, dtype=float)

@@ -6,7 +6,7 @@ corners the way needs. :func:`resample_keep_corners` spreads points over its leg
 :func:`reduce_corners` drops the flattest corners while the shortcut is collision-free.
 """
 from cfs_planner.core.collision import CollisionChecker
-from cfs_planner.core.geometry.polygon import corner_angles, turn_signs
+from cfs_planner.core.geometry.polygon import corner_angles, drop_straight
 import numpy as np
 
 
@@ -34,13 +34,8 @@ def resample_keep_corners(polyline, n: int, exact: bool = False) -> np.ndarray:
     pts = pts[keep]
     if len(pts) == 1:
         return np.repeat(pts, n + 2, axis=0)
-    if len(pts) > 2:
-        # Collinear vertices (the evenly spread points of a previous path) are no corners.
-        e = np.diff(pts, axis=0)
-        dot = np.sum(e[:-1] * e[1:], axis=1)
-        straight = (turn_signs(pts[:-2], pts[1:-1], pts[2:]) == 0) & (dot > 0)
-        if straight.any():
-            pts = pts[np.r_[True, ~straight, True]]
+    # Collinear vertices (the evenly spread points of a previous path) are no corners.
+    pts = drop_straight(pts)
     if exact and len(pts) - 2 > n:
         turn = corner_angles(pts)
         keep = np.ones(len(pts), dtype=bool)
