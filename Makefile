@@ -9,7 +9,7 @@ PIP := $(BIN)/pip install --disable-pip-version-check --quiet
 COLCON := $(BIN)/colcon --log-base log
 # Sourcing the venv and the colcon install gives the same environment `ros2 run` would see.
 ROS_ENV := source $(BIN)/activate && source install/setup.bash
-SOURCES := $(shell find cfs_planner config resource -type f ! -name '*.pyc' ! -path '*/__pycache__/*') \
+SOURCES := $(shell find cfs_planner config maps resource -type f ! -name '*.pyc' ! -path '*/__pycache__/*') \
 	package.xml setup.py setup.cfg
 
 .PHONY: all setup build test demo bench lint clean
