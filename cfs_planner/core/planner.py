@@ -31,9 +31,10 @@ from cfs_planner.core.config import PlannerConfig
 from cfs_planner.core.feasible_set import point_halfplanes, segment_halfplanes
 from cfs_planner.core.init.global_path import global_init
 from cfs_planner.core.init.straight import straight_init
+from cfs_planner.core.objective import path_objective
 from cfs_planner.core.obstacles.model import build_obstacle_model
 from cfs_planner.core.path_density import densify
-from cfs_planner.core.qp import path_objective, POOL
+from cfs_planner.core.qp import POOL
 from cfs_planner.core.result import PlanResult, Status
 from cfs_planner.core.search.disconnection import provably_disconnected
 from cfs_planner.core.search.margins import search_margin

@@ -4,12 +4,14 @@ The convex sub-problem of one CFS iteration, solved with OSQP.
 Variables are the interior points ``x_1 .. x_N`` (interleaved ``[x1, y1, x2, y2, ...]``);
 start ``x_0`` and goal ``x_{N+1}`` are fixed. The objective is
 
-    a * sum_{i=1}^{N+1} ||x_i - x_{i-1}||^2 + b * sum_{i=1}^{N} ||x_i - ref_i||^2
+    a * sum_{i=1}^{N+1} w_i ||x_i - x_{i-1}||^2 + b * sum_{i=1}^{N} ||x_i - ref_i||^2
     + c * sum_{i=1}^{N} ||x_{i+1} - 2 x_i + x_{i-1}||^2
 
-and the constraints are, per interior point, a box (the bounds shrunk by the robot radius
-and margin, intersected with the trust region around the reference) and the half-planes
-of the two segments that meet at the point (:mod:`cfs_planner.core.feasible_set`).
+(:mod:`cfs_planner.core.objective`; the length weights ``w_i`` are 1 unless set with
+:meth:`PathQP.set_length_weights`) and the constraints are, per interior point, a box
+(the bounds shrunk by the robot radius and margin, intersected with the trust region
+around the reference) and the half-planes of the two segments that meet at the point
+(:mod:`cfs_planner.core.feasible_set`).
 
 The OSQP problem is set up once and then only its values change (``q``, ``Ax``, ``l``,
 ``u``) with a warm start: every interior point owns a fixed number of half-plane rows,
@@ -22,11 +24,12 @@ from collections import OrderedDict
 from dataclasses import dataclass
 import threading
 
+from cfs_planner.core.objective import quadratic_bands, upper_hessian
+from cfs_planner.core.osqp_backend import setup, update
 import numpy as np
 import osqp
 import scipy.sparse as sp
 
-_OSQP_INFTY = float(osqp.constant('OSQP_INFTY'))
 # The problem is set up again, smaller, when it has this many times more half-plane rows
 # than needed (inactive rows still cost in every factorisation).
 SHRINK_FACTOR = 4.0
@@ -45,59 +48,6 @@ _DEFAULT_SETTINGS = {
     'warm_starting': True,
     'scaling': 0,
 }
-
-
-def _update(solver, q, lower, upper, ax):
-    """
-    Update q, l, u (always together: osqp 1.x drops a lone l or u) and A's values.
-
-    ``OSQP.update`` looks its infinity constant up through an import on every call, which
-    costs more than the update; with the pinned osqp 1.1.3 the extension object is called
-    directly (bounds clipped to OSQP's infinity first), and the public method otherwise.
-    """
-    ext = getattr(solver, '_solver', None)
-    if ext is None or not hasattr(ext, 'update_data_vec'):
-        solver.update(q=q, l=lower, u=upper, Ax=ax)
-        return
-    ext.update_data_vec(q=q, l=np.maximum(lower, -_OSQP_INFTY),
-                        u=np.minimum(upper, _OSQP_INFTY))
-    ext.update_data_mat(P_x=None, P_i=None, A_x=ax, A_i=None)
-
-
-def _setup(P, q, A, lower, upper, settings) -> osqp.OSQP:
-    """
-    Return an OSQP solver set up for ``P`` (upper triangle), ``q``, ``A``, ``l``, ``u``.
-
-    ``OSQP()`` picks its algebra by trying to import the CUDA and MKL backends on every
-    construction, and ``setup`` checks and converts matrices this module already builds in
-    OSQP's form (CSC, sorted indices, P upper triangular); together several times the cost
-    of the C set-up itself. With the pinned osqp 1.1.3 the builtin algebra is named and the
-    extension's solver is made directly, as ``setup`` would (bounds clipped to OSQP's
-    infinity); otherwise, or for a setting the extension does not know, the public way.
-    """
-    solver = osqp.OSQP(algebra='builtin')
-    ext = getattr(solver, 'ext', None)
-    known = getattr(getattr(ext, 'OSQPSettings', None), '__dict__', {})
-    direct = (ext is not None and hasattr(ext, 'OSQPSolver') and hasattr(ext, 'CSC')
-              and hasattr(solver, 'raises_error') and 'rho' not in settings
-              and all(k in known for k in settings))
-    if not direct:
-        solver.setup(P, q, A, lower, upper, **settings)
-        return solver
-    dtype = getattr(solver, '_dtype', np.float64)
-    m, n = A.shape
-    solver.m, solver.n = m, n
-    options = ext.OSQPSettings()
-    ext.osqp_set_default_settings(options)
-    for key, value in settings.items():
-        setattr(options, key, value)
-    solver.settings = options
-    solver._solver = solver.raises_error(
-        ext.OSQPSolver, ext.CSC(P.astype(dtype, copy=False)), q.astype(dtype, copy=False),
-        ext.CSC(A.astype(dtype, copy=False)),
-        np.maximum(lower, -_OSQP_INFTY).astype(dtype, copy=False),
-        np.minimum(upper, _OSQP_INFTY).astype(dtype, copy=False), m, n, options)
-    return solver
 
 
 @dataclass
@@ -122,73 +72,6 @@ class QPSolution:
 
     def __post_init__(self):
         self.usable = bool(self.usable or self.ok)
-
-
-def quadratic_bands(num_points: int, a: float, b: float, c: float,
-                    weights=None) -> np.ndarray:
-    """
-    Bands of the per-coordinate quadratic form ``Q`` over the sequence (start, x, goal).
-
-    The objective of one coordinate sequence ``z`` (length N + 2) without its linear
-    reference part is ``z' Q z``; ``Q`` is symmetric with bandwidth 2 and includes ``b`` on
-    the interior diagonal. ``weights`` (N + 1,) scale the length term of each segment
-    (default 1). Returns ``bands`` (3, N + 2) with ``bands[o, i] = Q[i, i + o]`` (zero past
-    the end).
-    """
-    n = num_points + 2
-    bands = np.zeros((3, n))
-    # a * sum w_i (z_{i+1} - z_i)^2
-    aw = a if weights is None else a * np.asarray(weights, dtype=float).reshape(n - 1)
-    bands[0, :-1] += aw
-    bands[0, 1:] += aw
-    bands[1, :-1] -= aw
-    # c * sum (z_r - 2 z_{r+1} + z_{r+2})^2, r = 0 .. N - 1
-    if c > 0 and num_points >= 1:
-        w = (1.0, -2.0, 1.0)
-        rows = n - 2
-        for k in range(3):
-            for o in range(3 - k):
-                bands[o, k:k + rows] += c * w[k] * w[k + o]
-    bands[0, 1:-1] += b
-    return bands
-
-
-def _upper_hessian(bands: np.ndarray) -> sp.csc_matrix:
-    """Return OSQP's P (upper triangle, CSC) of the interior points, interleaved coordinates."""
-    n = bands.shape[1] - 2
-    inner = bands[:, 1:-1]                     # Q[i, i + o] for interior i (0-based)
-    cols = 2 * n
-    # Column of point i holds rows of points i - 2, i - 1, i (those that exist).
-    offs = (2, 1, 0)
-    counts = np.array([sum(1 for o in offs if i - o >= 0) for i in range(min(n, 3))]
-                      + [3] * max(n - 3, 0), dtype=np.int64)
-    per_col = np.repeat(counts, 2)
-    indptr = np.concatenate([[0], np.cumsum(per_col)])
-    indices = np.empty(indptr[-1], dtype=np.int64)
-    data = np.empty(indptr[-1])
-    for d in range(2):
-        col = 2 * np.arange(n) + d
-        pos = indptr[col].copy()
-        for o in offs:
-            i = np.arange(o, n)
-            j = i - o                             # row point
-            at = pos[i]
-            indices[at] = 2 * j + d
-            data[at] = 2.0 * inner[o, j]
-            pos[i] += 1
-    return sp.csc_matrix((data, indices, indptr), shape=(cols, cols))
-
-
-def path_objective(path: np.ndarray, ref: np.ndarray, a: float, b: float, c: float) -> float:
-    """Return the objective of a whole path (M, 2) against a reference of the same shape."""
-    path = np.asarray(path, dtype=float)
-    d1 = np.diff(path, axis=0)
-    value = a * float(np.sum(d1 * d1))
-    value += b * float(np.sum((path[1:-1] - ref[1:-1]) ** 2))
-    if c > 0 and path.shape[0] >= 3:
-        d2 = path[2:] - 2.0 * path[1:-1] + path[:-2]
-        value += c * float(np.sum(d2 * d2))
-    return value
 
 
 class PathQP:
@@ -225,7 +108,7 @@ class PathQP:
             self.settings.update(settings)
         bands = quadratic_bands(self.n, self.a, self.b, self.c)
         self._bands = bands
-        hessian = _upper_hessian(bands)
+        hessian = upper_hessian(bands)
         # The slacks have a diagonal quadratic term (it keeps ADMM well conditioned).
         cols = 3 * self.n
         end = hessian.indptr[-1]
@@ -266,7 +149,7 @@ class PathQP:
             return
         self._weights = w
         self._bands = quadratic_bands(self.n, self.a, self.b, self.c, w)
-        hessian = _upper_hessian(self._bands)
+        hessian = upper_hessian(self._bands)
         self.P.data[:hessian.indptr[-1]] = hessian.data
         self._hessian_full = sp.csr_matrix(hessian + sp.triu(hessian, 1).T)
         self._end_terms()
@@ -337,7 +220,7 @@ class PathQP:
         row_hi[:2 * n] = np.tile(self.upper, n)
         row_lo[2 * n:3 * n] = 0.0
         row_hi[2 * n:3 * n] = 0.0
-        self._solver = _setup(self.P, np.zeros(cols), A, row_lo, row_hi, self.settings)
+        self._solver = setup(self.P, np.zeros(cols), A, row_lo, row_hi, self.settings)
         self._run_settings = (bool(self.settings['polishing']), self.settings['max_iter'])
         self._broken = False
         self._fresh = True
@@ -417,7 +300,7 @@ class PathQP:
                             np.full(n, self.penalty)])
         is_soft = bool(soft.any())
         try:
-            _update(self._solver, q, row_lo, row_hi, data)
+            update(self._solver, q, row_lo, row_hi, data)
             solver = self._solver
             # A soft step only has to lead the way out: no polishing, fewer iterations.
             # A hard step is polished (also with only the trust-region boxes active): the

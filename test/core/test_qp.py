@@ -270,17 +270,17 @@ def test_an_approximate_hard_answer_is_usable_only_after_a_real_effort(monkeypat
         np.testing.assert_allclose(sol.x, [[1.0, 0.5], [2.0, 0.5]])
 
 
-def test_direct_setup_solves_like_the_public_osqp_setup():
+def test_direct_setup_solves_like_the_public_osqpsetup():
     import osqp
     import scipy.sparse as sp
-    from cfs_planner.core.qp import _setup
+    from cfs_planner.core.osqp_backend import setup
     P = sp.triu(sp.csc_matrix(np.array([[4.0, 1.0], [1.0, 2.0]])), format='csc')
     q = np.array([1.0, 1.0])
     A = sp.csc_matrix(np.array([[1.0, 1.0], [1.0, 0.0], [0.0, 1.0]]))
     lower = np.array([1.0, 0.0, -np.inf])
     upper = np.array([1.0, 0.7, 0.7])
     settings = {'verbose': False, 'eps_abs': 1e-9, 'eps_rel': 1e-9, 'polishing': True}
-    direct = _setup(P, q, A, lower, upper, settings)
+    direct = setup(P, q, A, lower, upper, settings)
     assert not direct._derivative_cache   # the extension's solver made directly
     assert direct.settings.eps_abs == 1e-9 and direct.settings.polishing
     public = osqp.OSQP()
@@ -291,9 +291,9 @@ def test_direct_setup_solves_like_the_public_osqp_setup():
     np.testing.assert_allclose(a.x, b.x, atol=1e-12)
     # A setting the extension does not know takes the public way (which rejects it).
     with pytest.raises(ValueError):
-        _setup(P, q, A, lower, upper, {'no_such_setting': 1})
+        setup(P, q, A, lower, upper, {'no_such_setting': 1})
     # Settings are applied: one ADMM iteration cannot solve it.
-    capped = _setup(P, q, A, lower, upper, {'verbose': False, 'max_iter': 1,
-                                            'polishing': False})
+    capped = setup(P, q, A, lower, upper, {'verbose': False, 'max_iter': 1,
+                                           'polishing': False})
     res = capped.solve(raise_error=False)
     assert res.info.status_val == osqp.SolverStatus.OSQP_MAX_ITER_REACHED

@@ -1,0 +1,75 @@
+"""
+The path objective of the QP: its quadratic form over the point sequence, and OSQP's P.
+
+``a * sum w_i ||x_i - x_{i-1}||^2 + b * ||x - ref||^2 + c * sum ||x_{i+1} - 2 x_i +
+x_{i-1}||^2`` per coordinate, banded (bandwidth 2); the start and goal are fixed.
+"""
+import numpy as np
+import scipy.sparse as sp
+
+
+def quadratic_bands(num_points: int, a: float, b: float, c: float,
+                    weights=None) -> np.ndarray:
+    """
+    Bands of the per-coordinate quadratic form ``Q`` over the sequence (start, x, goal).
+
+    The objective of one coordinate sequence ``z`` (length N + 2) without its linear
+    reference part is ``z' Q z``; ``Q`` is symmetric with bandwidth 2 and includes ``b`` on
+    the interior diagonal. ``weights`` (N + 1,) scale the length term of each segment
+    (default 1). Returns ``bands`` (3, N + 2) with ``bands[o, i] = Q[i, i + o]`` (zero past
+    the end).
+    """
+    n = num_points + 2
+    bands = np.zeros((3, n))
+    # a * sum w_i (z_{i+1} - z_i)^2
+    aw = a if weights is None else a * np.asarray(weights, dtype=float).reshape(n - 1)
+    bands[0, :-1] += aw
+    bands[0, 1:] += aw
+    bands[1, :-1] -= aw
+    # c * sum (z_r - 2 z_{r+1} + z_{r+2})^2, r = 0 .. N - 1
+    if c > 0 and num_points >= 1:
+        w = (1.0, -2.0, 1.0)
+        rows = n - 2
+        for k in range(3):
+            for o in range(3 - k):
+                bands[o, k:k + rows] += c * w[k] * w[k + o]
+    bands[0, 1:-1] += b
+    return bands
+
+
+def upper_hessian(bands: np.ndarray) -> sp.csc_matrix:
+    """Return OSQP's P (upper triangle, CSC) of the interior points, interleaved coordinates."""
+    n = bands.shape[1] - 2
+    inner = bands[:, 1:-1]                     # Q[i, i + o] for interior i (0-based)
+    cols = 2 * n
+    # Column of point i holds rows of points i - 2, i - 1, i (those that exist).
+    offs = (2, 1, 0)
+    counts = np.array([sum(1 for o in offs if i - o >= 0) for i in range(min(n, 3))]
+                      + [3] * max(n - 3, 0), dtype=np.int64)
+    per_col = np.repeat(counts, 2)
+    indptr = np.concatenate([[0], np.cumsum(per_col)])
+    indices = np.empty(indptr[-1], dtype=np.int64)
+    data = np.empty(indptr[-1])
+    for d in range(2):
+        col = 2 * np.arange(n) + d
+        pos = indptr[col].copy()
+        for o in offs:
+            i = np.arange(o, n)
+            j = i - o                             # row point
+            at = pos[i]
+            indices[at] = 2 * j + d
+            data[at] = 2.0 * inner[o, j]
+            pos[i] += 1
+    return sp.csc_matrix((data, indices, indptr), shape=(cols, cols))
+
+
+def path_objective(path: np.ndarray, ref: np.ndarray, a: float, b: float, c: float) -> float:
+    """Return the objective of a whole path (M, 2) against a reference of the same shape."""
+    path = np.asarray(path, dtype=float)
+    d1 = np.diff(path, axis=0)
+    value = a * float(np.sum(d1 * d1))
+    value += b * float(np.sum((path[1:-1] - ref[1:-1]) ** 2))
+    if c > 0 and path.shape[0] >= 3:
+        d2 = path[2:] - 2.0 * path[1:-1] + path[:-2]
+        value += c * float(np.sum(d2 * d2))
+    return value

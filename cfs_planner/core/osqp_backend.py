@@ -1,0 +1,65 @@
+"""
+OSQP through its extension: set-up and updates without the public wrapper's overhead.
+
+With the pinned osqp 1.1.3 the public ``OSQP()`` and ``update`` re-check and convert what
+this project already builds in OSQP's form, several times the cost of the C calls on small
+problems; these two functions call the extension directly and fall back to the public way
+for anything they do not know. Re-check them when osqp is bumped.
+"""
+import numpy as np
+import osqp
+
+OSQP_INFTY = float(osqp.constant('OSQP_INFTY'))
+
+
+def update(solver, q, lower, upper, ax):
+    """
+    Update q, l, u (always together: osqp 1.x drops a lone l or u) and A's values.
+
+    ``OSQP.update`` looks its infinity constant up through an import on every call, which
+    costs more than the update; with the pinned osqp 1.1.3 the extension object is called
+    directly (bounds clipped to OSQP's infinity first), and the public method otherwise.
+    """
+    ext = getattr(solver, '_solver', None)
+    if ext is None or not hasattr(ext, 'update_data_vec'):
+        solver.update(q=q, l=lower, u=upper, Ax=ax)
+        return
+    ext.update_data_vec(q=q, l=np.maximum(lower, -OSQP_INFTY),
+                        u=np.minimum(upper, OSQP_INFTY))
+    ext.update_data_mat(P_x=None, P_i=None, A_x=ax, A_i=None)
+
+
+def setup(P, q, A, lower, upper, settings) -> osqp.OSQP:
+    """
+    Return an OSQP solver set up for ``P`` (upper triangle), ``q``, ``A``, ``l``, ``u``.
+
+    ``OSQP()`` picks its algebra by trying to import the CUDA and MKL backends on every
+    construction, and ``setup`` checks and converts matrices this module already builds in
+    OSQP's form (CSC, sorted indices, P upper triangular); together several times the cost
+    of the C set-up itself. With the pinned osqp 1.1.3 the builtin algebra is named and the
+    extension's solver is made directly, as ``setup`` would (bounds clipped to OSQP's
+    infinity); otherwise, or for a setting the extension does not know, the public way.
+    """
+    solver = osqp.OSQP(algebra='builtin')
+    ext = getattr(solver, 'ext', None)
+    known = getattr(getattr(ext, 'OSQPSettings', None), '__dict__', {})
+    direct = (ext is not None and hasattr(ext, 'OSQPSolver') and hasattr(ext, 'CSC')
+              and hasattr(solver, 'raises_error') and 'rho' not in settings
+              and all(k in known for k in settings))
+    if not direct:
+        solver.setup(P, q, A, lower, upper, **settings)
+        return solver
+    dtype = getattr(solver, '_dtype', np.float64)
+    m, n = A.shape
+    solver.m, solver.n = m, n
+    options = ext.OSQPSettings()
+    ext.osqp_set_default_settings(options)
+    for key, value in settings.items():
+        setattr(options, key, value)
+    solver.settings = options
+    solver._solver = solver.raises_error(
+        ext.OSQPSolver, ext.CSC(P.astype(dtype, copy=False)), q.astype(dtype, copy=False),
+        ext.CSC(A.astype(dtype, copy=False)),
+        np.maximum(lower, -OSQP_INFTY).astype(dtype, copy=False),
+        np.minimum(upper, OSQP_INFTY).astype(dtype, copy=False), m, n, options)
+    return solver
