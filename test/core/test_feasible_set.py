@@ -1,8 +1,9 @@
 """Half-planes of the convex feasible set: offsets, separation, penetration, reach."""
 import math
 
-from cfs_planner.core.feasible_set import candidate_pairs, pair_geometry, segment_halfplanes
+from cfs_planner.core.feasible_set import segment_halfplanes
 from cfs_planner.core.obstacles.model import assemble
+from cfs_planner.core.separation import candidate_pairs, pair_geometry
 from hypothesis import given, settings, strategies as st
 import numpy as np
 import pytest

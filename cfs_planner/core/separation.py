@@ -1,0 +1,200 @@
+"""
+How far each reference segment is from each nearby convex piece, and along which axis.
+
+The geometry under the feasible sets, vectorised over (segment, piece) pairs: which pairs
+are near at all (:func:`candidate_pairs`), the per-piece arrays every iteration needs
+(:class:`PieceArrays`), and the distance, separating normal and support of every pair
+(:func:`pair_geometry`): the closest-point direction when segment and piece are disjoint,
+the axis of least penetration when they touch or overlap.
+"""
+from cfs_planner.core.cache import bounded_cache
+import numpy as np
+import shapely
+
+# Models with more pieces than this find the pieces near a segment through an STRtree.
+TREE_PIECES = 256
+
+# Below this distance (relative to the scene scale) the closest-point normal is unreliable
+# and the separating-axis normal is used instead.
+_TOUCH = 1e-9
+
+# A segment or piece edge whose squared length is below the smallest normal float counts as
+# zero-length (a point): the reciprocals of its squared length and length would overflow to
+# inf (and inf * 0 give NaN further on), and its direction is float noise anyway. Above it,
+# every reciprocal and every product below stays finite for coordinates up to 1e6.
+MIN_SQUARE = float(np.finfo(float).tiny)
+
+
+def candidate_pairs(path: np.ndarray, bbox: np.ndarray, reach, tree=None) -> tuple:
+    """
+    Return (segment, piece) index arrays whose bounding boxes are within ``reach``.
+
+    ``bbox`` is (P, 4) ``[min_x, min_y, max_x, max_y]`` of the pieces including their
+    discs; ``reach`` a scalar or (S,) per segment. A cheap superset of the pairs whose true
+    distance is within reach (the box gap never exceeds the true distance). ``tree``, an
+    STRtree over the piece boxes, finds the pairs near each segment without testing all
+    of them (a real map has thousands of pieces); the answer is the same.
+    """
+    a = path[:-1]
+    b = path[1:]
+    lo = np.minimum(a, b)
+    hi = np.maximum(a, b)
+    r = np.broadcast_to(np.asarray(reach, dtype=float), (a.shape[0],))
+    if tree is not None and np.all(np.isfinite(r)):
+        seg, piece = tree.query(shapely.box(lo[:, 0] - r, lo[:, 1] - r, hi[:, 0] + r,
+                                            hi[:, 1] + r), predicate='intersects')
+        gx = np.maximum(0.0, np.maximum(bbox[piece, 0] - hi[seg, 0],
+                                        lo[seg, 0] - bbox[piece, 2]))
+        gy = np.maximum(0.0, np.maximum(bbox[piece, 1] - hi[seg, 1],
+                                        lo[seg, 1] - bbox[piece, 3]))
+        keep = gx * gx + gy * gy <= r[seg] * r[seg]
+        seg, piece = seg[keep], piece[keep]
+        order = np.lexsort((piece, seg))          # the order of the full test below
+        return seg[order], piece[order]
+    gx = np.maximum(0.0, np.maximum(bbox[None, :, 0] - hi[:, None, 0],
+                                    lo[:, None, 0] - bbox[None, :, 2]))
+    gy = np.maximum(0.0, np.maximum(bbox[None, :, 1] - hi[:, None, 1],
+                                    lo[:, None, 1] - bbox[None, :, 3]))
+    seg, piece = np.nonzero(gx * gx + gy * gy <= (r * r)[:, None])
+    return seg, piece
+
+
+class PieceArrays:
+    """
+    Per-piece arrays of a model that every iteration needs (computed once per model).
+
+    ``data`` (P, 7, V): vertex x, vertex y, edge x, edge y (edge j runs from vertex j to
+    vertex j + 1), ``1 / |e|^2`` and ``1 / |e|`` (both 0 for the zero-length edges of
+    padding and of point pieces, and for edges shorter than ``MIN_SQUARE`` allows), and
+    0 or -inf (a zero-length edge is no separating axis); ``polygon`` (P,) True for pieces
+    with area (3 or more vertices); ``scale`` the largest coordinate magnitude (for the
+    touching tolerance).
+    """
+
+    def __init__(self, verts: np.ndarray, counts: np.ndarray, bbox=None):
+        verts = np.asarray(verts, dtype=float)
+        vx, vy = verts[:, :, 0], verts[:, :, 1]
+        ex = np.roll(vx, -1, axis=1) - vx
+        ey = np.roll(vy, -1, axis=1) - vy
+        ee = ex * ex + ey * ey
+        ok = ee > MIN_SQUARE
+        safe = np.where(ok, ee, 1.0)
+        inv_ee = np.where(ok, 1.0 / safe, 0.0)
+        inv_len = np.where(ok, 1.0 / np.sqrt(safe), 0.0)
+        no_axis = np.where(ok, 0.0, -np.inf)
+        self.data = np.ascontiguousarray(
+            np.stack([vx, vy, ex, ey, inv_ee, inv_len, no_axis], axis=1))
+        self.polygon = np.asarray(counts) >= 3
+        self.scale = float(np.abs(verts).max()) if verts.size else 0.0
+        # Above this many pieces the candidate pairs come from a tree over their boxes.
+        self.tree = None
+        if bbox is not None and len(bbox) > TREE_PIECES:
+            self.tree = shapely.STRtree(shapely.box(bbox[:, 0], bbox[:, 1], bbox[:, 2],
+                                                    bbox[:, 3]))
+
+
+# Keyed by id(model); the entry holds the model, so the id is not reused while cached.
+_piece_cache = bounded_cache('piece arrays', 64)
+
+
+def piece_arrays(model) -> PieceArrays:
+    """Return the :class:`PieceArrays` of ``model`` (cached while the model lives)."""
+    key = id(model)
+    hit = _piece_cache.get(key)
+    if hit is not None and hit[0] is model:
+        return hit[1]
+    arrays = PieceArrays(model.vertices, model.counts, model.bbox)
+    _piece_cache.put(key, (model, arrays))
+    return arrays
+
+
+def pair_geometry(a: np.ndarray, b: np.ndarray, verts: np.ndarray, counts: np.ndarray):
+    """
+    Distance and separating normal of K segment/convex-polygon pairs.
+
+    ``a``, ``b``: (K, 2) segment ends; ``verts``: (K, V, 2) CCW vertices padded by repeating
+    the last one; ``counts``: (K,) real vertex counts (1 for a point, 2 for a segment).
+    Returns ``(distance, normal, support, penetrating)``: the distance between segment and
+    polygon (0 when they intersect), the unit normal pointing from the polygon towards the
+    segment (minimum-penetration axis when they intersect), the polygon's support
+    ``max_v normal . v`` and whether the separating-axis normal was used.
+    """
+    arrays = PieceArrays(verts, counts)
+    a = np.asarray(a, dtype=float)
+    scale = 1.0 + max(arrays.scale, float(np.abs(a).max()) if a.size else 0.0)
+    return pair_geometry_of(a, np.asarray(b, dtype=float), arrays.data, arrays.polygon, scale)
+
+
+def _unit_clip(x):
+    return np.minimum(np.maximum(x, 0.0), 1.0, out=x)
+
+
+def pair_geometry_of(a, b, data, polygon, scale):
+    """Kernel of :func:`pair_geometry` on gathered :class:`PieceArrays` rows."""
+    k = a.shape[0]
+    rows = np.arange(k)
+    vx, vy, ex, ey, inv_ee, inv_len, no_axis = (data[:, j] for j in range(7))  # (K, V)
+    ax, ay = a[:, 0:1], a[:, 1:2]
+    dx, dy = b[:, 0:1] - ax, b[:, 1:2] - ay                  # (K, 1)
+    avx, avy = vx - ax, vy - ay                              # vertex - a
+    bvx, bvy = avx - dx, avy - dy                            # vertex - b
+    dd = dx * dx + dy * dy                                   # (K, 1)
+    seg_ok = dd > MIN_SQUARE
+    inv_dd = 1.0 / np.where(seg_ok, dd, 1.0)
+    v = vx.shape[1]
+    # Candidate gap vectors (segment point minus polygon point), (K, 3V) each.
+    gx = np.empty((k, 3 * v))
+    gy = np.empty((k, 3 * v))
+    # Vertices against the segment.
+    t = _unit_clip((avx * dx + avy * dy) * inv_dd)
+    np.subtract(t * dx, avx, out=gx[:, :v])
+    np.subtract(t * dy, avy, out=gy[:, :v])
+    # Segment ends against the edges.
+    for j, (px, py) in enumerate(((avx, avy), (bvx, bvy)), start=1):
+        s = _unit_clip(-(px * ex + py * ey) * inv_ee)
+        np.subtract(-px, s * ex, out=gx[:, j * v:(j + 1) * v])
+        np.subtract(-py, s * ey, out=gy[:, j * v:(j + 1) * v])
+    dist2 = gx * gx + gy * gy
+    best = dist2.argmin(axis=1)
+    distance = np.sqrt(dist2[rows, best])
+    touch = distance <= _TOUCH * scale
+    inv = 1.0 / np.where(touch, 1.0, distance)
+    nx = gx[rows, best] * inv
+    ny = gy[rows, best] * inv
+
+    # Separating-axis test. Edge j's outward normal (ey, -ex)/|e| has the edge as its
+    # supporting line, so its separation is min over the ends of n.(end - v_j); padding
+    # edges have inv_len 0 and are masked out.
+    sep = np.empty((k, v + 2))
+    sep_e = sep[:, :v]
+    np.minimum((ex * avy - ey * avx) * inv_len, (ex * bvy - ey * bvx) * inv_len, out=sep_e)
+    sep_e += no_axis
+    # Segment normal s = (-dy, dx)/|d|: w = s.(v - a); separation along +s is -max w,
+    # along -s is min w.
+    inv_d = np.sqrt(inv_dd)
+    w = (avy * dx - avx * dy) * inv_d
+    sep[:, v] = -w.max(axis=1)
+    sep[:, v + 1] = w.min(axis=1)
+    if not seg_ok.all():
+        sep[~seg_ok[:, 0], v:] = -np.inf
+    best_axis = sep.argmax(axis=1)
+    best_sep = sep[rows, best_axis]
+    penetrating = touch | (polygon & (best_sep <= 0.0))
+    if penetrating.any():
+        on_edge = best_axis < v
+        j = np.minimum(best_axis, v - 1)
+        sign = np.where(best_axis == v + 1, -1.0, 1.0)
+        il = inv_len[rows, j]
+        snx = np.where(on_edge, ey[rows, j] * il, -dy[:, 0] * inv_d[:, 0] * sign)
+        sny = np.where(on_edge, -ex[rows, j] * il, dx[:, 0] * inv_d[:, 0] * sign)
+        none_valid = ~np.isfinite(best_sep)      # a zero-length segment on a point piece
+        snx[none_valid] = 0.0
+        sny[none_valid] = 1.0
+        nx = np.where(penetrating, snx, nx)
+        ny = np.where(penetrating, sny, ny)
+        distance = np.where(penetrating, 0.0, distance)
+    support = (nx[:, None] * vx + ny[:, None] * vy).max(axis=1)
+    normal = np.empty((k, 2))
+    normal[:, 0] = nx
+    normal[:, 1] = ny
+    return distance, normal, support, penetrating
