@@ -24,6 +24,7 @@ from cfs_planner.core.scene import make_obstacle, SceneError
 from cfs_planner.core.scene_file import load_scene
 from cfs_planner.plotting import plot_plan
 import cfs_planner.ros.convert as ros_convert
+from cfs_planner.ros.diagnostics import diagnostic_values
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Point32, PolygonInstanceStamped, PoseStamped
 from nav_msgs.msg import Odometry, Path
@@ -173,7 +174,7 @@ class Scenario:
 
         def done():
             for d in self.node.diagnostics[diags:]:
-                values = ros_convert.diagnostic_values(d)
+                values = diagnostic_values(d)
                 if values.get('status') == 'withdrawn':
                     continue  # an obstacle crossed the old plan; the replan follows
                 n = int(values.get('num_points', -1))

@@ -8,6 +8,7 @@ from cfs_planner.core.scene_file import load_scene
 import cfs_planner.ros.convert as rc
 import cfs_planner.ros.node as planner_node
 from cfs_planner.ros.node import PlannerNode
+import cfs_planner.ros.world as ros_world
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import Quaternion
 from nav_msgs.msg import Path
@@ -76,7 +77,7 @@ def test_new_obstacle_across_the_plan_replans_from_the_current_pose(ros_harness)
     # the robot has moved a quarter of the way along the plan
     here = points[len(points) // 4]
     h.probe.send_odom(*here)
-    h.wait_for(lambda: h.planner._start == tuple(here), 'the odometry to arrive')
+    h.wait_for(lambda: h.planner.world.start == tuple(here), 'the odometry to arrive')
     # then a small square lands across the middle of the remaining plan
     middle = points[(len(points) * 5) // 8]
     blocker = square(middle[0], middle[1], 0.2)
@@ -113,7 +114,7 @@ def test_obstacles_are_replaced_and_removed_by_id(ros_harness):
     p2, _, d2 = h.next_plan(n, lambda p, d: len(p) > 0 and crossing(p, [second]) is None,
                             'the plan around the replaced obstacle 7')
     assert d2['obstacle_count'] == '1'
-    assert [ob.polygon.centroid.x for ob in h.planner._dynamic.values()] == \
+    assert [ob.polygon.centroid.x for ob in h.planner.world.obstacles.values()] == \
         pytest.approx([3.0])
     # removal: an empty polygon with the id; a removal of an unknown id changes nothing
     n = len(h.probe.paths)
@@ -121,7 +122,7 @@ def test_obstacles_are_replaced_and_removed_by_id(ros_harness):
     h.probe.send_obstacle(7, [])
     p3, _, d3 = h.next_plan(n, lambda p, d: d['obstacle_count'] == '0', 'the plan after removal')
     assert len(p3) > 0 and d3['status'] == 'ok'
-    assert h.planner._dynamic == {}
+    assert h.planner.world.obstacles == {}
 
 
 def test_odometry_moves_the_start_of_the_next_replan_without_planning(ros_harness):
@@ -132,7 +133,7 @@ def test_odometry_moves_the_start_of_the_next_replan_without_planning(ros_harnes
     h.next_plan(0, lambda p, d: len(p) > 0, 'the first plan')
     plans = len(h.probe.paths)
     h.probe.send_odom(2.0, 4.0)
-    h.wait_for(lambda: h.planner._start == (2.0, 4.0), 'the odometry to arrive')
+    h.wait_for(lambda: h.planner.world.start == (2.0, 4.0), 'the odometry to arrive')
     # give the planning timer many ticks: odometry alone must not plan
     count = h.planner.plan_count
     for _ in range(5):  # round trips to the node while its planning timer ticks
@@ -270,7 +271,7 @@ def test_replan_and_clear_obstacles_services_keep_the_static_map(ros_harness, tm
     response = h.call(h.probe.replan)
     assert not response.success and 'start' in response.message
     h.probe.send_start(1.0, 3.0)
-    h.wait_for(lambda: h.planner._start is not None, 'the start')
+    h.wait_for(lambda: h.planner.world.start is not None, 'the start')
     response = h.call(h.probe.replan)
     assert not response.success and 'goal' in response.message
     h.probe.send_goal(9.0, 3.0)
@@ -321,7 +322,7 @@ def test_a_burst_of_obstacles_coalesces_and_the_last_plan_has_them_all(ros_harne
     assert crossing(points, list(polygons.values()), bounds=[0, 0, 10, 6]) is None
     plans = h.planner.plan_count - before
     assert 1 <= plans <= 30, f'{plans} plans for a burst of 301 messages'
-    assert len(h.planner._dynamic) == 281
+    assert len(h.planner.world.obstacles) == 281
 
 
 def test_malformed_messages_are_dropped_with_a_warning_and_obstacles_kept(ros_harness):
@@ -353,8 +354,8 @@ def test_malformed_messages_are_dropped_with_a_warning_and_obstacles_kept(ros_ha
     h.probe.send_obstacle(16, [(1, 5), (1.5, 5.5), (1.5, 5), (1, 5.5)])
     points, _, diag = h.next_plan(n, lambda p, d: d['obstacle_count'] == '5',
                                   'the plan with the repaired bow-tie')
-    assert sorted(h.planner._dynamic) == [1, 2, 3, 4, 16]
-    assert h.planner._dynamic[16].repaired
+    assert sorted(h.planner.world.obstacles) == [1, 2, 3, 4, 16]
+    assert h.planner.world.obstacles[16].repaired
     assert np.allclose(points[-1], SEED.goal), 'the bad goals did not replace the goal'
     assert crossing(points, SEED_POLYGONS, bounds=SEED_BOUNDS) is None
     h.wait_for(lambda: h.probe.warnings('obstacles: dropped a message: obstacle 10')
@@ -450,7 +451,7 @@ def test_services_answer_during_a_storm_and_the_plan_after_it_has_every_obstacle
         0, lambda p, d: d['obstacle_count'] == '401' and d['status'] not in ('withdrawn',),
         'the plan with all 401 obstacles', timeout=60)
     assert diag['status'] == 'ok'
-    held = h.planner._dynamic
+    held = h.planner.world.obstacles
     assert len(held) == 401
     for oid, pts in polygons.items():  # the last version of every id is the one held
         # (Point32 carries float32: equal to about 1e-7)
@@ -465,7 +466,7 @@ def test_a_scene_file_set_at_run_time_gives_bounds_and_static_obstacles(ros_harn
     h = ros_harness(PlannerNode)
     h.connect()
     h.probe.send_obstacle(5, square(1.0, 1.0, 0.2))
-    h.wait_for(lambda: 5 in h.planner._dynamic, 'obstacle 5')
+    h.wait_for(lambda: 5 in h.planner.world.obstacles, 'obstacle 5')
     result = h.planner.set_parameters([Parameter('scene_file', value=str(scene))])[0]
     assert not result.successful and 'clear_obstacles' in result.reason
     assert h.call(h.probe.clear).success
@@ -496,15 +497,15 @@ class SlowPlanner:
 
 def test_a_plan_for_a_goal_superseded_while_planning_is_never_published(
         ros_harness, monkeypatch):
-    slow = SlowPlanner(planner_node.plan)
-    monkeypatch.setattr(planner_node, 'plan', slow)
+    slow = SlowPlanner(ros_world.plan)
+    monkeypatch.setattr(ros_world, 'plan', slow)
     h = ros_harness(PlannerNode)
     h.connect()
     h.probe.send_start(1.0, 1.0)
     h.probe.send_goal(9.0, 1.0)             # goal A: its plan starts ...
     assert slow.started.wait(20.0)
     h.probe.send_goal(9.0, 5.0)             # ... and goal B arrives before it ends
-    h.wait_for(lambda: h.planner._goal == (9.0, 5.0), 'goal B to arrive')
+    h.wait_for(lambda: h.planner.world.goal == (9.0, 5.0), 'goal B to arrive')
     slow.release.set()
     points, _, _ = h.next_plan(0, lambda p, d: len(p) > 0, 'a plan')
     assert np.allclose(points[-1], (9.0, 5.0)), 'the first plan published is for goal B'
@@ -514,8 +515,8 @@ def test_a_plan_for_a_goal_superseded_while_planning_is_never_published(
 
 def test_a_plan_crossed_by_an_obstacle_received_while_planning_is_not_published(
         ros_harness, monkeypatch):
-    slow = SlowPlanner(planner_node.plan)
-    monkeypatch.setattr(planner_node, 'plan', slow)
+    slow = SlowPlanner(ros_world.plan)
+    monkeypatch.setattr(ros_world, 'plan', slow)
     h = ros_harness(PlannerNode)
     h.connect()
     h.probe.send_start(1.0, 3.0)
@@ -523,7 +524,7 @@ def test_a_plan_crossed_by_an_obstacle_received_while_planning_is_not_published(
     assert slow.started.wait(20.0)          # planning the straight line, no obstacles ...
     blocker = square(5.0, 3.0, 0.5)
     h.probe.send_obstacle(1, blocker)       # ... when one lands across it
-    h.wait_for(lambda: 1 in h.planner._dynamic, 'obstacle 1 to arrive')
+    h.wait_for(lambda: 1 in h.planner.world.obstacles, 'obstacle 1 to arrive')
     slow.release.set()
     points, _, diag = h.next_plan(0, what='the first published plan')
     assert diag['obstacle_count'] == '1', 'the plan made without obstacle 1 was dropped'
@@ -546,5 +547,5 @@ def test_a_settled_change_is_planned_by_the_wake_timer_without_the_tick(ros_harn
     new, _, diag = h.next_plan(before, lambda p, d: d['obstacle_count'] == '7',
                                'the plan after the burst')
     assert diag['status'] == 'ok' and crossing(new, SEED_POLYGONS + blockers) is None
-    h.wait_for(lambda: h.planner._version == h.planner._planned_version, 'the node idle')
+    h.wait_for(lambda: h.planner.world.planned, 'the node idle')
     assert h.planner.plan_count - plans <= 3

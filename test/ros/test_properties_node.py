@@ -112,7 +112,7 @@ class Watch:
     def idle(self, probe) -> bool:
         node = self.node
         with self.lock:
-            return (self.busy == 0 and node._version == node._planned_version
+            return (self.busy == 0 and node.world.planned
                     and len(probe.paths) == self.published)
 
 
@@ -130,9 +130,9 @@ def test_the_latest_plan_is_always_empty_or_free_of_the_obstacles_held(ros_harne
         expected = {oid: valid_region(pts) for oid, pts in model.items()}
 
         def holds():
-            held = dict(node._dynamic)
-            return (set(held) == set(expected) and node._start == start
-                    and node._goal == goal and sum(node.rejected.values()) >= rejected
+            held = dict(node.world.obstacles)
+            return (set(held) == set(expected) and node.world.start == start
+                    and node.world.goal == goal and sum(node.rejected.values()) >= rejected
                     and all(held[oid].polygon.hausdorff_distance(region) < 1e-9
                             for oid, region in expected.items()))
         try:
@@ -141,10 +141,10 @@ def test_the_latest_plan_is_always_empty_or_free_of_the_obstacles_held(ros_harne
                        timeout=STEP_TIMEOUT)
         except AssertionError as err:
             raise AssertionError(
-                f'{err}: holds {sorted(node._dynamic)} (expected {sorted(expected)}), start '
-                f'{node._start} ({start}), goal {node._goal} ({goal}), rejected '
+                f'{err}: holds {sorted(node.world.obstacles)} (expected {sorted(expected)}), '
+                f'start {node.world.start} ({start}), goal {node.world.goal} ({goal}), rejected '
                 f'{node.rejected} (>= {rejected}), busy {watch.busy}, version '
-                f'{node._version}/{node._planned_version}, paths {len(probe.paths)}/'
+                f'{node.world.version} (planned: {node.world.planned}), paths {len(probe.paths)}/'
                 f'{watch.published}') from None
 
     def check(model, bounds):

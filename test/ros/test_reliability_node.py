@@ -10,8 +10,8 @@ import math
 import threading
 
 from cfs_planner.core import qp
-import cfs_planner.ros.node as planner_node
 from cfs_planner.ros.node import PlannerNode
+import cfs_planner.ros.world as ros_world
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import PolygonInstanceStamped, PoseWithCovarianceStamped, Quaternion
 from nav_msgs.msg import Odometry
@@ -59,9 +59,9 @@ def start_and_plan(h, start=(1.0, 3.0), goal=(9.0, 3.0), obstacles=()):
 def barrier(h, oid=9999):
     """Send a marker obstacle and wait for it: every earlier obstacle message was handled."""
     h.probe.send_obstacle(oid, square(0.05, 0.05, 0.01))
-    h.wait_for(lambda: oid in h.planner._dynamic, 'the marker obstacle')
+    h.wait_for(lambda: oid in h.planner.world.obstacles, 'the marker obstacle')
     h.probe.send_obstacle(oid, [])
-    h.wait_for(lambda: oid not in h.planner._dynamic, 'the marker removal')
+    h.wait_for(lambda: oid not in h.planner.world.obstacles, 'the marker removal')
 
 
 # ---- bad and odd obstacles ------------------------------------------------------------
@@ -71,7 +71,7 @@ def test_a_bad_replacement_for_a_held_id_keeps_the_old_obstacle(ros_harness):
     h = ros_harness(PlannerNode)
     wall = square(5.0, 3.0, 0.6)
     points, _, _ = start_and_plan(h, obstacles=[(1, wall)])
-    held = h.planner._dynamic[1].polygon
+    held = h.planner.world.obstacles[1].polygon
     plans = h.planner.plan_count
     bad = [
         [(4, 2), (NAN, 2), (5, 4)],
@@ -89,7 +89,7 @@ def test_a_bad_replacement_for_a_held_id_keeps_the_old_obstacle(ros_harness):
     h.wait_for(lambda: h.planner.rejected.get('obstacles', 0) >= len(bad) + 1,
                'every bad replacement to be refused')
     barrier(h)
-    assert h.planner._dynamic[1].polygon.equals_exact(held, 0.0)
+    assert h.planner.world.obstacles[1].polygon.equals_exact(held, 0.0)
     assert h.planner.plan_count <= plans + 2  # only the marker's add and removal
     assert crossing(points_of(h.probe.paths[-1]), [wall]) is None
     h.wait_for(lambda: h.probe.warnings('obstacles: dropped a message: obstacle 1'),
@@ -115,7 +115,7 @@ def test_odd_but_valid_obstacles_are_held_and_avoided(ros_harness):
     h.probe.send_goal(9.5, 3.0)
     points, _, diag = h.next_plan(0, lambda p, d: d['obstacle_count'] == '5', 'the plan')
     assert diag['status'] == 'ok', diag['reason']
-    assert sorted(h.planner._dynamic) == [1, 2, 3, 4, 5]
+    assert sorted(h.planner.world.obstacles) == [1, 2, 3, 4, 5]
     assert h.planner.rejected.get('obstacles', 0) == 0
     assert crossing(points, list(obstacles.values()), bounds=BOUNDS) is None
 
@@ -168,7 +168,7 @@ def test_bad_poses_on_every_pose_topic_are_dropped_and_the_start_kept(ros_harnes
                and h.planner.rejected.get('initialpose', 0) >= 2
                and h.planner.rejected.get('odom', 0) >= 2
                and h.planner.rejected.get('goal_pose', 0) >= 2, 'every bad pose counted')
-    assert h.planner._start == (1.0, 1.0) and h.planner._goal == (9.0, 5.0)
+    assert h.planner.world.start == (1.0, 1.0) and h.planner.world.goal == (9.0, 5.0)
     response = h.call(h.probe.replan)
     assert response.success, response.message
     points = points_of(h.probe.paths[-1])
@@ -182,11 +182,11 @@ def test_unknown_removals_change_nothing_and_one_id_replaced_many_times_is_one_o
         ros_harness):
     h = ros_harness(PlannerNode, obstacles_qos_depth=1000)
     start_and_plan(h)
-    version = h.planner._version
+    version = h.planner.world.version
     for oid in (123, -5, 2 ** 31 - 1, -2 ** 31):
         h.probe.send_obstacle(oid, [])
     barrier(h)
-    assert h.planner._version == version + 2, 'only the marker add and removal count'
+    assert h.planner.world.version == version + 2, 'only the marker add and removal count'
     last = None
     n = len(h.probe.paths)
     for k in range(300):  # one id wandering over the map; the last copy blocks the line
@@ -195,8 +195,8 @@ def test_unknown_removals_change_nothing_and_one_id_replaced_many_times_is_one_o
         h.probe.send_obstacle(8, last)
     points, _, diag = h.next_plan(
         n, lambda p, d: len(p) > 0 and crossing(p, [last]) is None, 'the plan around the last')
-    assert diag['obstacle_count'] == '1' and list(h.planner._dynamic) == [8]
-    assert h.planner._dynamic[8].polygon.equals(shapely.Polygon(last))
+    assert diag['obstacle_count'] == '1' and list(h.planner.world.obstacles) == [8]
+    assert h.planner.world.obstacles[8].polygon.equals(shapely.Polygon(last))
 
 
 def test_ten_thousand_obstacles_are_all_held_and_the_plan_avoids_them(ros_harness):
@@ -222,13 +222,14 @@ def test_ten_thousand_obstacles_are_all_held_and_the_plan_avoids_them(ros_harnes
     for k, pts in enumerate(polygons):
         pub.publish(obstacle_msg(k + 1, pts))
         if k % 500 == 499:
-            h.wait_for(lambda k=k: len(h.planner._dynamic) >= k - 2000, 'the node to keep up')
+            h.wait_for(lambda k=k: len(h.planner.world.obstacles) >= k - 2000,
+                       'the node to keep up')
     count = str(len(polygons))
     points, _, diag = h.next_plan(
         0, lambda p, d: d['obstacle_count'] == count and d['status'] != 'withdrawn',
         f'the plan with all {count} obstacles', timeout=120)
     assert diag['status'] == 'ok', diag['reason']
-    assert len(h.planner._dynamic) == len(polygons)
+    assert len(h.planner.world.obstacles) == len(polygons)
     assert_free(points, polygons, bounds=[0.0, 0.0, 20.0, 7.5])
     response = h.call(h.probe.replan, timeout=120)
     assert response.success, response.message
@@ -267,17 +268,17 @@ def test_a_failing_solver_withdraws_an_unsafe_plan_and_reports_it(ros_harness, m
 def test_a_planner_exception_is_reported_and_the_node_keeps_going(ros_harness, monkeypatch):
     h = ros_harness(PlannerNode)
     start_and_plan(h)
-    real = planner_node.plan
+    real = ros_world.plan
 
     def broken(*args, **kwargs):
         raise RuntimeError('injected planner bug')
-    monkeypatch.setattr(planner_node, 'plan', broken)
+    monkeypatch.setattr(ros_world, 'plan', broken)
     n = len(h.probe.paths)
     response = h.call(h.probe.replan)
     assert not response.success and 'injected planner bug' in response.message
     points, _, diag = h.next_plan(n, what='the failed plan')
     assert len(points) == 0 and diag['_level'] == DiagnosticStatus.ERROR
-    monkeypatch.setattr(planner_node, 'plan', real)
+    monkeypatch.setattr(ros_world, 'plan', real)
     n = len(h.probe.paths)
     assert h.call(h.probe.replan).success
     points, _, _ = h.next_plan(n, lambda p, d: len(p) > 0, 'the next plan')
@@ -288,7 +289,7 @@ def test_an_obstacle_across_the_robot_from_odometry_stops_every_path(ros_harness
     points, _, _ = start_and_plan(h, obstacles=[(1, square(5.0, 3.0, 0.5))])
     here = points[len(points) // 3]
     h.probe.send_odom(*here)
-    h.wait_for(lambda: h.planner._start == tuple(here), 'the odometry')
+    h.wait_for(lambda: h.planner.world.start == tuple(here), 'the odometry')
     n = len(h.probe.paths)
     robot = square(here[0], here[1], 0.3)
     h.probe.send_obstacle(2, robot)
@@ -355,7 +356,7 @@ def test_inconsistent_parameters_are_refused_together_and_plans_keep_the_old_val
     assert h.call(h.probe.replan).success
     points, _, _ = h.next_plan(n, lambda p, d: len(p) > 0, 'a plan with the old values')
     assert len(points) == 52, 'num_waypoints stayed 50'
-    assert node._settings.bounds.as_list() == BOUNDS
+    assert node.world.settings.bounds.as_list() == BOUNDS
 
 
 def test_bounds_that_leave_out_the_goal_give_an_error_not_a_path(ros_harness):
@@ -369,7 +370,7 @@ def test_bounds_that_leave_out_the_goal_give_an_error_not_a_path(ros_harness):
         assert 'goal' in diag['reason']
     else:
         assert 'goal' in result.reason
-    assert list(h.planner._dynamic) == [1], 'the obstacles are kept'
+    assert list(h.planner.world.obstacles) == [1], 'the obstacles are kept'
     result = h.planner.set_parameters([Parameter('bounds', value=BOUNDS)])[0]
     assert result.successful
     n = len(h.probe.paths)
@@ -448,30 +449,29 @@ def test_a_storm_of_obstacles_keeps_the_node_responsive_bounded_and_complete(ros
     assert not storm.thread.is_alive() and storm.sent == storm.total
     # a marker on the storm's own writer: once it is held, every storm message was handled
     storm.pub.publish(obstacle_msg(5000, square(9.9, 0.1, 0.02)))
-    h.wait_for(lambda: 5000 in h.planner._dynamic, 'the marker after the storm', timeout=60)
+    h.wait_for(lambda: 5000 in h.planner.world.obstacles, 'the marker after the storm', timeout=60)
     storm.pub.publish(obstacle_msg(5000, []))
-    h.wait_for(lambda: 5000 not in h.planner._dynamic, 'the marker removal')
+    h.wait_for(lambda: 5000 not in h.planner.world.obstacles, 'the marker removal')
     final = storm.final
-    held = h.planner._dynamic
+    held = h.planner.world.obstacles
     assert set(held) == set(final), 'every id ends as its last message said'
     for oid, pts in final.items():
         assert held[oid].polygon.hausdorff_distance(shapely.Polygon(pts)) < 1e-6, oid
     # the plan once the storm is over accounts for every obstacle
-    h.wait_for(lambda: h.planner._version == h.planner._planned_version, 'the replan')
+    h.wait_for(lambda: h.planner.world.planned, 'the replan')
     n = len(h.probe.paths)
     assert h.call(h.probe.replan).success
     points, _, diag = h.next_plan(n, lambda p, d: d['trigger'] == '~/replan', 'the last plan')
     assert diag['status'] == 'ok' and diag['obstacle_count'] == str(len(final))
     assert_free(points, list(final.values()))
-    h.wait_for(lambda: len(h.probe.diagnostics) and h.planner._version ==
-               h.planner._planned_version, 'the node to be idle')
+    h.wait_for(lambda: len(h.probe.diagnostics) and h.planner.world.planned,
+               'the node to be idle')
     assert np.array_equal(points_of(h.probe.paths[-1]), points), 'it is the latest plan'
     plans = h.planner.plan_count - plans_before
     assert 1 <= plans <= storm.total // 30, f'{plans} plans for {storm.total} messages'
     grown_mib = (_rss_kib() - rss_before) / 1024.0
     assert grown_mib < 300, f'resident memory grew by {grown_mib:.0f} MiB in the storm'
-    assert len(h.planner._added_since_check) <= storm.ids
-    assert len(h.planner._added_during_plan) <= storm.ids
+    assert max(h.planner.world.backlog()) <= storm.ids
 
 
 def test_rapid_goals_from_another_thread_never_publish_a_stale_plan(ros_harness):

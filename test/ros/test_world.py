@@ -1,0 +1,287 @@
+"""
+The node's rules without DDS: cfs_planner.ros.world driven by a fake clock.
+
+Coalescing of bursts, the goal that supersedes a running plan, the obstacle that lands
+during a plan, the withdrawal of a published plan (with the robot's radius), and the
+static layers. The oracle for "crosses" is shapely in the test, not the package's checker.
+"""
+import subprocess
+import sys
+import time
+
+from cfs_planner.core.scene import make_obstacle
+from cfs_planner.ros.parameters import build_settings, PARAMETERS
+from cfs_planner.ros.world import IdTaken, NotReady, run_plan, SCENE_LAYER, World
+import numpy as np
+import pytest
+import shapely
+
+MS = 1_000_000   # ns
+
+
+class FakeClock:
+    """The node's clock, in nanoseconds, moved only by the test."""
+
+    def __init__(self, now=10_000 * MS):
+        self.now = now
+
+    def __call__(self):
+        return self.now
+
+    def advance(self, ms):
+        self.now += int(ms * MS)
+
+
+def settings(**changes):
+    values = {name: spec[0] for name, spec in PARAMETERS.items()}
+    values.update(changes)
+    return build_settings(values)
+
+
+def box(oid, x0, y0, x1, y1):
+    return make_obstacle(oid, [(x0, y0), (x1, y0), (x1, y1), (x0, y1)])
+
+
+def line(start, goal, n=11):
+    return np.linspace(start, goal, n)
+
+
+def within(path, obstacle, radius):
+    """Tell whether ``path`` comes closer than ``radius`` to ``obstacle`` (shapely)."""
+    ring = shapely.Polygon(obstacle.rings()[0])
+    distance = shapely.LineString(path).distance(ring)
+    return distance < radius if radius > 0 else shapely.LineString(path).intersects(ring)
+
+
+def world(clock=None, **changes):
+    w = World(settings(**{'plan_quiet_period': 0.05, 'plan_max_delay': 0.5, **changes}),
+              clock or FakeClock())
+    return w
+
+
+def published_world(radius=0.0):
+    """Return a world that has published the straight plan (1, 3) -> (9, 3)."""
+    clock = FakeClock()
+    w = world(clock, robot_radius=radius)
+    w.set_start((1.0, 3.0))
+    w.set_goal((9.0, 3.0))
+    snap = w.snapshot()
+    path = line(snap.start, snap.goal)
+    assert w.finish(snap, path).publish
+    return w, path, clock
+
+
+def test_the_world_module_imports_no_rclpy():
+    code = ('import sys, cfs_planner.ros.world; '
+            'sys.exit(any(m.split(".")[0] in ("rclpy", "rcl_interfaces") for m in sys.modules))')
+    assert subprocess.run([sys.executable, '-c', code]).returncode == 0
+
+
+# ---- coalescing ---------------------------------------------------------------------
+
+
+def test_a_burst_is_due_one_quiet_period_after_its_last_change():
+    clock = FakeClock()
+    w = world(clock)
+    w.set_start((1.0, 1.0))
+    assert not w.due(), 'no goal yet'
+    w.set_goal((9.0, 5.0))
+    for k in range(3):   # a change every 10 ms
+        clock.advance(10)
+        assert w.put_obstacle(box(k, 4, 0.2 * k, 4.1, 0.2 * k + 0.1))
+    clock.advance(40)
+    assert not w.due(), 'only 40 ms since the last change'
+    assert w.quiet_left_ns() == 10 * MS
+    clock.advance(10)
+    assert w.due()
+    w.snapshot()
+    assert not w.due() and w.planned
+
+
+def test_a_storm_is_due_plan_max_delay_after_its_first_change():
+    clock = FakeClock()
+    w = world(clock)
+    w.set_start((1.0, 1.0))
+    w.set_goal((9.0, 5.0))
+    w.snapshot()
+    first = clock.now + 10 * MS   # the first change of the storm
+    k = 0
+    while not w.due():
+        clock.advance(10)
+        k += 1
+        w.put_obstacle(box(1, 4, 0.01 * k, 4.1, 0.01 * k + 0.1))  # never quiet
+        assert k < 100
+    assert clock.now - first == 500 * MS
+
+
+def test_coalescing_follows_the_given_clock_not_the_wall_clock():
+    # Under use_sim_time the node's clock stands still while the wall clock runs on.
+    clock = FakeClock()
+    w = world(clock)
+    w.set_start((1.0, 1.0))
+    w.set_goal((9.0, 5.0))
+    time.sleep(0.12)   # longer than the quiet period, on the wall clock
+    assert not w.due(), 'the quiet period is measured on the node clock'
+    clock.advance(50)
+    assert w.due()
+
+
+def test_odometry_and_repeats_do_not_call_for_a_plan():
+    w = world()
+    w.set_start((1.0, 1.0))
+    w.set_goal((9.0, 5.0))
+    w.snapshot()
+    assert not w.set_start((2.0, 2.0), plan=False)
+    assert w.planned and w.start == (2.0, 2.0)
+    assert w.put_obstacle(box(1, 4, 1, 5, 2))
+    w.snapshot()
+    assert not w.put_obstacle(box(1, 4, 1, 5, 2)), 'the same polygon again'
+    assert not w.remove_obstacle(99), 'an unknown id'
+    assert w.planned
+
+
+def test_a_snapshot_needs_a_start_and_a_goal():
+    w = world()
+    with pytest.raises(NotReady, match='start'):
+        w.snapshot()
+    w.set_start((1.0, 1.0))
+    with pytest.raises(NotReady, match='goal'):
+        w.snapshot()
+
+
+# ---- what may be published ----------------------------------------------------------
+
+
+def test_a_plan_for_a_superseded_goal_is_dropped_and_the_new_goal_is_due():
+    clock = FakeClock()
+    w = world(clock)
+    w.set_start((1.0, 1.0))
+    w.set_goal((9.0, 1.0))
+    snap = w.snapshot()
+    w.set_goal((9.0, 5.0))           # arrives while the plan for (9, 1) runs
+    verdict = w.finish(snap, line(snap.start, snap.goal))
+    assert not verdict.publish and 'newer goal' in verdict.reason
+    assert len(w.published) == 0
+    clock.advance(60)
+    assert w.due()
+    snap = w.snapshot()
+    assert snap.goal == (9.0, 5.0) and w.finish(snap, line(snap.start, snap.goal)).publish
+
+
+@pytest.mark.parametrize('radius, gap', [(0.0, -0.1), (0.3, 0.2)])
+def test_a_plan_an_obstacle_received_while_planning_comes_near_is_dropped(radius, gap):
+    w = world(robot_radius=radius)
+    w.set_start((1.0, 3.0))
+    w.set_goal((9.0, 3.0))
+    snap = w.snapshot()
+    path = line(snap.start, snap.goal)
+    late = box(7, 4.5, 3.0 + gap, 5.5, 4.0)   # gap below the radius (or across)
+    assert within(path, late, radius)
+    w.put_obstacle(late)
+    verdict = w.finish(snap, path)
+    assert not verdict.publish and 'obstacle 7' in verdict.reason
+    assert not w.planned, 'its replan is due'
+
+
+def test_a_plan_an_obstacle_received_while_planning_keeps_clear_of_is_published():
+    w = world(robot_radius=0.3)
+    w.set_start((1.0, 3.0))
+    w.set_goal((9.0, 3.0))
+    snap = w.snapshot()
+    path = line(snap.start, snap.goal)
+    far = box(7, 4.5, 3.4, 5.5, 4.0)
+    assert not within(path, far, 0.3)
+    w.put_obstacle(far)
+    assert w.finish(snap, path).publish
+    assert w.withdrawal() is None, 'the late obstacle was checked with the plan'
+
+
+def test_a_published_plan_that_a_new_obstacle_crosses_is_withdrawn_once():
+    w, path, _ = published_world()
+    blocker = box(3, 4.5, 2.5, 5.5, 3.5)
+    assert within(path, blocker, 0.0)
+    w.put_obstacle(blocker)
+    reason = w.withdrawal()
+    assert reason is not None and 'obstacle 3' in reason
+    assert len(w.published) == 0
+    assert w.withdrawal() is None, 'nothing left to withdraw'
+
+
+def test_a_published_plan_that_a_new_obstacle_comes_within_the_radius_of_is_withdrawn():
+    w, path, _ = published_world(radius=0.3)
+    near = box(3, 4.5, 3.2, 5.5, 3.8)       # 0.2 m from the path: clear for a point robot
+    assert not within(path, near, 0.0) and within(path, near, 0.3)
+    w.put_obstacle(near)
+    reason = w.withdrawal()
+    assert reason is not None and 'obstacle 3' in reason
+    assert len(w.published) == 0
+
+
+def test_a_published_plan_stays_when_new_obstacles_keep_the_radius_from_it():
+    w, path, _ = published_world(radius=0.3)
+    far = box(3, 4.5, 3.4, 5.5, 3.8)
+    assert not within(path, far, 0.3)
+    w.put_obstacle(far)
+    assert w.withdrawal() is None
+    assert np.array_equal(w.published, path)
+
+
+def test_a_plan_published_after_the_obstacle_is_not_withdrawn_for_it():
+    w, path, clock = published_world()
+    blocker = box(3, 4.5, 2.5, 5.5, 3.5)
+    w.put_obstacle(blocker)
+    snap = w.snapshot()                     # the replan sees the obstacle ...
+    detour = np.array([snap.start, (4.0, 5.0), (6.0, 5.0), snap.goal])
+    assert not within(detour, blocker, 0.0)
+    assert w.finish(snap, detour).publish
+    assert w.withdrawal() is None           # ... so there is nothing to withdraw
+
+
+# ---- static layers ------------------------------------------------------------------
+
+
+def test_static_layers_hold_their_ids_and_take_them_from_the_topic():
+    w = world()
+    w.put_obstacle(box(5, 1, 1, 2, 2))
+    w.put_obstacle(box(6, 3, 1, 4, 2))
+    taken = w.set_layer('map', (box(5, 6, 1, 7, 2), box(1000, 8, 1, 9, 2)))
+    assert taken == [5], 'the static layer wins over a topic obstacle with its id'
+    assert sorted(w.obstacles) == [6]
+    assert sorted(ob.id for ob in w.static_obstacles) == [5, 1000]
+    assert w.is_static_id(1000) and not w.is_static_id(6)
+    with pytest.raises(IdTaken, match='1000'):
+        w.put_obstacle(box(1000, 1, 4, 2, 5))
+    assert w.clear_obstacles() == 1
+    assert w.obstacle_count() == 2, 'clearing keeps the static layers'
+    w.set_start((0.5, 0.5))
+    w.set_goal((9.5, 5.5))
+    assert {ob.id for ob in w.snapshot().obstacles} == {5, 1000}
+
+
+def test_a_scene_file_layer_sits_beside_other_layers(tmp_path):
+    scene = tmp_path / 'room.yaml'
+    scene.write_text('bounds: {min: [0.0, 0.0], max: [10.0, 6.0]}\n'
+                     'obstacles:\n  - {id: 1, points: [[4, 2], [6, 2], [6, 4], [4, 4]]}\n')
+    w = world()
+    w.set_layer('map', (box(500, 8, 1, 9, 2),))
+    w.put_obstacle(box(1, 1, 1, 2, 2))
+    new = settings(scene_file=str(scene))
+    assert w.clashes(new) == [1]
+    assert w.apply_settings(new) == [1]
+    assert [ob.id for ob in w.layer(SCENE_LAYER)] == [1]
+    assert sorted(ob.id for ob in w.static_obstacles) == [1, 500]
+    assert w.obstacles == {}
+
+
+def test_run_plan_reports_a_core_exception_as_an_outcome(monkeypatch):
+    import cfs_planner.ros.world as ros_world
+
+    def broken(*args, **kwargs):
+        raise RuntimeError('injected')
+    w = world()
+    w.set_start((1.0, 1.0))
+    w.set_goal((9.0, 5.0))
+    monkeypatch.setattr(ros_world, 'plan', broken)
+    outcome = run_plan(w.snapshot())
+    assert outcome.error and outcome.status == 'planner_error' and 'injected' in outcome.reason
+    assert len(outcome.path) == 0 and not outcome.ok
