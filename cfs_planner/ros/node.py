@@ -14,6 +14,7 @@ a 20 ms tick plans what has waited ``plan_max_delay`` (a storm never settles) an
 withdraws a published plan that a new obstacle crosses.
 """
 import math
+import sys
 import threading
 import time
 from typing import Dict, Tuple
@@ -21,6 +22,7 @@ from typing import Dict, Tuple
 from cfs_planner.core.scene import make_obstacle, SceneError
 import cfs_planner.ros.convert as ros_convert
 from cfs_planner.ros.diagnostics import diagnostic_array, plan_status, withdrawal_status
+from cfs_planner.ros.domain_id import domain_id_problem
 from cfs_planner.ros.markers import plan_markers
 import cfs_planner.ros.parameters as parameters
 from cfs_planner.ros.world import IdTaken, NotReady, run_plan, World
@@ -407,6 +409,10 @@ class PlannerNode(Node):
 
 def main(args=None):
     """Run the node until Ctrl-C (SIGINT) or an external shutdown; return the exit code."""
+    problem = domain_id_problem()
+    if problem:
+        print(f'planner_node: {problem}', file=sys.stderr)
+        return 2
     rclpy.init(args=args)
     node = None
     try:

@@ -25,6 +25,7 @@ from cfs_planner.core.scene_file import load_scene
 from cfs_planner.plotting import plot_plan
 import cfs_planner.ros.convert as ros_convert
 from cfs_planner.ros.diagnostics import diagnostic_values
+from cfs_planner.ros.domain_id import domain_id_problem
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Point32, PolygonInstanceStamped, PoseStamped
 from nav_msgs.msg import Odometry, Path
@@ -263,6 +264,10 @@ def main(args=None):
         scene = load_scene(path)
     except SceneError as err:
         print(f'scenario_publisher: {err}', file=sys.stderr)
+        return 2
+    problem = domain_id_problem()
+    if problem:
+        print(f'scenario_publisher: {problem}', file=sys.stderr)
         return 2
     rclpy.init(args=args)
     node = ScenarioPublisher(obstacle_depth=max(100, len(scene.obstacles) + 10))

@@ -40,6 +40,11 @@ BURST = QoSProfile(depth=10000, history=HistoryPolicy.KEEP_LAST,
                    reliability=ReliabilityPolicy.RELIABLE)
 
 
+def other_domain_id(domain_id):
+    """Return a valid ROS domain id (0..232) other than ``domain_id``, far from it."""
+    return (int(domain_id) + 117) % 233
+
+
 def square(cx, cy, half):
     """Return the corners (CCW) of the axis-aligned square of centre (cx, cy)."""
     return [(cx - half, cy - half), (cx + half, cy - half), (cx + half, cy + half),

@@ -37,8 +37,13 @@ def test_installed_planner_node_plans_over_dds_and_exits_cleanly_on_sigint(
         ros_harness, tmp_path):
     exe = installed('planner_node')
     log = open(tmp_path / 'planner_node.log', 'w+')
+    # Integers for doubles, from a params file and from -p, as users write them.
+    params = tmp_path / 'params.yaml'
+    params.write_text('cfs_planner:\n  ros__parameters:\n    bounds: [0, 0, 10, 6]\n'
+                      '    time_budget: 0\n')
     process = subprocess.Popen(
-        [exe, '--ros-args', '-p', 'plan_quiet_period:=0.02', '-p', 'plan_max_delay:=0.3'],
+        [exe, '--ros-args', '--params-file', str(params), '-p', 'robot_radius:=0',
+         '-p', 'plan_quiet_period:=0.02', '-p', 'plan_max_delay:=0.3'],
         stdout=log, stderr=subprocess.STDOUT, env=dict(os.environ))  # the test's domain
     try:
         h = ros_harness()  # a probe only: the planner is the other process
@@ -87,17 +92,39 @@ def test_scenario_publisher_help_and_a_bad_scene_file(tmp_path):
 
 def test_scenario_publisher_without_a_planner_exits_with_a_clear_message(tmp_path):
     exe = installed('scenario_publisher')
-    env = dict(os.environ, ROS_DOMAIN_ID=str(int(os.environ['ROS_DOMAIN_ID']) + 101))
+    env = dict(os.environ,
+               ROS_DOMAIN_ID=str(ros_fixtures.other_domain_id(os.environ['ROS_DOMAIN_ID'])))
     done = subprocess.run([exe, '--timeout', '1', '--out', str(tmp_path)],
                           capture_output=True, text=True, timeout=30, env=env)
     assert done.returncode == 1
     assert 'no planner_node' in done.stderr, done.stderr
 
 
+def test_the_other_domain_of_a_test_is_valid_for_every_valid_domain():
+    for domain in range(233):
+        other = ros_fixtures.other_domain_id(domain)
+        assert 0 <= other <= 232 and other != domain
+
+
+@pytest.mark.parametrize('name', ['planner_node', 'scenario_publisher'])
+@pytest.mark.parametrize('domain', ['233', '1000', 'abc', '-1', '1.5'])
+def test_an_invalid_ros_domain_id_gets_one_clear_line_and_exit_2(name, domain):
+    exe = installed(name)
+    done = subprocess.run([exe], capture_output=True, text=True, timeout=30,
+                          env=dict(os.environ, ROS_DOMAIN_ID=domain))
+    assert done.returncode == 2, done.stdout + done.stderr
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1 and f"ROS_DOMAIN_ID='{domain}'" in lines[0], done.stderr
+    assert '0..232' in lines[0] and 'Calculated port' not in done.stderr
+
+
 def test_the_demo_runs_both_installed_executables_and_succeeds(tmp_path):
     installed('planner_node')
+    # The demo picks a fresh domain of its own: a user's ROS_DOMAIN_ID, even a bad one, does
+    # not matter to it.
     done = subprocess.run([sys.executable, '-m', 'cfs_planner.ros.demo'], capture_output=True,
-                          text=True, timeout=90, cwd=tmp_path)
+                          text=True, timeout=90, cwd=tmp_path,
+                          env=dict(os.environ, ROS_DOMAIN_ID='250'))
     assert done.returncode == 0, done.stdout + done.stderr
     assert "replan starts at the robot's pose and avoids the new obstacle: yes" in done.stdout
     assert 'planner_node exited with 0' in done.stdout
