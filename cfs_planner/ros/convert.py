@@ -36,6 +36,24 @@ def position_xy(position, what: str = 'position') -> Tuple[float, float]:
     return (_number(position.x, f'{what}.x'), _number(position.y, f'{what}.y'))
 
 
+def check_frame(header, frame_id: str) -> None:
+    """Raise SceneError when ``header`` names a frame other than ``frame_id`` (no TF)."""
+    frame = header.frame_id.lstrip('/')
+    if frame and frame != frame_id:
+        raise SceneError(f'frame_id {header.frame_id!r} is not the planning frame '
+                         f'{frame_id!r} (no TF lookup is done)')
+
+
+def pose_xy(header, pose, frame_id: str, bounds, what: str) -> Tuple[float, float]:
+    """Return ``(x, y)`` of a pose in ``frame_id`` inside ``bounds``; else raise SceneError."""
+    check_frame(header, frame_id)
+    xy = position_xy(pose.position, f'{what} position')
+    quaternion(pose.orientation, f'{what} orientation')
+    if not bounds.contains(xy):
+        raise SceneError(f'[{xy[0]:g}, {xy[1]:g}] lies outside the bounds {bounds.as_list()}')
+    return xy
+
+
 def polygon_points(points: Iterable) -> list:
     """
     Return the vertices of a geometry_msgs Polygon as ``[(x, y), ...]`` (unchecked).

@@ -9,9 +9,10 @@ converted by :mod:`cfs_planner.ros.convert`, and the outputs are built by
 services, timers, callback groups and the log.
 
 Two timers plan, both in one MutuallyExclusive group: a one-shot wake timer, armed by the
-first change of a burst, fires once the changes have been quiet for ``plan_quiet_period``;
-a 20 ms tick plans what has waited ``plan_max_delay`` (a storm never settles) and
-withdraws a published plan that a new obstacle crosses.
+first change of a burst, fires once the changes have been quiet for ``plan_quiet_period``,
+and a 20 ms tick plans what has waited ``plan_max_delay`` (a storm never settles). A third
+timer, in a group of its own so that a long plan cannot hold it up, withdraws a published
+plan that a new obstacle crosses.
 """
 import math
 import sys
@@ -60,7 +61,8 @@ class PlannerNode(Node):
         settings = parameters.build_settings(parameters.declare(self))  # bad values raise
         self.world = World(settings, clock=lambda: self.get_clock().now().nanoseconds)
         self._validated = parameters.Validated()
-        self._log_scene_file(settings)
+        if settings.scene_file:
+            self.get_logger().info(parameters.scene_file_summary(settings))
         self._warned: Dict[str, Tuple[float, int]] = {}
         self.rejected: Dict[str, int] = {}   # dropped messages per topic (introspection)
         self.plan_count = 0
@@ -110,6 +112,10 @@ class PlannerNode(Node):
                             callback_group=MutuallyExclusiveCallbackGroup())
         self._timer = self.create_timer(TICK_PERIOD, self._on_tick,
                                         callback_group=self._plan_group)
+        # Not in the planning group: the plan running for the new obstacle may take seconds,
+        # and the plan it crosses must not stay out that long.
+        self._withdraw_timer = self.create_timer(TICK_PERIOD, self._on_withdraw_tick,
+                                                 callback_group=MutuallyExclusiveCallbackGroup())
         # One-shot, on the node's clock like the World's coalescing (see the module text).
         self._wake = self.create_timer(MIN_WAKE_PERIOD, self._on_wake,
                                        callback_group=self._plan_group, autostart=False)
@@ -124,13 +130,9 @@ class PlannerNode(Node):
     # ---- parameters -----------------------------------------------------------------
 
     def _validate_parameters(self, params) -> SetParametersResult:
-        values = {name: self.get_parameter(name).value for name in parameters.PARAMETERS}
-        values.update({p.name: p.value for p in params})
-        # A change that names scene_file reads the file again; others keep what was read.
-        names = {p.name for p in params}
-        previous = None if 'scene_file' in names else self.world.settings
+        current = {name: self.get_parameter(name).value for name in parameters.PARAMETERS}
         try:
-            settings = parameters.build_settings(values, previous)
+            settings = parameters.settings_for_change(current, params, self.world.settings)
             clash = self.world.clashes(settings)
             if clash:
                 raise ValueError(f'scene_file: static obstacle ids {clash} are held from the '
@@ -148,8 +150,8 @@ class PlannerNode(Node):
         except LookupError as err:
             self.get_logger().error(f'parameter change not applied: {err}')
             return
-        if any(p.name == 'scene_file' for p in params):
-            self._log_scene_file(settings)
+        if any(p.name == 'scene_file' for p in params) and settings.scene_file:
+            self.get_logger().info(parameters.scene_file_summary(settings))
         taken = self.world.apply_settings(settings)
         self._changed()
         if taken:
@@ -157,15 +159,6 @@ class PlannerNode(Node):
                                       f'obstacles with the same ids')
         names = ', '.join(p.name for p in params)
         self.get_logger().info(f'parameters changed ({names}); they apply from the next plan')
-
-    def _log_scene_file(self, settings) -> None:
-        if not settings.scene_file:
-            return
-        repaired = [ob.id for ob in settings.scene_obstacles if ob.repaired]
-        self.get_logger().info(
-            f'scene_file {settings.scene_file}: bounds {settings.bounds.as_list()}, '
-            f'{len(settings.scene_obstacles)} static obstacles'
-            + (f' (repaired self-intersecting: {repaired})' if repaired else ''))
 
     # ---- input ----------------------------------------------------------------------
 
@@ -181,18 +174,12 @@ class PlannerNode(Node):
         self.get_logger().warning(f'{topic}: dropped a message: {problem}{more}')
         self._warned[topic] = (now, 0)
 
-    def _frame_ok(self, header, topic: str) -> bool:
-        frame = header.frame_id.lstrip('/')
-        expected = self.world.settings.frame_id
-        if frame and frame != expected:
-            self._warn(topic, f'frame_id {header.frame_id!r} is not the planning frame '
-                       f'{expected!r} (no TF lookup is done)')
-            return False
-        return True
-
     def _on_obstacle(self, msg: PolygonInstanceStamped) -> None:
         topic = 'obstacles'
-        if not self._frame_ok(msg.header, topic):
+        try:
+            ros_convert.check_frame(msg.header, self.world.settings.frame_id)
+        except SceneError as err:
+            self._warn(topic, str(err))
             return
         oid = int(msg.polygon.id)
         if self.world.is_static_id(oid):
@@ -227,20 +214,12 @@ class PlannerNode(Node):
 
     def _pose_xy(self, header, pose, topic: str):
         """Return the checked (x, y) of a pose, or None after a warning."""
-        if not self._frame_ok(header, topic):
-            return None
+        settings = self.world.settings
         try:
-            xy = ros_convert.position_xy(pose.position, f'{topic} position')
-            ros_convert.quaternion(pose.orientation, f'{topic} orientation')
+            return ros_convert.pose_xy(header, pose, settings.frame_id, settings.bounds, topic)
         except SceneError as err:
             self._warn(topic, str(err))
             return None
-        bounds = self.world.settings.bounds
-        if not bounds.contains(xy):
-            self._warn(topic, f'[{xy[0]:g}, {xy[1]:g}] lies outside the bounds '
-                       f'{bounds.as_list()}')
-            return None
-        return xy
 
     def _on_start(self, header, pose, topic: str) -> None:
         xy = self._pose_xy(header, pose, topic)
@@ -311,12 +290,21 @@ class PlannerNode(Node):
                 self._wake.cancel()
             except InvalidHandle:  # the node is being destroyed
                 return
-        if not self._planning_step(check_published=False):
+        if not self._planning_step():
             with self._wake_lock:   # a ~/replan is planning: look again soon
                 self._arm_wake(BUSY_RETRY)
 
     def _on_tick(self) -> None:
-        self._planning_step(check_published=True)
+        self._planning_step()
+
+    def _on_withdraw_tick(self) -> None:
+        try:
+            self._withdraw_if_crossed()
+        except InvalidHandle:  # destroyed meanwhile (shutdown)
+            pass
+        except Exception as err:  # never let one bad check take the node down
+            self.get_logger().error(f'withdrawal check failed: {type(err).__name__}: {err}',
+                                    throttle_duration_sec=WARN_PERIOD)
 
     def _on_replan(self, request, response):
         with self._count_lock:
@@ -333,11 +321,9 @@ class PlannerNode(Node):
 
     # ---- planning and publishing --------------------------------------------------------
 
-    def _planning_step(self, check_published: bool) -> bool:
+    def _planning_step(self) -> bool:
         """Plan if due; return False when a plan of ~/replan held the planner."""
         try:
-            if check_published:
-                self._withdraw_if_crossed()
             if self._replans_waiting:
                 return True  # a ~/replan call goes first; it plans with every change
             if not self._plan_mutex.acquire(blocking=False):

@@ -226,6 +226,30 @@ def build_settings(values: Dict[str, object],
                         bool(values['publish_markers']), static, scene_file, scene_frame)
 
 
+def settings_for_change(current: Dict[str, object], params,
+                        settings: NodeSettings) -> NodeSettings:
+    """
+    Build the settings a change of ``params`` would make from the ``current`` values.
+
+    A change that names scene_file reads the file again; any other keeps what ``settings``
+    read. Raises ValueError naming the parameter.
+    """
+    values = dict(current)
+    values.update({p.name: p.value for p in params})
+    names = {p.name for p in params}
+    return build_settings(values, None if 'scene_file' in names else settings)
+
+
+def scene_file_summary(settings: NodeSettings) -> str:
+    """Return the log line about the scene file's static obstacles ('' without one)."""
+    if not settings.scene_file:
+        return ''
+    repaired = [ob.id for ob in settings.scene_obstacles if ob.repaired]
+    return (f'scene_file {settings.scene_file}: bounds {settings.bounds.as_list()}, '
+            f'{len(settings.scene_obstacles)} static obstacles'
+            + (f' (repaired self-intersecting: {repaired})' if repaired else ''))
+
+
 def _key(params) -> Tuple:
     return tuple((p.name, repr(p.value)) for p in params)
 

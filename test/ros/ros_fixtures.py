@@ -120,6 +120,65 @@ def crossing(path, polygons, radius=0.0, bounds=None):
     return None
 
 
+class SlowPlanner:
+    """The real planner, called after the test has had its say (to land messages mid-plan)."""
+
+    def __init__(self, real):
+        self.real = real
+        self.started = threading.Event()
+        self.release = threading.Event()
+        self.scenes = []
+
+    def __call__(self, scene, config=None, warm_start=None):
+        self.scenes.append(scene)
+        self.started.set()
+        assert self.release.wait(20.0), 'the test never released the plan'
+        return self.real(scene, config, warm_start=warm_start)
+
+
+class GoalLog:
+    """
+    Record, in the World's own order, each goal the node takes and each plan it publishes.
+
+    Wraps the World's public ``set_goal`` and ``finish`` with one lock, so the log's order is
+    the order in which the node made the changes and the decisions.
+    """
+
+    def __init__(self, world, monkeypatch):
+        self.events = []   # ('goal', (x, y)) or ('publish', snapshot goal, points)
+        lock = threading.Lock()
+        set_goal, finish = world.set_goal, world.finish
+
+        def logged_set_goal(xy, orientation=None):
+            with lock:
+                result = set_goal(xy, orientation)
+                self.events.append(('goal', (float(xy[0]), float(xy[1]))))
+            return result
+
+        def logged_finish(snap, path):
+            with lock:
+                verdict = finish(snap, path)
+                if verdict.publish:
+                    self.events.append(('publish', snap.goal, len(path)))
+            return verdict
+        monkeypatch.setattr(world, 'set_goal', logged_set_goal)
+        monkeypatch.setattr(world, 'finish', logged_finish)
+
+    def stale_publications(self):
+        """Return the publications made for a goal older than the newest one received."""
+        stale, newest = [], None
+        for event in list(self.events):
+            if event[0] == 'goal':
+                newest = event[1]
+            elif event[1] != newest:
+                stale.append((event[1], newest))
+        return stale
+
+    def publications(self):
+        """Return the goals of the plans published, in order."""
+        return [event[1] for event in list(self.events) if event[0] == 'publish']
+
+
 class Probe:
     """The test's side of every topic and service of the planner node."""
 

@@ -1,6 +1,6 @@
 """The planner node in-process: topics, services, parameters, failures, bad input, bursts."""
 import math
-import threading
+import time
 
 from builtin_interfaces.msg import Time
 from cfs_planner.core.scene import SceneError
@@ -19,7 +19,7 @@ from rcl_interfaces.srv import SetParameters
 import rclpy
 from rclpy.parameter import Parameter
 import ros_fixtures
-from ros_fixtures import crossing, LATCHED, points_of, square, yaw_of
+from ros_fixtures import crossing, GoalLog, LATCHED, points_of, SlowPlanner, square, yaw_of
 from visualization_msgs.msg import Marker
 
 pytestmark = pytest.mark.ros
@@ -253,9 +253,10 @@ def test_a_goal_equal_to_the_start_is_answered_and_the_node_keeps_going(ros_harn
     h.probe.send_start(2.0, 2.0)
     h.probe.send_goal(2.0, 2.0)
     points, _, diag = h.next_plan(0, what='the answer to goal == start')
-    assert diag['status'] == 'ok' or (len(points) == 0 and diag['_level'] ==
-                                      DiagnosticStatus.ERROR)
-    assert len(points) == 0 or np.allclose(points, (2.0, 2.0))
+    # planned as any other goal: ok, every pose at the start, length 0
+    assert diag['status'] == 'ok' and diag['_level'] == DiagnosticStatus.OK, diag
+    assert len(points) == 52 and np.allclose(points, (2.0, 2.0))
+    assert float(diag['path_length']) == pytest.approx(0.0, abs=1e-9)
     n = len(h.probe.paths)
     h.probe.send_goal(8.0, 4.0)
     points, _, diag = h.next_plan(n, lambda p, d: len(p) > 0, 'the next plan')
@@ -383,20 +384,23 @@ def test_a_zero_quaternion_goal_is_accepted_with_identity_and_a_warning(ros_harn
     assert math.hypot(q.z, q.w) == pytest.approx(1.0)
 
 
-def test_rapid_goals_the_last_goal_wins(ros_harness):
-    h = ros_harness(PlannerNode)
+def test_rapid_goals_the_last_goal_wins(ros_harness, monkeypatch):
+    # No coalescing, so goals keep arriving while plans for older ones run.
+    h = ros_harness(PlannerNode, plan_quiet_period=0.0, plan_max_delay=0.0)
     send_seed(h)
+    log = GoalLog(h.planner.world, monkeypatch)
     n = len(h.probe.paths)
     goals = [(9.0 - 0.2 * k, 0.5 + 0.2 * k) for k in range(20)]
     for g in goals:
         h.probe.send_goal(*g)
+        time.sleep(0.003)
     h.next_plan(n, lambda p, d: len(p) > 0 and np.allclose(p[-1], goals[-1]),
                 'the plan to the last goal')
-    # keep the node busy a little longer: nothing for an older goal may follow
-    h.call(h.probe.replan)
-    ends = [points_of(m)[-1] for m in h.probe.paths[n:] if m.poses]
-    first_last = next(i for i, e in enumerate(ends) if np.allclose(e, goals[-1]))
-    assert all(np.allclose(e, goals[-1]) for e in ends[first_last:])
+    response = h.call(h.probe.replan)   # the node is idle now: it plans the last goal again
+    assert response.success and 'plan ok' in response.message, response.message
+    assert np.allclose(points_of(h.probe.paths[-1])[-1], goals[-1])
+    assert log.stale_publications() == [], 'a plan for a superseded goal was published'
+    assert log.publications()[-2:] == [goals[-1]] * 2
 
 
 def test_conversions_quaternions_headings_and_empty_paths():
@@ -477,40 +481,6 @@ def test_a_scene_file_set_at_run_time_gives_bounds_and_static_obstacles(ros_harn
     points, _, diag = h.next_plan(0, lambda p, d: len(p) > 0, 'the plan in the room')
     assert diag['obstacle_count'] == '1'
     assert crossing(points, [square(5, 3, 1)], bounds=[-2, -2, 12, 8]) is None
-
-
-class SlowPlanner:
-    """The real planner, called after the test has had its say (to land messages mid-plan)."""
-
-    def __init__(self, real):
-        self.real = real
-        self.started = threading.Event()
-        self.release = threading.Event()
-        self.scenes = []
-
-    def __call__(self, scene, config=None, warm_start=None):
-        self.scenes.append(scene)
-        self.started.set()
-        assert self.release.wait(20.0), 'the test never released the plan'
-        return self.real(scene, config, warm_start=warm_start)
-
-
-def test_a_plan_for_a_goal_superseded_while_planning_is_never_published(
-        ros_harness, monkeypatch):
-    slow = SlowPlanner(ros_world.plan)
-    monkeypatch.setattr(ros_world, 'plan', slow)
-    h = ros_harness(PlannerNode)
-    h.connect()
-    h.probe.send_start(1.0, 1.0)
-    h.probe.send_goal(9.0, 1.0)             # goal A: its plan starts ...
-    assert slow.started.wait(20.0)
-    h.probe.send_goal(9.0, 5.0)             # ... and goal B arrives before it ends
-    h.wait_for(lambda: h.planner.world.goal == (9.0, 5.0), 'goal B to arrive')
-    slow.release.set()
-    points, _, _ = h.next_plan(0, lambda p, d: len(p) > 0, 'a plan')
-    assert np.allclose(points[-1], (9.0, 5.0)), 'the first plan published is for goal B'
-    assert [s.goal for s in slow.scenes[:2]] == [(9.0, 1.0), (9.0, 5.0)]
-    assert all(np.allclose(points_of(m)[-1], (9.0, 5.0)) for m in h.probe.paths if m.poses)
 
 
 def test_a_plan_crossed_by_an_obstacle_received_while_planning_is_not_published(

@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
-from ros_fixtures import crossing, obstacle_msg, points_of, pose_msg, square
+from ros_fixtures import crossing, GoalLog, obstacle_msg, points_of, pose_msg, square
 import shapely
 
 pytestmark = pytest.mark.ros
@@ -238,7 +238,7 @@ def test_ten_thousand_obstacles_are_all_held_and_the_plan_avoids_them(ros_harnes
 # ---- faults -------------------------------------------------------------------------
 
 
-def test_a_failing_solver_withdraws_an_unsafe_plan_and_reports_it(ros_harness, monkeypatch):
+def test_a_failing_solver_publishes_an_empty_path_and_reports_it(ros_harness, monkeypatch):
     h = ros_harness(PlannerNode)
     points, _, _ = start_and_plan(h)
 
@@ -296,7 +296,8 @@ def test_an_obstacle_across_the_robot_from_odometry_stops_every_path(ros_harness
     _, _, diag = h.next_plan(n, lambda p, d: d['status'] == 'start_in_collision',
                              'start_in_collision')
     assert 'obstacle 2' in diag['reason']
-    h.call(h.probe.replan)   # asking again changes nothing
+    response = h.call(h.probe.replan)   # asking again changes nothing
+    assert not response.success and 'start_in_collision' in response.message, response.message
     for msg in h.probe.paths[n:]:
         assert not msg.poses, 'no path is published while the robot stands in an obstacle'
     n = len(h.probe.paths)
@@ -363,13 +364,14 @@ def test_bounds_that_leave_out_the_goal_give_an_error_not_a_path(ros_harness):
     h = ros_harness(PlannerNode)
     start_and_plan(h, obstacles=[(1, square(5.0, 3.0, 0.5))])
     n = len(h.probe.paths)
+    # The goal is the node's state, not a parameter: the change is accepted, and the plan
+    # that follows says that the goal lies outside the bounds.
     result = h.planner.set_parameters([Parameter('bounds', value=[0.0, 0.0, 8.0, 6.0])])[0]
-    if result.successful:
-        points, _, diag = h.next_plan(n, lambda p, d: d['status'] != 'ok', 'the refusal')
-        assert len(points) == 0 and diag['_level'] == DiagnosticStatus.ERROR
-        assert 'goal' in diag['reason']
-    else:
-        assert 'goal' in result.reason
+    assert result.successful, result.reason
+    points, _, diag = h.next_plan(n, lambda p, d: d['status'] != 'ok', 'the failed plan')
+    assert len(points) == 0 and diag['_level'] == DiagnosticStatus.ERROR
+    assert diag['status'] == 'invalid_scene'
+    assert 'goal' in diag['reason'] and 'outside the bounds' in diag['reason'], diag['reason']
     assert list(h.planner.world.obstacles) == [1], 'the obstacles are kept'
     result = h.planner.set_parameters([Parameter('bounds', value=BOUNDS)])[0]
     assert result.successful
@@ -389,16 +391,26 @@ def _rss_kib():
 
 
 class Storm:
-    """A publisher in its own thread: ``total`` obstacle messages at about ``rate`` per s."""
+    """
+    A publisher in its own thread: obstacle messages at about ``rate`` per s until stopped.
 
-    def __init__(self, node, total, rate, ids=400):
-        qos = QoSProfile(depth=total + 10, history=HistoryPolicy.KEEP_LAST,
+    After :meth:`stop` it sends one more message for every id, so the final state is the
+    storm's whatever was cleared meanwhile, and ends. ``limit`` caps a storm nobody stops.
+    """
+
+    def __init__(self, node, rate, ids=400, limit=40000):
+        qos = QoSProfile(depth=10000, history=HistoryPolicy.KEEP_LAST,
                          reliability=ReliabilityPolicy.RELIABLE)
         self.pub = node.create_publisher(PolygonInstanceStamped, 'obstacles', qos)
-        self.total, self.rate, self.ids = total, rate, ids
+        self.rate, self.ids, self.limit = rate, ids, limit
         self.sent = 0
         self.final = {}      # id -> the last polygon sent (absent when last removed)
+        self._stop = threading.Event()
         self.thread = threading.Thread(target=self._run, daemon=True)
+
+    def stop(self):
+        """End the storm after one more message for every id."""
+        self._stop.set()
 
     def message(self, k):
         oid = k % self.ids
@@ -412,16 +424,20 @@ class Storm:
     def _run(self):
         import time
         begin = time.monotonic()
-        for k in range(self.total):
+        k, end = 0, self.limit
+        while k < end:
+            if self._stop.is_set() and end == self.limit:
+                end = min(end, k + self.ids)
             oid, pts = self.message(k)
             self.pub.publish(obstacle_msg(oid, pts))
             if pts:
                 self.final[oid] = pts
             else:
                 self.final.pop(oid, None)
-            self.sent = k + 1
-            if k % 20 == 19:   # pace: k messages should take k / rate seconds
-                ahead = (k + 1) / self.rate - (time.monotonic() - begin)
+            k += 1
+            self.sent = k
+            if k % 20 == 0:   # pace: k messages should take k / rate seconds
+                ahead = k / self.rate - (time.monotonic() - begin)
                 if ahead > 0:
                     time.sleep(ahead)
 
@@ -430,23 +446,27 @@ def test_a_storm_of_obstacles_keeps_the_node_responsive_bounded_and_complete(ros
     h = ros_harness(PlannerNode, obstacles_qos_depth=10000, plan_quiet_period=0.05,
                     plan_max_delay=0.3)
     start_and_plan(h, start=(0.3, 3.0), goal=(9.7, 3.0))
-    # 4.5 s of storm (Fast DDS holds about 5000 samples, so not more messages): the two
-    # service calls have about 2.7 s to be answered in it.
-    storm = Storm(h.probe_node, total=3600, rate=800)
+    # The storm goes on until both services have answered (a starved service fails its
+    # call's timeout), so "answered during the storm" holds by construction, not by a
+    # wall-clock window; the replies' latency is counted in storm messages.
+    storm = Storm(h.probe_node, rate=800)
     h.wait_for(lambda: storm.pub.get_subscription_count() > 0, 'the storm publisher matched')
     rss_before = _rss_kib()
     plans_before = h.planner.plan_count
     storm.thread.start()
     h.wait_for(lambda: storm.sent >= 1000, 'the storm to be under way')
+    asked = storm.sent
     response = h.call(h.probe.replan)
-    answered_at = storm.sent
+    answered = storm.sent
     cleared = h.call(h.probe.clear)   # the input callbacks answer too
     cleared_at = storm.sent
-    assert cleared.success and response.message
-    # every id is sent again after the clear, so the final state is the storm's
-    assert answered_at <= cleared_at <= storm.total - storm.ids, 'answered during the storm'
+    storm.stop()
+    assert storm.thread.is_alive(), 'the storm was still on when both replies came'
+    assert response.success and 'plan ok' in response.message, response.message
+    assert cleared.success and cleared.message.startswith('cleared '), cleared.message
+    print(f'replies after {answered - asked} and {cleared_at - answered} storm messages')
     storm.thread.join(timeout=60.0)
-    assert not storm.thread.is_alive() and storm.sent == storm.total
+    assert not storm.thread.is_alive() and storm.sent >= cleared_at + storm.ids
     # a marker on the storm's own writer: once it is held, every storm message was handled
     storm.pub.publish(obstacle_msg(5000, square(9.9, 0.1, 0.02)))
     h.wait_for(lambda: 5000 in h.planner.world.obstacles, 'the marker after the storm', timeout=60)
@@ -468,18 +488,19 @@ def test_a_storm_of_obstacles_keeps_the_node_responsive_bounded_and_complete(ros
                'the node to be idle')
     assert np.array_equal(points_of(h.probe.paths[-1]), points), 'it is the latest plan'
     plans = h.planner.plan_count - plans_before
-    assert 1 <= plans <= storm.total // 30, f'{plans} plans for {storm.total} messages'
+    assert 1 <= plans <= storm.sent // 30, f'{plans} plans for {storm.sent} messages'
     grown_mib = (_rss_kib() - rss_before) / 1024.0
     assert grown_mib < 300, f'resident memory grew by {grown_mib:.0f} MiB in the storm'
     assert max(h.planner.world.backlog()) <= storm.ids
 
 
-def test_rapid_goals_from_another_thread_never_publish_a_stale_plan(ros_harness):
+def test_rapid_goals_from_another_thread_never_publish_a_stale_plan(ros_harness, monkeypatch):
     # Some obstacles so every plan takes a while and goals land while plans run.
     field = [(k + 1, square(1.0 + 0.8 * (k % 10), 0.8 + 1.1 * (k // 10), 0.15))
              for k in range(40)]
     h = ros_harness(PlannerNode, plan_quiet_period=0.0, plan_max_delay=0.0)
     start_and_plan(h, start=(0.2, 0.2), goal=(9.8, 5.8), obstacles=field)
+    log = GoalLog(h.planner.world, monkeypatch)
     goals = [(9.8 - 0.07 * k, 5.8 - 0.04 * (k % 30)) for k in range(120)]
     n = len(h.probe.paths)
 
@@ -494,14 +515,11 @@ def test_rapid_goals_from_another_thread_never_publish_a_stale_plan(ros_harness)
     h.next_plan(n, lambda p, d: len(p) > 0 and np.allclose(p[-1], goals[-1]),
                 'the plan to the last goal')
     assert h.call(h.probe.replan).success
-    index = {g: k for k, g in enumerate(goals)}
-    seen = []
+    # the rule itself: after a newer goal was taken, no plan for an older one went out
+    assert log.stale_publications() == [], 'a plan for a superseded goal was published'
+    sent = set(goals)
+    assert all(goal in sent for goal in log.publications())
     for msg in h.probe.paths[n:]:
         if msg.poses:
-            end = points_of(msg)[-1]
-            k = min(index.values(), key=lambda j: np.hypot(*(np.array(goals[j]) - end)))
-            assert np.allclose(end, goals[k]), 'every plan ends at a goal that was sent'
-            seen.append(k)
             assert crossing(points_of(msg), [p for _, p in field], bounds=BOUNDS) is None
-    assert seen == sorted(seen), f'a plan for an older goal followed a newer one: {seen}'
-    assert seen[-1] == len(goals) - 1
+    assert np.allclose(points_of(h.probe.paths[-1])[-1], goals[-1])
