@@ -4,13 +4,22 @@ Scene files: the YAML form of a planning problem shared by tests, command line a
 The format::
 
     frame_id: map                                # optional, default 'map'
-    bounds: {min: [0.0, 0.0], max: [10.0, 6.0]}  # required
+    map: ../maps/depot.yaml                      # optional: a map_server map (see below)
+    allow_unknown: false                         # optional, with map: unknown cells free?
+    bounds: {min: [0.0, 0.0], max: [10.0, 6.0]}  # required without map
     start: [0.0, 0.0]                            # required by load_scene
     goal: [10.0, 0.0]                            # required by load_scene
     robot_radius: 0.0                            # optional, default 0
     name: seed                                   # optional, default the file's stem
     obstacles:                                   # optional, default none
       - {id: 1, points: [[2, 0], [3, 4], [4, 4], [5, 0]]}   # id optional: index + 1
+
+``map`` names a map_server YAML, relative to the scene file's folder. Its blocked cells
+(occupied, and unknown unless ``allow_unknown``) become obstacles (see
+:mod:`cfs_planner.core.maps`), numbered after the largest id of the file's own
+``obstacles``, which add to them; ``bounds`` defaults to the map's extent. A map is read
+through a :class:`~cfs_planner.core.maps.layer.MapCache` when one is given, so that
+several scenes on one map convert it once.
 
 :func:`load_scene_file` reads a file where start, goal and radius are optional (the node's
 static map); :func:`load_scene` requires start and goal and returns a validated
@@ -20,7 +29,7 @@ static map); :func:`load_scene` requires start and goal and returns a validated
 are usually typos), and so are duplicate keys.
 No ROS here.
 """
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 import difflib
 import json
 import math
@@ -28,47 +37,26 @@ import os
 import re
 from typing import Any, Mapping, Optional, Tuple
 
+from cfs_planner.core.maps.layer import MapCache, MapLayer
 from cfs_planner.core.scene import Bounds, make_obstacle, Obstacle, Point, Scene, SceneError
-import yaml
+from cfs_planner.core.yaml_file import load_yaml_text, one_line, read_yaml
 
-TOP_KEYS = ('frame_id', 'bounds', 'start', 'goal', 'robot_radius', 'name', 'obstacles')
+TOP_KEYS = ('frame_id', 'map', 'allow_unknown', 'bounds', 'start', 'goal', 'robot_radius',
+            'name', 'obstacles')
 BOUNDS_KEYS = ('min', 'max')
 OBSTACLE_KEYS = ('id', 'points')
 
 
-class _Loader(yaml.SafeLoader):
-    """Safe YAML with two fixes: ``1e3`` is a float, and a repeated key is an error."""
-
-    def construct_mapping(self, node, deep=False):
-        if isinstance(node, yaml.MappingNode):
-            seen = {}
-            for key_node, _ in node.value:
-                key = self.construct_object(key_node, deep=True)
-                try:
-                    hash(key)
-                except TypeError:
-                    continue  # the base class reports unhashable keys
-                if key in seen:
-                    raise yaml.constructor.ConstructorError(
-                        None, None, f'duplicate key {key!r}', key_node.start_mark)
-                seen[key] = True
-        return super().construct_mapping(node, deep=deep)
-
-
-# YAML 1.1 (PyYAML) reads 1e3 or 1E-3 as strings; accept them as the numbers users mean.
-_Loader.add_implicit_resolver(
-    'tag:yaml.org,2002:float',
-    re.compile(r'^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?'
-               r'|[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)'
-               r'|\.[0-9_]+(?:[eE][-+]?[0-9]+)?'
-               r'|[-+]?\.(?:inf|Inf|INF)'
-               r'|\.(?:nan|NaN|NAN))$'),
-    list('-+0123456789.'))
-
-
 @dataclass(frozen=True)
 class SceneFile:
-    """What a scene file holds; start, goal, radius and frame are None when absent."""
+    """
+    What a scene file holds; start, goal, radius and frame are None when absent.
+
+    ``obstacles`` are the file's own polygons; with a ``map``, ``map_file`` is its path,
+    ``map_layer`` the grid and its polygons, ``map_obstacles`` those polygons as Obstacles
+    (ids after the own ones) and ``map_time_s`` the seconds spent reading and converting
+    the map for this file (0 when a cache had it).
+    """
 
     source: str
     bounds: Bounds
@@ -78,6 +66,16 @@ class SceneFile:
     robot_radius: Optional[float] = None
     frame_id: Optional[str] = None
     name: Optional[str] = None
+    map_file: Optional[str] = None
+    allow_unknown: bool = False
+    map_layer: Optional[MapLayer] = field(default=None, compare=False)
+    map_obstacles: Tuple[Obstacle, ...] = field(default=(), compare=False)
+    map_time_s: float = field(default=0.0, compare=False)
+
+    @property
+    def all_obstacles(self) -> Tuple[Obstacle, ...]:
+        """Return the map's obstacles, then the file's own."""
+        return self.map_obstacles + self.obstacles
 
     def to_scene(self, start=None, goal=None, robot_radius=None) -> Scene:
         """Build a validated Scene; arguments override the file's start, goal and radius."""
@@ -89,15 +87,11 @@ class SceneFile:
                                  f'(expected {what}: [x, y])')
         radius = self.robot_radius if robot_radius is None else robot_radius
         try:
-            return Scene(self.bounds, start, goal, self.obstacles,
+            return Scene(self.bounds, start, goal, self.all_obstacles,
                          0.0 if radius is None else radius,
                          self.frame_id or 'map', self.name)
         except SceneError as err:
             raise SceneError(f'{self.source}: {err}') from None
-
-
-def _one_line(text: str) -> str:
-    return ' '.join(str(text).split())
 
 
 def _type_name(value) -> str:
@@ -115,12 +109,14 @@ def _short(value) -> str:
 class _Reader:
     """Checks one parsed document, naming fields relative to the file."""
 
-    def __init__(self, source: str):
+    def __init__(self, source: str, folder: str = '.', maps: Optional[MapCache] = None):
         self.source = source
+        self.folder = folder
+        self.maps = maps
 
     def error(self, where: str, problem: str) -> SceneError:
-        return SceneError(_one_line(f'{self.source}: {where}: {problem}' if where
-                                    else f'{self.source}: {problem}'))
+        return SceneError(one_line(f'{self.source}: {where}: {problem}' if where
+                                   else f'{self.source}: {problem}'))
 
     def mapping(self, value, where: str, keys) -> Mapping:
         if not isinstance(value, dict):
@@ -193,12 +189,41 @@ class _Reader:
             problem = re.sub(r'^obstacle -?\d+: ', '', text)
             raise self.error(f'{where}.points (id {oid})', problem) from None
 
+    def map_layer(self, data):
+        """Return (map path, allow_unknown, layer, seconds), or Nones without ``map``."""
+        value = data.get('map')
+        allow = data.get('allow_unknown')
+        if allow is not None and not isinstance(allow, bool):
+            raise self.error('allow_unknown', f'expected true or false, got '
+                                              f'{_type_name(allow)} {_short(allow)}')
+        if value is None:
+            if allow is not None:
+                raise self.error('allow_unknown', 'only means something with map')
+            return None, False, None, 0.0
+        if not isinstance(value, str) or not value.strip():
+            raise self.error('map', f'expected the path of a map_server YAML, got '
+                                    f'{_type_name(value)} {_short(value)}')
+        path = os.path.normpath(os.path.join(self.folder, os.path.expanduser(value)))
+        if not os.path.isfile(path):
+            why = 'is a directory' if os.path.isdir(path) else 'no such file'
+            raise self.error('map', f'{path}: {why}')
+        maps = self.maps if self.maps is not None else MapCache(size=1)
+        try:
+            layer, seconds = maps.load(path, allow_unknown=bool(allow))
+        except SceneError as err:
+            raise self.error('map', str(err)) from None
+        return path, bool(allow), layer, seconds
+
     def document(self, data, repair: bool) -> SceneFile:
         data = self.mapping(data, '', TOP_KEYS)
-        if 'bounds' not in data:
+        map_file, allow_unknown, layer, seconds = self.map_layer(data)
+        if 'bounds' in data:
+            bounds = self.bounds(data['bounds'])
+        elif layer is not None:
+            bounds = layer.grid.extent
+        else:
             raise self.error('bounds', 'missing field (expected bounds: '
-                                       '{min: [x, y], max: [x, y]})')
-        bounds = self.bounds(data['bounds'])
+                                       '{min: [x, y], max: [x, y]}, or a map)')
         start = goal = radius = frame = name = None
         if data.get('start') is not None:
             start = self.point(data['start'], 'start')
@@ -235,7 +260,15 @@ class _Reader:
                                  f'id {ob.id} is already used by obstacles[{first_index[ob.id]}]')
             first_index[ob.id] = index
             obstacles.append(ob)
-        return SceneFile(self.source, bounds, tuple(obstacles), start, goal, radius, frame, name)
+        map_obstacles = ()
+        if layer is not None:
+            first = max([ob.id for ob in obstacles if ob.id >= 0], default=0) + 1
+            if first + len(layer.polygons) > 2 ** 31:
+                raise self.error('obstacles', f"ids leave no room below 2**31 for the map's "
+                                              f'{len(layer.polygons)} obstacles')
+            map_obstacles = layer.obstacles(first)
+        return SceneFile(self.source, bounds, tuple(obstacles), start, goal, radius, frame, name,
+                         map_file, allow_unknown, layer, map_obstacles, seconds)
 
 
 def _stem(source: str) -> str:
@@ -243,49 +276,37 @@ def _stem(source: str) -> str:
     return os.path.splitext(base)[0] or base
 
 
-def scene_file_from_dict(data: Any, source: str = '<scene>', repair: bool = False) -> SceneFile:
-    """Check a parsed document (start, goal and radius optional); raise SceneError."""
-    scene_file = _Reader(str(source)).document(data, repair)
+def scene_file_from_dict(data: Any, source: str = '<scene>', repair: bool = False,
+                         folder: Optional[str] = None,
+                         maps: Optional[MapCache] = None) -> SceneFile:
+    """
+    Check a parsed document (start, goal and radius optional); raise SceneError.
+
+    A ``map:`` path is relative to ``folder`` (default: the folder of ``source``).
+    """
+    if folder is None:
+        folder = os.path.dirname(os.path.abspath(str(source)))
+    scene_file = _Reader(str(source), folder, maps).document(data, repair)
     if scene_file.name is None:
-        scene_file = SceneFile(**{**scene_file.__dict__, 'name': _stem(source)})
+        scene_file = replace(scene_file, name=_stem(source))
     return scene_file
 
 
-def scene_from_dict(data: Any, source: str = '<scene>', repair: bool = False) -> Scene:
+def scene_from_dict(data: Any, source: str = '<scene>', repair: bool = False,
+                    folder: Optional[str] = None, maps: Optional[MapCache] = None) -> Scene:
     """Build a validated Scene from a parsed document (start and goal required)."""
-    return scene_file_from_dict(data, source, repair).to_scene()
+    return scene_file_from_dict(data, source, repair, folder, maps).to_scene()
 
 
-def _read_yaml(path) -> Any:
-    source = str(path)
-    try:
-        with open(path, 'r', encoding='utf-8') as handle:
-            text = handle.read()
-    except OSError as err:
-        raise SceneError(f'{source}: cannot read the file ({err.strerror or err})') from None
-    except UnicodeDecodeError as err:
-        raise SceneError(f'{source}: not a text file (not UTF-8 at byte {err.start})') from None
-    try:
-        data = yaml.load(text, Loader=_Loader)  # noqa: S506 (a SafeLoader subclass)
-    except yaml.YAMLError as err:
-        mark = getattr(err, 'problem_mark', None) or getattr(err, 'context_mark', None)
-        problem = getattr(err, 'problem', None) or str(err).splitlines()[0]
-        where = f' at line {mark.line + 1}, column {mark.column + 1}' if mark else ''
-        raise SceneError(_one_line(f'{source}: not valid YAML{where}: {problem}')) from None
-    if data is None:
-        raise SceneError(f'{source}: the file is empty (expected a mapping with bounds, '
-                         f'start, goal, obstacles)')
-    return data
-
-
-def load_scene_file(path, repair: bool = False) -> SceneFile:
+def load_scene_file(path, repair: bool = False, maps: Optional[MapCache] = None) -> SceneFile:
     """Read a scene file where start, goal and radius may be absent (a static map)."""
-    return scene_file_from_dict(_read_yaml(path), str(path), repair)
+    data = read_yaml(path, 'a mapping with bounds (or map), start, goal, obstacles')
+    return scene_file_from_dict(data, str(path), repair, maps=maps)
 
 
-def load_scene(path, repair: bool = False) -> Scene:
+def load_scene(path, repair: bool = False, maps: Optional[MapCache] = None) -> Scene:
     """Read a scene file into a validated Scene (start and goal required)."""
-    return load_scene_file(path, repair).to_scene()
+    return load_scene_file(path, repair, maps).to_scene()
 
 
 def _ring(ob: Obstacle):
@@ -319,7 +340,7 @@ def _flow(value) -> str:
         return repr(value)
     if isinstance(value, str):
         plain = re.fullmatch(r'[A-Za-z_][A-Za-z0-9_./-]*', value) is not None
-        if plain and yaml.load(value, Loader=_Loader) == value:  # noqa: S506
+        if plain and load_yaml_text(value) == value:
             return value
         return json.dumps(value)  # a JSON string is a YAML double-quoted scalar
     return str(value)
