@@ -22,7 +22,8 @@
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-pil</exec_depend>
-  <!-- no rosdep key upstream: defined in rosdep/cfs_planner.yaml (a pip rule) -->
+  <!-- no rosdep key upstream for these two: defined in rosdep/cfs_planner.yaml -->
+  <exec_depend>python3-contourpy</exec_depend>
   <exec_depend>python3-osqp-pip</exec_depend>
 
   <test_depend>ament_flake8</test_depend>

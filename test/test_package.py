@@ -18,6 +18,7 @@ ROSDEP_KEYS = {
     'ament_index_python': 'ament_index_python',
     'ament_pep257': 'ament_pep257',
     'builtin_interfaces': 'builtin_interfaces',
+    'contourpy': 'python3-contourpy',   # no rosdep rule upstream: rosdep/cfs_planner.yaml
     'diagnostic_msgs': 'diagnostic_msgs',
     'geometry_msgs': 'geometry_msgs',
     'hypothesis': 'python3-hypothesis',
@@ -89,7 +90,6 @@ def test_every_module_the_package_imports_is_a_run_time_dependency():
             f'{where} imports {module}: add its rosdep key to package.xml and ROSDEP_KEYS'
         assert ROSDEP_KEYS[module] in exec_deps, \
             f'{where} imports {module}: package.xml lacks <exec_depend>{ROSDEP_KEYS[module]}'
-    # the map reader's images (PIL), before any module imports it
     assert {'python3-pil', 'python3-osqp-pip', 'python3-scipy', 'python3-matplotlib'} <= \
         exec_deps
 
@@ -108,17 +108,20 @@ def test_every_declared_key_is_a_module_or_a_ros_package_in_use():
         assert key in keys, f'package.xml declares {key}, which no module maps to'
 
 
-def test_pip_keys_are_defined_in_the_shipped_rosdep_file_and_pinned():
+def test_keys_without_an_upstream_rule_are_defined_in_the_shipped_rosdep_file():
     rules = yaml.safe_load((REPO / 'rosdep' / 'cfs_planner.yaml').read_text())
     pinned = {line.split('==')[0].strip().lower()
               for line in (REPO / 'requirements.txt').read_text().splitlines()
               if '==' in line and not line.startswith('#')}
-    pip_keys = {k for k in dependencies('exec_depend') if k.endswith('-pip')}
-    assert pip_keys == set(rules), 'rosdep/cfs_planner.yaml defines exactly the pip keys'
-    for key in pip_keys:
+    exec_deps = dependencies('exec_depend')
+    assert set(rules) <= exec_deps, 'rosdep/cfs_planner.yaml defines only keys in use'
+    assert {k for k in exec_deps if k.endswith('-pip')} <= set(rules)
+    for key, rule in rules.items():
         for platform in ('debian', 'ubuntu'):
-            for package in rules[key][platform]['pip']['packages']:
-                assert package.lower() in pinned, f'{package} ({key}) is not pinned'
+            assert platform in rule, f'{key}: no rule for {platform}'
+            if isinstance(rule[platform], dict):   # a pip rule: the package is pinned
+                for package in rule[platform]['pip']['packages']:
+                    assert package.lower() in pinned, f'{package} ({key}) is not pinned'
 
 
 def test_benchmark_only_modules_are_in_the_benchmark_requirements():
