@@ -10,10 +10,12 @@ cfs_planner:
     # warning (there is no TF lookup). The Path and the markers are stamped with it.
     frame_id: map
     # The closed rectangle the robot stays in: [min_x, min_y, max_x, max_y] in metres, min
-    # below max on both axes. Ignored when scene_file is set (the file's bounds are used).
+    # below max on both axes. Ignored when scene_file is set (the file's bounds are used)
+    # and while a map is held (its extent is).
     bounds: [0.0, 0.0, 10.0, 6.0]
     # Optional scene YAML (the cfs_planner.core.scene_file format): bounds and static obstacles
-    # that stay through ~/clear_obstacles; its start, goal and robot_radius are ignored.
+    # that stay through ~/clear_obstacles, and its map if it names one (the map layer until
+    # another map arrives); its start, goal and robot_radius are ignored.
     # Topic obstacles may not reuse a static obstacle's id. Empty: no static map.
     scene_file: ''
     # Radius of the disc robot in metres, [0, 100].
@@ -43,6 +45,15 @@ cfs_planner:
     plan_max_delay: 0.5
     # Publish ~/markers (visualization_msgs/MarkerArray for RViz) after every plan.
     publish_markers: true
+    # Maps (from map_topic and ~/load_map): a cell at or above occupied_threshold (1..100)
+    # is an obstacle; unknown cells (-1) are obstacles unless allow_unknown. A change
+    # converts the map held again. A scene file's map keeps the file's own allow_unknown.
+    occupied_threshold: 65
+    allow_unknown: false
+    # nav_msgs/OccupancyGrid topic (reliable, transient local, depth 1, as map_server and
+    # slam_toolbox publish) whose map is the map layer; a new map replaces it. While a map
+    # is held, its extent is the planning region. Empty disables it. Read at start-up only.
+    map_topic: map
     # nav_msgs/Odometry topic that tracks the current pose (it must be in frame_id; it does
     # not trigger a plan by itself). Empty disables it. Read at start-up only.
     odom_topic: odom

@@ -81,6 +81,22 @@ def quaternion(q, what: str = 'orientation') -> Tuple[Optional[Quat], bool]:
     return unit, abs(norm - 1.0) > QUATERNION_TOLERANCE
 
 
+def goal_orientation(q) -> Tuple[Quat, str, str]:
+    """
+    Return a goal's unit orientation, and a note for the log and its level ('' for none).
+
+    A zero quaternion (no orientation) is taken as the identity (a warning); a non-unit one
+    is normalised (info). Non-finite components raise SceneError, as :func:`quaternion`.
+    """
+    unit, normalised = quaternion(q)
+    if unit is None:
+        return IDENTITY, ('zero quaternion (no orientation); the goal keeps the identity '
+                          'orientation'), 'warning'
+    if normalised:
+        return unit, 'orientation quaternion was not unit length; normalised it', 'info'
+    return unit, '', ''
+
+
 def yaw_of(q: Quat) -> float:
     """Yaw (rotation about z) of a unit quaternion ``(x, y, z, w)``."""
     x, y, z, w = q

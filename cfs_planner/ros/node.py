@@ -1,18 +1,19 @@
 """
 The ROS 2 node ``cfs_planner``: obstacles and poses in, a collision-free nav_msgs/Path out.
 
-Wiring only. The parameters and the settings they make are
-:mod:`cfs_planner.ros.parameters`; what the node holds and the rules of when to plan and
-what may be published are :mod:`cfs_planner.ros.world`; messages are checked and
-converted by :mod:`cfs_planner.ros.convert`, and the outputs are built by
-:mod:`cfs_planner.ros.diagnostics` and :mod:`cfs_planner.ros.markers`. Here: topics,
-services, timers, callback groups and the log.
+Wiring only: topics, services, timers, callback groups and the log. The parameters and the
+settings they make are :mod:`cfs_planner.ros.parameters`; what the node holds and the
+rules of when to plan and what may be published are :mod:`cfs_planner.ros.world` (one
+plan: :mod:`cfs_planner.ros.planning`); messages are checked and converted by
+:mod:`cfs_planner.ros.convert` and :mod:`cfs_planner.ros.maps`, the map topic and services
+are :mod:`cfs_planner.ros.map_services`, and the outputs are built by
+:mod:`cfs_planner.ros.diagnostics` and :mod:`cfs_planner.ros.markers`.
 
-Two timers plan, both in one MutuallyExclusive group: a one-shot wake timer, armed by the
-first change of a burst, fires once the changes have been quiet for ``plan_quiet_period``,
-and a 20 ms tick plans what has waited ``plan_max_delay`` (a storm never settles). A third
-timer, in a group of its own so that a long plan cannot hold it up, withdraws a published
-plan that a new obstacle crosses.
+Two timers plan, both in one MutuallyExclusive group: the wake timer
+(:mod:`cfs_planner.ros.wake`) fires once a burst of changes has been quiet for
+``plan_quiet_period``, and a 20 ms tick plans what has waited ``plan_max_delay`` (a storm
+never settles). A third timer, in a group of its own so that a long plan cannot hold it
+up, withdraws a published plan that a new obstacle crosses.
 """
 import math
 import sys
@@ -24,12 +25,16 @@ from cfs_planner.core.scene import make_obstacle, SceneError
 import cfs_planner.ros.convert as ros_convert
 from cfs_planner.ros.diagnostics import diagnostic_array, plan_status, withdrawal_status
 from cfs_planner.ros.domain_id import domain_id_problem
+from cfs_planner.ros.map_services import MapServices
 from cfs_planner.ros.markers import plan_markers
 import cfs_planner.ros.parameters as parameters
-from cfs_planner.ros.world import IdTaken, NotReady, run_plan, World
+from cfs_planner.ros.planning import run_plan
+from cfs_planner.ros.wake import WakeTimer
+from cfs_planner.ros.world import IdTaken, NotReady, World
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PolygonInstanceStamped, PoseStamped, PoseWithCovarianceStamped
-from nav_msgs.msg import Odometry, Path
+from nav_msgs.msg import OccupancyGrid, Odometry, Path
+from nav_msgs.srv import GetPlan, LoadMap
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 import rclpy
@@ -44,11 +49,6 @@ from visualization_msgs.msg import MarkerArray
 NODE_NAME = 'cfs_planner'
 # How often the planning tick looks for overdue changes and crossed plans (s).
 TICK_PERIOD = 0.02
-# Shortest period of the wake timer (s): with plan_quiet_period 0 a change wakes the planner
-# this soon.
-MIN_WAKE_PERIOD = 0.0005
-# When the wake timer finds a ~/replan planning, it looks again this much later (s).
-BUSY_RETRY = 0.005
 # A bad message on one topic is reported at most this often (s); the rest are counted.
 WARN_PERIOD = 2.0
 
@@ -80,8 +80,8 @@ class PlannerNode(Node):
         # A plan's publication and a withdrawal are decided and sent in one order, so a
         # withdrawal cannot overtake the newer plan that made it stale.
         self._publish_lock = threading.Lock()
-        # Arming (input threads) and firing (planning thread) of the wake timer.
-        self._wake_lock = threading.Lock()
+        # A map's conversion may take a while: not in the input group.
+        self._map_group = MutuallyExclusiveCallbackGroup()
 
         depth = int(self.get_parameter('obstacles_qos_depth').value)
         obstacles_qos = QoSProfile(depth=depth, history=HistoryPolicy.KEEP_LAST,
@@ -102,13 +102,23 @@ class PlannerNode(Node):
         odom_topic = str(self.get_parameter('odom_topic').value)
         if odom_topic:
             self.create_subscription(Odometry, odom_topic, self._on_odom, 10, **group)
+        self._maps = MapServices(self, self._plan_mutex)
+        map_topic = str(self.get_parameter('map_topic').value)
+        if map_topic:   # as map_server and slam_toolbox publish: reliable, transient local
+            self.create_subscription(OccupancyGrid, map_topic, self._maps.on_map, latched,
+                                     callback_group=self._map_group)
         self._path_pub = self.create_publisher(Path, 'plan', latched)
         self._marker_pub = self.create_publisher(MarkerArray, '~/markers', latched)
-        self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.diagnostics_publisher = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.create_service(Trigger, '~/replan', self._on_replan,
                             callback_group=self._replan_group)
         # Its own group: a storm on obstacles keeps the input group busy.
         self.create_service(Trigger, '~/clear_obstacles', self._on_clear,
+                            callback_group=MutuallyExclusiveCallbackGroup())
+        self.create_service(LoadMap, '~/load_map', self._maps.on_load_map,
+                            callback_group=self._map_group)
+        # Its own group, to answer while the planning group is busy; plans take turns.
+        self.create_service(GetPlan, '~/get_plan', self._maps.on_get_plan,
                             callback_group=MutuallyExclusiveCallbackGroup())
         self._timer = self.create_timer(TICK_PERIOD, self._on_tick,
                                         callback_group=self._plan_group)
@@ -116,9 +126,8 @@ class PlannerNode(Node):
         # and the plan it crosses must not stay out that long.
         self._withdraw_timer = self.create_timer(TICK_PERIOD, self._on_withdraw_tick,
                                                  callback_group=MutuallyExclusiveCallbackGroup())
-        # One-shot, on the node's clock like the World's coalescing (see the module text).
-        self._wake = self.create_timer(MIN_WAKE_PERIOD, self._on_wake,
-                                       callback_group=self._plan_group, autostart=False)
+        self._wake = WakeTimer(self, lambda: 1e-9 * self.world.quiet_left_ns(),
+                               self._planning_step, self._plan_group)
         self.add_pre_set_parameters_callback(parameters.coerce_parameters)
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
@@ -152,8 +161,10 @@ class PlannerNode(Node):
             return
         if any(p.name == 'scene_file' for p in params) and settings.scene_file:
             self.get_logger().info(parameters.scene_file_summary(settings))
+        held = self.world.map_layer
         taken = self.world.apply_settings(settings)
-        self._changed()
+        self._maps.reconvert(held)   # when the cell rule changed
+        self.changed()
         if taken:
             self.get_logger().warning(f'scene_file: its obstacles {taken} replace the topic '
                                       f'obstacles with the same ids')
@@ -162,7 +173,7 @@ class PlannerNode(Node):
 
     # ---- input ----------------------------------------------------------------------
 
-    def _warn(self, topic: str, problem: str) -> None:
+    def warn_dropped(self, topic: str, problem: str) -> None:
         """Log a dropped message, at most once per WARN_PERIOD per topic."""
         now = time.monotonic()
         self.rejected[topic] = self.rejected.get(topic, 0) + 1
@@ -179,27 +190,27 @@ class PlannerNode(Node):
         try:
             ros_convert.check_frame(msg.header, self.world.settings.frame_id)
         except SceneError as err:
-            self._warn(topic, str(err))
+            self.warn_dropped(topic, str(err))
             return
         oid = int(msg.polygon.id)
         if self.world.is_static_id(oid):
-            self._warn(topic, f'obstacle {oid}: the id belongs to a static obstacle of '
-                       f'scene_file {self.world.settings.scene_file}')
+            self.warn_dropped(topic, f'obstacle {oid}: the id belongs to a static obstacle of '
+                              f'scene_file {self.world.settings.scene_file}')
             return
         points = msg.polygon.polygon.points
         if len(points) == 0:
             if self.world.remove_obstacle(oid):
-                self._changed()
+                self.changed()
             else:
                 self.get_logger().debug(f'obstacles: removal of unknown obstacle {oid} ignored')
             return
         try:
             obstacle = make_obstacle(oid, ros_convert.polygon_points(points), repair=True)
         except SceneError as err:
-            self._warn(topic, str(err))
+            self.warn_dropped(topic, str(err))
             return
         except Exception as err:  # e.g. a GEOS error on a pathological ring
-            self._warn(topic, f'obstacle {oid}: {type(err).__name__}: {err}')
+            self.warn_dropped(topic, f'obstacle {oid}: {type(err).__name__}: {err}')
             return
         if obstacle.repaired:
             self.get_logger().warning(
@@ -208,23 +219,23 @@ class PlannerNode(Node):
                 throttle_duration_sec=WARN_PERIOD)
         try:
             if self.world.put_obstacle(obstacle):
-                self._changed()
+                self.changed()
         except IdTaken as err:   # a scene_file with this id was applied meanwhile
-            self._warn(topic, str(err))
+            self.warn_dropped(topic, str(err))
 
     def _pose_xy(self, header, pose, topic: str):
         """Return the checked (x, y) of a pose, or None after a warning."""
-        settings = self.world.settings
         try:
-            return ros_convert.pose_xy(header, pose, settings.frame_id, settings.bounds, topic)
+            return ros_convert.pose_xy(header, pose, self.world.settings.frame_id,
+                                       self.world.bounds, topic)
         except SceneError as err:
-            self._warn(topic, str(err))
+            self.warn_dropped(topic, str(err))
             return None
 
     def _on_start(self, header, pose, topic: str) -> None:
         xy = self._pose_xy(header, pose, topic)
         if xy is not None and self.world.set_start(xy):
-            self._changed()
+            self.changed()
 
     def _on_odom(self, msg: Odometry) -> None:
         xy = self._pose_xy(msg.header, msg.pose.pose, 'odom')
@@ -236,22 +247,18 @@ class PlannerNode(Node):
         xy = self._pose_xy(msg.header, msg.pose, topic)
         if xy is None:
             return
-        orientation, normalised = ros_convert.quaternion(msg.pose.orientation)
-        if orientation is None:
-            self.get_logger().warning(
-                'goal_pose: zero quaternion (no orientation); the goal keeps the identity '
-                'orientation', throttle_duration_sec=WARN_PERIOD)
-            orientation = ros_convert.IDENTITY
-        elif normalised:
-            self.get_logger().info('goal_pose: orientation quaternion was not unit length; '
-                                   'normalised it', throttle_duration_sec=WARN_PERIOD)
+        orientation, note, level = ros_convert.goal_orientation(msg.pose.orientation)
+        if level == 'warning':   # (two call sites: rclpy throttles per site and severity)
+            self.get_logger().warning(f'{topic}: {note}', throttle_duration_sec=WARN_PERIOD)
+        elif note:
+            self.get_logger().info(f'{topic}: {note}', throttle_duration_sec=WARN_PERIOD)
         if self.world.set_goal(xy, orientation):
-            self._changed()
+            self.changed()
 
     def _on_clear(self, request, response):
         count = self.world.clear_obstacles()
         if count:
-            self._changed()
+            self.changed()
         kept = len(self.world.static_obstacles)
         response.success = True
         response.message = (f'cleared {count} obstacles received on obstacles; kept {kept} '
@@ -261,38 +268,9 @@ class PlannerNode(Node):
 
     # ---- timers -----------------------------------------------------------------------
 
-    def _changed(self) -> None:
+    def changed(self) -> None:
         """Arm the wake timer for a change, once per burst (it waits again when it fires)."""
-        with self._wake_lock:
-            self._arm_wake(self.world.settings.quiet_period, only_if_idle=True)
-
-    def _arm_wake(self, seconds: float, only_if_idle: bool = False) -> None:
-        """Make the wake timer fire once, ``seconds`` from now (call with _wake_lock)."""
-        wake = self._wake
-        try:
-            if only_if_idle and not wake.is_canceled():
-                return
-            wake.timer_period_ns = int(round(1e9 * max(seconds, MIN_WAKE_PERIOD)))
-            wake.reset()
-        except InvalidHandle:  # the node is being destroyed: nothing more to plan
-            return
-        executor = self.executor
-        if executor is not None:
-            executor.wake()  # its wait began before the timer was armed: wait again
-
-    def _on_wake(self) -> None:
-        with self._wake_lock:
-            left = 1e-9 * self.world.quiet_left_ns()
-            if left > MIN_WAKE_PERIOD:   # a change came in meanwhile: wake again then
-                self._arm_wake(left)
-                return
-            try:
-                self._wake.cancel()
-            except InvalidHandle:  # the node is being destroyed
-                return
-        if not self._planning_step():
-            with self._wake_lock:   # a ~/replan is planning: look again soon
-                self._arm_wake(BUSY_RETRY)
+        self._wake.arm_for_burst(self.world.settings.quiet_period)
 
     def _on_tick(self) -> None:
         self._planning_step()
@@ -349,8 +327,8 @@ class PlannerNode(Node):
             stamp = self.get_clock().now().to_msg()
             self._path_pub.publish(ros_convert.path_message(np.zeros((0, 2)), frame_id, stamp))
             level, message, values = withdrawal_status(problem, self.world.obstacle_count())
-            self._diag_pub.publish(diagnostic_array(f'{self.get_name()}: plan', level, message,
-                                                    values, stamp))
+            self.diagnostics_publisher.publish(diagnostic_array(
+                f'{self.get_name()}: plan', level, message, values, stamp))
         self.get_logger().warning(message)
 
     def _plan_and_publish(self, trigger: str) -> Tuple[bool, str]:
@@ -372,8 +350,8 @@ class PlannerNode(Node):
             stamp = self.get_clock().now().to_msg()
             self._path_pub.publish(ros_convert.path_message(
                 outcome.path, snap.settings.frame_id, stamp, snap.goal_orientation))
-            self._diag_pub.publish(diagnostic_array(f'{self.get_name()}: plan', level, message,
-                                                    values, stamp))
+            self.diagnostics_publisher.publish(diagnostic_array(
+                f'{self.get_name()}: plan', level, message, values, stamp))
         if level == DiagnosticStatus.ERROR:
             self.get_logger().error(message)
         elif level == DiagnosticStatus.WARN:

@@ -15,6 +15,8 @@ import threading
 from typing import Dict, Iterable, List, Optional, Tuple
 
 from cfs_planner.core.config import INITIALIZATIONS, OBSTACLE_MODELS, PlannerConfig
+from cfs_planner.core.maps.grid import DEFAULT_OCCUPIED_THRESHOLD
+from cfs_planner.core.maps.layer import MapLayer
 from cfs_planner.core.scene import Bounds, Obstacle, SceneError
 from cfs_planner.core.scene_file import load_scene_file
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
@@ -33,10 +35,12 @@ PARAMETERS = {
                  'refused (no TF lookup); the Path and markers are stamped with it.', None, {}),
     'bounds': ([0.0, 0.0, 10.0, 6.0], 'The closed rectangle the robot stays in, [min_x, '
                'min_y, max_x, max_y] (m); min below max. Ignored when scene_file is set '
-               "(the file's bounds are used).", None, {}),
+               "(the file's bounds are used) and while a map is held (its extent is).", None,
+               {}),
     'scene_file': ('', 'Optional scene YAML (cfs_planner.core.scene_file format) giving the '
-                   'bounds and static obstacles; they stay through ~/clear_obstacles. Its start, '
-                   'goal and robot_radius are ignored. Empty: none.', None, {}),
+                   'bounds and static obstacles, and a map if it names one; they stay through '
+                   '~/clear_obstacles. Its start, goal and robot_radius are ignored. Empty: '
+                   'none.', None, {}),
     'robot_radius': (0.0, 'Radius of the disc robot (m).', (0.0, 100.0), {}),
     'num_waypoints': (_DEFAULT.num_waypoints, 'Interior waypoints between start and goal.',
                       (1, 10000), {}),
@@ -66,6 +70,13 @@ PARAMETERS = {
     'plan_max_delay': (0.5, 'Plan at the latest this long after the first unplanned change '
                        '(s), even while a storm of messages goes on.', (0.0, MAX_DELAY), {}),
     'publish_markers': (True, 'Publish ~/markers (RViz) after every plan.', None, {}),
+    'occupied_threshold': (65, 'An occupancy grid cell at or above this value (1..100) is '
+                           'an obstacle (maps from map_topic and ~/load_map).', (1, 100), {}),
+    'allow_unknown': (False, 'Unknown cells (-1) of a map are free; by default they are '
+                      'obstacles (maps from map_topic and ~/load_map).', None, {}),
+    'map_topic': ('map', 'nav_msgs/OccupancyGrid topic (reliable, transient local) whose map '
+                  'is a static layer; empty disables it. Read at start-up only.', None,
+                  {'read_only': True}),
     'odom_topic': ('odom', 'nav_msgs/Odometry topic tracking the current pose (must be in '
                    'frame_id); empty disables it. Read at start-up only.', None,
                    {'read_only': True}),
@@ -141,6 +152,9 @@ class NodeSettings:
     scene_obstacles: Tuple[Obstacle, ...] = ()
     scene_file: str = ''
     scene_frame: str = ''   # the scene file's own frame_id, '' when it names none
+    scene_map: Optional[MapLayer] = None   # the scene file's map, converted
+    occupied_threshold: int = DEFAULT_OCCUPIED_THRESHOLD
+    allow_unknown: bool = False
 
 
 def _number(values, name: str) -> float:
@@ -193,14 +207,15 @@ def build_settings(values: Dict[str, object],
     frame_id = frame_id.lstrip('/')
     scene_file = str(values['scene_file'])
     static: Tuple[Obstacle, ...] = ()
-    scene_frame = ''
+    scene_frame, scene_map = '', None
     if scene_file and previous is not None and previous.scene_file == scene_file:
         bounds, static = previous.bounds, previous.scene_obstacles
-        scene_frame = previous.scene_frame
+        scene_frame, scene_map = previous.scene_frame, previous.scene_map
     elif scene_file:
         loaded = load_scene_file(scene_file, repair=True)
         bounds, static = loaded.bounds, tuple(loaded.obstacles)
         scene_frame = (loaded.frame_id or '').lstrip('/')
+        scene_map = loaded.map_layer
     else:
         bounds = _bounds(values)
     if scene_frame and scene_frame != frame_id:
@@ -223,7 +238,9 @@ def build_settings(values: Dict[str, object],
         raise ValueError(str(err)) from None
     return NodeSettings(frame_id, bounds, _number(values, 'robot_radius'), config,
                         _number(values, 'plan_quiet_period'), _number(values, 'plan_max_delay'),
-                        bool(values['publish_markers']), static, scene_file, scene_frame)
+                        bool(values['publish_markers']), static, scene_file, scene_frame,
+                        scene_map, _integer(values, 'occupied_threshold'),
+                        bool(values['allow_unknown']))
 
 
 def settings_for_change(current: Dict[str, object], params,

@@ -14,28 +14,27 @@ No rclpy here: the node wires these rules to topics and timers, and the tests dr
 with a fake clock. Every method may be called from any thread (one internal lock; the
 collision checks of :meth:`World.withdrawal` run outside it).
 """
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 import threading
-import time
 from typing import Callable, Dict, Optional, Tuple, TYPE_CHECKING
 
-from cfs_planner.core.collision import CollisionChecker
-from cfs_planner.core.planner import plan
-from cfs_planner.core.result import PlanResult
-from cfs_planner.core.scene import Obstacle, Scene, SceneError
+from cfs_planner.core.maps.layer import MapLayer
+from cfs_planner.core.scene import Bounds, Obstacle
+from cfs_planner.ros.planning import collision, Point, Quat, Snapshot
 import numpy as np
 
 if TYPE_CHECKING:  # parameters.py needs rclpy for its descriptors; the rules do not
     from cfs_planner.ros.parameters import NodeSettings
 
 NS_PER_S = 1_000_000_000
-# The static layer of the scene_file parameter (a map's layer slots in beside it).
+# The static layers: the scene_file parameter's polygons, and the latest map.
 SCENE_LAYER = 'scene_file'
+MAP_LAYER = 'map'
+# A map's obstacles are numbered from here, beyond every (int32) id of the obstacles topic.
+MAP_FIRST_ID = 2 ** 32
 # Settled a little early: the node's wake timer fires on the same clock, within this (ns).
 SETTLE_SLACK_NS = 500_000
 
-Point = Tuple[float, float]
-Quat = Tuple[float, float, float, float]
 _EMPTY = np.zeros((0, 2))
 
 
@@ -48,43 +47,6 @@ class IdTaken(ValueError):
 
 
 @dataclass(frozen=True)
-class Snapshot:
-    """What one plan is made from."""
-
-    goal_seq: int
-    start: Point
-    goal: Point
-    goal_orientation: Optional[Quat]
-    static: Tuple[Obstacle, ...]
-    dynamic: Tuple[Obstacle, ...]
-    settings: 'NodeSettings'
-    warm_start: Optional[np.ndarray]
-
-    @property
-    def obstacles(self) -> Tuple[Obstacle, ...]:
-        """Return every obstacle the plan must avoid."""
-        return self.static + self.dynamic
-
-
-@dataclass(frozen=True)
-class Outcome:
-    """A finished plan: the core's result, or why there is none; the path to publish."""
-
-    status: str
-    reason: str
-    path: np.ndarray
-    elapsed_s: float
-    result: Optional[PlanResult] = None
-    scene: Optional[Scene] = None
-    error: bool = field(default=False)   # the planner raised (a core bug)
-
-    @property
-    def ok(self) -> bool:
-        """Tell whether the path has poses (it passed the core's exact check)."""
-        return self.result is not None and self.result.ok
-
-
-@dataclass(frozen=True)
 class Verdict:
     """Whether a finished plan may be published, and why not."""
 
@@ -92,34 +54,13 @@ class Verdict:
     reason: str = ''
 
 
-def run_plan(snap: Snapshot) -> Outcome:
-    """Plan from ``snap`` with the core; never raises (a core exception is an outcome)."""
-    settings = snap.settings
-    began = time.monotonic()
-    result = scene = None
-    error = False
-    try:
-        scene = Scene(settings.bounds, snap.start, snap.goal, snap.obstacles,
-                      settings.robot_radius, settings.frame_id)
-        result = plan(scene, settings.config, warm_start=snap.warm_start)
-        status, reason = str(result.status), result.reason
-    except SceneError as err:
-        status, reason = 'invalid_scene', str(err)
-    except Exception as err:  # a core bug must not take the node down
-        status, reason, error = 'planner_error', f'{type(err).__name__}: {err}', True
-    path = result.path if result is not None and result.ok else _EMPTY
-    return Outcome(status, reason, path, time.monotonic() - began, result, scene, error)
-
-
-def collision(path, obstacles, start, goal, settings: 'NodeSettings') -> Optional[str]:
-    """Return why ``path`` comes within the robot radius of ``obstacles``, or None."""
-    try:
-        scene = Scene(settings.bounds, start, goal, tuple(obstacles), settings.robot_radius,
-                      settings.frame_id)
-    except SceneError:  # the start or goal moved out of the bounds: check the path alone
-        scene = Scene(settings.bounds, path[0], path[-1], tuple(obstacles),
-                      settings.robot_radius, settings.frame_id)
-    return CollisionChecker(scene).first_collision(path)
+def same_map(a: Optional[MapLayer], b: Optional[MapLayer]) -> bool:
+    """Tell whether two map layers are the same grid converted by the same rule."""
+    if a is None or b is None:
+        return a is b
+    return a is b or (a.grid.fingerprint == b.grid.fingerprint
+                      and a.allow_unknown == b.allow_unknown
+                      and a.occupied_threshold == b.occupied_threshold)
 
 
 class World:
@@ -144,6 +85,10 @@ class World:
         self._added_since_check: Dict[int, Obstacle] = {}
         self._published = _EMPTY
         self._warm: Optional[np.ndarray] = None
+        self._map: Optional[MapLayer] = None
+        self._map_bounds: Optional[Bounds] = None
+        if settings.scene_map is not None:
+            self._put_map(settings.scene_map, settings.bounds)
 
     # ---- what it holds ----------------------------------------------------------------
 
@@ -151,6 +96,16 @@ class World:
     def settings(self) -> 'NodeSettings':
         """Return the settings plans are made with."""
         return self._settings
+
+    @property
+    def bounds(self) -> Bounds:
+        """Return the planning region: the held map's, else the settings' bounds."""
+        return self._map_bounds or self._settings.bounds
+
+    @property
+    def map_layer(self) -> Optional[MapLayer]:
+        """Return the map layer held (its grid and polygons), or None."""
+        return self._map
 
     @property
     def start(self) -> Optional[Point]:
@@ -272,11 +227,30 @@ class World:
     def apply_settings(self, settings: 'NodeSettings') -> list:
         """Plan with ``settings`` from now on; return the dynamic ids its static layer took."""
         with self._lock:
-            self._settings = settings
+            previous, self._settings = self._settings, settings
             taken = self._set_layer(SCENE_LAYER, settings.scene_obstacles)
+            if settings.scene_map is not previous.scene_map:   # a scene file was read
+                if settings.scene_map is not None:
+                    self._put_map(settings.scene_map, settings.bounds)
+                elif self._map is previous.scene_map:   # the old file's map goes with it
+                    self._put_map(None)
             self._warm = None  # a different problem: do not warm-start from the old plan
             self._touch()
             return taken
+
+    def set_map(self, layer: Optional[MapLayer], bounds: Optional[Bounds] = None) -> bool:
+        """
+        Replace the map layer (None drops it); False when it is the same map again.
+
+        The planning region becomes ``bounds``, by default the map's extent.
+        """
+        with self._lock:
+            if same_map(layer, self._map):
+                return False
+            self._put_map(layer, bounds)
+            self._warm = None
+            self._touch()
+            return True
 
     def set_layer(self, name: str, obstacles: Tuple[Obstacle, ...]) -> list:
         """Replace the static layer ``name``; return the dynamic ids it took (they go)."""
@@ -328,8 +302,22 @@ class World:
             self._first_change = None
             self._added_during_plan.clear()
             return Snapshot(self._goal_seq, self._start, self._goal, self._goal_orientation,
-                            self._static(), tuple(self._dynamic.values()), self._settings,
-                            self._warm)
+                            self.bounds, self._static(), tuple(self._dynamic.values()),
+                            self._settings, self._warm)
+
+    def query(self, start: Optional[Point], goal: Point) -> Snapshot:
+        """
+        Take a snapshot for a plan between ``start`` (None: the current pose) and ``goal``.
+
+        For a one-off answer (GetPlan): nothing is marked planned, and it may not be
+        passed to :meth:`finish`.
+        """
+        with self._lock:
+            start = self._start if start is None else start
+            if start is None:
+                raise NotReady('no start given and no current pose yet')
+            return Snapshot(-1, tuple(start), tuple(goal), None, self.bounds, self._static(),
+                            tuple(self._dynamic.values()), self._settings, None)
 
     def finish(self, snap: Snapshot, path: np.ndarray) -> Verdict:
         """
@@ -344,7 +332,8 @@ class World:
                                'published')
             late = tuple(self._added_during_plan.values())
             if len(path) and late:
-                problem = collision(path, late, snap.start, snap.goal, snap.settings)
+                problem = collision(path, late, snap.start, snap.goal, snap.settings,
+                                    snap.bounds)
                 if problem is not None:
                     self._added_since_check.update(self._added_during_plan)
                     return Verdict(False, f'superseded by a new obstacle: {problem}')
@@ -364,10 +353,10 @@ class World:
             added = tuple(self._added_since_check.values())
             self._added_since_check.clear()
             path, start, goal = self._published, self._start, self._goal
-            settings = self._settings
+            settings, bounds = self._settings, self.bounds
         if not added or len(path) == 0:
             return None
-        problem = collision(path, added, start, goal, settings)
+        problem = collision(path, added, start, goal, settings, bounds)
         if problem is None:
             return None
         with self._lock:
@@ -377,6 +366,11 @@ class World:
         return problem
 
     # ---- internals (lock held) --------------------------------------------------------
+
+    def _put_map(self, layer: Optional[MapLayer], bounds: Optional[Bounds] = None) -> None:
+        self._map = layer
+        self._map_bounds = None if layer is None else (bounds or layer.grid.extent)
+        self._set_layer(MAP_LAYER, () if layer is None else layer.obstacles(MAP_FIRST_ID))
 
     def _static(self) -> Tuple[Obstacle, ...]:
         return tuple(ob for layer in self._layers.values() for ob in layer)

@@ -102,3 +102,12 @@ def test_bursts_coalesce_on_the_node_clock_under_use_sim_time(ros_harness):
                                   'the plan once 5 s of simulated time have passed',
                                   timeout=15)
     assert diag['status'] == 'ok' and h.planner.world.planned
+
+
+def test_the_shipped_params_file_lists_every_parameter_with_its_default():
+    import yaml
+    listed = yaml.safe_load((REPO / 'config' / 'planner.yaml').read_text())
+    values = listed['cfs_planner']['ros__parameters']
+    assert set(values) == set(ros_parameters.PARAMETERS)
+    for name, spec in ros_parameters.PARAMETERS.items():
+        assert values[name] == spec[0], name

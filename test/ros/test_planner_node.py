@@ -8,7 +8,7 @@ from cfs_planner.core.scene_file import load_scene
 import cfs_planner.ros.convert as rc
 import cfs_planner.ros.node as planner_node
 from cfs_planner.ros.node import PlannerNode
-import cfs_planner.ros.world as ros_world
+import cfs_planner.ros.planning as ros_planning
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import Quaternion
 from nav_msgs.msg import Path
@@ -485,8 +485,8 @@ def test_a_scene_file_set_at_run_time_gives_bounds_and_static_obstacles(ros_harn
 
 def test_a_plan_crossed_by_an_obstacle_received_while_planning_is_not_published(
         ros_harness, monkeypatch):
-    slow = SlowPlanner(ros_world.plan)
-    monkeypatch.setattr(ros_world, 'plan', slow)
+    slow = SlowPlanner(ros_planning.plan)
+    monkeypatch.setattr(ros_planning, 'plan', slow)
     h = ros_harness(PlannerNode)
     h.connect()
     h.probe.send_start(1.0, 3.0)

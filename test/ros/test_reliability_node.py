@@ -11,7 +11,7 @@ import threading
 
 from cfs_planner.core import qp
 from cfs_planner.ros.node import PlannerNode
-import cfs_planner.ros.world as ros_world
+import cfs_planner.ros.planning as ros_planning
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import PolygonInstanceStamped, PoseWithCovarianceStamped, Quaternion
 from nav_msgs.msg import Odometry
@@ -268,17 +268,17 @@ def test_a_failing_solver_publishes_an_empty_path_and_reports_it(ros_harness, mo
 def test_a_planner_exception_is_reported_and_the_node_keeps_going(ros_harness, monkeypatch):
     h = ros_harness(PlannerNode)
     start_and_plan(h)
-    real = ros_world.plan
+    real = ros_planning.plan
 
     def broken(*args, **kwargs):
         raise RuntimeError('injected planner bug')
-    monkeypatch.setattr(ros_world, 'plan', broken)
+    monkeypatch.setattr(ros_planning, 'plan', broken)
     n = len(h.probe.paths)
     response = h.call(h.probe.replan)
     assert not response.success and 'injected planner bug' in response.message
     points, _, diag = h.next_plan(n, what='the failed plan')
     assert len(points) == 0 and diag['_level'] == DiagnosticStatus.ERROR
-    monkeypatch.setattr(ros_world, 'plan', real)
+    monkeypatch.setattr(ros_planning, 'plan', real)
     n = len(h.probe.paths)
     assert h.call(h.probe.replan).success
     points, _, _ = h.next_plan(n, lambda p, d: len(p) > 0, 'the next plan')

@@ -11,7 +11,8 @@ import time
 
 from cfs_planner.core.scene import make_obstacle
 from cfs_planner.ros.parameters import build_settings, PARAMETERS
-from cfs_planner.ros.world import IdTaken, NotReady, run_plan, SCENE_LAYER, World
+from cfs_planner.ros.planning import run_plan
+from cfs_planner.ros.world import IdTaken, NotReady, SCENE_LAYER, World
 import numpy as np
 import pytest
 import shapely
@@ -274,14 +275,38 @@ def test_a_scene_file_layer_sits_beside_other_layers(tmp_path):
 
 
 def test_run_plan_reports_a_core_exception_as_an_outcome(monkeypatch):
-    import cfs_planner.ros.world as ros_world
+    import cfs_planner.ros.planning as ros_planning
 
     def broken(*args, **kwargs):
         raise RuntimeError('injected')
     w = world()
     w.set_start((1.0, 1.0))
     w.set_goal((9.0, 5.0))
-    monkeypatch.setattr(ros_world, 'plan', broken)
+    monkeypatch.setattr(ros_planning, 'plan', broken)
     outcome = run_plan(w.snapshot())
     assert outcome.error and outcome.status == 'planner_error' and 'injected' in outcome.reason
     assert len(outcome.path) == 0 and not outcome.ok
+
+
+def test_a_map_layer_sets_the_region_keeps_clear_of_topic_ids_and_is_taken_once():
+    from cfs_planner.core.maps.grid import GridMap
+    from cfs_planner.core.maps.layer import convert
+    from cfs_planner.ros.world import MAP_FIRST_ID
+    data = np.zeros((20, 40), dtype=np.int8)
+    data[5:15, 10:12] = 100
+    grid = GridMap(data, 0.5, (-5.0, -2.0))
+    w = world()
+    w.put_obstacle(box(1, 1, 1, 2, 2))
+    assert w.set_map(convert(grid))
+    assert w.bounds.as_list() == [-5.0, -2.0, 15.0, 8.0]
+    ids = [ob.id for ob in w.layer('map')]
+    assert ids and min(ids) >= MAP_FIRST_ID > 2 ** 31, 'no int32 topic id can clash'
+    assert not w.set_map(convert(GridMap(data.copy(), 0.5, (-5.0, -2.0)))), 'same map again'
+    assert not w.set_map(convert(grid, allow_unknown=False)), 'same rule too'
+    assert w.set_map(convert(grid, occupied_threshold=100)), 'another rule converts again'
+    assert sorted(w.obstacles) == [1], 'topic obstacles stay'
+    w.set_start((-4.0, -1.0))         # outside the settings' bounds, inside the map
+    w.set_goal((14.0, 7.0))
+    snap = w.snapshot()
+    assert snap.bounds == w.bounds and len(snap.obstacles) == 1 + len(ids)
+    assert w.set_map(None) and w.bounds.as_list() == [0.0, 0.0, 10.0, 6.0]
