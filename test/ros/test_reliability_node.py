@@ -10,8 +10,8 @@ import math
 import threading
 
 from cfs_planner.core import qp
-import cfs_planner.ros.node as planner_node
 from cfs_planner.ros.node import PlannerNode
+import cfs_planner.ros.planning as ros_planning
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import PolygonInstanceStamped, PoseWithCovarianceStamped, Quaternion
 from nav_msgs.msg import Odometry
@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
-from ros_fixtures import crossing, obstacle_msg, points_of, pose_msg, square
+from ros_fixtures import crossing, GoalLog, obstacle_msg, points_of, pose_msg, square
 import shapely
 
 pytestmark = pytest.mark.ros
@@ -59,9 +59,9 @@ def start_and_plan(h, start=(1.0, 3.0), goal=(9.0, 3.0), obstacles=()):
 def barrier(h, oid=9999):
     """Send a marker obstacle and wait for it: every earlier obstacle message was handled."""
     h.probe.send_obstacle(oid, square(0.05, 0.05, 0.01))
-    h.wait_for(lambda: oid in h.planner._dynamic, 'the marker obstacle')
+    h.wait_for(lambda: oid in h.planner.world.obstacles, 'the marker obstacle')
     h.probe.send_obstacle(oid, [])
-    h.wait_for(lambda: oid not in h.planner._dynamic, 'the marker removal')
+    h.wait_for(lambda: oid not in h.planner.world.obstacles, 'the marker removal')
 
 
 # ---- bad and odd obstacles ------------------------------------------------------------
@@ -71,7 +71,7 @@ def test_a_bad_replacement_for_a_held_id_keeps_the_old_obstacle(ros_harness):
     h = ros_harness(PlannerNode)
     wall = square(5.0, 3.0, 0.6)
     points, _, _ = start_and_plan(h, obstacles=[(1, wall)])
-    held = h.planner._dynamic[1].polygon
+    held = h.planner.world.obstacles[1].polygon
     plans = h.planner.plan_count
     bad = [
         [(4, 2), (NAN, 2), (5, 4)],
@@ -89,7 +89,7 @@ def test_a_bad_replacement_for_a_held_id_keeps_the_old_obstacle(ros_harness):
     h.wait_for(lambda: h.planner.rejected.get('obstacles', 0) >= len(bad) + 1,
                'every bad replacement to be refused')
     barrier(h)
-    assert h.planner._dynamic[1].polygon.equals_exact(held, 0.0)
+    assert h.planner.world.obstacles[1].polygon.equals_exact(held, 0.0)
     assert h.planner.plan_count <= plans + 2  # only the marker's add and removal
     assert crossing(points_of(h.probe.paths[-1]), [wall]) is None
     h.wait_for(lambda: h.probe.warnings('obstacles: dropped a message: obstacle 1'),
@@ -115,7 +115,7 @@ def test_odd_but_valid_obstacles_are_held_and_avoided(ros_harness):
     h.probe.send_goal(9.5, 3.0)
     points, _, diag = h.next_plan(0, lambda p, d: d['obstacle_count'] == '5', 'the plan')
     assert diag['status'] == 'ok', diag['reason']
-    assert sorted(h.planner._dynamic) == [1, 2, 3, 4, 5]
+    assert sorted(h.planner.world.obstacles) == [1, 2, 3, 4, 5]
     assert h.planner.rejected.get('obstacles', 0) == 0
     assert crossing(points, list(obstacles.values()), bounds=BOUNDS) is None
 
@@ -168,7 +168,7 @@ def test_bad_poses_on_every_pose_topic_are_dropped_and_the_start_kept(ros_harnes
                and h.planner.rejected.get('initialpose', 0) >= 2
                and h.planner.rejected.get('odom', 0) >= 2
                and h.planner.rejected.get('goal_pose', 0) >= 2, 'every bad pose counted')
-    assert h.planner._start == (1.0, 1.0) and h.planner._goal == (9.0, 5.0)
+    assert h.planner.world.start == (1.0, 1.0) and h.planner.world.goal == (9.0, 5.0)
     response = h.call(h.probe.replan)
     assert response.success, response.message
     points = points_of(h.probe.paths[-1])
@@ -182,11 +182,11 @@ def test_unknown_removals_change_nothing_and_one_id_replaced_many_times_is_one_o
         ros_harness):
     h = ros_harness(PlannerNode, obstacles_qos_depth=1000)
     start_and_plan(h)
-    version = h.planner._version
+    version = h.planner.world.version
     for oid in (123, -5, 2 ** 31 - 1, -2 ** 31):
         h.probe.send_obstacle(oid, [])
     barrier(h)
-    assert h.planner._version == version + 2, 'only the marker add and removal count'
+    assert h.planner.world.version == version + 2, 'only the marker add and removal count'
     last = None
     n = len(h.probe.paths)
     for k in range(300):  # one id wandering over the map; the last copy blocks the line
@@ -195,8 +195,8 @@ def test_unknown_removals_change_nothing_and_one_id_replaced_many_times_is_one_o
         h.probe.send_obstacle(8, last)
     points, _, diag = h.next_plan(
         n, lambda p, d: len(p) > 0 and crossing(p, [last]) is None, 'the plan around the last')
-    assert diag['obstacle_count'] == '1' and list(h.planner._dynamic) == [8]
-    assert h.planner._dynamic[8].polygon.equals(shapely.Polygon(last))
+    assert diag['obstacle_count'] == '1' and list(h.planner.world.obstacles) == [8]
+    assert h.planner.world.obstacles[8].polygon.equals(shapely.Polygon(last))
 
 
 def test_ten_thousand_obstacles_are_all_held_and_the_plan_avoids_them(ros_harness):
@@ -222,13 +222,14 @@ def test_ten_thousand_obstacles_are_all_held_and_the_plan_avoids_them(ros_harnes
     for k, pts in enumerate(polygons):
         pub.publish(obstacle_msg(k + 1, pts))
         if k % 500 == 499:
-            h.wait_for(lambda k=k: len(h.planner._dynamic) >= k - 2000, 'the node to keep up')
+            h.wait_for(lambda k=k: len(h.planner.world.obstacles) >= k - 2000,
+                       'the node to keep up')
     count = str(len(polygons))
     points, _, diag = h.next_plan(
         0, lambda p, d: d['obstacle_count'] == count and d['status'] != 'withdrawn',
         f'the plan with all {count} obstacles', timeout=120)
     assert diag['status'] == 'ok', diag['reason']
-    assert len(h.planner._dynamic) == len(polygons)
+    assert len(h.planner.world.obstacles) == len(polygons)
     assert_free(points, polygons, bounds=[0.0, 0.0, 20.0, 7.5])
     response = h.call(h.probe.replan, timeout=120)
     assert response.success, response.message
@@ -237,7 +238,7 @@ def test_ten_thousand_obstacles_are_all_held_and_the_plan_avoids_them(ros_harnes
 # ---- faults -------------------------------------------------------------------------
 
 
-def test_a_failing_solver_withdraws_an_unsafe_plan_and_reports_it(ros_harness, monkeypatch):
+def test_a_failing_solver_publishes_an_empty_path_and_reports_it(ros_harness, monkeypatch):
     h = ros_harness(PlannerNode)
     points, _, _ = start_and_plan(h)
 
@@ -267,17 +268,17 @@ def test_a_failing_solver_withdraws_an_unsafe_plan_and_reports_it(ros_harness, m
 def test_a_planner_exception_is_reported_and_the_node_keeps_going(ros_harness, monkeypatch):
     h = ros_harness(PlannerNode)
     start_and_plan(h)
-    real = planner_node.plan
+    real = ros_planning.plan
 
     def broken(*args, **kwargs):
         raise RuntimeError('injected planner bug')
-    monkeypatch.setattr(planner_node, 'plan', broken)
+    monkeypatch.setattr(ros_planning, 'plan', broken)
     n = len(h.probe.paths)
     response = h.call(h.probe.replan)
     assert not response.success and 'injected planner bug' in response.message
     points, _, diag = h.next_plan(n, what='the failed plan')
     assert len(points) == 0 and diag['_level'] == DiagnosticStatus.ERROR
-    monkeypatch.setattr(planner_node, 'plan', real)
+    monkeypatch.setattr(ros_planning, 'plan', real)
     n = len(h.probe.paths)
     assert h.call(h.probe.replan).success
     points, _, _ = h.next_plan(n, lambda p, d: len(p) > 0, 'the next plan')
@@ -288,14 +289,15 @@ def test_an_obstacle_across_the_robot_from_odometry_stops_every_path(ros_harness
     points, _, _ = start_and_plan(h, obstacles=[(1, square(5.0, 3.0, 0.5))])
     here = points[len(points) // 3]
     h.probe.send_odom(*here)
-    h.wait_for(lambda: h.planner._start == tuple(here), 'the odometry')
+    h.wait_for(lambda: h.planner.world.start == tuple(here), 'the odometry')
     n = len(h.probe.paths)
     robot = square(here[0], here[1], 0.3)
     h.probe.send_obstacle(2, robot)
     _, _, diag = h.next_plan(n, lambda p, d: d['status'] == 'start_in_collision',
                              'start_in_collision')
     assert 'obstacle 2' in diag['reason']
-    h.call(h.probe.replan)   # asking again changes nothing
+    response = h.call(h.probe.replan)   # asking again changes nothing
+    assert not response.success and 'start_in_collision' in response.message, response.message
     for msg in h.probe.paths[n:]:
         assert not msg.poses, 'no path is published while the robot stands in an obstacle'
     n = len(h.probe.paths)
@@ -355,21 +357,22 @@ def test_inconsistent_parameters_are_refused_together_and_plans_keep_the_old_val
     assert h.call(h.probe.replan).success
     points, _, _ = h.next_plan(n, lambda p, d: len(p) > 0, 'a plan with the old values')
     assert len(points) == 52, 'num_waypoints stayed 50'
-    assert node._settings.bounds.as_list() == BOUNDS
+    assert node.world.settings.bounds.as_list() == BOUNDS
 
 
 def test_bounds_that_leave_out_the_goal_give_an_error_not_a_path(ros_harness):
     h = ros_harness(PlannerNode)
     start_and_plan(h, obstacles=[(1, square(5.0, 3.0, 0.5))])
     n = len(h.probe.paths)
+    # The goal is the node's state, not a parameter: the change is accepted, and the plan
+    # that follows says that the goal lies outside the bounds.
     result = h.planner.set_parameters([Parameter('bounds', value=[0.0, 0.0, 8.0, 6.0])])[0]
-    if result.successful:
-        points, _, diag = h.next_plan(n, lambda p, d: d['status'] != 'ok', 'the refusal')
-        assert len(points) == 0 and diag['_level'] == DiagnosticStatus.ERROR
-        assert 'goal' in diag['reason']
-    else:
-        assert 'goal' in result.reason
-    assert list(h.planner._dynamic) == [1], 'the obstacles are kept'
+    assert result.successful, result.reason
+    points, _, diag = h.next_plan(n, lambda p, d: d['status'] != 'ok', 'the failed plan')
+    assert len(points) == 0 and diag['_level'] == DiagnosticStatus.ERROR
+    assert diag['status'] == 'invalid_scene'
+    assert 'goal' in diag['reason'] and 'outside the bounds' in diag['reason'], diag['reason']
+    assert list(h.planner.world.obstacles) == [1], 'the obstacles are kept'
     result = h.planner.set_parameters([Parameter('bounds', value=BOUNDS)])[0]
     assert result.successful
     n = len(h.probe.paths)
@@ -388,16 +391,26 @@ def _rss_kib():
 
 
 class Storm:
-    """A publisher in its own thread: ``total`` obstacle messages at about ``rate`` per s."""
+    """
+    A publisher in its own thread: obstacle messages at about ``rate`` per s until stopped.
 
-    def __init__(self, node, total, rate, ids=400):
-        qos = QoSProfile(depth=total + 10, history=HistoryPolicy.KEEP_LAST,
+    After :meth:`stop` it sends one more message for every id, so the final state is the
+    storm's whatever was cleared meanwhile, and ends. ``limit`` caps a storm nobody stops.
+    """
+
+    def __init__(self, node, rate, ids=400, limit=40000):
+        qos = QoSProfile(depth=10000, history=HistoryPolicy.KEEP_LAST,
                          reliability=ReliabilityPolicy.RELIABLE)
         self.pub = node.create_publisher(PolygonInstanceStamped, 'obstacles', qos)
-        self.total, self.rate, self.ids = total, rate, ids
+        self.rate, self.ids, self.limit = rate, ids, limit
         self.sent = 0
         self.final = {}      # id -> the last polygon sent (absent when last removed)
+        self._stop = threading.Event()
         self.thread = threading.Thread(target=self._run, daemon=True)
+
+    def stop(self):
+        """End the storm after one more message for every id."""
+        self._stop.set()
 
     def message(self, k):
         oid = k % self.ids
@@ -411,16 +424,20 @@ class Storm:
     def _run(self):
         import time
         begin = time.monotonic()
-        for k in range(self.total):
+        k, end = 0, self.limit
+        while k < end:
+            if self._stop.is_set() and end == self.limit:
+                end = min(end, k + self.ids)
             oid, pts = self.message(k)
             self.pub.publish(obstacle_msg(oid, pts))
             if pts:
                 self.final[oid] = pts
             else:
                 self.final.pop(oid, None)
-            self.sent = k + 1
-            if k % 20 == 19:   # pace: k messages should take k / rate seconds
-                ahead = (k + 1) / self.rate - (time.monotonic() - begin)
+            k += 1
+            self.sent = k
+            if k % 20 == 0:   # pace: k messages should take k / rate seconds
+                ahead = k / self.rate - (time.monotonic() - begin)
                 if ahead > 0:
                     time.sleep(ahead)
 
@@ -429,57 +446,61 @@ def test_a_storm_of_obstacles_keeps_the_node_responsive_bounded_and_complete(ros
     h = ros_harness(PlannerNode, obstacles_qos_depth=10000, plan_quiet_period=0.05,
                     plan_max_delay=0.3)
     start_and_plan(h, start=(0.3, 3.0), goal=(9.7, 3.0))
-    # 4.5 s of storm (Fast DDS holds about 5000 samples, so not more messages): the two
-    # service calls have about 2.7 s to be answered in it.
-    storm = Storm(h.probe_node, total=3600, rate=800)
+    # The storm goes on until both services have answered (a starved service fails its
+    # call's timeout), so "answered during the storm" holds by construction, not by a
+    # wall-clock window; the replies' latency is counted in storm messages.
+    storm = Storm(h.probe_node, rate=800)
     h.wait_for(lambda: storm.pub.get_subscription_count() > 0, 'the storm publisher matched')
     rss_before = _rss_kib()
     plans_before = h.planner.plan_count
     storm.thread.start()
     h.wait_for(lambda: storm.sent >= 1000, 'the storm to be under way')
+    asked = storm.sent
     response = h.call(h.probe.replan)
-    answered_at = storm.sent
+    answered = storm.sent
     cleared = h.call(h.probe.clear)   # the input callbacks answer too
     cleared_at = storm.sent
-    assert cleared.success and response.message
-    # every id is sent again after the clear, so the final state is the storm's
-    assert answered_at <= cleared_at <= storm.total - storm.ids, 'answered during the storm'
+    storm.stop()
+    assert storm.thread.is_alive(), 'the storm was still on when both replies came'
+    assert response.success and 'plan ok' in response.message, response.message
+    assert cleared.success and cleared.message.startswith('cleared '), cleared.message
+    print(f'replies after {answered - asked} and {cleared_at - answered} storm messages')
     storm.thread.join(timeout=60.0)
-    assert not storm.thread.is_alive() and storm.sent == storm.total
+    assert not storm.thread.is_alive() and storm.sent >= cleared_at + storm.ids
     # a marker on the storm's own writer: once it is held, every storm message was handled
     storm.pub.publish(obstacle_msg(5000, square(9.9, 0.1, 0.02)))
-    h.wait_for(lambda: 5000 in h.planner._dynamic, 'the marker after the storm', timeout=60)
+    h.wait_for(lambda: 5000 in h.planner.world.obstacles, 'the marker after the storm', timeout=60)
     storm.pub.publish(obstacle_msg(5000, []))
-    h.wait_for(lambda: 5000 not in h.planner._dynamic, 'the marker removal')
+    h.wait_for(lambda: 5000 not in h.planner.world.obstacles, 'the marker removal')
     final = storm.final
-    held = h.planner._dynamic
+    held = h.planner.world.obstacles
     assert set(held) == set(final), 'every id ends as its last message said'
     for oid, pts in final.items():
         assert held[oid].polygon.hausdorff_distance(shapely.Polygon(pts)) < 1e-6, oid
     # the plan once the storm is over accounts for every obstacle
-    h.wait_for(lambda: h.planner._version == h.planner._planned_version, 'the replan')
+    h.wait_for(lambda: h.planner.world.planned, 'the replan')
     n = len(h.probe.paths)
     assert h.call(h.probe.replan).success
     points, _, diag = h.next_plan(n, lambda p, d: d['trigger'] == '~/replan', 'the last plan')
     assert diag['status'] == 'ok' and diag['obstacle_count'] == str(len(final))
     assert_free(points, list(final.values()))
-    h.wait_for(lambda: len(h.probe.diagnostics) and h.planner._version ==
-               h.planner._planned_version, 'the node to be idle')
+    h.wait_for(lambda: len(h.probe.diagnostics) and h.planner.world.planned,
+               'the node to be idle')
     assert np.array_equal(points_of(h.probe.paths[-1]), points), 'it is the latest plan'
     plans = h.planner.plan_count - plans_before
-    assert 1 <= plans <= storm.total // 30, f'{plans} plans for {storm.total} messages'
+    assert 1 <= plans <= storm.sent // 30, f'{plans} plans for {storm.sent} messages'
     grown_mib = (_rss_kib() - rss_before) / 1024.0
     assert grown_mib < 300, f'resident memory grew by {grown_mib:.0f} MiB in the storm'
-    assert len(h.planner._added_since_check) <= storm.ids
-    assert len(h.planner._added_during_plan) <= storm.ids
+    assert max(h.planner.world.backlog()) <= storm.ids
 
 
-def test_rapid_goals_from_another_thread_never_publish_a_stale_plan(ros_harness):
+def test_rapid_goals_from_another_thread_never_publish_a_stale_plan(ros_harness, monkeypatch):
     # Some obstacles so every plan takes a while and goals land while plans run.
     field = [(k + 1, square(1.0 + 0.8 * (k % 10), 0.8 + 1.1 * (k // 10), 0.15))
              for k in range(40)]
     h = ros_harness(PlannerNode, plan_quiet_period=0.0, plan_max_delay=0.0)
     start_and_plan(h, start=(0.2, 0.2), goal=(9.8, 5.8), obstacles=field)
+    log = GoalLog(h.planner.world, monkeypatch)
     goals = [(9.8 - 0.07 * k, 5.8 - 0.04 * (k % 30)) for k in range(120)]
     n = len(h.probe.paths)
 
@@ -494,14 +515,11 @@ def test_rapid_goals_from_another_thread_never_publish_a_stale_plan(ros_harness)
     h.next_plan(n, lambda p, d: len(p) > 0 and np.allclose(p[-1], goals[-1]),
                 'the plan to the last goal')
     assert h.call(h.probe.replan).success
-    index = {g: k for k, g in enumerate(goals)}
-    seen = []
+    # the rule itself: after a newer goal was taken, no plan for an older one went out
+    assert log.stale_publications() == [], 'a plan for a superseded goal was published'
+    sent = set(goals)
+    assert all(goal in sent for goal in log.publications())
     for msg in h.probe.paths[n:]:
         if msg.poses:
-            end = points_of(msg)[-1]
-            k = min(index.values(), key=lambda j: np.hypot(*(np.array(goals[j]) - end)))
-            assert np.allclose(end, goals[k]), 'every plan ends at a goal that was sent'
-            seen.append(k)
             assert crossing(points_of(msg), [p for _, p in field], bounds=BOUNDS) is None
-    assert seen == sorted(seen), f'a plan for an older goal followed a newer one: {seen}'
-    assert seen[-1] == len(goals) - 1
+    assert np.allclose(points_of(h.probe.paths[-1])[-1], goals[-1])
