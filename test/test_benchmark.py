@@ -25,7 +25,7 @@ def _no_nan(text):
 def test_benchmark_runs_on_the_seed_scene(tmp_path, capsys):
     out = tmp_path / 'bench'
     rc = run(_args(['--quick', '--scenes', 'seed', '--kinds', 'none', '--no-scaling',
-                    '--no-node', '--no-plots', '--quiet', '--out', str(out)]))
+                    '--no-node', '--no-plots', '--no-maps', '--quiet', '--out', str(out)]))
     assert rc == 0
     doc = json.loads((out / 'results.json').read_text(), parse_constant=_no_nan)
     methods = doc['methods']

@@ -4,7 +4,10 @@ Benchmark: this planner against the seed's method (cvxpy), SLSQP and the exact v
 Runs every method on the shipped scenes and a generated suite (fixed seed), judges every
 path with the same exact segment check, and writes a Markdown table (also to stdout), the
 raw results as JSON, plots and a README section into the output directory. Progress goes
-to stderr. Baselines whose packages are missing are reported as unavailable.
+to stderr. Baselines whose packages are missing are reported as unavailable. The maps
+suite (:mod:`cfs_planner.benchmark.maps_suite`) then runs the planner, a grid Dijkstra and
+OMPL on real occupancy-grid maps, and the dense fields time first plans on 3000 and 10,000
+obstacles (:mod:`cfs_planner.benchmark.maps_run` wires both in).
 """
 import argparse
 import os
@@ -43,6 +46,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='skip the replan latency through the ROS node')
     parser.add_argument('--no-plots', action='store_true', help='write no PNG files')
     parser.add_argument('--quiet', action='store_true', help='no progress lines on stderr')
+    parser.add_argument('--no-maps', action='store_true', help='skip the maps suite')
+    parser.add_argument('--maps', default=None, metavar='M1,M2',
+                        help='only these maps (default: all; quick: depot,100by100_10)')
+    parser.add_argument('--maps-dir', default=None, metavar='DIR',
+                        help="map_server YAMLs (default: the repository's maps/, else "
+                             '../shared/maps)')
+    parser.add_argument('--map-pairs', type=int, default=None, metavar='N',
+                        help='random pairs per map (default: 10, quick: 2)')
+    parser.add_argument('--no-dense', action='store_true',
+                        help='skip the dense fields (3000 and 10,000 obstacles; not in quick)')
 
 
 def run(args: argparse.Namespace) -> int:
@@ -117,6 +130,12 @@ def run(args: argparse.Namespace) -> int:
         progress_total += len(settings.waypoints) * len([m for m in methods
                                                         if m.name != 'exact_vg'])
         progress_total += len(settings.obstacle_counts) * len(methods)
+    from cfs_planner.benchmark import maps_run
+    maps_plan = maps_run.prepare(args)
+    if isinstance(maps_plan, str):
+        print(f'bench: {maps_plan}', file=sys.stderr)
+        return 2
+    progress_total += maps_run.steps(maps_plan)
     progress = runner.Progress(progress_total, quiet=args.quiet)
     for name, (ok, why) in available.items():
         if not ok:
@@ -146,11 +165,14 @@ def run(args: argparse.Namespace) -> int:
         node = node_latency.measure(replans=10 if args.quick else 20)
         progress.note(f'node: {node.get("summary", node.get("error"))}')
 
+    maps = maps_run.run(maps_plan, progress, out_dir, args.no_plots)
+
     progress.note('cross-checking the optimum against the core visibility graph ...')
     refs = runner.reference_lengths(suite, records)
     kinds_present = list(dict.fromkeys(s.kind for s in suite))
     rows = report.aggregate(records, refs, [m.name for m in methods], kinds_present)
     target_items = report.targets(records, rows, refs, seed_replan, available, large_first)
+    target_items += maps_run.target_items(maps)
     machine = report.machine_info()
     machine['load_average_start'] = load_start
     machine['load_average_end'] = _load()
@@ -158,15 +180,18 @@ def run(args: argparse.Namespace) -> int:
     files = []
     if not args.no_plots:
         files = _plots(report, out_dir, labels, scaling, suite, records)
+    files += maps_run.plot_files(maps)
 
     elapsed = time.perf_counter() - t_start
     text = _markdown(report, rows, labels, target_items, available, refs, settings, node,
                      seed_replan, machine, files, suite, elapsed, args.quick)
+    text += maps_run.markdown(maps, '##')
     with open(os.path.join(out_dir, 'results.md'), 'w', encoding='utf-8') as fh:
         fh.write(text)
     with open(os.path.join(out_dir, 'README-section.md'), 'w', encoding='utf-8') as fh:
         fh.write(_readme_section(report, rows, labels, target_items, available, settings,
-                                 node, seed_replan, machine, files, suite, elapsed, refs))
+                                 node, seed_replan, machine, files, suite, elapsed, refs)
+                 + maps_run.markdown(maps, '###'))
     document = {
         'quick': bool(args.quick), 'seed': seed, 'elapsed_s': elapsed, 'machine': machine,
         'settings': {k: (list(v) if isinstance(v, tuple) else v)
@@ -180,7 +205,7 @@ def run(args: argparse.Namespace) -> int:
                     'obstacles': len(s.scene.obstacles)} for s in suite],
         'records': records, 'references': refs, 'summary': rows, 'targets': target_items,
         'seed_replan': seed_replan, 'large_first_plans': large_first, 'scaling': scaling,
-        'node_latency': node, 'plots': files,
+        'node_latency': node, 'plots': files, 'maps': maps_run.document(maps),
     }
     report.write_json(os.path.join(out_dir, 'results.json'), report.sanitize(document))
     print(text)
