@@ -55,6 +55,8 @@ $(BENCH_STAMP): requirements.txt requirements-test.txt requirements-bench.txt co
 	$(BENCH_VENV)/bin/pip install --disable-pip-version-check --quiet -r requirements-test.txt \
 		-r requirements-bench.txt -c constraints.txt 2> >(grep -v "^WARNING: Location 'file:" >&2)
 	@touch $@
+# OMPL's Python bindings report nanobind reference leaks at exit: hide only those lines.
 bench: install/.built $(BENCH_STAMP)
 	source $(BENCH_VENV)/bin/activate && source install/setup.bash && \
-		python -m cfs_planner bench --out bench-out $(BENCH_ARGS)
+		python -m cfs_planner bench --out bench-out $(BENCH_ARGS) \
+		2> >(grep --line-buffered -v -E '^(nanobind: |See https://nanobind| - leaked )' >&2)

@@ -213,3 +213,62 @@ def test_an_invalid_path_fails_success_however_short():
     rows = maps_report.summary([_rec('a', 0, 'optimum', 1.0, claimed=False),
                                 _rec('a', 0, 'cfs', 0.01, claimed=False)])
     assert next(r for r in rows if r['method'] == 'cfs')['success'] == 1
+
+
+def _tiny_map(folder):
+    """Write a 12 m x 8 m map_server map: walls around, a wall with a door, a pillar."""
+    from PIL import Image
+    h, w = 160, 240
+    img = np.full((h, w), 254, dtype=np.uint8)          # free
+    img[:3, :] = img[-3:, :] = 0                           # occupied border
+    img[:, :3] = img[:, -3:] = 0
+    img[:, 118:122] = 0                                    # a wall across ...
+    img[100:130, 118:122] = 254                            # ... with a 1.5 m door
+    img[30:50, 60:80] = 0                                  # a pillar
+    img[140:150, 200:230] = 205                            # unknown: blocked
+    Image.fromarray(img).save(folder / 'depot.pgm')
+    (folder / 'depot.yaml').write_text('image: depot.pgm\nresolution: 0.05\n'
+                                       'origin: [-1.0, 2.0, 0.0]\nnegate: 0\n'
+                                       'occupied_thresh: 0.65\nfree_thresh: 0.196\n')
+
+
+def test_maps_suite_runs_every_method_on_the_same_pairs(tmp_path):
+    pytest.importorskip('skimage.graph')
+    from cfs_planner.benchmark import add_arguments, run
+    import argparse
+    import json
+    _tiny_map(tmp_path)
+    out = tmp_path / 'out'
+    parser = argparse.ArgumentParser()
+    add_arguments(parser)
+    args = parser.parse_args(['--quick', '--scenes', 'seed', '--kinds', 'none', '--no-scaling',
+                              '--no-node', '--quiet', '--maps', 'depot', '--maps-dir',
+                              str(tmp_path), '--map-pairs', '3', '--out', str(out)])
+    assert run(args) == 0
+    doc = json.loads((out / 'results.json').read_text())['maps']
+    recs = doc['records']
+    ran = {}
+    for r in recs:
+        ran.setdefault((r['method'], r['stage']), set()).add(r['pair'])
+    assert ran[('optimum', 'plan')] == ran[('dijkstra', 'plan')] == {0, 1, 2}
+    assert ran[('cfs', 'first')] == {0} and ran[('cfs', 'plan')] == {0, 1, 2}
+    if importlib_has('ompl'):
+        assert ran[('rrtconnect', 'plan')] == {0, 1} and ran[('bitstar', 'plan')] == {0}
+    for r in recs:                        # the tiny map has a path for every pair
+        assert r['claimed'] and r['valid'], r
+        assert r['clearance'] >= 0.2 - 1e-3
+    opt = {r['pair']: r['length'] for r in recs if r['method'] == 'optimum'
+           and r['stage'] == 'plan'}
+    for r in recs:                        # nobody beats the optimum beyond its arc bound
+        if r['stage'] == 'plan':
+            assert r['length'] >= opt[r['pair']] * (1 - 1e-3)
+    text = (out / 'results.md').read_text()
+    assert '## Maps suite' in text and '| depot (240x160' in text
+    assert 'maps: CFS success and validity on feasible pairs | 100 % | ' in text
+    assert (out / 'maps_paths.png').stat().st_size > 0
+    assert (out / 'maps_time_vs_length.png').stat().st_size > 0
+
+
+def importlib_has(module):
+    import importlib.util
+    return importlib.util.find_spec(module) is not None
