@@ -53,7 +53,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="map_server YAMLs (default: the repository's maps/, else "
                              '../shared/maps)')
     parser.add_argument('--map-pairs', type=int, default=None, metavar='N',
-                        help='random pairs per map (default: 10, quick: 2)')
+                        help='random pairs per map (default: 20, quick: 2)')
     parser.add_argument('--no-dense', action='store_true',
                         help='skip the dense fields (3000 and 10,000 obstacles; not in quick)')
 

@@ -37,11 +37,11 @@ class MapSettings:
     """Pair counts per map and method, and OMPL's budgets."""
 
     maps: Sequence[str] = MAPS
-    pairs: int = 10                # random pairs per map
+    pairs: int = 20                # random pairs per map
     long_pairs: int = 3            # extra long warehouse routes
     long_length: float = 50.0      # metres of 8-connected grid route, at least
-    replans: int = 4               # pairs replanned after a box is dropped on the path
-    rrt_pairs: int = 10
+    replans: int = 5               # pairs replanned after a box is dropped on the path
+    rrt_pairs: int = 20
     bitstar_pairs: int = 3
     bitstar_budget: float = 1.0
     rrt_budget: float = 10.0
@@ -198,6 +198,7 @@ def run_map(name: str, yaml_path: str, settings: MapSettings, progress) -> MapRu
                     verdict = {'valid': False, 'clearance': gap,
                                'why': f'{gap:.4f} m from the added box'}
         r = {'map': name, 'pair': i, 'kind': kinds[i], 'method': method, 'stage': stage,
+             'start': list(pairs[i][0]), 'goal': list(pairs[i][1]),
              'time_s': seconds, 'claimed': bool(claimed and path is not None),
              'length': _length(path), **verdict, **more}
         if keep:
