@@ -242,6 +242,7 @@ def test_maps_suite_runs_every_method_on_the_same_pairs(tmp_path):
     parser = argparse.ArgumentParser()
     add_arguments(parser)
     args = parser.parse_args(['--quick', '--scenes', 'seed', '--kinds', 'none', '--no-scaling',
+                              '--methods', 'cfs_default',
                               '--no-node', '--quiet', '--maps', 'depot', '--maps-dir',
                               str(tmp_path), '--map-pairs', '3', '--out', str(out)])
     assert run(args) == 0
@@ -272,3 +273,14 @@ def test_maps_suite_runs_every_method_on_the_same_pairs(tmp_path):
 def importlib_has(module):
     import importlib.util
     return importlib.util.find_spec(module) is not None
+
+
+def test_a_start_without_a_far_enough_goal_is_drawn_again():
+    eligible = np.zeros((200, 200), dtype=bool)
+    eligible[10:14, 10:14] = True              # a 0.2 m patch: no goal 3 m away from it
+    eligible[150:190, 10:190] = True           # a 9 m x 2 m strip with room for pairs
+    for a, b in map_pairs.map_pairs(eligible, RES, 6):
+        assert a[0] >= 150 and b[0] >= 150
+        assert math.hypot(a[0] - b[0], a[1] - b[1]) * RES > 3.0
+    with pytest.raises(ValueError, match='cells apart'):
+        map_pairs.map_pairs(eligible[:20, :20], RES, 1)

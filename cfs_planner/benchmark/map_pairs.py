@@ -25,6 +25,7 @@ NAV2_MIN_DISTANCE = 3.0
 # Clearance beyond the robot radius that Nav2's "cost < 210" stands for (see above).
 NAV2_COST_MARGIN = math.log(252.0 / 210.0) / 3.0
 MAX_DRAWS = 1_000_000
+MAX_STARTS = 1000
 
 Cell = Tuple[int, int]
 
@@ -48,13 +49,20 @@ def nav2_pairs(eligible: np.ndarray, resolution: float, count: int, seed: int = 
     h, w = eligible.shape
     if not eligible[side_buffer:h - side_buffer + 1, side_buffer:w - side_buffer + 1].any():
         raise ValueError('nav2_pairs: no eligible cell inside the side buffer')
-    pairs = []
-    for _ in range(count):
-        start = _draw(rng, eligible, side_buffer, h - side_buffer, w - side_buffer)
-        goal = _draw(rng, eligible, side_buffer, h - side_buffer, w - side_buffer,
-                     start, min_distance / resolution)
-        pairs.append((start, goal))
-    return pairs
+    return [_pair(rng, eligible, side_buffer, h - side_buffer, w - side_buffer,
+                  min_distance / resolution) for _ in range(count)]
+
+
+def _pair(rng, eligible, lo, row_hi, col_hi, cells_apart) -> Tuple[Cell, Cell]:
+    # A start with no eligible cell far enough would make the goal loop spin for ever
+    # (Nav2's too, on a small map): such a start is drawn again. The test draws nothing,
+    # so on Nav2's maps the sequence is Nav2's.
+    rows, cols = np.nonzero(eligible[lo:row_hi + 1, lo:col_hi + 1])
+    for _ in range(MAX_STARTS):
+        start = _draw(rng, eligible, lo, row_hi, col_hi)
+        if np.any(np.hypot(rows + lo - start[0], cols + lo - start[1]) > cells_apart):
+            return start, _draw(rng, eligible, lo, row_hi, col_hi, start, cells_apart)
+    raise ValueError(f'no pair of eligible cells {cells_apart:g} cells apart')
 
 
 def _draw(rng, eligible, lo, row_hi, col_hi, other: Optional[Cell] = None,
@@ -90,12 +98,8 @@ def map_pairs(eligible: np.ndarray, resolution: float, count: int,
     h, w = eligible.shape
     if not eligible.any():
         raise ValueError('map_pairs: no eligible cell')
-    pairs = []
-    for _ in range(count):
-        start = _draw(rng, eligible, 0, h - 1, w - 1)
-        goal = _draw(rng, eligible, 0, h - 1, w - 1, start, NAV2_MIN_DISTANCE / resolution)
-        pairs.append((start, goal))
-    return pairs
+    return [_pair(rng, eligible, 0, h - 1, w - 1, NAV2_MIN_DISTANCE / resolution)
+            for _ in range(count)]
 
 
 def long_pairs(eligible: np.ndarray, mcp, resolution: float, count: int, min_length: float,

@@ -56,12 +56,10 @@ def prepare(args) -> Union[Dict, str]:
 
 
 def steps(plan: Dict) -> int:
-    """Progress steps the run will report (weights as :func:`maps_suite.run_map` gives)."""
+    """Progress steps the run will report: six a map (optimum, CFS, replans, Dijkstra, OMPL)."""
     s = plan['settings']
-    per_map = 3 * s.pairs + s.replans + s.rrt_pairs + s.bitstar_pairs
-    extra = s.long_pairs * 3 if any(n == maps_suite.LONG_MAP for n, _ in plan['maps']) else 0
-    dense = 2 if plan['dense'] else 0
-    return per_map * len(plan['maps']) + extra + dense
+    per_map = 4 + (s.rrt_pairs > 0) + (s.bitstar_pairs > 0)
+    return per_map * len(plan['maps']) + (2 if plan['dense'] else 0)
 
 
 def run(plan: Dict, progress, out_dir: str, no_plots: bool) -> Dict:

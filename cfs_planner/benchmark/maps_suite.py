@@ -216,7 +216,7 @@ def run_map(name: str, yaml_path: str, settings: MapSettings, progress) -> MapRu
                    turning=None if path is None else _turning(path))
         optimum[i] = r['length']
     progress.step(f'{name:<16} optimum      {sum(v is not None for v in optimum.values())}'
-                  f'/{len(pairs)} pairs feasible', len(pairs))
+                  f'/{len(pairs)} pairs feasible')
 
     # The planner: first plan on the new map (conversion included), then the loaded map.
     _quiet_gc()
@@ -244,8 +244,7 @@ def run_map(name: str, yaml_path: str, settings: MapSettings, progress) -> MapRu
         later_paths[i] = result.path if result.ok else None
     progress.step(f'{name:<16} planner      first {1e3 * first:.0f} ms (conversion '
                   f'{1e3 * conversion:.0f} ms), later median '
-                  f'{1e3 * _median([r["time_s"] for r in later.values()]):.1f} ms',
-                  len(pairs))
+                  f'{1e3 * _median([r["time_s"] for r in later.values()]):.1f} ms')
 
     # Replans: a box across the planner's path, at its middle; its optimum too.
     next_id = max((o.id for o in obstacles), default=0) + 1
@@ -272,15 +271,13 @@ def run_map(name: str, yaml_path: str, settings: MapSettings, progress) -> MapRu
         record(i, 'optimum', opt, time.perf_counter() - t0, stage='replan', extra_box=box,
                turning=None if opt is None else _turning(opt))
         done += 1
-    progress.step(f'{name:<16} replans      {done} after a {BOX_SIDE:g} m box',
-                  settings.replans)
+    progress.step(f'{name:<16} replans      {done} after a {BOX_SIDE:g} m box')
 
     for i, (s, g) in enumerate(pairs):
         path, seconds = dj.plan(s, g)
         record(i, 'dijkstra', path, seconds)
     times = [r['time_s'] for r in out.records if r['method'] == 'dijkstra']
-    progress.step(f'{name:<16} dijkstra     search median {1e3 * _median(times):.0f} ms',
-                  len(pairs))
+    progress.step(f'{name:<16} dijkstra     search median {1e3 * _median(times):.0f} ms')
     _run_ompl(out, grid, dj.clear, pairs, settings, record, progress)
     out.info['optimum'] = optimum
     return out
@@ -315,4 +312,4 @@ def _run_ompl(out, grid, clear, pairs, settings, record, progress):
             times.append(seconds)
         if times:
             progress.step(f'{out.name:<16} {planner:<12} median {1e3 * _median(times):.0f} ms '
-                          f'x{len(times)}', len(times))
+                          f'x{len(times)}')
