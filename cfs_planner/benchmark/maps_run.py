@@ -70,10 +70,13 @@ def run(plan: Dict, progress, out_dir: str, no_plots: bool) -> Dict:
     t0 = time.perf_counter()
     if plan['skip']:
         progress.note(plan['skip'])
+    selected = [n for n, _ in plan['maps']]
+    pictured = [n for n in plan['settings'].plot_maps if n in selected] or selected[:2]
     for name, path in plan['maps']:
         maps_suite._quiet_gc()
         try:
-            r = maps_suite.run_map(name, path, plan['settings'], progress)
+            r = maps_suite.run_map(name, path, plan['settings'], progress,
+                                   keep_paths=name in pictured and not no_plots)
         except Exception as exc:  # noqa: BLE001 - one broken map must not end the benchmark
             progress.note(f'{name}: maps suite FAILED: {type(exc).__name__}: {exc}')
             out.setdefault('errors', {})[name] = f'{type(exc).__name__}: {exc}'
@@ -88,8 +91,7 @@ def run(plan: Dict, progress, out_dir: str, no_plots: bool) -> Dict:
     out['elapsed_s'] = time.perf_counter() - t0
     if not no_plots and out['records']:
         from cfs_planner.benchmark import maps_plots
-        names = [n for n in plan['settings'].plot_maps if n in out['runs']] or \
-            list(out['runs'])[:2]
+        names = [n for n in pictured if n in out['runs']]
         if maps_plots.plot_map_paths(out['runs'], out['records'], names,
                                      os.path.join(out_dir, 'maps_paths.png')):
             out['plots'].append('maps_paths.png')

@@ -29,7 +29,6 @@ NAV2_MAPS = ('100by100_10', '100by100_15', '100by100_20')
 MAPS = NAV2_MAPS + ('depot', 'warehouse', 'tb3_sandbox', 'smoothers_world')
 LONG_MAP = 'warehouse'
 BOX_SIDE = 0.5          # metres: the box dropped across the path for the replans
-PATH_KEEP = ('100by100_20', 'warehouse', 'depot', '100by100_10')  # maps whose paths are kept
 
 
 @dataclass
@@ -140,8 +139,9 @@ def _point_along(path, fraction: float):
     return (p.x, p.y)
 
 
-def run_map(name: str, yaml_path: str, settings: MapSettings, progress) -> MapRun:
-    """Run every method on one map's pairs; return its records and timings."""
+def run_map(name: str, yaml_path: str, settings: MapSettings, progress,
+            keep_paths: bool = False) -> MapRun:
+    """Run every method on one map's pairs; return its records (with paths if asked)."""
     from cfs_planner.core.initialization import shortest_polyline
     from cfs_planner.core.planner import clear_caches, plan
     from cfs_planner.core.scene import Bounds, Obstacle, Scene
@@ -185,7 +185,7 @@ def run_map(name: str, yaml_path: str, settings: MapSettings, progress) -> MapRu
     progress.note(f'{name}: {blocked.shape[1]}x{blocked.shape[0]} cells at {res:g} m, '
                   f'{len(pairs)} pairs ({protocol}); Dijkstra inflation '
                   f'{1e3 * dj.inflation_s:.0f} ms + set-up {1e3 * dj.setup_s:.0f} ms')
-    keep = name in PATH_KEEP
+    keep = keep_paths
 
     def record(i, method, path, seconds, claimed=True, stage='plan', extra_box=None,
                **more):
