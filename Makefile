@@ -56,7 +56,8 @@ $(BENCH_STAMP): requirements.txt requirements-test.txt requirements-bench.txt co
 		-r requirements-bench.txt -c constraints.txt 2> >(grep -v "^WARNING: Location 'file:" >&2)
 	@touch $@
 # OMPL's Python bindings report nanobind reference leaks at exit: hide only those lines.
+NANOBIND_LEAKS := '^(nanobind: |See https://nanobind| - leaked | - \.\.\. skipped remainder)'
 bench: install/.built $(BENCH_STAMP)
 	source $(BENCH_VENV)/bin/activate && source install/setup.bash && \
 		python -m cfs_planner bench --out bench-out $(BENCH_ARGS) \
-		2> >(grep --line-buffered -v -E '^(nanobind: |See https://nanobind| - leaked )' >&2)
+		2> >(grep --line-buffered -v -E $(NANOBIND_LEAKS) >&2)
