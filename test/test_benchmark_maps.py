@@ -284,3 +284,11 @@ def test_a_start_without_a_far_enough_goal_is_drawn_again():
         assert math.hypot(a[0] - b[0], a[1] - b[1]) * RES > 3.0
     with pytest.raises(ValueError, match='cells apart'):
         map_pairs.map_pairs(eligible[:20, :20], RES, 1)
+
+
+def test_the_method_table_counts_over_every_map():
+    records = [_rec('a', 0, 'optimum', 1.0), _rec('b', 0, 'optimum', 1.0),
+               _rec('a', 0, 'cfs', 0.01, length=10.1), _rec('b', 0, 'cfs', 0.03, length=10.3)]
+    table = maps_report.method_table(records)
+    row = next(line for line in table.splitlines() if 'later plans' in line)
+    assert '| 2 | 2/2 (2) | 2/2 | 1.0200 (1.0300) | 20.0 (29.0) |' in row

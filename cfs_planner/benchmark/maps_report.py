@@ -306,3 +306,23 @@ def _ompl(recs) -> List[Dict]:
                     f'{len(faster)}/{len(both)} (BIT* time / CFS time: median '
                     f'{np.median(speed):.0f}x, min {np.min(speed):.0f}x)',
                     len(shorter) == len(both) and len(faster) == len(both))]
+
+
+def method_table(records: Sequence[Dict]) -> str:
+    """Return one row per method over every map: success, validity, length, time."""
+    recs = _with_optimum(records)
+    lines = ['| method | runs | success (feasible) | valid paths | length / optimum, mean '
+             '(worst) | time median (p95), ms |', '|---|---|---|---|---|---|']
+    for method, stage, label in ROWS:
+        mine = [r for r in recs if r['method'] == method and r['stage'] == stage]
+        if not mine:
+            continue
+        paths = [r for r in mine if r['length'] is not None]
+        ratios = [r['ratio'] for r in mine if r['ratio'] is not None]
+        ratio = '-' if not ratios else f'{np.mean(ratios):.4f} ({np.max(ratios):.4f})'
+        times = [r['time_s'] for r in mine]
+        lines.append(f'| {label} | {len(mine)} | {sum(r["success"] for r in mine)}/'
+                     f'{len(mine)} ({sum(r["feasible"] for r in mine)}) | '
+                     f'{sum(bool(r["valid"]) for r in paths)}/{len(paths)} | {ratio} | '
+                     f'{_ms(_q(times, 50))} ({_ms(_q(times, 95))}) |')
+    return '\n'.join(lines)

@@ -141,9 +141,12 @@ def markdown(maps: Dict, level: str = '##') -> str:
     if maps['records']:
         speed = maps_report.speed_rows(maps['records'], maps['infos'])
         parts += [f'{sub} Speed per map (ms)', '', maps_report.speed_table(speed), '',
-                  f'{sub} Quality per map and method', '',
-                  maps_report.quality_table(maps_report.summary(maps['records'])), '',
-                  _method_text(maps), '', 'Runs per map and method: ' + _counts(maps) + '.',
+                  f'{sub} Quality per method, every map', '',
+                  maps_report.method_table(maps['records']), '']
+        if level == '##':     # results.md has room for every map; the README section not
+            parts += [f'{sub} Quality per map and method', '',
+                      maps_report.quality_table(maps_report.summary(maps['records'])), '']
+        parts += [_method_text(maps), '', 'Runs per map and method: ' + _counts(maps) + '.',
                   '', maps_report.NAV2_LITERATURE, '',
                   f'Versions: {_versions()}. The suite took {maps["elapsed_s"]:.0f} s.', '']
     if maps['dense']:
