@@ -304,7 +304,7 @@ def _ompl(recs) -> List[Dict]:
                     '(same pairs, plans on the loaded map)', 'every pair',
                     f'shorter on {len(shorter)}/{len(both)}, faster by 50x on '
                     f'{len(faster)}/{len(both)} (BIT* time / CFS time: median '
-                    f'{np.median(speed):.0f}x, min {np.min(speed):.0f}x)',
+                    f'{np.median(speed):.0f}x, min {np.min(speed):.2g}x)',
                     len(shorter) == len(both) and len(faster) == len(both))]
 
 

@@ -116,7 +116,7 @@ def plot_files(maps: Dict) -> List[str]:
 def _counts(maps: Dict) -> str:
     per: Dict[str, Dict[str, int]] = {}
     for r in maps['records']:
-        key = r['method'] if r['method'] != 'cfs' else f'cfs {r["stage"]}'
+        key = r['method'] if r['stage'] == 'plan' else f'{r["method"]} {r["stage"]}'
         per.setdefault(r['map'], {}).setdefault(key, 0)
         per[r['map']][key] += 1
     return '; '.join(f'{m}: ' + ', '.join(f'{k} {v}' for k, v in c.items())
