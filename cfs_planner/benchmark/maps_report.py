@@ -68,8 +68,16 @@ def _with_optimum(records) -> List[Dict]:
 
 def optimum_excess(radius: float) -> float:
     """How far (metres) the core's circumscribing arcs at margin 0 lie beyond the true ones."""
-    from cfs_planner.core import initialization
-    q = getattr(initialization, 'MAX_QUAD_SEGS', 8)
+    import importlib
+    q = None
+    for module in ('cfs_planner.core.geometry.offset', 'cfs_planner.core.initialization'):
+        try:
+            q = importlib.import_module(module).MAX_QUAD_SEGS
+            break
+        except (ImportError, AttributeError):
+            continue
+    if q is None:
+        return math.nan
     return radius * (1.0 / math.cos(3.0 * math.pi / (8.0 * q)) - 1.0)
 
 

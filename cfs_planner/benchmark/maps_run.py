@@ -193,7 +193,7 @@ def _method_text(maps: Dict) -> str:
         'cell, so checked motions keep the radius. '
         f'RRTConnect ran on the first {s["rrt_pairs"]} pairs, BIT* on the first '
         f'{s["bitstar_pairs"]}; times include the set-up per pair.',
-        '- Exact optimum: `cfs_planner.core.initialization.shortest_polyline(margin=0)` on '
+        "- Exact optimum: the core's visibility graph, `shortest_polyline(margin=0)`, on "
         'the union of the blocked cells as exact polygons (no simplification). It grows '
         f'them by the radius with circumscribing arcs, up to {1e3 * excess:.1f} mm too far, '
         f'so its path is valid and at most {1e3 * excess:.1f} mm x its total turning '

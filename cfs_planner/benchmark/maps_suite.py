@@ -69,10 +69,21 @@ def core_maps():
     return tuple(found[n] for n in names)
 
 
+def shortest_polyline():
+    """Return the core's visibility-graph shortest path (its module moved in the restructure)."""
+    for module in ('cfs_planner.core.search.astar', 'cfs_planner.core.initialization'):
+        try:
+            return importlib.import_module(module).shortest_polyline
+        except (ImportError, AttributeError):
+            continue
+    raise ImportError('cfs_planner.core has no shortest_polyline')
+
+
 def available():
     """Return (True, '') when the core reads maps and the peers import, else (False, why)."""
     try:
         core_maps()
+        shortest_polyline()
         import skimage.graph  # noqa: F401
     except Exception as exc:  # noqa: BLE001 - any import failure means unavailable
         return False, f'{type(exc).__name__}: {exc}'
@@ -142,10 +153,10 @@ def _point_along(path, fraction: float):
 def run_map(name: str, yaml_path: str, settings: MapSettings, progress,
             keep_paths: bool = False) -> MapRun:
     """Run every method on one map's pairs; return its records (with paths if asked)."""
-    from cfs_planner.core.initialization import shortest_polyline
     from cfs_planner.core.planner import clear_caches, plan
     from cfs_planner.core.scene import Bounds, Obstacle, Scene
     load_map, blocked_cells, grid_obstacles = core_maps()
+    optimal_path = shortest_polyline()
     out = MapRun(name)
     t0 = time.perf_counter()
     gm = load_map(yaml_path)
@@ -211,7 +222,7 @@ def run_map(name: str, yaml_path: str, settings: MapSettings, progress,
     for i, (s, g) in enumerate(pairs):
         scene = Scene(bounds, s, g, exact, RADIUS)
         t0 = time.perf_counter()
-        path = shortest_polyline(scene, config, margin=0.0)
+        path = optimal_path(scene, config, margin=0.0)
         r = record(i, 'optimum', path, time.perf_counter() - t0,
                    turning=None if path is None else _turning(path))
         optimum[i] = r['length']
@@ -266,7 +277,7 @@ def run_map(name: str, yaml_path: str, settings: MapSettings, progress,
                result.ok, stage='replan', extra_box=box, status=str(result.status),
                box=list(center))
         t0 = time.perf_counter()
-        opt = shortest_polyline(Scene(bounds, s, g, exact + (Obstacle(len(exact), box),),
+        opt = optimal_path(Scene(bounds, s, g, exact + (Obstacle(len(exact), box),),
                                       RADIUS), config, margin=0.0)
         record(i, 'optimum', opt, time.perf_counter() - t0, stage='replan', extra_box=box,
                turning=None if opt is None else _turning(opt))
