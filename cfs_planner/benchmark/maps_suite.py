@@ -277,8 +277,8 @@ def run_map(name: str, yaml_path: str, settings: MapSettings, progress,
                result.ok, stage='replan', extra_box=box, status=str(result.status),
                box=list(center))
         t0 = time.perf_counter()
-        opt = optimal_path(Scene(bounds, s, g, exact + (Obstacle(len(exact), box),),
-                                      RADIUS), config, margin=0.0)
+        with_box = exact + (Obstacle(len(exact), box),)
+        opt = optimal_path(Scene(bounds, s, g, with_box, RADIUS), config, margin=0.0)
         record(i, 'optimum', opt, time.perf_counter() - t0, stage='replan', extra_box=box,
                turning=None if opt is None else _turning(opt))
         done += 1
