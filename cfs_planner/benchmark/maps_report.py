@@ -9,6 +9,7 @@ the same run, so the machine's load cancels as far as it can.
 import math
 from typing import Dict, List, Optional, Sequence
 
+from cfs_planner.core.geometry.offset import MAX_QUAD_SEGS
 import numpy as np
 
 # (method, stage) rows of the tables, in order, with their labels.
@@ -68,16 +69,7 @@ def _with_optimum(records) -> List[Dict]:
 
 def optimum_excess(radius: float) -> float:
     """How far (metres) the core's circumscribing arcs at margin 0 lie beyond the true ones."""
-    import importlib
-    q = None
-    for module in ('cfs_planner.core.geometry.offset', 'cfs_planner.core.initialization'):
-        try:
-            q = importlib.import_module(module).MAX_QUAD_SEGS
-            break
-        except (ImportError, AttributeError):
-            continue
-    if q is None:
-        return math.nan
+    q = MAX_QUAD_SEGS
     return radius * (1.0 / math.cos(3.0 * math.pi / (8.0 * q)) - 1.0)
 
 

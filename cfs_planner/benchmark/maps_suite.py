@@ -11,16 +11,18 @@ exact blocked-cell polygons). Every path is judged by :class:`CellJudge`.
 """
 from dataclasses import dataclass, field
 import gc
-import importlib
 import math
 import os
-import pkgutil
 import time
 from typing import Dict, List, Optional, Sequence
 
 from cfs_planner.benchmark import map_pairs
 from cfs_planner.benchmark.cell_check import CellJudge
 from cfs_planner.benchmark.grid_peers import Grid, GridDijkstra
+from cfs_planner.core.maps.grid import blocked_cells
+from cfs_planner.core.maps.map_file import load_map
+from cfs_planner.core.maps.polygons import grid_obstacles
+from cfs_planner.core.search.astar import shortest_polyline
 import numpy as np
 import shapely
 
@@ -52,38 +54,9 @@ QUICK_MAPS = MapSettings(maps=('depot', '100by100_10'), pairs=2, long_pairs=0, r
                          rrt_pairs=2, bitstar_pairs=1, plot_maps=('depot', '100by100_10'))
 
 
-def core_maps():
-    """Return (load_map, blocked_cells, grid_obstacles) of the core, or raise ImportError."""
-    package = importlib.import_module('cfs_planner.core.maps')
-    found = {}
-    names = ('load_map', 'blocked_cells', 'grid_obstacles')
-    modules = [package] + [importlib.import_module(f'{package.__name__}.{m.name}')
-                           for m in pkgutil.iter_modules(package.__path__)]
-    for module in modules:
-        for name in names:
-            if name not in found and callable(getattr(module, name, None)):
-                found[name] = getattr(module, name)
-    missing = [n for n in names if n not in found]
-    if missing:
-        raise ImportError(f'cfs_planner.core.maps has no {", ".join(missing)}')
-    return tuple(found[n] for n in names)
-
-
-def shortest_polyline():
-    """Return the core's visibility-graph shortest path (its module moved in the restructure)."""
-    for module in ('cfs_planner.core.search.astar', 'cfs_planner.core.initialization'):
-        try:
-            return importlib.import_module(module).shortest_polyline
-        except (ImportError, AttributeError):
-            continue
-    raise ImportError('cfs_planner.core has no shortest_polyline')
-
-
 def available():
     """Return (True, '') when the core reads maps and the peers import, else (False, why)."""
     try:
-        core_maps()
-        shortest_polyline()
         import skimage.graph  # noqa: F401
     except Exception as exc:  # noqa: BLE001 - any import failure means unavailable
         return False, f'{type(exc).__name__}: {exc}'
@@ -155,8 +128,6 @@ def run_map(name: str, yaml_path: str, settings: MapSettings, progress,
     """Run every method on one map's pairs; return its records (with paths if asked)."""
     from cfs_planner.core.planner import clear_caches, plan
     from cfs_planner.core.scene import Bounds, Obstacle, Scene
-    load_map, blocked_cells, grid_obstacles = core_maps()
-    optimal_path = shortest_polyline()
     out = MapRun(name)
     t0 = time.perf_counter()
     gm = load_map(yaml_path)
@@ -222,7 +193,7 @@ def run_map(name: str, yaml_path: str, settings: MapSettings, progress,
     for i, (s, g) in enumerate(pairs):
         scene = Scene(bounds, s, g, exact, RADIUS)
         t0 = time.perf_counter()
-        path = optimal_path(scene, config, margin=0.0)
+        path = shortest_polyline(scene, config, margin=0.0)
         r = record(i, 'optimum', path, time.perf_counter() - t0,
                    turning=None if path is None else _turning(path))
         optimum[i] = r['length']
@@ -278,7 +249,7 @@ def run_map(name: str, yaml_path: str, settings: MapSettings, progress,
                box=list(center))
         t0 = time.perf_counter()
         with_box = exact + (Obstacle(len(exact), box),)
-        opt = optimal_path(Scene(bounds, s, g, with_box, RADIUS), config, margin=0.0)
+        opt = shortest_polyline(Scene(bounds, s, g, with_box, RADIUS), config, margin=0.0)
         record(i, 'optimum', opt, time.perf_counter() - t0, stage='replan', extra_box=box,
                turning=None if opt is None else _turning(opt))
         done += 1
