@@ -3,12 +3,14 @@ The "other node" of the mission: drive a running planner_node through one replan
 
 Publishes a scene file's obstacles, its start and its goal, waits for the plan, then lets
 the robot "drive" a quarter of it (one nav_msgs/Odometry message at that point) and
-publishes ONE new obstacle across the plan ahead of the robot (a small square centred at
-60 % of the path's length), waits for the replan, prints each plan (length, points,
-planning time from /diagnostics) and writes a picture of each to ``--out``. It exits by
-itself: 0 when both plans arrived, the replan starts at the robot's pose and avoids the new
-obstacle; 1 with a one-line reason otherwise (no planner, no plan in time, a failed plan);
-2 for a bad scene file.
+publishes ONE new obstacle across the plan ahead of the robot (a square centred at 60 % of
+the path's length), waits for the replan, prints each plan (length, points, planning time
+from /diagnostics) and writes a picture of each to ``--out``. A scene file that names a
+``map`` is published first as a nav_msgs/OccupancyGrid on ``--map-topic``, as map_server
+would (reliable, transient local, depth 1), and its plans are checked against the map's
+blocked cells as exact squares. It exits by itself: 0 when both plans arrived, are
+collision-free and the replan starts at the robot's pose; 1 with a one-line reason
+otherwise (no planner, no plan in time, a failed or colliding plan); 2 for a bad scene file.
 
     ros2 run cfs_planner scenario_publisher [--scene FILE] [--out DIR] [--timeout S]
 """
@@ -21,14 +23,17 @@ from ament_index_python.packages import get_package_share_directory, PackageNotF
 from cfs_planner.core.collision import CollisionChecker
 from cfs_planner.core.result import PlanResult, Status
 from cfs_planner.core.scene import make_obstacle, SceneError
-from cfs_planner.core.scene_file import load_scene
+from cfs_planner.core.scene_file import load_scene_file
 from cfs_planner.plotting import plot_plan
 import cfs_planner.ros.convert as ros_convert
 from cfs_planner.ros.diagnostics import diagnostic_values
 from cfs_planner.ros.domain_id import domain_id_problem
+from cfs_planner.ros.maps import grid_message
+from cfs_planner.ros.plan_check import CellCheck
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Point32, PolygonInstanceStamped, PoseStamped
-from nav_msgs.msg import Odometry, Path
+from nav_msgs.msg import OccupancyGrid, Odometry, Path
+from nav_msgs.srv import GetPlan
 import numpy as np
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -56,12 +61,30 @@ def parse_args(argv):
         prog='scenario_publisher',
         description='Send a scene to a running planner_node, wait for its plan, add one '
                     'obstacle across the plan, wait for the replan; print both plans and '
-                    'write a picture of each.')
+                    'write a picture of each. A scene that names a map (map: FILE.yaml) '
+                    'publishes it as a nav_msgs/OccupancyGrid, as map_server would, before '
+                    'its own obstacles, start and goal; its plans are then checked against '
+                    "the map's blocked cells (at or above 65, unknown too unless the scene's "
+                    'allow_unknown), so planner_node must run with the robot_radius of the '
+                    'scene and its default occupied_threshold.',
+        epilog='example: scenario_publisher --scene share/cfs_planner/config/scenes/maps/'
+               'demo_depot.yaml --side 1.0 --prefix scenario_map (the map scenario of '
+               '`make demo`)')
     parser.add_argument('--scene', default=None,
-                        help='scene YAML with start and goal (default: the installed '
-                             'share/cfs_planner/config/scenes/seed.yaml)')
+                        help='scene YAML with start and goal, and optionally a map '
+                             '(default: the installed share/cfs_planner/config/scenes/'
+                             'seed.yaml)')
     parser.add_argument('--out', default='out',
                         help='directory for the pictures (default: %(default)s)')
+    parser.add_argument('--prefix', default='scenario',
+                        help='the pictures are OUT/PREFIX_plan.png and OUT/PREFIX_replan.png '
+                             '(default: %(default)s)')
+    parser.add_argument('--map-topic', default='map',
+                        help="topic for a map scene's OccupancyGrid, reliable and transient "
+                             "local (planner_node's map_topic; default: %(default)s)")
+    parser.add_argument('--planner', default='cfs_planner',
+                        help="planner_node's node name: on a map scene its ~/get_plan "
+                             'tells when it holds the map (default: %(default)s)')
     parser.add_argument('--timeout', type=float, default=20.0,
                         help='seconds to wait for the planner and for each plan '
                              '(default: %(default)s)')
@@ -73,13 +96,15 @@ def parse_args(argv):
         parser.error('--timeout: must be > 0')
     if not args.side > 0:
         parser.error('--side: must be > 0')
+    if not args.prefix or os.sep in args.prefix:
+        parser.error('--prefix: must be a non-empty file name, without a directory')
     return args
 
 
 class ScenarioPublisher(Node):
     """Publishers for obstacles, start and goal; subscriptions to plan and /diagnostics."""
 
-    def __init__(self, obstacle_depth=100, **kwargs):
+    def __init__(self, obstacle_depth=100, map_topic=None, planner='cfs_planner', **kwargs):
         super().__init__('scenario_publisher', **kwargs)
         self.paths = []
         self.diagnostics = []
@@ -95,6 +120,13 @@ class ScenarioPublisher(Node):
         self.plan_sub = self.create_subscription(Path, 'plan', self.paths.append, latched)
         self.diagnostics_sub = self.create_subscription(
             DiagnosticArray, '/diagnostics', self._on_diagnostics, 100)
+        self.map = self.get_plan = None
+        if map_topic:   # as map_server publishes: reliable, transient local, depth 1
+            self.map = self.create_publisher(OccupancyGrid, map_topic, QoSProfile(
+                depth=1, history=HistoryPolicy.KEEP_LAST,
+                reliability=ReliabilityPolicy.RELIABLE,
+                durability=DurabilityPolicy.TRANSIENT_LOCAL))
+            self.get_plan = self.create_client(GetPlan, f'/{planner}/get_plan')
 
     def _on_diagnostics(self, msg):
         if msg.status and msg.status[0].name.endswith(': plan'):
@@ -109,13 +141,19 @@ class ScenarioPublisher(Node):
                                       for x, y in obstacle.rings()[0]]
         self.obstacles.publish(msg)
 
-    def send_pose(self, publisher, xy, frame_id, yaw=0.0):
+    def pose(self, xy, frame_id, yaw=0.0):
         msg = PoseStamped()
         msg.header.frame_id = frame_id
         msg.header.stamp = self.get_clock().now().to_msg()
         msg.pose.position.x, msg.pose.position.y = float(xy[0]), float(xy[1])
         msg.pose.orientation = ros_convert.quaternion_from_yaw(yaw)
-        publisher.publish(msg)
+        return msg
+
+    def send_pose(self, publisher, xy, frame_id, yaw=0.0):
+        publisher.publish(self.pose(xy, frame_id, yaw))
+
+    def send_map(self, grid, frame_id):
+        self.map.publish(grid_message(grid, frame_id, self.get_clock().now().to_msg()))
 
     def send_odometry(self, xy, frame_id, yaw=0.0):
         msg = Odometry()
@@ -138,12 +176,16 @@ def point_along(points, fraction):
 
 
 class Scenario:
-    """The sequence: send the scene, plan, add an obstacle, replan."""
+    """The sequence: send the scene (a map first), plan, add an obstacle, replan."""
 
-    def __init__(self, node, executor, scene, args):
+    def __init__(self, node, executor, scene_file, args):
         self.node = node
         self.executor = executor
-        self.scene = scene
+        self.scene = scene_file.to_scene()
+        self.own = scene_file.obstacles     # what goes on `obstacles`; a map goes as a grid
+        self.grid = scene_file.map_layer.grid if scene_file.map_layer is not None else None
+        self.check = CellCheck(self.grid, self.scene.robot_radius, scene_file.allow_unknown) \
+            if self.grid is not None else None
         self.args = args
 
     def spin_until(self, condition, what):
@@ -155,19 +197,54 @@ class Scenario:
             self.executor.spin_once(timeout_sec=0.05)
         raise ScenarioError(f'no {what} within {self.args.timeout:g} s')
 
+    def settle(self, seconds=0.3):
+        until = time.monotonic() + seconds
+        while time.monotonic() < until:
+            self.executor.spin_once(timeout_sec=0.05)
+
     def wait_for_planner(self):
         n = self.node
+        topics = 'obstacles/start_pose/goal_pose/plan/diagnostics'
+        if n.map is not None:
+            topics += f'/{self.args.map_topic}/{self.args.planner}/get_plan'
         self.spin_until(lambda: (n.obstacles.get_subscription_count() > 0
                                  and n.start.get_subscription_count() > 0
                                  and n.goal.get_subscription_count() > 0
                                  and n.plan_sub.get_publisher_count() > 0
-                                 and n.diagnostics_sub.get_publisher_count() > 0),
-                        'planner_node on obstacles/start_pose/goal_pose/plan/diagnostics (is '
-                        'it running with the same ROS_DOMAIN_ID?)')
+                                 and n.diagnostics_sub.get_publisher_count() > 0
+                                 and (n.map is None or (n.map.get_subscription_count() > 0
+                                                        and n.get_plan.service_is_ready()))),
+                        f'planner_node on {topics} (is it running with the same '
+                        f'ROS_DOMAIN_ID?)')
         # let the latched plan of an earlier session, if any, arrive before we send
-        settle = time.monotonic() + 0.3
-        while time.monotonic() < settle:
-            self.executor.spin_once(timeout_sec=0.05)
+        self.settle()
+
+    def wait_for_map(self):
+        """Ask ~/get_plan until the node plans on the map: a route clear of its cells."""
+        n, frame = self.node, self.scene.frame_id
+        deadline = time.monotonic() + self.args.timeout
+        why = 'nothing'
+        self.settle(0.5)   # a map of some 10^5 cells takes the node tens of ms to convert
+        while time.monotonic() < deadline:
+            request = GetPlan.Request(start=n.pose(self.scene.start, frame),
+                                      goal=n.pose(self.scene.goal, frame))
+            future = n.get_plan.call_async(request)
+            self.executor.spin_until_future_complete(
+                future, timeout_sec=max(deadline - time.monotonic(), 0.05))
+            if future.done() and future.result() is not None:
+                points = ros_convert.path_points(future.result().plan)
+                if len(points) >= 2:
+                    problem = self.check.problem(points, [ob.polygon for ob in self.own])
+                    if problem is None:
+                        return
+                    why = f'a plan where {problem}'
+                else:
+                    why = 'an empty plan (see its log)'
+            self.settle(0.2)
+        raise ScenarioError(f'no plan on the map within {self.args.timeout:g} s: planner_node'
+                            f"'s ~/get_plan answered {why} (does it run with "
+                            f"map_topic {self.args.map_topic!r} and the scene's robot_radius "
+                            f'{self.scene.robot_radius:g}?)')
 
     def wait_for_plan(self, what):
         """Return (points, diagnostic values) of the next plan the planner publishes."""
@@ -187,7 +264,15 @@ class Scenario:
         points, values, message = self.spin_until(done, what)
         if values.get('status') != 'ok':
             raise ScenarioError(f'{what} failed: {message}')
+        if len(points) < 2:
+            raise ScenarioError(f'{what}: an empty plan ({len(points)} points)')
         return points, values
+
+    def collision(self, points, scene, added=()):
+        """Return why ``points`` collides in ``scene`` (exact cells on a map), or None."""
+        if self.check is None:
+            return CollisionChecker(scene).first_collision(points)
+        return self.check.problem(points, [ob.polygon for ob in self.own + tuple(added)])
 
     def report(self, title, scene, points, values, picture, previous=None):
         length = float(values.get('path_length', 'nan'))
@@ -199,24 +284,40 @@ class Scenario:
         result = PlanResult(Status.OK, path=points, length=length,
                             iterations=int(values.get('iterations', 0)), time_s=ms / 1000.0,
                             reason=values.get('reason', ''), converged=True)
-        plot_plan(scene, result, out_path=picture, previous=previous,
-                  title=f'{title}: {len(points)} points, length {length:.3f} m, {ms:.0f} ms')
+        plot_plan(scene, result, out_path=picture, previous=previous, grid=self.grid,
+                  title=f'{scene.name or "scene"}: {title}\n{len(points)} points, length '
+                        f'{length:.3f} m, planned in {ms:.0f} ms')
         print(f'  picture: {picture}')
+
+    def picture(self, which):
+        return os.path.join(self.args.out, f'{self.args.prefix}_{which}.png')
 
     def run(self):
         scene, n, frame = self.scene, self.node, self.scene.frame_id
         os.makedirs(self.args.out, exist_ok=True)
-        print(f'scenario: {scene.name or "scene"}, {len(scene.obstacles)} obstacles, start '
+        where = ''
+        if self.grid is not None:
+            g = self.grid
+            where = (f'map {g.source} ({g.width} x {g.height} cells of {g.resolution:g} m), '
+                     f'robot radius {scene.robot_radius:g} m, ')
+        print(f'scenario: {scene.name or "scene"}, {where}{len(self.own)} obstacles, start '
               f'{list(scene.start)}, goal {list(scene.goal)}; waiting for planner_node')
         self.wait_for_planner()
-        for ob in scene.obstacles:
+        for ob in self.own:
             n.send_obstacle(ob, frame)
+        if self.grid is not None:
+            n.send_map(self.grid, frame)
+            print(f'sent the map on {self.args.map_topic} (nav_msgs/OccupancyGrid, reliable, '
+                  f'transient local); waiting until planner_node plans on it')
+            self.wait_for_map()
         n.send_pose(n.start, scene.start, frame)
         n.send_pose(n.goal, scene.goal, frame)
-        print(f'sent {len(scene.obstacles)} obstacles, the start and the goal')
+        print(f'sent {len(self.own)} obstacles, the start and the goal')
         points, values = self.wait_for_plan('plan')
-        first = os.path.join(self.args.out, 'scenario_plan.png')
-        self.report('plan', scene, points, values, first)
+        problem = self.collision(points, scene)
+        self.report('plan', scene, points, values, self.picture('plan'))
+        if problem is not None:
+            raise ScenarioError(f'the plan is not collision-free: {problem}')
 
         # The robot follows the plan for a while; odometry tells the planner where it is.
         robot, k = point_along(points, 0.25)
@@ -224,9 +325,7 @@ class Scenario:
         n.send_odometry(robot, frame, yaw)
         print(f'the robot drove a quarter of the plan: odometry at '
               f'({robot[0]:.3f}, {robot[1]:.3f})')
-        settle = time.monotonic() + 0.3
-        while time.monotonic() < settle:
-            self.executor.spin_once(timeout_sec=0.05)
+        self.settle()
 
         obstacle = self.blocker(points)
         n.send_obstacle(obstacle, frame)
@@ -235,10 +334,9 @@ class Scenario:
               f'({c.x:.3f}, {c.y:.3f}), across the plan ahead of the robot')
         points2, values2 = self.wait_for_plan('replan')
         scene2 = scene.replace(obstacles=scene.obstacles + (obstacle,), start=tuple(robot))
-        problem = CollisionChecker(scene2).first_collision(points2)
-        second = os.path.join(self.args.out, 'scenario_replan.png')
+        problem = self.collision(points2, scene2, (obstacle,))
         self.report(f'replan from the robot around obstacle {obstacle.id}', scene2, points2,
-                    values2, second, previous=points)
+                    values2, self.picture('replan'), previous=points)
         if problem is not None:
             raise ScenarioError(f'the replan is not collision-free: {problem}')
         gap = float(np.linalg.norm(points2[0] - robot))
@@ -250,6 +348,7 @@ class Scenario:
         """Build a square obstacle centred at 60 % of the length of ``points``."""
         (cx, cy), _ = point_along(points, 0.6)
         h = self.args.side / 2.0
+        # after the map's polygons too, so that the pictures' scene has unique ids
         oid = max((ob.id for ob in self.scene.obstacles), default=0) + 1
         return make_obstacle(oid, [(cx - h, cy - h), (cx + h, cy - h), (cx + h, cy + h),
                                    (cx - h, cy + h)])
@@ -261,7 +360,8 @@ def main(args=None):
     options = parse_args(argv)
     path = options.scene or default_scene()
     try:
-        scene = load_scene(path)
+        scene_file = load_scene_file(path)
+        scene_file.to_scene()
     except SceneError as err:
         print(f'scenario_publisher: {err}', file=sys.stderr)
         return 2
@@ -270,12 +370,14 @@ def main(args=None):
         print(f'scenario_publisher: {problem}', file=sys.stderr)
         return 2
     rclpy.init(args=args)
-    node = ScenarioPublisher(obstacle_depth=max(100, len(scene.obstacles) + 10))
+    node = ScenarioPublisher(
+        obstacle_depth=max(100, len(scene_file.obstacles) + 10), planner=options.planner,
+        map_topic=options.map_topic if scene_file.map_layer is not None else None)
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     code = 0
     try:
-        Scenario(node, executor, scene, options).run()
+        Scenario(node, executor, scene_file, options).run()
     except ScenarioError as err:
         print(f'scenario_publisher: {err}', file=sys.stderr)
         code = 1

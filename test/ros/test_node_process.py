@@ -6,11 +6,15 @@ import subprocess
 import sys
 
 from ament_index_python.packages import get_package_prefix, PackageNotFoundError
+from cfs_planner.core.maps.grid import GridMap
+from cfs_planner.core.maps.map_file import load_map
 from cfs_planner.core.scene_file import load_scene
+from cfs_planner.ros.plan_check import CellCheck
 import numpy as np
 import pytest
 import ros_fixtures
 from ros_fixtures import crossing
+import shapely
 
 pytestmark = pytest.mark.ros
 
@@ -82,6 +86,8 @@ def test_scenario_publisher_help_and_a_bad_scene_file(tmp_path):
     exe = installed('scenario_publisher')
     done = subprocess.run([exe, '--help'], capture_output=True, text=True, timeout=30)
     assert done.returncode == 0 and '--scene' in done.stdout and '--out' in done.stdout
+    for option in ('--map-topic', '--prefix', '--side', '--planner'):
+        assert option in done.stdout, done.stdout
     bad = tmp_path / 'bad.yaml'
     bad.write_text('bounds: {min: [0, 0], max: [10, 6]}\nstart: [0, 0]\n')
     done = subprocess.run([exe, '--scene', str(bad)], capture_output=True, text=True,
@@ -118,6 +124,26 @@ def test_an_invalid_ros_domain_id_gets_one_clear_line_and_exit_2(name, domain):
     assert '0..232' in lines[0] and 'Calculated port' not in done.stderr
 
 
+def printed_plans(stdout, scenario):
+    """Return the points of the plans the publisher printed in ``scenario``, and its squares."""
+    part = stdout.split(f'[scenario_publisher] scenario: {scenario},')[1]
+    part = part.split('[scenario_publisher] scenario: ')[0]
+    plans = [np.array([[float(v) for v in xy.split(',')] for xy in
+                       line.split('points: (')[1].rstrip(')').split('), (')])
+             for line in part.splitlines() if '  points: (' in line]
+    squares = [tuple(float(v) for v in line.split(' square at (')[1].split(')')[0].split(','))
+               for line in part.splitlines() if ' square at (' in line]
+    return plans, squares
+
+
+def exact_cells(grid):
+    """Return the depot's blocked cells as exact squares, straight from the values."""
+    rows, cols = np.nonzero((grid.data >= 65) | (grid.data == -1))
+    (ox, oy), res = grid.origin, grid.resolution
+    return shapely.box(ox + cols * res, oy + rows * res, ox + (cols + 1) * res,
+                       oy + (rows + 1) * res)
+
+
 def test_the_demo_runs_both_installed_executables_and_succeeds(tmp_path):
     installed('planner_node')
     # The demo picks a fresh domain of its own: a user's ROS_DOMAIN_ID, even a bad one, does
@@ -126,7 +152,41 @@ def test_the_demo_runs_both_installed_executables_and_succeeds(tmp_path):
                           text=True, timeout=90, cwd=tmp_path,
                           env=dict(os.environ, ROS_DOMAIN_ID='250'))
     assert done.returncode == 0, done.stdout + done.stderr
-    assert "replan starts at the robot's pose and avoids the new obstacle: yes" in done.stdout
-    assert 'planner_node exited with 0' in done.stdout
-    assert (tmp_path / 'out' / 'scenario_plan.png').stat().st_size > 0
-    assert (tmp_path / 'out' / 'scenario_replan.png').stat().st_size > 0
+    out = done.stdout
+    assert out.count("replan starts at the robot's pose and avoids the new obstacle: yes") == 2
+    assert out.count('planner_node exited with 0') == 2
+    for name in ('scenario_plan', 'scenario_replan', 'scenario_map_plan',
+                 'scenario_map_replan'):
+        assert (tmp_path / 'out' / f'{name}.png').stat().st_size > 0, name
+    # The map scenario's two plans, as printed, checked here on the depot's exact cells.
+    assert 'sent the map on map (nav_msgs/OccupancyGrid' in out
+    (plan, replan), [(cx, cy)] = printed_plans(out, 'demo_depot')
+    scene = load_scene(REPO / 'config' / 'scenes' / 'maps' / 'demo_depot.yaml')
+    assert np.allclose(plan[0], scene.start) and np.allclose(plan[-1], scene.goal)
+    assert np.allclose(replan[-1], scene.goal) and 0 < len(replan)
+    cells = exact_cells(load_map(REPO / 'maps' / 'depot.yaml'))
+    blocker = shapely.box(cx - 0.5, cy - 0.5, cx + 0.5, cy + 0.5)
+    limit = 0.2 - 2e-3   # the radius less the planner's 1 mm, less the printing's rounding
+    assert shapely.LineString(plan).distance(blocker) < limit, 'the square is across the plan'
+    for points, obstacles in ((plan, cells), (replan, np.append(cells, blocker))):
+        line = shapely.LineString(points)
+        assert shapely.distance(obstacles, line).min() >= limit
+        assert shapely.box(limit, limit, 30.2 - limit, 15.35 - limit).covers(line)
+
+
+def test_the_scenario_check_finds_a_plan_through_a_cell_and_passes_one_beside_it():
+    data = np.zeros((20, 40), dtype=np.int8)
+    data[5, 10] = 100          # one blocked cell: the square [1.0, 1.1] x [0.5, 0.6]
+    data[15, 30] = -1          # one unknown cell: [3.0, 3.1] x [1.5, 1.6]
+    grid = GridMap(data, 0.1)
+    check = CellCheck(grid, 0.2)
+    assert check.problem(np.array([[0.5, 0.55], [1.6, 0.55]])) is not None
+    assert 'blocked cell' in check.problem(np.array([[0.5, 0.75], [1.6, 0.75]]))  # 0.15 off
+    assert check.problem(np.array([[0.5, 0.81], [1.6, 0.81]])) is None            # 0.21 off
+    assert check.problem(np.array([[2.5, 1.55], [3.6, 1.55]])) is not None        # unknown
+    assert CellCheck(grid, 0.2, allow_unknown=True).problem(
+        np.array([[2.5, 1.55], [3.6, 1.55]])) is None
+    assert 'edge' in check.problem(np.array([[0.5, 0.81], [0.5, 1.9]]))
+    square = shapely.box(0.9, 1.2, 1.1, 1.4)
+    assert 'polygon' in check.problem(np.array([[0.5, 0.81], [0.5, 1.3], [1.5, 1.3]]),
+                                      [square])
