@@ -61,12 +61,12 @@ def parse_args(argv):
         prog='scenario_publisher',
         description='Send a scene to a running planner_node, wait for its plan, add one '
                     'obstacle across the plan, wait for the replan; print both plans and '
-                    'write a picture of each. A scene that names a map (map: FILE.yaml) '
-                    'publishes it as a nav_msgs/OccupancyGrid, as map_server would, before '
-                    'its own obstacles, start and goal; its plans are then checked against '
-                    "the map's blocked cells (at or above 65, unknown too unless the scene's "
-                    'allow_unknown), so planner_node must run with the robot_radius of the '
-                    'scene and its default occupied_threshold.',
+                    'write a picture of each. With a scene that names a map (map: '
+                    'FILE.yaml), the map goes first, as a nav_msgs/OccupancyGrid published '
+                    'as map_server would, and both plans are checked against its blocked '
+                    'cells as exact squares (a cell at or above 65, or unknown unless the '
+                    "scene's allow_unknown): run planner_node with the scene's robot_radius "
+                    '(and allow_unknown) and the default occupied_threshold.',
         epilog='example: scenario_publisher --scene share/cfs_planner/config/scenes/maps/'
                'demo_depot.yaml --side 1.0 --prefix scenario_map (the map scenario of '
                '`make demo`)')
