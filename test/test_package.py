@@ -39,7 +39,8 @@ ROSDEP_KEYS = {
 }
 # Imported only by the benchmark's baselines, which run in their own environment
 # (requirements-bench.txt, `make bench`), not by the node or the command line.
-BENCH_ONLY = {'cvxpy': 'cvxpy', 'extremitypathfinder': 'extremitypathfinder'}
+BENCH_ONLY = {'cvxpy': 'cvxpy', 'extremitypathfinder': 'extremitypathfinder',
+              'skimage': 'scikit-image', 'ompl': 'ompl'}
 
 
 def third_party_imports(folder):
