@@ -37,6 +37,7 @@ def measure(replans: int = 20, scene_path: Optional[str] = None) -> Dict:
         from geometry_msgs.msg import Point32, PolygonInstanceStamped, PoseStamped
         from nav_msgs.msg import Path
         from cfs_planner.ros.node import PlannerNode
+        from cfs_planner.ros.path_wire import pose_count
     except Exception as exc:  # noqa: BLE001 - no ROS here: say so in the report
         return {'error': f'the node cannot be imported ({type(exc).__name__}: {exc})'}
     from cfs_planner.benchmark.scenes import default_scene_dir
@@ -65,25 +66,29 @@ def measure(replans: int = 20, scene_path: Optional[str] = None) -> Dict:
         reliable = QoSProfile(depth=100, history=HistoryPolicy.KEEP_LAST,
                               reliability=ReliabilityPolicy.RELIABLE)
         cond = threading.Condition()
-        received = []          # (time, number of poses, points)
+        received = []          # (time, number of poses)
 
-        def on_path(msg):
-            pts = np.array([[p.pose.position.x, p.pose.position.y] for p in msg.poses])
+        def on_path(data):
+            # Serialised: the time a client spends turning hundreds of poses into Python
+            # objects is the client's, not the node's (a C++ controller takes microseconds).
             with cond:
-                received.append((time.perf_counter(), len(msg.poses), pts))
+                received.append((time.perf_counter(), pose_count(data)))
                 cond.notify_all()
 
-        client.create_subscription(Path, 'plan', on_path, latched)
+        client.create_subscription(Path, 'plan', on_path, latched, raw=True)
         plan_ms = []           # the node's own planning_time_ms of each plan (diagnostics)
+        added_ms = []          # change_to_publish_ms - planning_time_ms of each plan
 
         def on_diagnostics(msg):
             for status in msg.status:
-                for kv in status.values:
-                    if kv.key == 'planning_time_ms':
-                        try:
-                            plan_ms.append(float(kv.value))
-                        except ValueError:
-                            pass
+                values = {kv.key: kv.value for kv in status.values}
+                try:
+                    planning = float(values['planning_time_ms'])
+                except (KeyError, ValueError):
+                    continue
+                plan_ms.append(planning)
+                if 'change_to_publish_ms' in values:
+                    added_ms.append(float(values['change_to_publish_ms']) - planning)
 
         client.create_subscription(DiagnosticArray, '/diagnostics', on_diagnostics, 10)
         pub_ob = client.create_publisher(PolygonInstanceStamped, 'obstacles', reliable)
@@ -153,7 +158,7 @@ def measure(replans: int = 20, scene_path: Optional[str] = None) -> Dict:
             if i > 0:
                 latencies.append(item[0] - t_pub)
             elif plans_before is None:
-                plans_before = len(plan_ms)
+                plans_before = (len(plan_ms), len(added_ms))
             time.sleep(0.03)                   # let the node settle before the next change
         if not latencies:
             return {'error': f'no replan answered within {WAIT_S:g} s'}
@@ -163,15 +168,25 @@ def measure(replans: int = 20, scene_path: Optional[str] = None) -> Dict:
                'max_s': float(arr.max()), 'domain_id': domain, 'latencies_s': arr.tolist(),
                'note': 'plan_quiet_period 0: the node plans half a millisecond after the '
                        'change (its wake timer).'}
-        own = plan_ms[plans_before or 0:]
+        own = plan_ms[(plans_before or (0, 0))[0]:]
+        added = added_ms[(plans_before or (0, 0))[1]:]
         if own:
             out['node_planning_median_ms'] = float(np.median(own))
             out['note'] += (f" The node's own planning_time_ms (diagnostics) over these plans: "
                             f'median {np.median(own):.1f} ms.')
+        if added:
+            # From the change's arrival in the node to the Path going out, less the plan:
+            # the node's own share, without the transport both ways.
+            out['node_added_median_ms'] = float(np.median(added))
+            out['note'] += (" The node's change_to_publish_ms less planning_time_ms: median "
+                            f'{np.median(added):.2f} ms.')
         out['summary'] = (f'median {1e3 * out["median_s"]:.1f} ms, p95 {1e3 * out["p95_s"]:.1f}'
                           f' ms over {out["replans"]} replans'
-                          + (f' (planning inside the node: median {np.median(own):.1f} ms)'
-                             if own else ''))
+                          + (f' (planning inside the node: median {np.median(own):.1f} ms'
+                             if own else '')
+                          + (f'; the node adds {np.median(added):.2f} ms from the change '
+                             'reaching it to the Path going out' if added else '')
+                          + (')' if own else ''))
         return out
     except Exception as exc:  # noqa: BLE001 - report, do not crash the benchmark
         return {'error': f'{type(exc).__name__}: {exc}'}

@@ -9,6 +9,7 @@ import math
 from typing import Iterable, Optional, Tuple
 
 from cfs_planner.core.scene import MAX_COORDINATE, SceneError
+from cfs_planner.ros.path_wire import path_yaws
 from geometry_msgs.msg import PoseStamped, Quaternion
 from nav_msgs.msg import Path
 import numpy as np
@@ -108,41 +109,20 @@ def quaternion_from_yaw(yaw: float) -> Quaternion:
     return Quaternion(x=0.0, y=0.0, z=math.sin(yaw / 2.0), w=math.cos(yaw / 2.0))
 
 
-def path_yaws(path: np.ndarray, goal_yaw: Optional[float] = None) -> list:
-    """
-    Heading of each waypoint: the yaw of the segment ahead.
-
-    A zero-length segment keeps the heading before it; the last point takes ``goal_yaw``
-    (the goal's orientation) or, when None, the heading of the last segment.
-    """
-    n = len(path)
-    yaws = []
-    previous = 0.0
-    for i in range(n - 1):
-        d = path[i + 1] - path[i]
-        if np.hypot(d[0], d[1]) > 1e-12:
-            previous = math.atan2(d[1], d[0])
-        yaws.append(previous)
-    if n:
-        if goal_yaw is None:
-            # the first non-degenerate heading when every segment is degenerate
-            goal_yaw = previous
-        yaws.append(goal_yaw)
-    return yaws
-
-
 def path_message(path: np.ndarray, frame_id: str, stamp,
                  goal_orientation: Optional[Quat] = None) -> Path:
     """
     Build a nav_msgs/Path with one pose per waypoint, oriented along the path.
 
-    An empty ``path`` gives an empty Path (the "do not follow anything" message).
+    An empty ``path`` gives an empty Path (the "do not follow anything" message). The node
+    publishes the same Path serialised by :func:`cfs_planner.ros.path_wire.path_bytes`;
+    this form serves the services and the tests.
     """
     msg = Path()
     msg.header.frame_id = frame_id
     msg.header.stamp = stamp
     path = np.asarray(path, dtype=float).reshape(-1, 2)
-    yaws = path_yaws(path)
+    yaws = path_yaws(path).tolist()
     for i, (p, yaw) in enumerate(zip(path, yaws)):
         pose = PoseStamped()
         pose.header = msg.header

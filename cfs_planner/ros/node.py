@@ -28,6 +28,7 @@ from cfs_planner.ros.domain_id import domain_id_problem
 from cfs_planner.ros.map_services import MapServices
 from cfs_planner.ros.markers import plan_markers
 import cfs_planner.ros.parameters as parameters
+from cfs_planner.ros.path_wire import path_bytes
 from cfs_planner.ros.planning import run_plan
 from cfs_planner.ros.wake import WakeTimer
 from cfs_planner.ros.world import IdTaken, NotReady, World
@@ -325,7 +326,8 @@ class PlannerNode(Node):
                 return
             frame_id = self.world.settings.frame_id
             stamp = self.get_clock().now().to_msg()
-            self._path_pub.publish(ros_convert.path_message(np.zeros((0, 2)), frame_id, stamp))
+            self._path_pub.publish(path_bytes(np.zeros((0, 2)), frame_id, stamp.sec,
+                                              stamp.nanosec))
             level, message, values = withdrawal_status(problem, self.world.obstacle_count())
             self.diagnostics_publisher.publish(diagnostic_array(
                 f'{self.get_name()}: plan', level, message, values, stamp))
@@ -347,9 +349,15 @@ class PlannerNode(Node):
                 self.get_logger().info(f'dropped a plan: {verdict.reason}; replanning')
                 return False, verdict.reason
             self.plan_count += 1
-            stamp = self.get_clock().now().to_msg()
-            self._path_pub.publish(ros_convert.path_message(
-                outcome.path, snap.settings.frame_id, stamp, snap.goal_orientation))
+            now = self.get_clock().now()
+            stamp = now.to_msg()
+            if snap.changed_ns is not None:
+                # How old the newest change this plan accounts for is, as it goes out.
+                age = 1e-6 * (now.nanoseconds - snap.changed_ns)
+                values['change_to_publish_ms'] = f'{age:.2f}'
+            # Serialised with numpy: a dense path has a pose per map cell (see path_wire).
+            self._path_pub.publish(path_bytes(outcome.path, snap.settings.frame_id, stamp.sec,
+                                              stamp.nanosec, snap.goal_orientation))
             self.diagnostics_publisher.publish(diagnostic_array(
                 f'{self.get_name()}: plan', level, message, values, stamp))
         if level == DiagnosticStatus.ERROR:

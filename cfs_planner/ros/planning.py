@@ -37,6 +37,7 @@ class Snapshot:
     dynamic: Tuple[Obstacle, ...]
     settings: 'NodeSettings'
     warm_start: Optional[np.ndarray]
+    changed_ns: Optional[int] = None   # the node's clock at the last change it accounts for
 
     @property
     def obstacles(self) -> Tuple[Obstacle, ...]:

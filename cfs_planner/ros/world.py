@@ -303,7 +303,7 @@ class World:
             self._added_during_plan.clear()
             return Snapshot(self._goal_seq, self._start, self._goal, self._goal_orientation,
                             self.bounds, self._static(), tuple(self._dynamic.values()),
-                            self._settings, self._warm)
+                            self._settings, self._warm, self._last_change or None)
 
     def query(self, start: Optional[Point], goal: Point) -> Snapshot:
         """

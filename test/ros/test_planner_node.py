@@ -8,6 +8,7 @@ from cfs_planner.core.scene_file import load_scene
 import cfs_planner.ros.convert as rc
 import cfs_planner.ros.node as planner_node
 from cfs_planner.ros.node import PlannerNode
+from cfs_planner.ros.path_wire import path_yaws
 import cfs_planner.ros.planning as ros_planning
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import Quaternion
@@ -60,6 +61,8 @@ def test_seed_plan_arrives_collision_free_with_orientations_markers_and_diagnost
     assert float(diag['path_length']) == pytest.approx(
         np.sum(np.linalg.norm(np.diff(points, axis=0), axis=1)), rel=1e-3)
     assert float(diag['planning_time_ms']) > 0 and int(diag['iterations']) >= 0
+    # the change (the goal) came before the plan, so its age as the Path goes out is longer
+    assert float(diag['change_to_publish_ms']) >= float(diag['planning_time_ms'])
     markers = h.wait_for(lambda: h.probe.markers, 'markers')[-1].markers
     assert markers[0].action == Marker.DELETEALL
     spaces = {m.ns for m in markers[1:]}
@@ -416,7 +419,7 @@ def test_conversions_quaternions_headings_and_empty_paths():
         rc.position_xy(pose_of(1e7, 0.0).position)
     # a repeated point keeps the heading before it; the last point takes the goal's
     path = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 0.0], [1.0, 1.0]])
-    yaws = rc.path_yaws(path, goal_yaw=0.25)
+    yaws = path_yaws(path, goal_yaw=0.25)
     assert yaws == pytest.approx([0.0, 0.0, math.pi / 2, 0.25])
     msg = rc.path_message(np.zeros((0, 2)), 'map', Time())
     assert msg.header.frame_id == 'map' and msg.poses == []
