@@ -34,35 +34,23 @@ def halfplanes(segments, normals, offsets):
 NONE = halfplanes([], np.zeros((0, 2)), [])
 
 
-@settings(max_examples=40, deadline=None)
+@settings(max_examples=60, deadline=None)
 @given(st.integers(1, 9), st.floats(0.1, 3.0), st.floats(0.0, 2.0), st.floats(0.0, 2.0),
-       st.integers(0, 2**31 - 1))
-def test_objective_matches_a_direct_evaluation(n, a, b, c, seed):
+       st.booleans(), st.integers(0, 2**31 - 1))
+def test_objective_matches_a_direct_evaluation(n, a, b, c, weighted, seed):
     rng = np.random.default_rng(seed)
     start, goal = rng.normal(size=2), rng.normal(size=2)
     qp = PathQP(start, goal, n, a, b, c, [-10, -10], [10, 10])
-    x = rng.normal(size=(n, 2))
-    ref = rng.normal(size=(n, 2))
-    assert qp.objective(x, ref) == pytest.approx(
-        direct_objective(start, x, goal, ref, a, b, c), rel=1e-12, abs=1e-12)
-
-
-@settings(max_examples=30, deadline=None)
-@given(st.integers(1, 9), st.floats(0.1, 3.0), st.floats(0.0, 2.0), st.floats(0.0, 2.0),
-       st.integers(0, 2**31 - 1))
-def test_weighted_objective_matches_a_direct_evaluation(n, a, b, c, seed):
-    rng = np.random.default_rng(seed)
-    start, goal = rng.normal(size=2), rng.normal(size=2)
-    qp = PathQP(start, goal, n, a, b, c, [-10, -10], [10, 10])
-    weights = rng.uniform(0.05, 20.0, size=n + 1)
+    weights = rng.uniform(0.05, 20.0, size=n + 1) if weighted else None
     qp.set_length_weights(weights)
     x = rng.normal(size=(n, 2))
     ref = rng.normal(size=(n, 2))
     assert qp.objective(x, ref) == pytest.approx(
         direct_objective(start, x, goal, ref, a, b, c, weights), rel=1e-12, abs=1e-12)
-    qp.set_length_weights(None)   # back to the seed's squared lengths
-    assert qp.objective(x, ref) == pytest.approx(
-        direct_objective(start, x, goal, ref, a, b, c), rel=1e-12, abs=1e-12)
+    if weighted:   # and back to the seed's squared lengths
+        qp.set_length_weights(None)
+        assert qp.objective(x, ref) == pytest.approx(
+            direct_objective(start, x, goal, ref, a, b, c), rel=1e-12, abs=1e-12)
 
 
 def test_weighted_lengths_space_the_unconstrained_points_inversely_to_the_weights():
