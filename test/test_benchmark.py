@@ -10,6 +10,7 @@ from cfs_planner.benchmark.runner import judge
 from cfs_planner.benchmark.scenes import shipped_scenes
 from cfs_planner.core.collision import CollisionChecker
 import numpy as np
+from path_oracle import path_problem
 
 
 def _args(argv):
@@ -37,14 +38,14 @@ def test_benchmark_runs_on_the_seed_scene(tmp_path, capsys):
     assert methods['cfs_default']['available'] and methods['slsqp']['available']
 
     seed = next(s for s in shipped_scenes() if s.name == 'seed').scene
-    checker = CollisionChecker(seed)
     ran = {r['method'] for r in doc['records']}
     assert {'cfs_default', 'cfs_seed', 'slsqp'} <= ran
     assert all(methods[m]['available'] for m in ran)
     for r in doc['records']:
         assert r['scene'] == 'seed' and r['time_s'] > 0
-        if r['path'] is not None:   # the recorded verdict is the exact check's
-            assert r['collision_free'] == checker.path_is_free(np.array(r['path']))
+        if r['path'] is not None:   # the recorded verdict agrees with an independent check
+            problem = path_problem(seed, np.array(r['path']))
+            assert r['collision_free'] == (problem is None), (r['method'], problem)
     default = [r for r in doc['records'] if r['method'] == 'cfs_default']
     assert len(default) >= 2 and all(r['success'] and r['collision_free'] for r in default)
     assert default[0]['cold'] and not default[1]['cold']
@@ -66,9 +67,17 @@ def test_a_colliding_path_is_a_failure_however_short():
     checker = CollisionChecker(bench.scene)
     line = straight_points(bench.scene, 10)
     line[:, 1] += 1.0          # y = 1: through obstacles 1 and 3, shorter than any detour
+    assert 'obstacle 1' in path_problem(bench.scene, line)
     verdict = judge(bench, checker, MethodResult(True, line, 'optimal'))
     assert verdict['claimed'] and not verdict['success'] and not verdict['collision_free']
     assert 'obstacle 1' in verdict['collision']
+    # Both ends free, only the segment between them crosses obstacle 1.
+    chord = np.array([[0.0, 0.5], [10.0, 0.5]])
+    assert path_problem(bench.scene, chord[:1]) is None
+    assert 'segment 0 enters obstacle 1' in path_problem(bench.scene, chord)
+    verdict = judge(bench, checker, MethodResult(True, chord, 'optimal'))
+    assert not verdict['success'] and not verdict['collision_free']
+    assert 'segment 0' in verdict['collision']
 
 
 def test_first_plan_target_takes_the_worst_scene_and_fails_on_a_failed_plan():

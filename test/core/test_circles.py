@@ -1,8 +1,7 @@
 """The seed's circle model: cutting into small pieces, smallest enclosing circles."""
 import math
 
-from cfs_planner.core.circles import (
-    circles_contain, cut_pieces, enclosing_circles, smallest_enclosing_circle)
+from cfs_planner.core.circles import cut_pieces, enclosing_circles, smallest_enclosing_circle
 from cfs_planner.core.config import PlannerConfig
 from cfs_planner.core.geometry import is_convex_ring, pieces_union, signed_area
 from cfs_planner.core.obstacle_model import build_obstacle_model, pieces_as_polygons
@@ -102,6 +101,14 @@ def test_random_obstacles_are_covered_by_their_circles(points, edge):
         return
     pieces = cut_pieces(poly, edge)
     centres, radii = enclosing_circles(poly, edge)
-    assert circles_contain(pieces, centres, radii)
+    assert len(pieces) == len(centres) == len(radii)
+    for piece, c, r in zip(pieces, centres, radii):
+        # The farthest point of a polygon from a point is one of its vertices: shapely's
+        # Hausdorff distance from the centre to the piece is that farthest distance.
+        assert shapely.hausdorff_distance(shapely.Point(c), shapely.Polygon(piece)) <= r
+    # Every vertex of the obstacle lies in some circle (the pieces tile the obstacle).
+    verts = shapely.get_coordinates(poly)
+    gaps = np.hypot(*(verts[:, None, :] - centres[None, :, :]).transpose(2, 0, 1))
+    assert np.all((gaps <= radii[None, :]).any(axis=1))
     assert np.all(radii <= edge / 2 + 1e-8)
     assert pieces_union(pieces).symmetric_difference(poly).area < 1e-9

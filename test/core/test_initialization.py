@@ -5,14 +5,15 @@ import os
 from cfs_planner.core.collision import CollisionChecker
 from cfs_planner.core.config import PlannerConfig
 from cfs_planner.core.initialization import (
-    _roadmap, ARC_EXCESS, free_space, global_init, inflate, inflated_pieces,
-    provably_disconnected, reduce_corners, resample_keep_corners, search_excess,
-    search_margin, shortest_polyline, straight_init)
+    _PairTest, _roadmap, _View, ARC_EXCESS, clear_caches, free_space, global_init, inflate,
+    inflated_pieces, provably_disconnected, reduce_corners, resample_keep_corners,
+    search_excess, search_margin, shortest_polyline, straight_init)
 from cfs_planner.core.obstacle_model import build_obstacle_model
 from cfs_planner.core.scene import Bounds, make_obstacle, Obstacle, Scene
 from cfs_planner.core.scene_file import load_scene
 from hypothesis import given, settings, strategies as st
 import numpy as np
+from path_oracle import assert_path_free, path_problem, segment_clearance
 import pytest
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
@@ -27,11 +28,26 @@ def length(path):
 
 
 def brute_force_length(scene, config=CFG, margin=None):
-    """All-pairs visibility graph over EVERY vertex of the same free space (no pruning)."""
+    """
+    All-pairs visibility graph over EVERY vertex of the search's free space (no pruning).
+
+    The free space is built here with shapely's boolean ops (not the module's roadmap nor
+    its ``free_space``): the bounds shrunk by radius + margin minus the union of the
+    obstacles grown by ``inflate`` (itself checked against shapely's true offset by
+    ``test_inflation_circumscribes_the_true_offset``); a segment is visible when that free
+    space, grown by a float tolerance, covers it.
+    """
     margin = search_margin(config) if margin is None else max(margin, 4e-9 * 10)
-    rm = _roadmap(scene, scene.robot_radius + margin, max(margin, 1e-6))
-    free = rm.free_tol
-    verts = shapely.get_coordinates(rm.free)
+    grow = scene.robot_radius + margin
+    b = scene.bounds
+    box = shapely.box(b.min_x + grow, b.min_y + grow, b.max_x - grow, b.max_y - grow)
+    polys = [ob.polygon for ob in scene.obstacles]
+    space = box.difference(shapely.union_all(inflate(polys, grow, max(margin, 1e-6)))) \
+        if polys else box
+    scale = max(b.max_x - b.min_x, b.max_y - b.min_y, 1.0)
+    free = space.buffer(1e-9 * scale, join_style='mitre')
+    shapely.prepare(free)
+    verts = shapely.get_coordinates(space)
     pts = np.vstack([scene.start, scene.goal, verts])
     n = len(pts)
     rows, cols, w = [], [], []
@@ -55,7 +71,7 @@ def assert_no_longer_than_brute_force(scene, checker):
     if poly is None:
         assert brute == math.inf
         return None
-    assert checker.first_collision(poly) is None
+    assert_path_free(scene, poly)
     assert length(poly) <= brute + 1e-9
     return poly
 
@@ -73,7 +89,7 @@ def check_global(scene, n=30):
     checker = CollisionChecker(scene)
     path = global_init(scene, n, CFG, checker)
     assert path is not None
-    assert checker.first_collision(path) is None
+    assert_path_free(scene, path)
     assert np.array_equal(path[0], scene.start) and np.array_equal(path[-1], scene.goal)
     return path
 
@@ -186,7 +202,7 @@ def test_enclosed_goal_gives_none():
         shapely.box(4, 1, 8, 2), shapely.box(4, 4, 8, 5),
         shapely.box(4, 2, 5, 4), shapely.box(7, 2, 8, 4)])]
     scene = Scene(Bounds(0, 0, 10, 6), (1, 1), (6, 3), tuple(walls))
-    assert CollisionChecker(scene).point_is_free((6, 3))
+    assert path_problem(scene, [(6, 3)]) is None
     assert global_init(scene, 10, CFG) is None
     assert shortest_polyline(scene, CFG) is None
 
@@ -203,15 +219,14 @@ def test_start_inside_the_search_margin_is_connected():
     scene = seed_scene(robot_radius=0.2)
     # 0.001 from obstacle 3 beyond the radius: free, but inside the 0.003 search margin.
     scene = scene.replace(start=(5.5, 2.201), goal=(9.5, 0.5))
-    checker = CollisionChecker(scene)
-    assert checker.point_is_free(scene.start)
+    assert path_problem(scene, [scene.start]) is None
     path = check_global(scene)
-    clear = checker.segments_clear(path[:-1], path[1:], extra=0.0005 - 1e-9)
-    assert clear.all()  # never closer than half the start's own clearance
+    # Never closer than half the start's own clearance.
+    assert segment_clearance(scene, path).min() >= 0.2 + 0.0005 - 2e-9
     margin = search_margin(CFG)
-    poly = shortest_polyline(scene, CFG, checker)
-    tail = checker.segments_clear(poly[1:-1], poly[2:], extra=margin - 1e-9)
-    assert len(poly) > 2 and tail.all()  # after the first leg, the full search margin
+    poly = shortest_polyline(scene, CFG)
+    tail = segment_clearance(scene, poly[1:])
+    assert len(poly) > 2 and tail.min() >= 0.2 + margin - 2e-9  # after the first leg
     # Start on the boundary of the bounds (point robot): also connected.
     check_global(seed_scene())
 
@@ -314,12 +329,12 @@ def test_random_scenes_free_and_no_longer_than_brute_force(boxes, radius):
                 for i, (x, y, w, h) in enumerate(boxes))
     scene = Scene(Bounds(0, 0, 10, 6), (0.2, 0.2), (9.8, 5.8), obs, robot_radius=radius)
     checker = CollisionChecker(scene)
-    if not (checker.point_is_free(scene.start) and checker.point_is_free(scene.goal)):
+    if path_problem(scene, [scene.start]) or path_problem(scene, [scene.goal]):
         return
     if assert_no_longer_than_brute_force(scene, checker) is None:
         return
     path = global_init(scene, 20, CFG, checker)
-    assert checker.first_collision(path) is None
+    assert_path_free(scene, path)
 
 
 @pytest.mark.parametrize('kind', ['polygon', 'circle'])
@@ -358,9 +373,8 @@ def test_straight_init_without_obstacles_and_with_radius():
     ob = make_obstacle(1, [(1.5, 1.5), (2.5, 1.5), (2.5, 2.5), (1.5, 2.5)])
     scene = Scene(Bounds(0, 0, 4, 4), (0.5, 2), (3.5, 2), (ob,), robot_radius=0.3)
     path = straight_init(scene, 5, CFG, model=build_obstacle_model(scene, CFG))
-    checker = CollisionChecker(scene)
     for p in path:
-        assert checker.point_is_free(p)
+        assert path_problem(scene, [p]) is None
 
 
 @settings(max_examples=15, deadline=None)
@@ -379,7 +393,7 @@ def test_random_polygon_scenes_against_brute_force(rings, radius):
     scene = Scene(Bounds(0, 0, 10, 6), (0.25, 3.0), (9.75, 3.0), tuple(obs),
                   robot_radius=radius)
     checker = CollisionChecker(scene)
-    if not (checker.point_is_free(scene.start) and checker.point_is_free(scene.goal)):
+    if path_problem(scene, [scene.start]) or path_problem(scene, [scene.goal]):
         assert global_init(scene, 10, CFG, checker) is None
         return
     assert_no_longer_than_brute_force(scene, checker)
@@ -405,7 +419,7 @@ def test_reduce_corners_drops_only_what_stays_free():
     out = reduce_corners(over, 0, checker)
     # The flattest corner (1.5, 1.2) goes; the two at the block's corners must stay.
     assert out.tolist() == [[0, 0.5], [1, 1.001], [2, 1.001], [3, 0.5]]
-    assert checker.path_is_free(out)
+    assert_path_free(scene, out)
     assert reduce_corners(over, 3, checker).shape == (5, 2)  # already few enough
 
 
@@ -415,7 +429,7 @@ def test_disc_robot_initial_path_has_fewer_surplus_corners():
     poly = shortest_polyline(scene, CFG, checker)
     assert len(poly) - 2 > 10
     path = global_init(scene, 10, CFG, checker)
-    assert checker.path_is_free(path)
+    assert_path_free(scene, path)
     assert len(path) - 2 < len(poly) - 2  # some round-inflation corners dropped
 
 
@@ -440,7 +454,6 @@ def test_provably_disconnected_for_an_enclosed_goal_and_not_for_an_open_field():
 
 
 def test_tangent_table_rows_equal_the_per_node_test():
-    from cfs_planner.core.initialization import _View
     scene = load_scene(os.path.join(SCENES, 'dense_field.yaml'))
     rm = _roadmap(scene, scene.robot_radius + search_margin(CFG), search_excess(scene, CFG))
     k = len(rm.nodes)
@@ -459,7 +472,6 @@ def test_tangent_table_rows_equal_the_per_node_test():
 
 
 def test_pair_table_is_made_once_when_the_node_tests_have_cost_as_much():
-    from cfs_planner.core.initialization import _PairTest
     made = []
     pairs = _PairTest(100)
     assert 1 < pairs.worth < 100
@@ -473,21 +485,20 @@ def test_pair_table_is_made_once_when_the_node_tests_have_cost_as_much():
 
 @pytest.mark.parametrize('name', ['dense_field', 'maze', 'u_trap', 'thin_walls'])
 def test_search_finds_the_same_path_with_and_without_the_pair_table(name, monkeypatch):
-    from cfs_planner.core import initialization
     scene = load_scene(os.path.join(SCENES, name + '.yaml'))
     checker = CollisionChecker(scene)
     paths = []
     for max_nodes, per_call in ((0, 20.0), (10 ** 6, 1e9)):   # never / at the first node
-        monkeypatch.setattr(initialization._PairTest, 'MAX_NODES', max_nodes)
-        monkeypatch.setattr(initialization._PairTest, 'PER_CALL', per_call)
-        initialization.clear_caches()
+        monkeypatch.setattr(_PairTest, 'MAX_NODES', max_nodes)
+        monkeypatch.setattr(_PairTest, 'PER_CALL', per_call)
+        clear_caches()
         first = shortest_polyline(scene, CFG, checker)
         again = shortest_polyline(scene, CFG, checker)   # memoised candidates
         np.testing.assert_array_equal(first, again)
         paths.append(first)
-    initialization.clear_caches()
+    clear_caches()
     np.testing.assert_array_equal(paths[0], paths[1])
-    assert checker.first_collision(paths[0]) is None
+    assert_path_free(scene, paths[0])
 
 
 @pytest.mark.parametrize('box', [shapely.box(0, 0, 10, 10),
