@@ -14,7 +14,7 @@ from cfs_planner.core.planner import plan, Planner
 from cfs_planner.core.result import Status
 from cfs_planner.core.scene import Bounds, make_obstacle, Scene, SceneError
 from cfs_planner.core.scene_file import load_scene
-from hypothesis import given, HealthCheck, settings, strategies as st
+from hypothesis import event, given, HealthCheck, settings, strategies as st
 import numpy as np
 import pytest
 import shapely
@@ -225,12 +225,14 @@ def test_out_of_range_options_are_refused_naming_the_field(field, value):
 
 @pytest.mark.parametrize('field', ['weight_length', 'weight_reference', 'weight_smoothness'])
 def test_absurd_but_accepted_weights_give_a_status_not_a_crash(field):
+    """A weight of 1e300 overflows the QP: SOLVER_FAILED at once, never a crash or a path."""
     scene = Scene(BOUNDS, (1, 3), (9, 3), (make_obstacle(1, square(5, 3, 1)),))
     result = plan(scene, PlannerConfig(**{field: 1e300}))
-    if result.ok:
-        assert_ok_and_free(result, scene)
-    else:
-        assert result.path.shape == (0, 2) and result.reason
+    assert_failed(result, Status.SOLVER_FAILED)
+    assert result.iterations == 1
+    assert 'QP solver failed at iteration 1' in result.reason and 'OSQP status' in result.reason
+    # A large but sane weight plans.
+    assert_ok_and_free(plan(scene, PlannerConfig(**{field: 1e6})), scene)
 
 
 # ---- faults -------------------------------------------------------------------------
@@ -362,23 +364,84 @@ _coordinate = st.one_of(
 )
 
 
-@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(st.lists(st.tuples(_coordinate, _coordinate), min_size=0, max_size=8),
-       st.booleans(), st.booleans())
-def test_raw_vertices_are_an_obstacle_or_a_scene_error_and_ok_paths_avoid_them(
-        points, repair, duplicate):
-    if duplicate and points:
-        points = points + [points[0], points[-1]]
+@st.composite
+def raw_rings(draw):
+    """
+    Return raw vertices: mostly a star-shaped ring, now and then with noise or pure noise.
+
+    The star (4 to 9 vertices at sorted angles around a centre, no angular gap beyond 0.8
+    pi, random radii) is a simple polygon between the start and the goal that leaves both
+    free; the noise repeats or adds collinear vertices (still valid), reverses the ring,
+    swaps two neighbours (often not simple), goes back to the last vertex after closing (a
+    spike: not simple, a SceneError unless repaired) or puts a NaN in (always a SceneError).
+    One draw
+    in ten is pure noise: up to 8 raw coordinates, with NaN, infinities and huge values.
+    """
+    if draw(st.integers(0, 9)) == 0:
+        return 'noise', draw(st.lists(st.tuples(_coordinate, _coordinate), max_size=8))
+    n = draw(st.integers(4, 9))
+    gaps = np.array(draw(st.lists(st.floats(0.5, 1.0), min_size=n, max_size=n)))
+    angles = np.cumsum(gaps) / gaps.sum() * 2.0 * math.pi + draw(st.floats(0.0, 1.0))
+    radii = np.array(draw(st.lists(st.floats(0.1, 1.5), min_size=n, max_size=n)))
+    cx, cy = draw(st.floats(3.0, 7.0)), draw(st.floats(1.5, 4.5))
+    pts = [(float(x), float(y)) for x, y in
+           zip(cx + radii * np.cos(angles), cy + radii * np.sin(angles))]
+    if draw(st.booleans()):
+        pts.reverse()
+    noise = draw(st.sampled_from(['none'] * 4 + ['repeat', 'collinear', 'swap', 'spike',
+                                                 'nan']))
+    k = draw(st.integers(0, n - 1))
+    if noise == 'repeat':
+        pts.insert(k, pts[k])
+    elif noise == 'collinear':
+        a, b = np.array(pts[k]), np.array(pts[(k + 1) % n])
+        pts.insert(k + 1, tuple((a + 0.5 * (b - a)).tolist()))
+    elif noise == 'swap':
+        pts[k], pts[(k + 1) % n] = pts[(k + 1) % n], pts[k]
+    elif noise == 'spike':
+        pts = pts + [pts[0], pts[-1]]
+    elif noise == 'nan':
+        pts[k] = (math.nan, pts[k][1])
+    return noise, pts
+
+
+# What the property test below saw, for the test after it: it must have planned mostly.
+RAW_RING_OUTCOMES = {'examples': 0, 'planned': 0, 'scene_error': 0, 'not_ok': 0}
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(raw_rings(), st.booleans())
+def test_raw_vertices_are_an_obstacle_or_a_scene_error_and_ok_paths_avoid_them(ring, repair):
+    noise, points = ring
+    RAW_RING_OUTCOMES['examples'] += 1
     try:
         ob = make_obstacle(5, points, repair=repair)
     except SceneError as err:
-        assert str(err).startswith('obstacle 5') or 'obstacle 5' in str(err)
+        assert str(err).startswith('obstacle 5'), str(err)
+        # Only noise, a NaN or a ring that may not be simple (unrepaired) may be refused.
+        assert noise in ('noise', 'nan') or (noise in ('swap', 'spike') and not repair), \
+            f'{noise}: {err}'
+        RAW_RING_OUTCOMES['scene_error'] += 1
+        event('scene error')
         return
+    assert noise != 'nan' and (repair or noise != 'spike'), noise
     assert ob.polygon.is_valid and ob.polygon.area > 0
     assert np.all(np.abs(shapely.get_coordinates(ob.polygon)) <= 1e6)
     scene = Scene(BOUNDS, (0.0, 0.0), (10.0, 6.0), (ob,))
     result = plan(scene, PlannerConfig(num_waypoints=15, max_iterations=15))
     if result.ok:
         assert_ok_and_free(result, scene, [region(points)])
+        RAW_RING_OUTCOMES['planned'] += 1
+        event('planned and checked')
     else:
         assert result.path.shape == (0, 2) and result.reason
+        RAW_RING_OUTCOMES['not_ok'] += 1
+        event(f'not ok: {result.status.value}')
+
+
+def test_the_raw_vertex_property_test_really_planned_most_examples():
+    """Its examples must mostly reach a plan checked by shapely (not only SceneErrors)."""
+    seen = RAW_RING_OUTCOMES
+    if seen['examples'] == 0:
+        pytest.skip('the property test above did not run in this session')
+    assert seen['planned'] >= 0.6 * seen['examples'], seen
