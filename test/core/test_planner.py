@@ -95,19 +95,22 @@ def test_seed_faithful_configuration_converges_like_the_seed(seed, n):
         assert result.iterations <= 15 and 'point-wise' in result.reason
 
 
-@pytest.mark.parametrize('name, model', [('dense_field', 'circle'), ('nonconvex', 'circle'),
-                                         ('maze', 'polygon')])
-def test_a_trapped_straight_line_is_not_converged_never_solver_failed(name, model):
+@pytest.mark.parametrize('name, model, status', [
+    ('dense_field', 'circle', Status.NOT_CONVERGED), ('nonconvex', 'circle', Status.NOT_CONVERGED),
+    ('maze', 'polygon', Status.OK)])
+def test_a_trapped_straight_line_is_not_converged_never_solver_failed(name, model, status):
     """Slacks on every violated point: the QP stays feasible, whatever the half-planes."""
     qp.POOL.clear()
     scene = load_scene(SCENES / f'{name}.yaml')
     result = plan(scene, PlannerConfig(obstacle_model=model, initialization='straight',
                                        max_iterations=15))
-    assert result.status in (Status.OK, Status.NOT_CONVERGED), result.reason
-    if result.ok:
+    assert result.status is status, result.reason
+    if result.ok:   # the polygon model finds its way through the maze from the line
         assert_collision_free(scene, result.path)
-    else:
-        assert 'iteration limit' in result.reason and 'exact check' in result.reason
+        assert result.iterations < 15 and result.converged
+    else:   # the circle model's 15 iterations end inside an obstacle: refused, no path
+        assert result.path.shape == (0, 2) and result.iterations == 15
+        assert 'iteration limit (15)' in result.reason and 'exact check' in result.reason
 
 
 def test_primal_infeasible_inaccurate_is_retried_with_every_point_soft(seed, monkeypatch):
@@ -145,20 +148,18 @@ def test_disc_robot_keeps_its_radius():
     assert_collision_free(scene, result.path)
 
 
-def test_u_trap_global_succeeds_where_straight_fails_or_detours():
+def test_u_trap_global_succeeds_where_straight_fails():
     # Deep in the U (from the shipped start, 4.5 m, the seed's point-wise phase now
     # finds the opening: 11.25 m against 11.08 m from the global search).
     scene = load_scene(SCENES / 'u_trap.yaml').replace(start=(5.5, 4.0))
     good = plan(scene)
     assert good.status is Status.OK, good.reason
     assert_collision_free(scene, good.path)
+    # The straight line stays caught in the U: not converged at the iteration limit, no path.
     bad = plan(scene, PlannerConfig(initialization='straight'))
-    if bad.ok:
-        assert_collision_free(scene, bad.path)
-        assert bad.length > 1.2 * good.length
-    else:
-        assert bad.status in (Status.NOT_CONVERGED, Status.SOLVER_FAILED)
-        assert bad.path.shape == (0, 2) and bad.reason
+    assert bad.status is Status.NOT_CONVERGED, bad.reason
+    assert bad.path.shape == (0, 2) and not bad.ok
+    assert 'iteration limit' in bad.reason and 'exact check' in bad.reason
 
 
 def test_start_inside_an_obstacle(seed):
