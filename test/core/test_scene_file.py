@@ -15,7 +15,8 @@ import yaml
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 SCENES = ROOT / 'config' / 'scenes'
 SHIPPED = sorted(SCENES.glob('*.yaml'))
-SEED_SOURCE = pathlib.Path('/work/shared/seed/seed-scene.yaml')
+# The seed paper's case-study scene file as it was handed over (a byte copy, in the repo).
+SEED_SOURCE = ROOT / 'test' / 'data' / 'seed-scene.yaml'
 
 EXPECTED = {'seed', 'u_trap', 'thin_walls', 'dense_field', 'nonconvex', 'maze', 'touching',
             'disc_robot'}
@@ -30,8 +31,7 @@ def test_every_expected_scene_is_shipped():
 
 
 def test_seed_file_matches_the_seed_and_loads_exactly():
-    if SEED_SOURCE.exists():
-        assert (SCENES / 'seed.yaml').read_bytes() == SEED_SOURCE.read_bytes()
+    assert (SCENES / 'seed.yaml').read_bytes() == SEED_SOURCE.read_bytes()
     scene = load_scene(SCENES / 'seed.yaml')
     assert scene.name == 'seed'
     assert scene.frame_id == 'map'
