@@ -3,6 +3,7 @@ from cfs_planner.core.collision import CollisionChecker
 from cfs_planner.core.scene import Bounds, make_obstacle, Scene
 from hypothesis import given, settings, strategies as st
 import numpy as np
+import pytest
 import shapely
 
 BOX = [(2, 2), (4, 2), (4, 4), (2, 4)]
@@ -149,3 +150,113 @@ def test_point_robot_shrinks_only_the_obstacles_a_query_meets():
     assert checker.segments_clear([[5.5, 1.0]], [[7.5, 1.0]]).tolist() == [True]
     assert checker.segments_clear([[5.5, 1.5]], [[7.5, 1.5]]).tolist() == [False]
     assert sorted(k for k, g in enumerate(checker._shrunk_of) if g is not None) == [2, 3]
+
+
+# ---- against the independent oracle, and the edges the mutation run found untested ----
+
+TRIANGLE = [(6, 1), (9, 2), (7, 4)]
+_xy = st.floats(-0.5, 10.5, allow_nan=False)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.tuples(_xy, _xy, _xy, _xy, st.booleans()), min_size=1, max_size=6),
+       st.sampled_from([0.0, 0.3]), st.sampled_from([0.0, 0.2]))
+def test_segments_clear_agrees_with_shapely_in_batches_and_alone(rows, radius, extra):
+    """Batches (repeated points and a NaN row included) and single legs, vs plain shapely."""
+    sc = scene(radius=radius, obstacles=((1, BOX), (2, TRIANGLE)))
+    checker = CollisionChecker(sc)
+    a = np.array([[x0, y0] for x0, y0, _, _, _ in rows])
+    b = np.array([[x0, y0] if same else [x1, y1] for x0, y0, x1, y1, same in rows])
+    a[len(a) // 2] = np.nan if len(a) > 2 else a[len(a) // 2]
+    keep = radius + extra
+    expect = []
+    for p, q in zip(a, b):
+        if not np.all(np.isfinite(p)):
+            expect.append(False)
+            continue
+        seg = shapely.Point(p) if np.array_equal(p, q) else shapely.LineString([p, q])
+        if keep > 0:
+            d = min(seg.distance(ob.polygon) for ob in sc.obstacles)
+            if abs(d - keep) < 1e-6:
+                return   # on the line between clear and not: either answer is right
+            expect.append(d > keep)
+        else:
+            deep = any(seg.intersects(ob.polygon.buffer(-1e-6)) for ob in sc.obstacles)
+            touch = any(seg.intersects(ob.polygon.buffer(1e-6)) for ob in sc.obstacles)
+            if touch and not deep:
+                return
+            expect.append(not deep)
+    assert checker.segments_clear(a, b, extra).tolist() == expect
+    for k in range(len(a)):
+        assert checker.segments_clear(a[k], b[k], extra).tolist() == [expect[k]]
+
+
+def test_segments_clear_without_obstacles_and_with_a_negative_extra():
+    empty = CollisionChecker(scene(obstacles=()))
+    assert empty.segments_clear([[1, 1], [np.nan, 1]], [[2, 2], [3, 3]]).tolist() == [True, False]
+    checker = CollisionChecker(scene())
+    # A negative extra counts as none: a segment through the box is still blocked.
+    assert checker.segments_clear([[0, 3], [1, 1]], [[9, 3], [1, 9]], extra=-1.0).tolist() \
+        == [False, True]
+    assert checker.segments_clear([[0, 3]], [[9, 3]], extra=-1.0).tolist() == [False]
+    # Segments just clear of the default (zero) extra, for a disc robot of radius 0.5.
+    disc = CollisionChecker(scene(radius=0.5))
+    assert disc.segments_clear([[0, 1.45], [0, 1.55]], [[9, 1.45], [9, 1.55]]).tolist() \
+        == [True, False]
+    assert disc.segments_clear([[3, 1.55], [3, 1.45]], [[3, 1.55], [3, 1.45]]).tolist() \
+        == [False, True]   # repeated points: the point itself
+
+
+@pytest.mark.parametrize('radius', [0.0, 0.5])
+def test_every_side_of_the_bounds_keeps_the_radius_and_only_the_tolerance(radius):
+    checker = CollisionChecker(scene(radius=radius))
+    lo, hi = radius, 10.0 - radius
+    for x, y in ((lo, 5), (hi, 5), (5, lo), (5, hi)):
+        assert checker.point_is_free((x, y)), (x, y)
+        assert checker.path_is_free([[x, y], [5, 5]])
+        assert checker.path_is_free([[5, 5], [x, y]])
+    for x, y in ((lo - 1e-6, 5), (hi + 1e-6, 5), (5, lo - 1e-6), (5, hi + 1e-6)):
+        assert not checker.point_is_free((x, y)), (x, y)
+        assert checker.first_collision([[5, 5], [x, y]]).startswith('point 1')
+
+
+def test_the_first_bad_point_is_the_one_named():
+    checker = CollisionChecker(scene())
+    reason = checker.first_collision([[0, 0], [1, 1], [np.nan, 1], [1, np.inf], [1, 1]])
+    assert reason.startswith('point 2 ')
+    reason = checker.first_collision([[0, 0], [11, 1], [12, 1], [1, 1]])
+    assert reason.startswith('point 1 [11, 1]')
+    assert checker.first_collision([[1, 1]]) is None
+    assert checker.first_collision([[3, 3]]).startswith('point 0: point [3, 3] lies inside')
+    # A repeated point inside the box is a collision of its own segment.
+    assert checker.first_collision([[1, 1], [1, 1], [3, 3], [3, 3]]).startswith('segment 1')
+    assert checker.first_collision([[1, 3], [3, 3], [3, 3]]).startswith('segment 0')
+    # Only the repeated point is inside (a small box around it, away from segment 0).
+    small = CollisionChecker(scene(obstacles=((1, [(3, 5), (3.2, 5), (3.2, 5.2), (3, 5.2)]),)))
+    assert small.first_collision([[1, 5.1], [1, 5.1], [3.1, 5.1], [3.1, 5.1]]).startswith(
+        'segment 1')
+    assert small.first_collision([[3.1, 1], [3.1, 1], [3.1, 5.1], [3.1, 5.1]]) \
+        == 'segment 1 ([3.1, 1] -> [3.1, 5.1]) enters obstacle 1'
+    assert small.first_collision([[1, 1], [3.1, 5.1], [3.1, 5.1]]).startswith('segment 0')
+    assert small.first_collision([[1, 1], [1, 1], [3.1, 5.1]]).startswith('segment 1')
+
+
+def test_malformed_points_and_paths_give_a_reason_not_an_exception():
+    checker = CollisionChecker(scene())
+    assert checker.first_collision([[0, 'x']]) == 'path is not an array of numbers'
+    assert checker.first_collision([[0, {}]]) == 'path is not an array of numbers'
+    assert 'not a finite [x, y]' in checker.point_collision([1, 2, 3])
+    assert 'not a finite [x, y]' in checker.point_collision([np.nan, 2])
+    assert 'not a finite [x, y]' in checker.point_collision([1])
+
+
+def test_clearance_and_free_space_of_a_disc_robot():
+    checker = CollisionChecker(scene(radius=0.5))
+    assert checker.clearance((3, 6)) == pytest.approx(1.5)
+    assert checker.clearance((3, 3)) == -0.5
+    expect = shapely.box(0.5, 0.5, 9.5, 9.5).difference(shapely.box(*BOX[0], *BOX[2]).buffer(0.5))
+    assert checker.free_space().symmetric_difference(expect).area < 1e-2
+    point = CollisionChecker(scene())
+    assert point.free_space().area == pytest.approx(100 - 4)
+    assert CollisionChecker(scene(radius=5.0)).free_space().area == 0   # a point of room
+    assert CollisionChecker(scene(radius=5.1)).free_space().is_empty
