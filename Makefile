@@ -12,7 +12,7 @@ ROS_ENV := source $(BIN)/activate && source install/setup.bash
 SOURCES := $(shell find cfs_planner config resource -type f ! -name '*.pyc' ! -path '*/__pycache__/*') \
 	package.xml setup.py setup.cfg
 
-.PHONY: all setup build test demo bench lint clean
+.PHONY: all setup build test demo bench lint clean mutants
 
 all: test
 
@@ -39,7 +39,7 @@ test: install/.built
 	$(ROS_ENV) && python -m pytest
 
 clean:
-	rm -rf build install log out bench-out .pytest_cache .hypothesis
+	rm -rf build install log out bench-out mutants-out .pytest_cache .hypothesis
 
 # The demo: the installed planner_node and scenario_publisher as two processes (see README).
 demo: install/.built
@@ -58,3 +58,24 @@ $(BENCH_STAMP): requirements.txt requirements-test.txt requirements-bench.txt co
 bench: install/.built $(BENCH_STAMP)
 	source $(BENCH_VENV)/bin/activate && source install/setup.bash && \
 		python -m cfs_planner bench --out bench-out $(BENCH_ARGS)
+
+# Mutation testing of the safety-critical code (not in CI; minutes per module): each entry is
+# MODULE[#FUNCTION,...]=TEST_FILE[,...], the tests that must kill its mutants. Reports, one
+# per module with every surviving mutant's diff, and summary.md land in mutants-out/.
+# cosmic-ray lives in its own environment; the tests run in the test environment.
+MUTANTS ?= \
+	cfs_planner/core/collision.py=test/core/test_collision.py \
+	cfs_planner/core/scene.py=test/core/test_scene.py,test/core/test_scene_file.py \
+	cfs_planner/core/planner.py\#Planner.plan,_Loop._iterate,_Loop._ok,_Loop._finish=test/core/test_planner.py,test/core/test_reliability_core.py
+MUTANTS_VENV := .venv-mutants
+MUTANTS_STAMP := $(MUTANTS_VENV)/.installed
+$(MUTANTS_STAMP): requirements-mutants.txt
+	@test -x $(MUTANTS_VENV)/bin/python || $(PYTHON) -m venv $(MUTANTS_VENV)
+	@touch $(MUTANTS_VENV)/COLCON_IGNORE $(MUTANTS_VENV)/AMENT_IGNORE
+	@echo "Installing cosmic-ray into $(MUTANTS_VENV) (first run only)..."
+	$(MUTANTS_VENV)/bin/pip install --disable-pip-version-check --quiet \
+		-r requirements-mutants.txt 2> >(grep -v "^WARNING: Location 'file:" >&2)
+	@touch $@
+mutants: $(STAMP) $(MUTANTS_STAMP)
+	$(MUTANTS_VENV)/bin/python tools/mutants.py --python $(BIN)/python --out mutants-out \
+		$(MUTANTS)

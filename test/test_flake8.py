@@ -6,7 +6,7 @@ import pytest
 @pytest.mark.flake8
 @pytest.mark.linter
 def test_flake8():
-    rc, errors = main_with_errors(argv=['cfs_planner', 'test', 'setup.py'])
+    rc, errors = main_with_errors(argv=['cfs_planner', 'test', 'tools', 'setup.py'])
     assert rc == 0, \
         'Found %d code style errors / warnings:\n' % len(errors) + \
         '\n'.join(errors)

@@ -6,5 +6,5 @@ import pytest
 @pytest.mark.linter
 @pytest.mark.pep257
 def test_pep257():
-    rc = main(argv=['cfs_planner', 'test'])
+    rc = main(argv=['cfs_planner', 'test', 'tools'])
     assert rc == 0, 'Found code style errors / warnings'
