@@ -375,9 +375,11 @@ def raw_rings(draw):
     swaps two neighbours (often not simple), goes back to the last vertex after closing (a
     spike: not simple, a SceneError unless repaired) or puts a NaN in (always a SceneError).
     One draw
-    in ten is pure noise: up to 8 raw coordinates, with NaN, infinities and huge values.
+    in twenty is pure noise: up to 8 raw coordinates, with NaN, infinities and huge values.
     """
-    if draw(st.integers(0, 9)) == 0:
+    # sampled_from, not integers: hypothesis favours constants it finds in the loaded modules'
+    # source (0 among them) for integers, which would make pure noise far more frequent.
+    if draw(st.sampled_from(['star'] * 19 + ['noise'])) == 'noise':
         return 'noise', draw(st.lists(st.tuples(_coordinate, _coordinate), max_size=8))
     n = draw(st.integers(4, 9))
     gaps = np.array(draw(st.lists(st.floats(0.5, 1.0), min_size=n, max_size=n)))
@@ -388,7 +390,7 @@ def raw_rings(draw):
            zip(cx + radii * np.cos(angles), cy + radii * np.sin(angles))]
     if draw(st.booleans()):
         pts.reverse()
-    noise = draw(st.sampled_from(['none'] * 4 + ['repeat', 'collinear', 'swap', 'spike',
+    noise = draw(st.sampled_from(['none'] * 6 + ['repeat', 'collinear', 'swap', 'spike',
                                                  'nan']))
     k = draw(st.integers(0, n - 1))
     if noise == 'repeat':
@@ -409,7 +411,7 @@ def raw_rings(draw):
 RAW_RING_OUTCOMES = {'examples': 0, 'planned': 0, 'scene_error': 0, 'not_ok': 0}
 
 
-@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(raw_rings(), st.booleans())
 def test_raw_vertices_are_an_obstacle_or_a_scene_error_and_ok_paths_avoid_them(ring, repair):
     noise, points = ring
