@@ -169,7 +169,7 @@ def test_segments_clear_agrees_with_shapely_in_batches_and_alone(rows, radius, e
     b = np.array([[x0, y0] if same else [x1, y1] for x0, y0, x1, y1, same in rows])
     a[len(a) // 2] = np.nan if len(a) > 2 else a[len(a) // 2]
     keep = radius + extra
-    expect = []
+    expect = []   # None: on the line between clear and not (either answer is right)
     for p, q in zip(a, b):
         if not np.all(np.isfinite(p)):
             expect.append(False)
@@ -177,17 +177,15 @@ def test_segments_clear_agrees_with_shapely_in_batches_and_alone(rows, radius, e
         seg = shapely.Point(p) if np.array_equal(p, q) else shapely.LineString([p, q])
         if keep > 0:
             d = min(seg.distance(ob.polygon) for ob in sc.obstacles)
-            if abs(d - keep) < 1e-6:
-                return   # on the line between clear and not: either answer is right
-            expect.append(d > keep)
+            expect.append(None if abs(d - keep) < 1e-6 else bool(d > keep))
         else:
             deep = any(seg.intersects(ob.polygon.buffer(-1e-6)) for ob in sc.obstacles)
             touch = any(seg.intersects(ob.polygon.buffer(1e-6)) for ob in sc.obstacles)
-            if touch and not deep:
-                return
-            expect.append(not deep)
-    assert checker.segments_clear(a, b, extra).tolist() == expect
-    for k in range(len(a)):
+            expect.append(None if touch and not deep else not deep)
+    known = [k for k, e in enumerate(expect) if e is not None]
+    got = checker.segments_clear(a, b, extra)
+    assert [bool(got[k]) for k in known] == [expect[k] for k in known]
+    for k in known:
         assert checker.segments_clear(a[k], b[k], extra).tolist() == [expect[k]]
 
 
@@ -260,3 +258,47 @@ def test_clearance_and_free_space_of_a_disc_robot():
     assert point.free_space().area == pytest.approx(100 - 4)
     assert CollisionChecker(scene(radius=5.0)).free_space().area == 0   # a point of room
     assert CollisionChecker(scene(radius=5.1)).free_space().is_empty
+
+
+@pytest.mark.parametrize('batch', [False, True])
+def test_segments_clear_keeps_the_extra_clearance(batch):
+    """Alone (the single-leg shortcut) and in a batch: radius + extra, not the radius only."""
+    def clear(checker, a, b, extra):
+        if batch:   # with a far clear segment in front, so the row index matters too
+            return checker.segments_clear([[9, 9], a], [[9.5, 9.5], b], extra).tolist()[1]
+        return checker.segments_clear([a], [b], extra).tolist()[0]
+    disc = CollisionChecker(scene(radius=0.3))
+    assert not clear(disc, (0, 1.6), (9, 1.6), 0.2)     # 0.4 from the box: < 0.5
+    assert clear(disc, (0, 1.4), (0.5, 1.4), 0.2)       # 0.6 away (and far from the bounds)
+    assert clear(disc, (0, 1.6), (9, 1.6), 0.0)
+    assert not clear(disc, (0, 1.75), (9, 1.75), -0.2)  # a negative extra counts as none
+    point = CollisionChecker(scene())
+    assert not clear(point, (0, 3), (9, 3), 0.0)        # through the box
+    assert clear(point, (0, 2), (9, 2), 0.0)            # along its edge: allowed
+    assert not clear(point, (0, 1.9), (9, 1.9), 0.2)    # 0.1 from it, 0.2 asked
+    assert clear(point, (0, 1.7), (9, 1.7), 0.2)
+    for k in range(4):    # one NaN coordinate, anywhere, makes the leg unusable
+        ends = [0.5, 0.5, 1.0, 1.0]
+        ends[k] = np.nan
+        assert not clear(point, ends[:2], ends[2:], 0.0), k
+
+
+def test_a_point_exactly_at_the_tolerance_outside_the_bounds_still_has_its_segments_checked():
+    """The quick bounds filter and the bounds message must agree to the last float."""
+    t = 1e-9
+    checker = CollisionChecker(scene())
+    for x, y in ((0.0 - t, 5.0), (10.0 + t, 5.0), (5.0, 0.0 - t), (5.0, 10.0 + t)):
+        assert checker.point_is_free((x, y)), (x, y)
+    for end in ((3.0, 0.0 - t), (3.0, 10.0 + t), (3.0, 0.0), (3.0, 10.0)):
+        through = [end, (3.0, 10.0 if end[1] < 5 else 0.0)]   # across the box, vertically
+        assert 'enters obstacle 1' in checker.first_collision(through), end
+    for end in ((0.0 - t, 3.0), (10.0 + t, 3.0), (0.0, 3.0), (10.0, 3.0)):
+        through = [end, (10.0 if end[0] < 5 else 0.0, 3.0)]   # across it, horizontally
+        assert 'enters obstacle 1' in checker.first_collision(through), end
+
+
+def test_free_space_is_empty_when_the_radius_leaves_no_room_in_one_direction():
+    narrow = Scene(Bounds(0, 0, 10, 4), (3, 2), (7, 2), robot_radius=2.5)
+    assert CollisionChecker(narrow).free_space().is_empty
+    wide = Scene(Bounds(0, 0, 4, 10), (2, 3), (2, 7), robot_radius=2.5)
+    assert CollisionChecker(wide).free_space().is_empty

@@ -67,3 +67,116 @@ def test_a_valid_scene_keeps_its_values():
     assert scene.start == (0.0, 0.0) and scene.goal == (10.0, 0.0)
     assert scene.obstacles == (ob,)
     assert scene.replace(goal=(5, 5)).goal == (5.0, 5.0)
+
+
+# ---- the edges the mutation run of scene.py found untested ------------------------------
+
+
+@pytest.mark.parametrize('args', [(0, 10, 20, 5), (10, 0, 5, 20), (0, 2, 1, 2), (3, 0, 3, 1)])
+def test_bounds_need_min_below_max_on_each_axis_and_say_so_exactly(args):
+    lo, hi = f'[{args[0]:g}, {args[1]:g}]', f'[{args[2]:g}, {args[3]:g}]'
+    with pytest.raises(SceneError) as err:
+        Bounds(*args)
+    assert str(err.value) == (f'bounds: min must be below max on both axes, got min {lo} '
+                              f'and max {hi}')
+
+
+def test_bounds_keep_each_value_in_its_place():
+    b = Bounds(1, 2, 3, 4)
+    assert b.as_list() == [1.0, 2.0, 3.0, 4.0]
+    assert (b.min_x, b.min_y, b.max_x, b.max_y) == (1.0, 2.0, 3.0, 4.0)
+    assert b.polygon.bounds == (1.0, 2.0, 3.0, 4.0)
+
+
+@pytest.mark.parametrize('ok, bad', [((1e6, 0.0), (1e6 + 0.5, 0.0)),
+                                     ((0.0, 1e6), (0.0, 1e6 + 0.5)),
+                                     ((-1e6, -1e6), (-1e6, -1e6 - 0.5))])
+def test_coordinates_up_to_a_million_are_accepted_and_none_beyond(ok, bad):
+    bounds = Bounds(-1e6, -1e6, 1e6, 1e6)
+    assert Scene(bounds, ok, (0, 0)).start == ok
+    with pytest.raises(SceneError, match='^start: coordinates beyond ±1e[+]06 are not supported'):
+        Scene(bounds, bad, (0, 0))
+
+
+@pytest.mark.parametrize('value', [None, 3, ['a', 1], [1, 2, 3], [1]])
+def test_a_pose_that_is_not_two_numbers_is_refused(value):
+    with pytest.raises(SceneError, match=r'^start: expected two numbers \[x, y\], got '):
+        Scene(Bounds(0, 0, 10, 6), value, (1, 1))
+
+
+@pytest.mark.parametrize('radius', [None, 'x', [0.1]])
+def test_a_radius_that_is_not_a_number_is_refused(radius):
+    with pytest.raises(SceneError, match='^robot_radius: expected a number, got '):
+        Scene(Bounds(0, 0, 10, 6), (0, 0), (1, 1), robot_radius=radius)
+
+
+def test_a_pose_outside_the_bounds_is_named_with_its_coordinates():
+    with pytest.raises(SceneError) as err:
+        Scene(Bounds(0, 0, 10, 6), (12, 3), (1, 1))
+    assert str(err.value) == 'start: [12, 3] lies outside the bounds [0.0, 0.0, 10.0, 6.0]'
+    with pytest.raises(SceneError) as err:
+        Scene(Bounds(0, 0, 10, 6), (1, 1), (4, -2))
+    assert str(err.value) == 'goal: [4, -2] lies outside the bounds [0.0, 0.0, 10.0, 6.0]'
+
+
+def test_defaults_equality_and_immutability():
+    from dataclasses import FrozenInstanceError
+    ob = make_obstacle(1, SQUARE)
+    scene = Scene(Bounds(0, 0, 10, 6), (0, 0), (1, 1), (ob,))
+    assert scene.robot_radius == 0.0 and scene.frame_id == 'map' and scene.name is None
+    assert not ob.repaired
+    from cfs_planner.core.scene import Obstacle
+    assert not Obstacle(2, shapely.box(0, 0, 1, 1)).repaired
+    assert scene == scene.replace(name='another name')   # the name is no part of the problem
+    for thing, field in ((scene, 'robot_radius'), (ob, 'id'), (scene.bounds, 'min_x')):
+        with pytest.raises(FrozenInstanceError):
+            setattr(thing, field, 1)
+
+
+def test_an_obstacle_built_directly_must_be_a_valid_polygon():
+    from cfs_planner.core.scene import Obstacle
+    with pytest.raises(SceneError, match='obstacle 3: expected a polygon, got Point'):
+        Obstacle(3, shapely.Point(0, 0))
+    spike = shapely.Polygon([(0, 0), (2, 0), (2, 2), (1, 2), (1, 3), (1, 2), (0, 2)])
+    assert not spike.is_valid and spike.area > 0
+    with pytest.raises(SceneError, match='obstacle 3: polygon must be valid'):
+        Obstacle(3, spike)
+    with pytest.raises(SceneError, match='obstacle 3: polygon must be valid'):
+        Obstacle(3, shapely.Polygon())
+
+
+def test_rings_are_the_vertices_without_the_closing_point():
+    ob = make_obstacle(1, SQUARE)
+    rings = ob.rings()
+    assert len(rings) == 1 and rings[0].shape == (4, 2)
+    assert {tuple(p) for p in rings[0]} == {tuple(map(float, p)) for p in SQUARE}
+    bow = make_obstacle(2, [[0, 0], [2, 2], [2, 0], [0, 2]], repair=True)
+    assert bow.polygon.geom_type == 'MultiPolygon'
+    assert sorted(r.shape for r in bow.rings()) == [(3, 2), (3, 2)]
+
+
+@pytest.mark.parametrize('points', [
+    [(0, 0), (2, 0), (2, 2), (0, 2), (2, 0)],      # the last vertex repeats the second
+    [(0, 0), (2, 0), (2, 2), (0, 0), (0, 2)],      # the first vertex again, one before the end
+    [(0, 0), (2, 0), (0, 0), (2, 2), (0, 2)],      # the first vertex again, mid-ring
+])
+def test_only_repeated_neighbours_and_the_closing_point_are_dropped(points):
+    with pytest.raises(SceneError, match='not simple'):
+        make_obstacle(1, points)
+
+
+@pytest.mark.parametrize('points, ok', [
+    ([(0, 0), (10, 0), (5, 1e-12)], False),    # area 5e-12 against a noise of 1e-10
+    ([(0, 0), (10, 0), (5, 1e-11)], False),    # 5e-11: still below
+    ([(0, 0), (10, 0), (5, 1e-10)], True),     # 5e-10: above
+    ([(0, 0), (1e-3, 0), (5e-4, 1e-9)], True),  # tiny, 5e-13 against a noise of 1e-18
+    ([(1000, 0), (1001, 0), (1001, 1e-6), (1000, 1e-6)], True),   # far from the origin
+    ([(0, 1000), (1e-6, 1000), (1e-6, 1001), (0, 1001)], True),
+])
+def test_zero_area_is_judged_against_the_obstacle_s_own_extent(points, ok):
+    """The noise floor is 1e-12 times the squared extent of the polygon, wherever it lies."""
+    if ok:
+        assert make_obstacle(1, points).polygon.area > 0
+    else:
+        with pytest.raises(SceneError, match='zero area'):
+            make_obstacle(1, points)
