@@ -174,15 +174,14 @@ def main(argv=None):
     for marker in ('AMENT_IGNORE', 'COLCON_IGNORE'):   # keep colcon and the linters out
         (out / marker).touch()
     python = str(pathlib.Path(args.python).absolute())
-    rows = [run_module(s, out, python, args.timeout) for s in specs]
     table = ['| module | mutants | killed | timeout | incompetent | survived | report |',
              '|---|---|---|---|---|---|---|']
-    for module, c, path in rows:
+    for spec in specs:   # the summary grows module by module (a long run can be read early)
+        module, c, path = run_module(spec, out, python, args.timeout)
         table.append(f'| {module} | {sum(c.values())} | {c["killed"]} | {c["timeout"]} | '
                      f'{c["incompetent"]} | {c["survived"]} | {path.name} |')
-    text = '\n'.join(table) + '\n'
-    (out / 'summary.md').write_text(text)
-    print(text)
+        (out / 'summary.md').write_text('\n'.join(table) + '\n')
+    print('\n'.join(table))
     return 0
 
 

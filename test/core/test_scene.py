@@ -180,3 +180,15 @@ def test_zero_area_is_judged_against_the_obstacle_s_own_extent(points, ok):
     else:
         with pytest.raises(SceneError, match='zero area'):
             make_obstacle(1, points)
+
+
+def test_a_repaired_ring_whose_parts_are_slivers_has_zero_area():
+    # Its hull (2e-10) passes the collinear check; the bow tie's two lobes hold 5e-11.
+    with pytest.raises(SceneError, match='obstacle 1: polygon has zero area .its parts cancel'):
+        make_obstacle(1, [(0, 0), (10, 2e-11), (10, 0), (0, 2e-11)], repair=True)
+
+
+@pytest.mark.parametrize('oid', [None, 'x', [1]])
+def test_an_obstacle_id_that_is_not_an_integer_is_refused(oid):
+    with pytest.raises(SceneError, match='^obstacle id must be an integer, got '):
+        make_obstacle(oid, SQUARE)
