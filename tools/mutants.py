@@ -159,6 +159,7 @@ def report(session, path, module, names, tests):
 
 
 def main(argv=None):
+    """Run every module's session, then print the summary table."""
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('specs', nargs='+', help='MODULE[#NAME,...]=TEST[,TEST...]')
     parser.add_argument('--out', default='mutants-out', help='work and report folder')
