@@ -76,6 +76,7 @@ $(MUTANTS_STAMP): requirements-mutants.txt
 	$(MUTANTS_VENV)/bin/pip install --disable-pip-version-check --quiet \
 		-r requirements-mutants.txt 2> >(grep -v "^WARNING: Location 'file:" >&2)
 	@touch $@
-mutants: $(STAMP) $(MUTANTS_STAMP)
-	$(MUTANTS_VENV)/bin/python tools/mutants.py --python $(BIN)/python --out mutants-out \
-		$(MUTANTS)
+# The ROS environment too, for node modules' tests; the copy's own package comes first.
+mutants: install/.built $(MUTANTS_STAMP)
+	$(ROS_ENV) && $(MUTANTS_VENV)/bin/python tools/mutants.py --python $(BIN)/python \
+		--out mutants-out $(MUTANTS)
