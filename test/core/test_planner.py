@@ -62,7 +62,8 @@ def test_seed_scene_polygon_model(seed):
     assert SEED_OPTIMUM - 1e-6 <= result.length <= 1.01 * SEED_OPTIMUM
     assert result.converged and result.iterations == len(result.costs) >= 1
     assert result.time_s > 0 and result.initial_path is not None
-    assert 'global' in result.reason
+    assert result.reason.startswith('Planned from the global search in ')
+    assert result.reason.endswith(' iterations: the cost stopped decreasing.')
 
 
 def test_seed_scene_circle_model(seed):
@@ -92,7 +93,9 @@ def test_seed_faithful_configuration_converges_like_the_seed(seed, n):
     assert result.path.shape == (n + 2, 2)
     assert result.length < 1.15 * SEED_OPTIMUM
     if n == 50:  # the seed's point-wise sets already give a free path
-        assert result.iterations <= 15 and 'point-wise' in result.reason
+        assert result.iterations <= 15 and result.converged
+        assert result.reason.endswith(
+            'the cost stopped decreasing (point-wise sets, as in the seed).')
 
 
 @pytest.mark.parametrize('name, model, status', [
@@ -109,7 +112,8 @@ def test_a_trapped_straight_line_is_not_converged_never_solver_failed(name, mode
         assert_collision_free(scene, result.path)
         assert result.iterations < 15 and result.converged
     else:   # the circle model's 15 iterations end inside an obstacle: refused, no path
-        assert result.path.shape == (0, 2) and result.iterations == 15
+        assert result.path.shape == (0, 2) and result.iterations == 15 and not result.converged
+        assert 'the last iterate fails the exact check: segment ' in result.reason
         assert 'iteration limit (15)' in result.reason and 'exact check' in result.reason
 
 
@@ -245,7 +249,30 @@ def test_enclosed_goal_has_no_path():
     scene = Scene(Bounds(0, 0, 10, 6), (1, 3), (7.5, 3), tuple(walls))
     result = plan(scene)
     assert result.status is Status.NO_PATH
-    assert result.path.shape == (0, 2) and result.reason
+    assert result.path.shape == (0, 2)
+    # Provably so: no straight-line attempt after the search.
+    assert result.reason.endswith('(obstacles grown by the robot radius cut them apart).')
+
+
+def _wall_with_a_gap(gap):
+    lo = box(1, 4, 0, 5, 3 - gap / 2)
+    hi = box(2, 4, 3 + gap / 2, 5, 6)
+    return Scene(Bounds(0, 0, 10, 6), (1.0, 3.0), (9.0, 3.0), (lo, hi), robot_radius=0.2)
+
+
+def test_a_gap_just_wider_than_the_robot_is_found_by_the_straight_fallback():
+    # 0.404 for a robot of width 0.4: the search (radius + 0.003 each side) finds no way,
+    # the straight line through the gap does.
+    result = plan(_wall_with_a_gap(0.404))
+    assert result.status is Status.OK, result.reason
+    assert_collision_free(_wall_with_a_gap(0.404), result.path)
+    assert result.reason.startswith('Planned from the straight line')
+    assert result.reason.endswith('The global search found no path with its extra '
+                                  'clearance; the straight initialisation did.')
+    # 0.399: the grown walls meet, provably no path.
+    result = plan(_wall_with_a_gap(0.399))
+    assert result.status is Status.NO_PATH and result.path.shape == (0, 2)
+    assert result.reason.endswith('(obstacles grown by the robot radius cut them apart).')
 
 
 def test_injected_solver_failure_gives_solver_failed(seed, monkeypatch):
@@ -279,11 +306,74 @@ def test_a_colliding_qp_solution_is_never_returned_as_ok(seed, monkeypatch):
         return qp.QPSolution(x, 'solved', True, 0.0, 1)
     monkeypatch.setattr(qp.PathQP, 'solve', liar)
     result = plan(seed, PlannerConfig(max_iterations=3))
-    if result.ok:
-        assert_collision_free(seed, result.path)
-        assert 'iteration 0' in result.reason      # the (collision-free) initial path
-    else:
-        assert result.status is Status.NOT_CONVERGED
+    # The lies collide and stop moving: the loop runs to its limit and falls back on the
+    # (collision-free) initial path, iteration 0.
+    assert result.status is Status.OK and not result.converged, result.reason
+    assert_collision_free(seed, result.path)
+    assert 'iteration limit (3)' in result.reason and 'Returned iteration 0' in result.reason
+    np.testing.assert_array_equal(result.path, result.initial_path)
+
+
+def _scripted(monkeypatch, seed, interiors, **config):
+    """Plan the seed scene with a QP that returns the given interior points, in turn."""
+    calls = []
+
+    def solve(self, ref, halfplanes, delta, soft_above=0.0):
+        calls.append(1)
+        return qp.QPSolution(np.array(interiors[len(calls) - 1]), 'solved', True, 0.0, 1)
+    monkeypatch.setattr(qp.PathQP, 'solve', solve)
+    return plan(seed, PlannerConfig(num_waypoints=len(interiors[0]), **config))
+
+
+def _along_the_floor(n, wobble):
+    """Interior points on y = 0 (free: it only touches obstacle 1's bottom edge)."""
+    t = np.linspace(0.0, 1.0, n + 2)[1:-1]
+    x = 10.0 * t + wobble * np.sin(3.0 * np.pi * t)
+    return np.c_[x, np.zeros(n)]
+
+
+def test_after_the_limit_the_cheapest_free_iterate_is_returned(seed, monkeypatch):
+    """The last iterate collides: of the others, the lowest cost wins (not the first)."""
+    n = 20
+    wide, narrow = _along_the_floor(n, 0.3), _along_the_floor(n, 0.1)
+    through = np.c_[np.linspace(0.5, 9.5, n), np.full(n, 1.5)]   # across obstacles 1, 3, 4
+    result = _scripted(monkeypatch, seed, [wide, narrow, through], max_iterations=3,
+                       tolerance=0.0)
+    assert result.status is Status.OK and not result.converged, result.reason
+    assert result.iterations == 3
+    assert 'Returned iteration 2, the best collision-free one' in result.reason
+    np.testing.assert_allclose(result.path[1:-1], narrow)
+    assert_collision_free(seed, result.path)
+    # The same with the cheaper iterate first: still the cheapest, now iteration 1.
+    result = _scripted(monkeypatch, seed, [narrow, wide, through], max_iterations=3,
+                       tolerance=0.0)
+    assert 'Returned iteration 1, the best collision-free one' in result.reason
+    np.testing.assert_allclose(result.path[1:-1], narrow)
+
+
+def test_after_the_limit_a_free_last_iterate_is_returned_as_it_is(seed, monkeypatch):
+    n = 20
+    result = _scripted(monkeypatch, seed, [_along_the_floor(n, 0.1), _along_the_floor(n, 0.3)],
+                       max_iterations=2, tolerance=0.0)
+    assert result.status is Status.OK and not result.converged, result.reason
+    assert 'Returned iteration' not in result.reason     # the last one, though dearer
+    np.testing.assert_allclose(result.path[1:-1], _along_the_floor(n, 0.3))
+
+
+def test_a_run_that_ends_in_collision_is_not_converged_and_names_the_collision(
+        seed, monkeypatch):
+    n = 20
+    through = np.c_[np.linspace(0.5, 9.5, n), np.full(n, 1.5)]
+    # An initial path through the obstacles too, so no iterate is free.
+    monkeypatch.setattr(planner.Planner, '_initial_path',
+                        lambda self, scene, model, checker, warm: (
+                            np.vstack([scene.start, through, scene.goal]), 'global search'))
+    result = _scripted(monkeypatch, seed, [through + [0.0, 0.01], through],
+                       max_iterations=2, tolerance=0.0)
+    assert result.status is Status.NOT_CONVERGED and not result.converged
+    assert result.path.shape == (0, 2)
+    assert result.reason.endswith('the last iterate fails the exact check: segment 4 '
+                                  '([1.92105, 1.5] -> [2.39474, 1.5]) enters obstacle 1.')
 
 
 def test_iteration_limit_and_tolerance(seed):
@@ -450,3 +540,14 @@ def test_clear_caches_forgets_every_obstacle_cache_and_plans_the_same_again(seed
     assert all(len(cache) == 0 for cache in held)
     again = plan(seed)
     assert again.ok and np.array_equal(again.path, first.path)
+
+
+def test_points_that_stop_moving_end_the_loop_even_when_the_cost_still_changes(
+        seed, monkeypatch):
+    """With tolerance 0 only the move rule can stop: 5e-7 m is below 1e-7 of the 10 m scene."""
+    first = _along_the_floor(20, 0.1)
+    result = _scripted(monkeypatch, seed, [first, first + [5e-7, 0.0]], max_iterations=5,
+                       tolerance=0.0)
+    assert result.status is Status.OK and result.converged, result.reason
+    assert result.iterations == 2
+    assert result.reason.endswith('in 2 iterations: the points stopped moving.')
