@@ -177,7 +177,11 @@ class _Loop:
         self.n = n
         spacing = max(path_length(init) / (n + 1), 1e-3 * self.scale)
         self.spacing = spacing
+        # The length weights need a reference that is already out of the pieces (the
+        # search's path, a warm start); from the straight line the seed's squared lengths
+        # lead the way out, and the weights take over once a step needed no slack.
         self.length_objective = config.objective == 'length'
+        self.weighted = self.length_objective and how != 'straight line'
         factor = TRUST_SPACINGS_STRAIGHT if how == 'straight line' else TRUST_SPACINGS
         self.delta = factor * spacing
         self.qp_settings = qp_settings
@@ -262,7 +266,7 @@ class _Loop:
         moving, the QP's length term has the gradient of the path length itself, so the
         loop shortens the path instead of evening out its spacing.
         """
-        if not self.length_objective:
+        if not self.weighted:
             return None
         size = np.hypot(*np.diff(ref, axis=0).T)
         return self.spacing / np.maximum(size, MIN_WEIGHTED_SPACING * self.spacing)
@@ -270,7 +274,7 @@ class _Loop:
     def _cost(self, path) -> float:
         """Return the objective the loop descends on (without the reference term)."""
         a, c = self.config.weight_length, self.config.weight_smoothness
-        if not self.length_objective:
+        if not self.weighted:
             return path_objective(path, path, a, 0.0, c)
         return a * self.spacing * path_length(path) + path_objective(path, path, 0.0, 0.0, c)
 
@@ -320,6 +324,12 @@ class _Loop:
                     reason=f'The QP solver failed at iteration {iterations} '
                            f'(OSQP status: {sol.status}).', initial_path=self.init)
             new = np.vstack([start[None, :], sol.x, goal[None, :]])
+            if self.length_objective and not self.weighted and not sol.soft \
+                    and not self.pointwise:
+                # Out of the pieces: from here on the loop shortens the path, and its
+                # costs are counted the new way (the last one again, for the stop rule).
+                self.weighted = True
+                prev_cost = self._cost(ref)
             cost = self._cost(new)
             costs.append(cost)
             moved = float(np.max(np.abs(new - ref)))
@@ -357,7 +367,8 @@ class _Loop:
         """Return the best iterate that passes the exact check, after a limit stopped the loop."""
         first_problem = None
         last = candidates[-1]
-        order = [last] + sorted(candidates[:-1], key=lambda e: (e[0], -e[1]))
+        # Costs counted the same way for all (the loop may have switched to the lengths).
+        order = [last] + sorted(candidates[:-1], key=lambda e: (self._cost(e[2]), -e[1]))
         for cost, it, path in order:
             problem = self.checker.first_collision(path)
             if problem is None:
