@@ -45,7 +45,8 @@ BENCH_ONLY = {'cvxpy': 'cvxpy', 'extremitypathfinder': 'extremitypathfinder',
 
 def third_party_imports(folder):
     """Return {top-level module: first file importing it} over ``folder``'s Python files."""
-    local = {'cfs_planner', 'ros_fixtures'}
+    # The package, and the tests' own helper modules (ros_fixtures, path_oracle, ...).
+    local = {'cfs_planner'} | {p.stem for p in (REPO / 'test').rglob('*.py')}
     found = {}
     for path in sorted((REPO / folder).rglob('*.py')):
         for node in ast.walk(ast.parse(path.read_text(), str(path))):

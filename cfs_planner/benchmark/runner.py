@@ -13,9 +13,11 @@ import sys
 import time
 from typing import Callable, Dict, List, Optional, Sequence
 
-from cfs_planner.benchmark.baselines import (ExactVisibility, Method, MethodResult, SeedCvxpy,
-                                             Slsqp)
+from cfs_planner.benchmark.baselines import Method, MethodResult
+from cfs_planner.benchmark.exact_vg import ExactVisibility
 from cfs_planner.benchmark.scenes import BenchScene
+from cfs_planner.benchmark.seed_cvxpy import SeedCvxpy
+from cfs_planner.benchmark.slsqp import Slsqp
 from cfs_planner.core.collision import CollisionChecker
 from cfs_planner.core.config import PlannerConfig
 import numpy as np
