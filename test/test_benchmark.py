@@ -2,6 +2,7 @@
 import argparse
 import importlib.util
 import json
+import os
 
 from cfs_planner.benchmark import add_arguments, run
 from cfs_planner.benchmark import report
@@ -95,3 +96,16 @@ def test_first_plan_target_takes_the_worst_scene_and_fails_on_a_failed_plan():
     item = next(t for t in report.targets([], [], {}, None, {}, failed)
                 if t['target'].startswith('default: first plan'))
     assert item['met'] is False and 'FAILED' in item['measured']
+
+
+def test_the_seed_scene_is_counted_in_solves_of_its_own_problem():
+    from cfs_planner.benchmark import solve_units
+    from cfs_planner.benchmark.scenes import default_scene_dir
+    units = solve_units.measure(os.path.join(default_scene_dir(), 'seed.yaml'), repeats=3)
+    assert units['solve_s'] > 0 and units['replan_s'] > 0 and units['command_line_s'] > 0
+    # a replan solves that very problem at least once, so it costs at least about one
+    assert units['replan_solves'] > 0.5
+    assert units['replan_solves'] == units['replan_s'] / units['solve_s']
+    rows = solve_units.targets({**units, 'replan_solves': 4.9, 'command_line_solves': 10.1})
+    assert [r['met'] for r in rows] == [True, False]
+    assert solve_units.targets(None) == []

@@ -14,7 +14,7 @@ import os
 import sys
 import time
 
-from cfs_planner.benchmark import writeup
+from cfs_planner.benchmark import solve_units, writeup
 
 __all__ = ['add_arguments', 'run']
 
@@ -174,6 +174,8 @@ def run(args: argparse.Namespace) -> int:
     kinds_present = list(dict.fromkeys(s.kind for s in suite))
     rows = report.aggregate(records, refs, [m.name for m in methods], kinds_present)
     target_items = report.targets(records, rows, refs, seed_replan, available, large_first)
+    units = _solve_units(suite, progress)
+    target_items += solve_units.targets(units)
     target_items += maps_run.target_items(maps)
     machine = report.machine_info()
     machine['load_average_start'] = load_start
@@ -207,7 +209,8 @@ def run(args: argparse.Namespace) -> int:
                     'robot_radius': s.scene.robot_radius,
                     'obstacles': len(s.scene.obstacles)} for s in suite],
         'records': records, 'references': refs, 'summary': rows, 'targets': target_items,
-        'seed_replan': seed_replan, 'large_first_plans': large_first, 'scaling': scaling,
+        'seed_replan': seed_replan, 'solve_units': units,
+        'large_first_plans': large_first, 'scaling': scaling,
         'node_latency': node, 'plots': files, 'maps': maps_run.document(maps),
     }
     report.write_json(os.path.join(out_dir, 'results.json'), report.sanitize(document))
@@ -227,6 +230,18 @@ def _quiet_gc():
     import gc
     gc.collect()
     gc.freeze()
+
+
+def _solve_units(suite, progress):
+    """Count the seed scene's replan and command-line plan in OSQP solves (None without)."""
+    from cfs_planner.benchmark.scenes import default_scene_dir
+    if not any(s.kind == 'seed' for s in suite):
+        return None
+    _quiet_gc()
+    units = solve_units.measure(os.path.join(default_scene_dir(), 'seed.yaml'))
+    progress.note(f'seed scene in OSQP solves: replan {units["replan_solves"]:.1f}, command '
+                  f'line {units["command_line_solves"]:.1f}')
+    return units
 
 
 def _seed_replan(suite, settings, progress):

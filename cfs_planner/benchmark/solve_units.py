@@ -1,0 +1,79 @@
+"""
+The seed scene's plans counted in OSQP solves: issue 12's machine-independent unit.
+
+One unit is one solve of the 50-waypoint problem of the seed scene, captured from the
+planner's own first iteration and solved again from the same start (a fresh warm start,
+zero multipliers). A replan and a plan through the command line (the scene file read and
+every cache cleared, as a new process would find them) are timed in the same run and
+divided by it, so the counts hold when the machine's speed does not.
+"""
+import os
+import time
+from typing import Dict
+
+import numpy as np
+
+REPLAN_GOAL = 5.0      # solves
+COMMAND_LINE_GOAL = 10.0
+
+
+def measure(scene_path: str, repeats: int = 30) -> Dict:
+    """Return the solve's time and the replan and command-line plan in solves."""
+    from cfs_planner.core import qp
+    from cfs_planner.core.cache import clear_caches
+    from cfs_planner.core.planner import plan
+    from cfs_planner.core.scene_file import load_scene
+    scene = load_scene(scene_path)
+    captured = []
+    real = qp.PathQP.solve
+
+    def capture(self, ref, halfplanes, delta, soft_above=0.0):
+        captured.append((self, np.array(ref, copy=True), halfplanes, delta, soft_above))
+        return real(self, ref, halfplanes, delta, soft_above=soft_above)
+
+    qp.PathQP.solve = capture
+    try:
+        plan(scene)
+    finally:
+        qp.PathQP.solve = real
+    problem, ref, halfplanes, delta, soft_above = captured[0]
+    solves = []
+    for _ in range(repeats):
+        problem._fresh = True    # a new plan's warm start, as the planner's first solve has
+        t0 = time.perf_counter()
+        problem.solve(ref, halfplanes, delta, soft_above=soft_above)
+        solves.append(time.perf_counter() - t0)
+    one = float(np.median(solves))
+    replans = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        plan(scene)
+        replans.append(time.perf_counter() - t0)
+    command_line = []
+    for _ in range(max(5, repeats // 3)):
+        clear_caches()
+        qp.POOL.clear()
+        t0 = time.perf_counter()
+        plan(load_scene(scene_path))
+        command_line.append(time.perf_counter() - t0)
+    replan, cli = float(np.median(replans)), float(np.median(command_line))
+    return {'scene': os.path.basename(scene_path), 'solve_s': one, 'replan_s': replan,
+            'command_line_s': cli, 'replan_solves': replan / one,
+            'command_line_solves': cli / one}
+
+
+def targets(units: Dict) -> list:
+    """Issue 12's two seed-scene targets, as the benchmark's target rows."""
+    if not units:
+        return []
+    return [
+        {'target': 'seed scene, 50 waypoints: a replan in OSQP solves of that problem',
+         'goal': f'<= {REPLAN_GOAL:g}',
+         'measured': f'{units["replan_solves"]:.1f} ({1e3 * units["replan_s"]:.2f} ms; one '
+                     f'solve {1e3 * units["solve_s"]:.3f} ms)',
+         'met': units['replan_solves'] <= REPLAN_GOAL},
+        {'target': 'seed scene, 50 waypoints: a command-line plan (file read, caches cold) in '
+                   'solves', 'goal': f'<= {COMMAND_LINE_GOAL:g}',
+         'measured': f'{units["command_line_solves"]:.1f} '
+                     f'({1e3 * units["command_line_s"]:.2f} ms)',
+         'met': units['command_line_solves'] <= COMMAND_LINE_GOAL}]
