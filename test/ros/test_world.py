@@ -5,6 +5,7 @@ Coalescing of bursts, the goal that supersedes a running plan, the obstacle that
 during a plan, the withdrawal of a published plan (with the robot's radius), and the
 static layers. The oracle for "crosses" is shapely in the test, not the package's checker.
 """
+import dataclasses
 import subprocess
 import sys
 import time
@@ -12,7 +13,7 @@ import time
 from cfs_planner.core.scene import make_obstacle
 from cfs_planner.ros.parameters import build_settings, PARAMETERS
 from cfs_planner.ros.planning import run_plan
-from cfs_planner.ros.world import IdTaken, NotReady, SCENE_LAYER, World
+from cfs_planner.ros.world import IdTaken, NotReady, SCENE_LAYER, SETTLE_SLACK_NS, World
 import numpy as np
 import pytest
 import shapely
@@ -204,7 +205,7 @@ def test_a_published_plan_that_a_new_obstacle_crosses_is_withdrawn_once():
     w.put_obstacle(blocker)
     reason = w.withdrawal()
     assert reason is not None and 'obstacle 3' in reason
-    assert len(w.published) == 0
+    assert w.published.shape == (0, 2), 'an empty path of (x, y) poses'
     assert w.withdrawal() is None, 'nothing left to withdraw'
 
 
@@ -310,3 +311,125 @@ def test_a_map_layer_sets_the_region_keeps_clear_of_topic_ids_and_is_taken_once(
     snap = w.snapshot()
     assert snap.bounds == w.bounds and len(snap.obstacles) == 1 + len(ids)
     assert w.set_map(None) and w.bounds.as_list() == [0.0, 0.0, 10.0, 6.0]
+
+
+def layer_of(grid_origin=(-5.0, -2.0)):
+    from cfs_planner.core.maps.grid import GridMap
+    from cfs_planner.core.maps.layer import convert
+    data = np.zeros((20, 40), dtype=np.int8)
+    data[5:15, 10:12] = 100
+    return convert(GridMap(data, 0.5, grid_origin))
+
+
+def test_a_scene_files_map_is_held_from_the_start_and_goes_with_the_file():
+    # What a scene file with a map: line gives (build_settings reads it into scene_map).
+    plain = settings()
+    file_map = layer_of()
+    with_map = dataclasses.replace(plain, scene_map=file_map)
+    w = World(with_map, FakeClock())
+    assert w.map_layer is file_map and len(w.layer('map')) == len(file_map.obstacles(0))
+    assert w.bounds == with_map.bounds
+    w.apply_settings(plain)              # a scene file without a map
+    assert w.map_layer is None and w.layer('map') == ()
+    w.apply_settings(with_map)           # the file with the map again
+    assert w.map_layer is file_map and w.layer('map')
+
+
+def test_a_map_from_the_topic_stays_when_the_scene_files_map_goes():
+    plain = settings()
+    with_map = dataclasses.replace(plain, scene_map=layer_of())
+    w = World(with_map, FakeClock())
+    topic_map = layer_of((-4.0, -2.0))
+    assert w.set_map(topic_map)
+    w.apply_settings(plain)
+    assert w.map_layer is topic_map, "not the old file's map: it stays"
+
+
+def test_each_change_calls_for_a_plan_and_counts_once():
+    clock = FakeClock()
+    w = world(clock)
+    assert w.planned and w.version == 0, 'a new world has nothing to plan'
+    assert w.set_start((1.0, 3.0)) and w.start == (1.0, 3.0)
+    assert not w.ready()
+    clock.advance(60)
+    assert not w.due(), 'settled, but no goal yet'
+    assert w.set_goal((9.0, 2.0)) and w.goal == (9.0, 2.0) and w.ready()
+    assert w.put_obstacle(box(1, 4, 1, 5, 2)) and w.put_obstacle(box(2, 4, 3, 5, 4))
+    assert w.obstacle_count() == 2
+    assert w.remove_obstacle(1) and sorted(w.obstacles) == [2]
+    clock.advance(5)
+    assert w.request_plan()
+    assert w.version == 6 and not w.planned
+    snap = w.snapshot()
+    assert snap.start == (1.0, 3.0) and snap.goal == (9.0, 2.0)
+    assert snap.changed_ns == clock.now, 'the time of the last change it accounts for'
+    assert w.planned
+    assert w.clear_obstacles() == 1 and not w.planned, 'clearing is a change'
+    w.snapshot()
+    assert w.clear_obstacles() == 0 and w.planned, 'clearing nothing is none'
+
+
+def test_obstacle_count_adds_the_static_layers_and_the_topic_obstacles():
+    w = world()
+    w.set_layer('map', (box(500, 8, 1, 9, 2), box(501, 8, 3, 9, 4)))
+    w.put_obstacle(box(1, 1, 1, 2, 2))
+    assert w.obstacle_count() == 3
+
+
+def test_the_wake_timer_may_fire_up_to_the_slack_before_the_quiet_period():
+    clock = FakeClock()
+    w = world(clock)
+    w.set_start((1.0, 1.0))
+    w.set_goal((9.0, 5.0))
+    clock.now += 50 * MS - SETTLE_SLACK_NS - 1
+    assert not w.due()
+    clock.now += 1
+    assert w.due(), 'within the slack of the quiet period'
+
+
+def test_the_quiet_period_is_counted_in_nanoseconds_of_the_node_clock():
+    clock = FakeClock()
+    w = world(clock, plan_quiet_period=1.5)
+    w.set_start((1.0, 1.0))
+    assert w.quiet_left_ns() == 1_500_000_000
+    clock.advance(1000)
+    assert w.quiet_left_ns() == 500_000_000
+
+
+def test_a_query_plans_from_the_given_start_or_the_pose_and_is_never_published():
+    w = world()
+    with pytest.raises(NotReady, match='no start'):
+        w.query(None, (9.0, 5.0))
+    q = w.query((2.0, 1.0), (9.0, 5.0))        # no current pose needed
+    assert q.start == (2.0, 1.0) and q.goal == (9.0, 5.0)
+    assert not w.finish(q, line(q.start, q.goal)).publish, 'a GetPlan answer, before a goal'
+    w.set_start((1.0, 3.0))
+    assert w.query(None, (9.0, 5.0)).start == (1.0, 3.0)
+    assert w.query((2.0, 1.0), (9.0, 5.0)).start == (2.0, 1.0)
+    w.set_goal((8.0, 3.0))
+    q = w.query(None, (9.0, 5.0))
+    assert not w.finish(q, line(q.start, q.goal)).publish, 'a GetPlan answer, with a goal'
+    assert len(w.published) == 0 and not w.planned
+
+
+def test_the_next_plan_warm_starts_from_the_published_path_not_from_a_failure():
+    w, path, _ = published_world()
+    w.request_plan()
+    snap = w.snapshot()
+    assert np.array_equal(snap.warm_start, path)
+    assert w.finish(snap, np.zeros((0, 2))).publish, 'a failure goes out as an empty path'
+    w.request_plan()
+    assert np.array_equal(w.snapshot().warm_start, path)
+
+
+def test_a_failed_plan_goes_out_although_an_obstacle_arrived_and_has_nothing_to_withdraw():
+    w = world()
+    assert w.published.shape == (0, 2)
+    w.set_start((1.0, 3.0))
+    w.set_goal((9.0, 3.0))
+    snap = w.snapshot()
+    w.put_obstacle(box(3, 4.5, 2.5, 5.5, 3.5))     # during the plan that fails
+    assert w.finish(snap, np.zeros((0, 2))).publish
+    assert not w.planned, 'its replan is due'
+    w.put_obstacle(box(4, 6.5, 2.5, 7.5, 3.5))
+    assert w.withdrawal() is None, 'an empty plan has nothing to withdraw'
