@@ -259,12 +259,6 @@ class World:
             self._touch()
             return taken
 
-    def request_plan(self) -> bool:
-        """Record a change that calls for a plan without changing anything held."""
-        with self._lock:
-            self._touch()
-            return True
-
     # ---- when to plan -----------------------------------------------------------------
 
     def ready(self) -> bool:

@@ -358,7 +358,7 @@ def test_each_change_calls_for_a_plan_and_counts_once():
     assert w.obstacle_count() == 2
     assert w.remove_obstacle(1) and sorted(w.obstacles) == [2]
     clock.advance(5)
-    assert w.request_plan()
+    assert w.set_start((1.0, 3.0)), 'the same pose again is news too (the robot is there)'
     assert w.version == 6 and not w.planned
     snap = w.snapshot()
     assert snap.start == (1.0, 3.0) and snap.goal == (9.0, 2.0)
@@ -414,11 +414,9 @@ def test_a_query_plans_from_the_given_start_or_the_pose_and_is_never_published()
 
 def test_the_next_plan_warm_starts_from_the_published_path_not_from_a_failure():
     w, path, _ = published_world()
-    w.request_plan()
     snap = w.snapshot()
     assert np.array_equal(snap.warm_start, path)
     assert w.finish(snap, np.zeros((0, 2))).publish, 'a failure goes out as an empty path'
-    w.request_plan()
     assert np.array_equal(w.snapshot().warm_start, path)
 
 
