@@ -10,7 +10,7 @@ bytes mean an equal obstacle.
 """
 from collections import OrderedDict
 import threading
-from typing import Callable, Hashable, List
+from typing import Callable, Hashable, List, Sequence
 
 from cfs_planner.core.geometry.polygon import object_array
 import shapely
@@ -83,6 +83,21 @@ class BoundedCache:
         """Return a snapshot of the ``(key, value)`` pairs, least recently used first."""
         with self._lock:
             return list(self._data.items())
+
+    def get_or_build_many(self, keys, build: Callable[[List[int]], Sequence]) -> List:
+        """
+        Return the values of ``keys``, building the missing ones in one call.
+
+        ``build`` gets the positions (in ``keys``) of the missing values and returns them in
+        that order; they are stored. Two lock acquisitions, whatever the number of keys.
+        """
+        values = self.get_many(keys)
+        missing = [i for i, value in enumerate(values) if value is None]
+        if missing:
+            for i, value in zip(missing, build(missing)):
+                values[i] = value
+            self.put_many((keys[i], values[i]) for i in missing)
+        return values
 
     def clear(self) -> None:
         """Forget every entry."""

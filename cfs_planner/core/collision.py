@@ -38,14 +38,9 @@ def _tiles(polygons: np.ndarray):
     big = np.flatnonzero(counts > TILE_VERTICES)
     if not big.size:
         return polygons, np.arange(len(polygons))
-    keys = wkb_keys(polygons[big])
-    cached = _tile_cache.get_many(keys)
-    made = []
-    for i, k in enumerate(big):
-        if cached[i] is None:
-            cached[i] = tiles(polygons[k:k + 1], TILE_VERTICES)[0]
-            made.append((keys[i], cached[i]))
-    _tile_cache.put_many(made)
+    cached = _tile_cache.get_or_build_many(
+        wkb_keys(polygons[big]),
+        lambda missing: [tiles(polygons[big[i]:big[i] + 1], TILE_VERTICES)[0] for i in missing])
     tiled = dict(zip(big.tolist(), cached))
     parts, owner = [], []
     for k, poly in enumerate(polygons):
@@ -63,22 +58,10 @@ def _shrunk(polygons: np.ndarray) -> np.ndarray:
     """Return the polygons shrunk by TOLERANCE, cached per geometry (replans reuse them)."""
     if not len(polygons):
         return polygons
-    keys = wkb_keys(polygons)
-    out = np.empty(len(polygons), dtype=object)
-    missing = []
-    for k, key in enumerate(keys):
-        geom = _shrunk_cache.get(key)
-        if geom is None:
-            missing.append(k)
-        else:
-            out[k] = geom
-    if missing:
-        made = shapely.buffer(polygons[missing], -TOLERANCE, join_style='mitre',
-                              mitre_limit=10.0)
-        for k, geom in zip(missing, made):
-            out[k] = geom
-            _shrunk_cache.put(keys[k], geom)
-    return out
+    return object_array(_shrunk_cache.get_or_build_many(
+        wkb_keys(polygons),
+        lambda missing: shapely.buffer(polygons[missing], -TOLERANCE, join_style='mitre',
+                                       mitre_limit=10.0)))
 
 
 class CollisionChecker:

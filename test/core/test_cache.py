@@ -44,3 +44,18 @@ def test_wkb_keys_are_the_geometries_wkb_and_remembered_per_object():
     cache.clear_caches()
     assert len(cache._wkb_memo) == 0
     assert cache.wkb_keys([b]) == [keys[1]]
+
+
+def test_get_or_build_many_builds_only_the_missing_values_in_one_call():
+    c = cache.BoundedCache('test', 8)
+    c.put('b', 'B')
+    calls = []
+
+    def build(missing):
+        calls.append(list(missing))
+        return [f'built {i}' for i in missing]
+
+    assert c.get_or_build_many(['a', 'b', 'c'], build) == ['built 0', 'B', 'built 2']
+    assert calls == [[0, 2]]
+    assert c.get_or_build_many(['a', 'b', 'c'], build) == ['built 0', 'B', 'built 2']
+    assert calls == [[0, 2]]          # all cached now: no call
