@@ -39,7 +39,7 @@ def measure(scene_path: str, repeats: int = 30) -> Dict:
     problem, ref, halfplanes, delta, soft_above = captured[0]
     solves = []
     for _ in range(repeats):
-        problem._fresh = True    # a new plan's warm start, as the planner's first solve has
+        problem.set_ends(problem.start, problem.goal)   # a new plan's warm start, as the first
         t0 = time.perf_counter()
         problem.solve(ref, halfplanes, delta, soft_above=soft_above)
         solves.append(time.perf_counter() - t0)
