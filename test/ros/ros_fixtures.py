@@ -288,6 +288,13 @@ class Harness:
         self.wait_for(future.done, f'a response from {client.srv_name}', timeout)
         return future.result()
 
+    def first_plan(self, start, goal):
+        """Connect, send a start and a goal, and wait for the first non-empty plan."""
+        self.connect()
+        self.probe.send_start(*start)
+        self.probe.send_goal(*goal)
+        return self.next_plan(0, lambda path, diag: len(path) > 0, 'the first plan')
+
     def next_plan(self, after, condition=lambda path, diag: True, what='a plan',
                   timeout=TIMEOUT):
         """

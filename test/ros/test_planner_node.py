@@ -100,10 +100,7 @@ def test_new_obstacle_across_the_plan_replans_from_the_current_pose(ros_harness)
 
 def test_obstacles_are_replaced_and_removed_by_id(ros_harness):
     h = ros_harness(PlannerNode)
-    h.connect()
-    h.probe.send_start(1.0, 3.0)
-    h.probe.send_goal(9.0, 3.0)
-    h.next_plan(0, lambda p, d: len(p) > 0, 'the first plan')
+    h.first_plan((1.0, 3.0), (9.0, 3.0))
     first = square(5.0, 3.0, 0.5)
     n = len(h.probe.paths)   # before the change: its plan may come at once
     h.probe.send_obstacle(7, first)
@@ -130,10 +127,7 @@ def test_obstacles_are_replaced_and_removed_by_id(ros_harness):
 
 def test_odometry_moves_the_start_of_the_next_replan_without_planning(ros_harness):
     h = ros_harness(PlannerNode)
-    h.connect()
-    h.probe.send_start(1.0, 1.0)
-    h.probe.send_goal(9.0, 5.0)
-    h.next_plan(0, lambda p, d: len(p) > 0, 'the first plan')
+    h.first_plan((1.0, 1.0), (9.0, 5.0))
     plans = len(h.probe.paths)
     h.probe.send_odom(2.0, 4.0)
     h.wait_for(lambda: h.planner.world.start == (2.0, 4.0), 'the odometry to arrive')
@@ -303,10 +297,7 @@ def test_replan_and_clear_obstacles_services_keep_the_static_map(ros_harness, tm
 def test_a_burst_of_obstacles_coalesces_and_the_last_plan_has_them_all(ros_harness):
     h = ros_harness(PlannerNode, obstacles_qos_depth=1000, plan_quiet_period=0.05,
                     plan_max_delay=0.5)
-    h.connect()
-    h.probe.send_start(0.5, 3.0)
-    h.probe.send_goal(9.5, 3.0)
-    h.next_plan(0, lambda p, d: len(p) > 0, 'the first plan')
+    h.first_plan((0.5, 3.0), (9.5, 3.0))
     before = h.planner.plan_count
     n = len(h.probe.paths)
     polygons = {}
@@ -437,10 +428,7 @@ def pose_of(x, y):
 def test_services_answer_during_a_storm_and_the_plan_after_it_has_every_obstacle(
         ros_harness):
     h = ros_harness(PlannerNode, obstacles_qos_depth=5000)
-    h.connect()
-    h.probe.send_start(0.5, 3.0)
-    h.probe.send_goal(9.5, 3.0)
-    h.next_plan(0, lambda p, d: len(p) > 0, 'the first plan')
+    h.first_plan((0.5, 3.0), (9.5, 3.0))
     polygons = {}
     for k in range(2000):  # 400 ids, each replaced five times, in two bands off the corridor
         oid = k % 400
