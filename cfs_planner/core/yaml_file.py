@@ -1,8 +1,9 @@
 """
 Reading the project's YAML files (scene files, map_server map files) with one safe loader.
 
-The loader is PyYAML's SafeLoader with two fixes: ``1e3`` is a float (YAML 1.1 reads it as
-a string, which no user means), and a repeated key is an error (usually a typo). Every
+The loader is PyYAML's safe loader (libyaml's parser where PyYAML has it) with two fixes:
+``1e3`` is a float (YAML 1.1 reads it as a string, which no user means), and a repeated key
+is an error (usually a typo). Every
 problem raises :class:`~cfs_planner.core.scene.SceneError` with one line naming the file.
 No ROS here.
 """
@@ -18,7 +19,12 @@ def one_line(text) -> str:
     return ' '.join(str(text).split())
 
 
-class SafeLoader(yaml.SafeLoader):
+# libyaml's parser when PyYAML has it (its wheels do): a scene file of a few hundred points
+# parses in a tenth of the pure-Python parser's time (which was half a cold plan's cost).
+_BASE = getattr(yaml, 'CSafeLoader', yaml.SafeLoader)
+
+
+class SafeLoader(_BASE):
     """Safe YAML with two fixes: ``1e3`` is a float, and a repeated key is an error."""
 
     def construct_mapping(self, node, deep=False):
