@@ -21,6 +21,9 @@ import numpy as np
 ELLIPSE_SLACK = 0.02
 ELLIPSE_GROWTH = 4.0
 ELLIPSE_FULL = 0.6
+# Graphs this small are searched whole at once: a search over a few hundred nodes costs
+# little more than one over a few, and a failed bounded round costs a whole search.
+ELLIPSE_MIN_NODES = 400
 
 # Kinds of heap entries.
 _REGULAR, _FROM_START, _TO_GOAL, _DIRECT = 0, 1, 2, 3
@@ -106,6 +109,9 @@ def astar(rm: Roadmap, start, goal, checker, margin):
     direct = float(np.hypot(*(goal - start)))
     ellipse = np.hypot(nodes[:, 0] - start[0], nodes[:, 1] - start[1]) \
         + np.hypot(nodes[:, 0] - goal[0], nodes[:, 1] - goal[1])
+    if len(nodes) <= ELLIPSE_MIN_NODES:
+        found = _search(rm, sources, targets, goal, checker, None)
+        return None if found is None else found[0]
     slack = ELLIPSE_SLACK * max(direct, 1e-9)
     while True:
         ub = direct + slack
