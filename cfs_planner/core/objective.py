@@ -4,6 +4,8 @@ The path objective of the QP: its quadratic form over the point sequence, and OS
 ``a * sum w_i ||x_i - x_{i-1}||^2 + b * ||x - ref||^2 + c * sum ||x_{i+1} - 2 x_i +
 x_{i-1}||^2`` per coordinate, banded (bandwidth 2); the start and goal are fixed.
 """
+from functools import lru_cache
+
 import numpy as np
 import scipy.sparse as sp
 
@@ -37,11 +39,14 @@ def quadratic_bands(num_points: int, a: float, b: float, c: float,
     return bands
 
 
-def upper_hessian(bands: np.ndarray) -> sp.csc_matrix:
-    """Return OSQP's P (upper triangle, CSC) of the interior points, interleaved coordinates."""
-    n = bands.shape[1] - 2
-    inner = bands[:, 1:-1]                     # Q[i, i + o] for interior i (0-based)
-    cols = 2 * n
+@lru_cache(maxsize=32)
+def _hessian_pattern(n: int):
+    """
+    Sparsity of :func:`upper_hessian` for ``n`` interior points, and where its values come from.
+
+    Returns ``(indptr, indices, band, point)``: entry ``k`` holds ``2 * Q[point + o, ...]``,
+    read as ``2 * bands[band[k], point[k] + 1]``. Cached: a plan changes only the values.
+    """
     # Column of point i holds rows of points i - 2, i - 1, i (those that exist).
     offs = (2, 1, 0)
     counts = np.array([sum(1 for o in offs if i - o >= 0) for i in range(min(n, 3))]
@@ -49,7 +54,8 @@ def upper_hessian(bands: np.ndarray) -> sp.csc_matrix:
     per_col = np.repeat(counts, 2)
     indptr = np.concatenate([[0], np.cumsum(per_col)])
     indices = np.empty(indptr[-1], dtype=np.int64)
-    data = np.empty(indptr[-1])
+    band = np.empty(indptr[-1], dtype=np.int64)
+    point = np.empty(indptr[-1], dtype=np.int64)
     for d in range(2):
         col = 2 * np.arange(n) + d
         pos = indptr[col].copy()
@@ -58,9 +64,34 @@ def upper_hessian(bands: np.ndarray) -> sp.csc_matrix:
             j = i - o                             # row point
             at = pos[i]
             indices[at] = 2 * j + d
-            data[at] = 2.0 * inner[o, j]
+            band[at] = o
+            point[at] = j
             pos[i] += 1
-    return sp.csc_matrix((data, indices, indptr), shape=(cols, cols))
+    for a in (indptr, indices, band, point):
+        a.setflags(write=False)
+    return indptr, indices, band, point
+
+
+def hessian_values(bands: np.ndarray) -> np.ndarray:
+    """Return the values of :func:`upper_hessian` (its fixed order) without the matrix."""
+    _, _, band, point = _hessian_pattern(bands.shape[1] - 2)
+    return 2.0 * bands[band, point + 1]
+
+
+def upper_hessian(bands: np.ndarray) -> sp.csc_matrix:
+    """Return OSQP's P (upper triangle, CSC) of the interior points, interleaved coordinates."""
+    n = bands.shape[1] - 2
+    indptr, indices, _, _ = _hessian_pattern(n)
+    return sp.csc_matrix((hessian_values(bands), indices.copy(), indptr.copy()),
+                         shape=(2 * n, 2 * n))
+
+
+def banded_form(bands: np.ndarray, z: np.ndarray) -> float:
+    """Return ``sum over coordinates of z' Q z`` for a whole sequence ``z`` (N + 2, 2)."""
+    value = float(np.sum(bands[0][:, None] * z * z))
+    value += 2.0 * float(np.sum(bands[1, :-1][:, None] * z[:-1] * z[1:]))
+    value += 2.0 * float(np.sum(bands[2, :-2][:, None] * z[:-2] * z[2:]))
+    return value
 
 
 def path_objective(path: np.ndarray, ref: np.ndarray, a: float, b: float, c: float) -> float:

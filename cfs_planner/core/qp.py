@@ -24,7 +24,8 @@ from collections import OrderedDict
 from dataclasses import dataclass
 import threading
 
-from cfs_planner.core.objective import quadratic_bands, upper_hessian
+from cfs_planner.core.objective import banded_form, hessian_values, quadratic_bands, \
+    upper_hessian
 from cfs_planner.core.osqp_backend import setup, update
 import numpy as np
 import osqp
@@ -116,7 +117,7 @@ class PathQP:
         indices = np.concatenate([hessian.indices, np.arange(2 * self.n, cols)])
         data = np.concatenate([hessian.data, np.full(self.n, self.penalty_quadratic)])
         self.P = sp.csc_matrix((data, indices, indptr), shape=(cols, cols))
-        self._hessian_full = sp.csr_matrix(hessian + sp.triu(hessian, 1).T)
+        self._hessian_size = hessian.indptr[-1]
         self._weights = None
         self._solver = None
         self.set_ends(start, goal)
@@ -149,9 +150,7 @@ class PathQP:
             return
         self._weights = w
         self._bands = quadratic_bands(self.n, self.a, self.b, self.c, w)
-        hessian = upper_hessian(self._bands)
-        self.P.data[:hessian.indptr[-1]] = hessian.data
-        self._hessian_full = sp.csr_matrix(hessian + sp.triu(hessian, 1).T)
+        self.P.data[:self._hessian_size] = hessian_values(self._bands)
         self._end_terms()
         if self._solver is not None:
             ext = getattr(self._solver, '_solver', None)
@@ -242,10 +241,11 @@ class PathQP:
 
     def objective(self, x: np.ndarray, ref: np.ndarray) -> float:
         """Return the path objective at interior points ``x`` (N, 2) for ``ref`` (N, 2)."""
-        flat = np.asarray(x, dtype=float).reshape(-1)
-        qv = (self._fixed_q - 2.0 * self.b * ref).reshape(-1)
-        return float(0.5 * flat @ (self._hessian_full @ flat)
-                     + qv @ flat + self._const + self.b * np.sum(ref * ref))
+        x = np.asarray(x, dtype=float).reshape(self.n, 2)
+        ref = np.asarray(ref, dtype=float).reshape(self.n, 2)
+        z = np.vstack([self.start[None, :], x, self.goal[None, :]])
+        # z' Q z holds b * |x|^2; the reference term adds b * (|ref|^2 - 2 ref . x).
+        return banded_form(self._bands, z) + self.b * float(np.sum(ref * ref - 2.0 * ref * x))
 
     def solve(self, ref: np.ndarray, halfplanes, delta, soft_above: float = 0.0) -> QPSolution:
         """
