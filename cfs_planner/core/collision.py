@@ -94,6 +94,9 @@ class CollisionChecker:
             self._distance = None
             self._shrunk_of = np.full(len(self.parts), None, dtype=object)
         self.tree = shapely.STRtree(self.parts)
+        # Answers for points already asked (a plan asks about its start and goal again in
+        # the search); a checker belongs to one scene, so they cannot change.
+        self._points = {}
 
     # ---- points ---------------------------------------------------------------------
 
@@ -114,6 +117,14 @@ class CollisionChecker:
         p = np.asarray(p, dtype=float).reshape(-1)
         if p.shape != (2,) or not np.all(np.isfinite(p)):
             return f'point {p.tolist()} is not a finite [x, y]'
+        key = (float(p[0]), float(p[1]))
+        if key not in self._points:
+            if len(self._points) >= 16:
+                self._points.clear()
+            self._points[key] = self._point_problem(p)
+        return self._points[key]
+
+    def _point_problem(self, p) -> Optional[str]:
         problem = self._bounds_problem(None, p)
         if problem:
             return problem

@@ -26,17 +26,18 @@ class Legs:
     against the original obstacles, keeping half its own clearance (so legs never come
     closer than the point itself is). Legs are checked in small batches in the order the
     search asks for them, and remembered (for the goal, across replans: see ``memo``).
+    ``place`` is the point's ``(inside, extra)`` when the caller knows it already.
     """
 
     BATCH = 16
 
     def __init__(self, rm: Roadmap, point, checker: CollisionChecker, margin: float,
-                 memo: bool = False):
+                 memo: bool = False, place=None):
         self.rm = rm
         self.point = point
-        self.inside = rm.covers_point(point)
-        self.extra = margin if self.inside else \
-            min(max(checker.clearance(point), 0.0) / 2.0, margin)
+        if place is None:
+            place = _place(rm, point, checker, margin)
+        self.inside, self.extra = place
         self.checker = checker
         n = len(rm.nodes)
         key = (float(point[0]), float(point[1]), self.extra)
@@ -142,15 +143,41 @@ class End:
         self.cost = cost
 
 
+def _place(rm, point, checker, margin):
+    """Return ``(inside, extra)`` of a point: in the search free space, and its legs' extra."""
+    inside = rm.covers_point(point)
+    extra = margin if inside else min(max(checker.clearance(point), 0.0) / 2.0, margin)
+    return inside, extra
+
+
+# Remembered goals per roadmap (a replan keeps its goal: its place and exit point stay).
+END_MEMO = 8
+
+
 def ends(rm, point, checker, margin, memo):
-    """Return the :class:`End` options of a start or goal (its exit point as well)."""
-    legs = Legs(rm, point, checker, margin, memo=memo)
-    out = [End(legs, [point], 0.0)]
-    if not legs.inside:
-        q = exit_point(rm, point, checker, legs.extra)
-        if q is not None:
-            out.append(End(Legs(rm, q, checker, margin, memo=memo), [point, q],
-                           float(np.hypot(*(q - point)))))
+    """
+    Return the :class:`End` options of a start or goal (its exit point as well).
+
+    With ``memo`` (the goal) the point's place and exit point are remembered in the roadmap,
+    which belongs to one obstacle set and inflation, as are its legs (see :class:`Legs`).
+    """
+    key = (float(point[0]), float(point[1]), float(margin))
+    known = rm.end_memo.get(key) if memo else None
+    if known is None:
+        place = _place(rm, point, checker, margin)
+        q = None if place[0] else exit_point(rm, point, checker, place[1])
+        exit_place = None if q is None else _place(rm, q, checker, margin)
+        known = (place, q, exit_place)
+        if memo:
+            with rm.lock:
+                rm.end_memo[key] = known
+                while len(rm.end_memo) > END_MEMO:
+                    rm.end_memo.pop(next(iter(rm.end_memo)))
+    place, q, exit_place = known
+    out = [End(Legs(rm, point, checker, margin, memo=memo, place=place), [point], 0.0)]
+    if q is not None:
+        out.append(End(Legs(rm, q, checker, margin, memo=memo, place=exit_place), [point, q],
+                       float(np.hypot(*(q - point)))))
     return out
 
 

@@ -149,6 +149,7 @@ class Roadmap:
         self.pairs = PairTest(k)
         self.seen = set()  # nodes expanded in a bounded search (tested over part only)
         self.leg_memo = {}  # (x, y, clearance) -> leg status per node, for the goal
+        self.end_memo = {}  # (x, y, margin) -> the goal's place and exit point (endpoints)
 
     def tangent_candidates(self, u: int, view=None) -> np.ndarray:
         """
