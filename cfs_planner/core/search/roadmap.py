@@ -238,6 +238,9 @@ def roadmap_for(scene, inflation: float, max_excess: float) -> Roadmap:
         if sum(added.values()) == len(wkb) - len(other[4]):   # other's set lies in this one
             extra = [ob.polygon for ob, k in zip(scene.obstacles, wkb) if k in added]
             rm = Roadmap.with_added(base, extra)
+            # A base in use stays recent: a map's own roadmap must outlive the many
+            # map-plus-a-few-obstacles sets built from it.
+            _roadmaps.get(other)
             break
     if rm is None:
         rm = Roadmap(scene, inflation, max_excess)
