@@ -230,10 +230,7 @@ def _search(rm: Roadmap, sources, targets, goal, checker, view: Optional[View]):
             unknown = idx[vis[u, idx] == 0]
             if unknown.size:
                 ok = rm.node_edges_visible(u, unknown)
-                vals = np.where(ok, 1, 2).astype(np.int8)
-                vis[u, unknown] = vals
-                vis[unknown, u] = vals
-                rm.tested.add(u)
+                rm.record_edges(np.full(unknown.size, u), unknown, np.where(ok, 1, 2))
             visible = vis[u, idx] == 1
         idx, newg = idx[visible], newg[visible]
         g[idx] = newg

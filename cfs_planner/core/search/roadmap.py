@@ -89,25 +89,51 @@ class Roadmap:
         """Take ``base``'s known edges between nodes both roadmaps have (see with_added)."""
         if not len(self.nodes) or not len(base.nodes):
             return
-        rows = np.fromiter(base.tested, dtype=np.int64, count=len(base.tested))
-        if not rows.size:
+        u, v, values = base.known_edges()
+        if not u.size:
             return
-        index = {(x, y): k for k, (x, y) in enumerate(self.nodes.tolist())}
-        new_of = np.array([index.get((x, y), -1) for x, y in base.nodes.tolist()])
-        r, v = np.nonzero(base.vis[rows])
-        u = rows[r]
-        values = base.vis[u, v]
+        new_of = _index_of(base.nodes, self.nodes)
         keep = (new_of[u] >= 0) & (new_of[v] >= 0)
-        u, v, values = new_of[u[keep]], new_of[v[keep]], values[keep]
-        seen = values == 1
-        if seen.any():
-            lines = shapely.linestrings(np.stack([self.nodes[u[seen]], self.nodes[v[seen]]],
-                                                 axis=1))
+        u, v, values = new_of[u[keep]], new_of[v[keep]], values[keep].copy()
+        # A visible edge may cross the new obstacles only where its bounding box meets
+        # theirs; only those are tested again (exactly).
+        x0, y0, x1, y1 = shapely.bounds(grown)
+        a, b = self.nodes[u], self.nodes[v]
+        near = ((values == 1) & (np.minimum(a[:, 0], b[:, 0]) <= x1)
+                & (np.maximum(a[:, 0], b[:, 0]) >= x0) & (np.minimum(a[:, 1], b[:, 1]) <= y1)
+                & (np.maximum(a[:, 1], b[:, 1]) >= y0))
+        if near.any():
+            at = np.flatnonzero(near)
+            lines = shapely.linestrings(np.stack([a[at], b[at]], axis=1))
             shapely.prepare(grown)
-            values[np.flatnonzero(seen)[shapely.intersects(grown, lines)]] = 2
+            values[at[shapely.intersects(grown, lines)]] = 2
+        self.record_edges(u, v, values)
+
+    def record_edges(self, u, v, values) -> None:
+        """
+        Store tested edges ``u[i] - v[i]`` (1 visible, 2 blocked), both ways.
+
+        Also kept as a list, so a roadmap built from this one (:meth:`with_added`) reads
+        the known edges without scanning the k x k matrix.
+        """
+        u = np.asarray(u, dtype=np.int64).reshape(-1)
+        v = np.broadcast_to(np.asarray(v, dtype=np.int64), u.shape).copy() \
+            if np.ndim(v) == 0 else np.asarray(v, dtype=np.int64).reshape(-1)
+        values = np.asarray(values, dtype=np.int8).reshape(-1)
         self.vis[u, v] = values
         self.vis[v, u] = values
-        self.tested.update(u.tolist())
+        self._edge_log.append((u, v, values))
+        self.tested.update(np.unique(u).tolist())
+
+    def known_edges(self):
+        """Return ``(u, v, values)`` of every edge stored (see :meth:`record_edges`)."""
+        with self.lock:
+            if not self._edge_log:
+                empty = np.zeros(0, dtype=np.int64)
+                return empty, empty, np.zeros(0, dtype=np.int8)
+            if len(self._edge_log) > 1:
+                self._edge_log[:] = [tuple(np.concatenate(c) for c in zip(*self._edge_log))]
+            return self._edge_log[0]
 
     def _finish(self):
         """Prepare the free space for the visibility tests and find the graph nodes."""
@@ -145,6 +171,7 @@ class Roadmap:
         # Nodes whose row of ``vis`` was filled (every known edge has an end here), so the
         # known edges are found without reading all k * k entries.
         self.tested = set()
+        self._edge_log = []  # (u, v, values) chunks of the stored edges, see record_edges
         self.cand = {}  # node -> nodes tangent-compatible with it
         self.pairs = PairTest(k)
         self.seen = set()  # nodes expanded in a bounded search (tested over part only)
@@ -211,6 +238,16 @@ class Roadmap:
             out[~same] = ~shapely.intersects(self.edge, lines) \
                 & shapely.covers(self.free_tol, shapely.points(a[~same]))
         return out
+
+
+def _index_of(points: np.ndarray, among: np.ndarray) -> np.ndarray:
+    """Return for each row of ``points`` the index of an equal row of ``among``, or -1."""
+    keys = among[:, 0] + 1j * among[:, 1]
+    order = np.argsort(keys, kind='stable')
+    ranked = keys[order]
+    probe = points[:, 0] + 1j * points[:, 1]
+    at = np.minimum(np.searchsorted(ranked, probe), len(ranked) - 1)
+    return np.where(ranked[at] == probe, order[at], -1)
 
 
 _roadmaps = bounded_cache('search roadmaps', ROADMAP_CACHE_SIZE)
