@@ -113,3 +113,31 @@ def test_an_obstacle_on_a_known_edge_between_surviving_nodes_blocks_it():
     assert path is not None and clears(blocked, path, search_margin(CFG) / 2)
     clear_caches()
     assert length(path) == pytest.approx(length(search(blocked)), rel=1e-9)
+
+
+@pytest.mark.parametrize('seed', range(4))
+def test_inherited_tangent_candidates_equal_the_ones_tested_anew(seed):
+    # A node kept by an added obstacle takes the base's candidates (mapped) plus the new
+    # obstacle's compatible nodes; a node the obstacle changed is tested anew. Both must
+    # give what testing every node of the new roadmap from scratch gives.
+    rng = np.random.default_rng(seed)
+    base = Scene(Bounds(0, 0, 20, 10), (0.5, 0.5), (19.5, 9.5), boxes(rng, 14),
+                 robot_radius=0.2)
+    clear_caches()
+    old = the_roadmap(base)
+    for u in range(len(old.nodes)):          # every base node's candidates known
+        old.tangent_candidates(u)
+    # Two free boxes, and one over a base node: its ring changes, so do its neighbours'.
+    x, y = old.nodes[len(old.nodes) // 2] + 0.1
+    extra = boxes(rng, 2, first_id=100) + (
+        make_obstacle(200, [(x, y), (x + 0.6, y), (x + 0.6, y + 0.5), (x, y + 0.5)]),)
+    added = roadmap.Roadmap.with_added(old, [ob.polygon for ob in extra])
+    scratch = roadmap.Roadmap.with_added(old, [ob.polygon for ob in extra])
+    scratch._inherit = None
+    assert np.array_equal(added.nodes, scratch.nodes)
+    inherited = 0
+    for u in range(len(added.nodes)):
+        inherited += added._inherited_candidates(u) is not None
+        assert np.array_equal(np.sort(added.tangent_candidates(u)),
+                              np.sort(scratch.tangent_candidates(u)))
+    assert inherited >= len(added.nodes) // 2     # the test exercised the inheritance

@@ -83,7 +83,44 @@ class Roadmap:
                 base.free_tol, shapely.buffer(grown, -rm.eps, join_style='mitre'))
         rm._finish()
         rm._inherit_visibility(base, grown)
+        rm._inherit_candidates(base)
         return rm
+
+    def _inherit_candidates(self, base: 'Roadmap') -> None:
+        """
+        Let the nodes ``base`` also has take its tangent candidates (see tangent_candidates).
+
+        Whether two nodes are tangent-compatible depends only on their places and ring
+        neighbours, so a node with both unchanged keeps its candidates among the kept
+        nodes and only needs testing against the new obstacle's nodes.
+        """
+        if not len(self.nodes) or not len(base.nodes):
+            return
+        new_of = _index_of(base.nodes, self.nodes)
+        at = np.flatnonzero(new_of >= 0)
+        old, new = base.directions, self.directions
+        m = new_of[at]
+        moved = ~((old.ax[at] == new.ax[m]) & (old.ay[at] == new.ay[m])
+                  & (old.bx[at] == new.bx[m]) & (old.by[at] == new.by[m]))
+        new_of[at[moved]] = -1
+        base_of = np.full(len(self.nodes), -1, dtype=np.int64)
+        kept = np.flatnonzero(new_of >= 0)
+        base_of[new_of[kept]] = kept
+        fresh = np.flatnonzero(base_of < 0)
+        self._inherit = (base, base_of, new_of, fresh, new.subset(fresh))
+
+    def _inherited_candidates(self, u: int):
+        """Return node ``u``'s candidates from the base roadmap's, or None."""
+        base, base_of, new_of, fresh, fresh_dirs = self._inherit
+        b = base_of[u]
+        if b < 0:
+            return None
+        known = base.cand.get(int(b))
+        if known is None:
+            return None
+        mapped = new_of[known]
+        near = fresh[fresh_dirs.compatible(self.directions.node(u), None)]
+        return np.union1d(mapped[mapped >= 0], near)
 
     def _inherit_visibility(self, base: 'Roadmap', grown) -> None:
         """Take ``base``'s known edges between nodes both roadmaps have (see with_added)."""
@@ -173,6 +210,7 @@ class Roadmap:
         self.tested = set()
         self._edge_log = []  # (u, v, values) chunks of the stored edges, see record_edges
         self.cand = {}  # node -> nodes tangent-compatible with it
+        self._inherit = None  # what with_added keeps to take the base's candidates
         self.pairs = PairTest(k)
         self.seen = set()  # nodes expanded in a bounded search (tested over part only)
         self.leg_memo = {}  # (x, y, clearance) -> leg status per node, for the goal
@@ -188,6 +226,10 @@ class Roadmap:
         numpy overhead.
         """
         cand = self.cand.get(u)
+        if cand is None and self._inherit is not None:
+            cand = self._inherited_candidates(u)
+            if cand is not None:
+                self.cand[u] = cand
         if cand is None and (view is None or u in self.seen):
             # Over every node, remembered: a node expanded again (a replan on the same
             # obstacles) then costs a lookup.
