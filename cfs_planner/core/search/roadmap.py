@@ -160,7 +160,11 @@ class Roadmap:
         self.vis[u, v] = values
         self.vis[v, u] = values
         self._edge_log.append((u, v, values))
-        self.tested.update(np.unique(u).tolist())
+
+    @property
+    def tested(self) -> set:
+        """Return the nodes with a stored edge (every known edge has an end here)."""
+        return set(np.unique(self.known_edges()[0]).tolist())
 
     def known_edges(self):
         """Return ``(u, v, values)`` of every edge stored (see :meth:`record_edges`)."""
@@ -207,7 +211,6 @@ class Roadmap:
         self.vis = np.zeros((k, k), dtype=np.int8)  # 0 unknown, 1 visible, 2 blocked
         # Nodes whose row of ``vis`` was filled (every known edge has an end here), so the
         # known edges are found without reading all k * k entries.
-        self.tested = set()
         self._edge_log = []  # (u, v, values) chunks of the stored edges, see record_edges
         self.cand = {}  # node -> nodes tangent-compatible with it
         self._inherit = None  # what with_added keeps to take the base's candidates
