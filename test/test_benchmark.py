@@ -109,3 +109,14 @@ def test_the_seed_scene_is_counted_in_solves_of_its_own_problem():
     rows = solve_units.targets({**units, 'replan_solves': 4.9, 'command_line_solves': 10.1})
     assert [r['met'] for r in rows] == [True, False]
     assert solve_units.targets(None) == []
+
+
+def test_solve_units_run_in_a_fresh_interpreter():
+    from cfs_planner.benchmark import solve_units
+    from cfs_planner.benchmark.scenes import default_scene_dir
+    units = solve_units.measure_in_child(os.path.join(default_scene_dir(), 'seed.yaml'),
+                                         repeats=3)
+    assert units['process'] == 'fresh interpreter'
+    assert units['scene'] == 'seed.yaml'
+    assert units['solve_s'] > 0 and units['replan_solves'] > 1
+    assert units['command_line_solves'] > units['replan_solves'] * 0.5

@@ -237,8 +237,7 @@ def _solve_units(suite, progress):
     from cfs_planner.benchmark.scenes import default_scene_dir
     if not any(s.kind == 'seed' for s in suite):
         return None
-    _quiet_gc()
-    units = solve_units.measure(os.path.join(default_scene_dir(), 'seed.yaml'))
+    units = solve_units.measure_in_child(os.path.join(default_scene_dir(), 'seed.yaml'))
     progress.note(f'seed scene in OSQP solves: replan {units["replan_solves"]:.1f}, command '
                   f'line {units["command_line_solves"]:.1f}')
     return units

@@ -5,9 +5,15 @@ One unit is one solve of the 50-waypoint problem of the seed scene, captured fro
 planner's own first iteration and solved again from the same start (a fresh warm start,
 zero multipliers). A replan and a plan through the command line (the scene file read and
 every cache cleared, as a new process would find them) are timed in the same run and
-divided by it, so the counts hold when the machine's speed does not.
+divided by it, so the counts hold when the machine's speed does not. The benchmark measures
+them in a fresh interpreter (:func:`measure_in_child`), as the command line would run: in the
+benchmark's own process, after the maps, a cold plan took twice as long (its heap, not the
+planner).
 """
+import json
 import os
+import subprocess
+import sys
 import time
 from typing import Dict
 
@@ -60,6 +66,21 @@ def measure(scene_path: str, repeats: int = 30) -> Dict:
     return {'scene': os.path.basename(scene_path), 'solve_s': one, 'replan_s': replan,
             'command_line_s': cli, 'replan_solves': replan / one,
             'command_line_solves': cli / one}
+
+
+def measure_in_child(scene_path: str, repeats: int = 30, timeout: float = 300.0) -> Dict:
+    """Run :func:`measure` in a new Python process (imports done before any timing)."""
+    code = ('import json, sys; from cfs_planner.benchmark.solve_units import measure; '
+            'print(json.dumps(measure(sys.argv[1], int(sys.argv[2]))))')
+    here = os.path.dirname(os.path.abspath(__file__))
+    env = dict(os.environ)
+    root = os.path.normpath(os.path.join(here, '..', '..'))
+    env['PYTHONPATH'] = root + os.pathsep + env.get('PYTHONPATH', '')
+    out = subprocess.run([sys.executable, '-c', code, scene_path, str(repeats)],
+                         capture_output=True, text=True, timeout=timeout, env=env, check=True)
+    units = json.loads(out.stdout.strip().splitlines()[-1])
+    units['process'] = 'fresh interpreter'
+    return units
 
 
 def targets(units: Dict) -> list:
