@@ -17,8 +17,11 @@ import numpy as np
 
 # The bounded search: first ellipse bound, straight distance * (1 + ELLIPSE_SLACK); growth
 # factor of the slack after a failed bound; a bound whose ellipse holds this share of the
-# nodes searches them all.
-ELLIPSE_SLACK = 0.02
+# nodes searches them all. A* expands the same nodes in a wider ellipse (those whose bound
+# is below the optimum), so a wide first one costs little and a failed one a whole
+# search: 0.1 was as fast or faster than 0.02 and 0.05 on every map (a detour round a
+# dropped box often needs more than 2 %).
+ELLIPSE_SLACK = 0.1
 ELLIPSE_GROWTH = 4.0
 ELLIPSE_FULL = 0.6
 # Graphs this small are searched whole at once: a search over a few hundred nodes costs
