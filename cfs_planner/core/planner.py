@@ -17,9 +17,11 @@ half-planes get a penalised slack until they are out; from the straight line the
 first runs the seed's own point-wise sets (feasible from points out of the pieces) and keeps
 their answer when it passes the exact check. The loop stops when the cost stops
 decreasing or the points stop moving (and the path passes the exact check), or at the
-iteration limit or the time budget. The best iterate that passes the exact shapely check
-(:class:`cfs_planner.core.collision.CollisionChecker`) is returned; a path that fails it is never
-returned as OK.
+iteration limit or the time budget; the first step from the search's path is judged at ten
+times the tolerance (it mostly takes back the search's own extra clearance). The best
+iterate that passes the exact shapely check
+(:class:`cfs_planner.core.collision.CollisionChecker`) is returned; a path that fails it is
+never returned as OK.
 """
 from dataclasses import replace
 import time
@@ -64,6 +66,12 @@ MOVE_TOLERANCE = 1e-7
 REACH_SLACK = 1e-6
 # A segment shorter than this share of the mean spacing is weighted as if this long.
 MIN_WEIGHTED_SPACING = 0.05
+# The first step from the global search's path is judged at this many times the tolerance:
+# it mostly takes back the search's own extra clearance and the excess of its polygonal
+# round corners (0.1-0.5 % of the length on the maps), not progress still to come. On
+# tb3_sandbox and smoothers_world the second step it saved shortened paths by at most
+# 0.04 %, and cost a quarter of the plan.
+FIRST_STEP_TOLERANCE_FACTOR = 10.0
 
 
 def _failure(status: Status, reason: str, t0: float, **extra) -> PlanResult:
@@ -195,6 +203,9 @@ class _Loop:
         # points out of the pieces: a monotone descent to a path of free points); then
         # the segment sets from there, which only have to fix the corners it cuts.
         self.pointwise = how == 'straight line'
+        self.first_tolerance = float(config.tolerance)
+        if how == 'global search' and self.weighted:
+            self.first_tolerance *= FIRST_STEP_TOLERANCE_FACTOR
 
     def _reach(self, lo, hi, ref):
         """Per segment: how far the next segment may be from the reference segment."""
@@ -335,7 +346,8 @@ class _Loop:
             moved = float(np.max(np.abs(new - ref)))
             ref = new
             candidates.append((cost, iterations, ref))
-            flat = abs(prev_cost - cost) <= config.tolerance * abs(prev_cost)
+            tolerance = self.first_tolerance if iterations == 1 else config.tolerance
+            flat = abs(prev_cost - cost) <= tolerance * abs(prev_cost)
             still = moved <= MOVE_TOLERANCE * self.scale
             if (flat or still) and self.pointwise:
                 # The seed's answer: kept when its segments pass the exact check too

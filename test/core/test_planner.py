@@ -577,3 +577,24 @@ def test_points_that_stop_moving_end_the_loop_even_when_the_cost_still_changes(
     assert result.status is Status.OK and result.converged, result.reason
     assert result.iterations == 2
     assert result.reason.endswith('in 2 iterations: the points stopped moving.')
+
+
+def test_the_first_step_from_the_search_is_judged_at_ten_times_the_tolerance():
+    # Round corners of a 0.5 m robot: the first step shortens the search's path by more
+    # than the tolerance (it takes back the search's extra clearance and polygonal arcs),
+    # but less than ten times it. The default then stops after that step; a ten times
+    # stricter tolerance goes on, and gains less than 0.1 % more.
+    box = make_obstacle(1, [(4, 2), (6, 2), (6, 4.5), (4, 4.5)])
+    scene = Scene(Bounds(0, 0, 10, 6), (0.5, 3.0), (9.5, 3.2), (box,), robot_radius=0.5)
+    config = PlannerConfig()
+    one = plan(scene, PlannerConfig(max_iterations=1))
+    first_length = float(np.sum(np.hypot(*np.diff(one.initial_path, axis=0).T)))
+    decrease = 1.0 - one.length / first_length
+    assert config.tolerance < decrease <= 10 * config.tolerance
+    default = plan(scene, config)
+    assert default.ok and default.converged and default.iterations == 1
+    np.testing.assert_allclose(default.path, one.path)
+    assert_collision_free(scene, default.path)
+    strict = plan(scene, PlannerConfig(tolerance=config.tolerance / 10))
+    assert strict.ok and strict.iterations >= 2
+    assert strict.length <= default.length <= strict.length * (1 + 1e-3)
