@@ -53,6 +53,8 @@ def plan_status(outcome, snap, trigger: str) -> Status:
         'converged': bool(result is not None and result.converged),
         'reason': outcome.reason,
     }
+    if snap.map_conversion_s is not None:   # the newest change was a map: its conversion
+        values['map_conversion_ms'] = f'{1000.0 * snap.map_conversion_s:.2f}'
     if ok and result.converged:
         return DiagnosticStatus.OK, (
             f'plan ok: {len(path)} points, length {result.length:.3f} m, '

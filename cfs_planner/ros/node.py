@@ -7,7 +7,8 @@ rules of when to plan and what may be published are :mod:`cfs_planner.ros.world`
 plan: :mod:`cfs_planner.ros.planning`); messages are checked and converted by
 :mod:`cfs_planner.ros.convert` and :mod:`cfs_planner.ros.maps`, the map topic and services
 are :mod:`cfs_planner.ros.map_services`, and the outputs are built by
-:mod:`cfs_planner.ros.diagnostics` and :mod:`cfs_planner.ros.markers`.
+:mod:`cfs_planner.ros.diagnostics` and :mod:`cfs_planner.ros.markers` (the static layers'
+markers only when those change).
 
 Two timers plan, both in one MutuallyExclusive group: the wake timer
 (:mod:`cfs_planner.ros.wake`) fires once a burst of changes has been quiet for
@@ -26,7 +27,7 @@ import cfs_planner.ros.convert as ros_convert
 from cfs_planner.ros.diagnostics import diagnostic_array, plan_status, withdrawal_status
 from cfs_planner.ros.domain_id import domain_id_problem
 from cfs_planner.ros.map_services import MapServices
-from cfs_planner.ros.markers import plan_markers
+from cfs_planner.ros.markers import MarkerOutput
 import cfs_planner.ros.parameters as parameters
 from cfs_planner.ros.path_wire import path_bytes
 from cfs_planner.ros.planning import run_plan
@@ -109,7 +110,10 @@ class PlannerNode(Node):
             self.create_subscription(OccupancyGrid, map_topic, self._maps.on_map, latched,
                                      callback_group=self._map_group)
         self._path_pub = self.create_publisher(Path, 'plan', latched)
-        self._marker_pub = self.create_publisher(MarkerArray, '~/markers', latched)
+        # Latched both: a late RViz gets the static layers, sent only when they change.
+        self._markers = MarkerOutput(
+            self.create_publisher(MarkerArray, '~/markers', latched),
+            self.create_publisher(MarkerArray, '~/static_markers', latched))
         self.diagnostics_publisher = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.create_service(Trigger, '~/replan', self._on_replan,
                             callback_group=self._replan_group)
@@ -349,15 +353,14 @@ class PlannerNode(Node):
                 self.get_logger().info(f'dropped a plan: {verdict.reason}; replanning')
                 return False, verdict.reason
             self.plan_count += 1
-            now = self.get_clock().now()
-            stamp = now.to_msg()
-            if snap.changed_ns is not None:
-                # How old the newest change this plan accounts for is, as it goes out.
-                age = 1e-6 * (now.nanoseconds - snap.changed_ns)
-                values['change_to_publish_ms'] = f'{age:.2f}'
+            stamp = self.get_clock().now().to_msg()
             # Serialised with numpy: a dense path has a pose per map cell (see path_wire).
             self._path_pub.publish(path_bytes(outcome.path, snap.settings.frame_id, stamp.sec,
                                               stamp.nanosec, snap.goal_orientation))
+            if snap.changed_ns is not None:
+                # How old the newest change this plan accounts for is, once it went out.
+                age = 1e-6 * (self.get_clock().now().nanoseconds - snap.changed_ns)
+                values['change_to_publish_ms'] = f'{age:.2f}'
             self.diagnostics_publisher.publish(diagnostic_array(
                 f'{self.get_name()}: plan', level, message, values, stamp))
         if level == DiagnosticStatus.ERROR:
@@ -368,14 +371,15 @@ class PlannerNode(Node):
             self.get_logger().info(f'{message} (trigger: {trigger})')
         if snap.settings.publish_markers:
             try:
-                markers, warning = plan_markers(snap, outcome.scene, outcome.path,
-                                                self.get_clock().now().to_msg())
+                stamp = self.get_clock().now().to_msg()
+                warning = self._markers.publish(snap, outcome, stamp.sec, stamp.nanosec)
                 if warning:
                     self.get_logger().warning(warning, throttle_duration_sec=WARN_PERIOD)
-                self._marker_pub.publish(markers)
             except Exception as err:  # markers are for people; the plan went out
                 self.get_logger().warning(f'markers not published: {type(err).__name__}: '
                                           f'{err}', throttle_duration_sec=WARN_PERIOD)
+        else:
+            self._markers.forget()   # the static layers go out again when turned back on
         return outcome.ok, message
 
 

@@ -80,7 +80,9 @@ PARAMETERS = {
                           'burst of messages gives one plan.', (0.0, MAX_DELAY), {}),
     'plan_max_delay': (0.5, 'Plan at the latest this long after the first unplanned change '
                        '(s), even while a storm of messages goes on.', (0.0, MAX_DELAY), {}),
-    'publish_markers': (True, 'Publish ~/markers (RViz) after every plan.', None, {}),
+    'publish_markers': (True, 'Publish ~/markers (RViz) after every plan, and '
+                        '~/static_markers (the scene file and map outlines) when they change.',
+                        None, {}),
     'occupied_threshold': (65, 'An occupancy grid cell at or above this value (1..100) is '
                            'an obstacle (maps from map_topic and ~/load_map).', (1, 100), {}),
     'allow_unknown': (False, 'Unknown cells (-1) of a map are free; by default they are '

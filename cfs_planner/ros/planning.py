@@ -38,6 +38,9 @@ class Snapshot:
     settings: 'NodeSettings'
     warm_start: Optional[np.ndarray]
     changed_ns: Optional[int] = None   # the node's clock at the last change it accounts for
+    # When that change is a new map: the time spent converting it (s), from its arrival.
+    map_conversion_s: Optional[float] = None
+    static_version: int = 0            # bumped whenever a static layer is replaced
 
     @property
     def obstacles(self) -> Tuple[Obstacle, ...]:

@@ -11,8 +11,9 @@ from typing import Callable
 
 from rclpy.exceptions import InvalidHandle
 
-# Shortest period (s): with plan_quiet_period 0 a change wakes the planner this soon.
-MIN_WAKE_PERIOD = 0.0005
+# Shortest period (s): with plan_quiet_period 0 a change wakes the planner this soon (the
+# timer is one-shot, so a short period costs one firing, not a busy loop).
+MIN_WAKE_PERIOD = 0.0001
 # When the planner is held (a ~/replan planning), look again this much later (s).
 BUSY_RETRY = 0.005
 

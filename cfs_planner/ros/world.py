@@ -63,6 +63,11 @@ def same_map(a: Optional[MapLayer], b: Optional[MapLayer]) -> bool:
                       and a.occupied_threshold == b.occupied_threshold)
 
 
+def map_obstacles(layer: Optional[MapLayer]) -> Tuple[Obstacle, ...]:
+    """Return the obstacles of a map layer as the World holds them (none for None)."""
+    return () if layer is None else layer.obstacles(MAP_FIRST_ID)
+
+
 class World:
     """The node's state and its rules; ``clock()`` gives the node's time in nanoseconds."""
 
@@ -81,6 +86,11 @@ class World:
         self._planned_version = 0    # the version the last snapshot was taken at
         self._first_change: Optional[int] = None   # ns of the first unplanned change
         self._last_change = 0
+        # The newest change's arrival in the node (ns) and, when it is a map, the time its
+        # conversion took: a plan's age as it goes out counts from there.
+        self._newest_change = 0
+        self._newest_conversion: Optional[float] = None
+        self._static_version = 0
         self._added_during_plan: Dict[int, Obstacle] = {}
         self._added_since_check: Dict[int, Obstacle] = {}
         self._published = _EMPTY
@@ -238,18 +248,28 @@ class World:
             self._touch()
             return taken
 
-    def set_map(self, layer: Optional[MapLayer], bounds: Optional[Bounds] = None) -> bool:
+    def set_map(self, layer: Optional[MapLayer], bounds: Optional[Bounds] = None,
+                arrived_ns: Optional[int] = None, conversion_s: Optional[float] = None,
+                obstacles: Optional[Tuple[Obstacle, ...]] = None) -> bool:
         """
         Replace the map layer (None drops it); False when it is the same map again.
 
-        The planning region becomes ``bounds``, by default the map's extent.
+        The planning region becomes ``bounds``, by default the map's extent. ``arrived_ns``
+        (the clock's) is when the map reached the node, before ``conversion_s`` seconds of
+        converting it: the plan's ``changed_ns`` counts from there. ``obstacles`` are
+        :func:`map_obstacles` of ``layer`` when the caller made them (and timed them as
+        part of the conversion); else they are made here, outside the lock.
         """
+        if same_map(layer, self._map):
+            return False
+        if obstacles is None:
+            obstacles = map_obstacles(layer)
         with self._lock:
             if same_map(layer, self._map):
                 return False
-            self._put_map(layer, bounds)
+            self._put_map(layer, bounds, obstacles)
             self._warm = None
-            self._touch()
+            self._touch(arrived_ns, conversion_s)
             return True
 
     def set_layer(self, name: str, obstacles: Tuple[Obstacle, ...]) -> list:
@@ -297,7 +317,8 @@ class World:
             self._added_during_plan.clear()
             return Snapshot(self._goal_seq, self._start, self._goal, self._goal_orientation,
                             self.bounds, self._static(), tuple(self._dynamic.values()),
-                            self._settings, self._warm, self._last_change or None)
+                            self._settings, self._warm, self._newest_change or None,
+                            self._newest_conversion, self._static_version)
 
     def query(self, start: Optional[Point], goal: Point) -> Snapshot:
         """
@@ -311,7 +332,8 @@ class World:
             if start is None:
                 raise NotReady('no start given and no current pose yet')
             return Snapshot(-1, tuple(start), tuple(goal), None, self.bounds, self._static(),
-                            tuple(self._dynamic.values()), self._settings, None)
+                            tuple(self._dynamic.values()), self._settings, None,
+                            static_version=self._static_version)
 
     def finish(self, snap: Snapshot, path: np.ndarray) -> Verdict:
         """
@@ -361,16 +383,18 @@ class World:
 
     # ---- internals (lock held) --------------------------------------------------------
 
-    def _put_map(self, layer: Optional[MapLayer], bounds: Optional[Bounds] = None) -> None:
+    def _put_map(self, layer: Optional[MapLayer], bounds: Optional[Bounds] = None,
+                 obstacles: Optional[Tuple[Obstacle, ...]] = None) -> None:
         self._map = layer
         self._map_bounds = None if layer is None else (bounds or layer.grid.extent)
-        self._set_layer(MAP_LAYER, () if layer is None else layer.obstacles(MAP_FIRST_ID))
+        self._set_layer(MAP_LAYER, map_obstacles(layer) if obstacles is None else obstacles)
 
     def _static(self) -> Tuple[Obstacle, ...]:
         return tuple(ob for layer in self._layers.values() for ob in layer)
 
     def _set_layer(self, name: str, obstacles: Tuple[Obstacle, ...]) -> list:
         self._layers[name] = obstacles
+        self._static_version += 1
         self._static_ids = frozenset(ob.id for layer in self._layers.values() for ob in layer)
         taken = sorted(self._static_ids & self._dynamic.keys())
         for oid in taken:   # arrived between validation and now: the static layer wins
@@ -379,9 +403,16 @@ class World:
             self._added_since_check.pop(oid, None)
         return taken
 
-    def _touch(self) -> None:
+    def _touch(self, arrived_ns: Optional[int] = None,
+               conversion_s: Optional[float] = None) -> None:
         now = self._clock()
         self._version += 1
         if self._first_change is None:
             self._first_change = now
         self._last_change = now
+        if arrived_ns is None:
+            self._newest_change, self._newest_conversion = now, None
+        elif arrived_ns >= self._newest_change:
+            self._newest_change = min(int(arrived_ns), now)
+            self._newest_conversion = conversion_s
+        # else a change that arrived during the conversion stays the newest

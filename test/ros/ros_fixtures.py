@@ -189,6 +189,7 @@ class Probe:
         self.paths = []
         self.diagnostics = []
         self.markers = []
+        self.static_markers = []
         self.logs = []
         self.obstacles = node.create_publisher(PolygonInstanceStamped, 'obstacles', BURST)
         self.start = node.create_publisher(PoseStamped, 'start_pose', 10)
@@ -199,6 +200,8 @@ class Probe:
         node.create_subscription(DiagnosticArray, '/diagnostics', self.diagnostics.append, 100)
         node.create_subscription(MarkerArray, f'/{planner_name}/markers', self.markers.append,
                                  LATCHED)
+        node.create_subscription(MarkerArray, f'/{planner_name}/static_markers',
+                                 self.static_markers.append, LATCHED)
         node.create_subscription(Log, '/rosout', self.logs.append, 1000)
         self.replan = node.create_client(Trigger, f'/{planner_name}/replan')
         self.clear = node.create_client(Trigger, f'/{planner_name}/clear_obstacles')

@@ -226,3 +226,45 @@ def test_a_scene_file_naming_a_map_is_a_static_map_at_start_up(ros_harness):
     assert isinstance(held.grid, GridMap) and len(h.planner.world.static_obstacles) >= \
         len(held.polygons)
     assert h.planner.world.bounds == h.planner.world.settings.bounds
+
+
+def map_segments(layer):
+    """Every ring edge of a map layer's polygons, holes included (shapely, the test's way)."""
+    out = 0
+    for poly in layer.polygons:
+        for part in getattr(poly, 'geoms', [poly]):
+            out += sum(len(r.coords) - 1 for r in [part.exterior, *part.interiors])
+    return out
+
+
+def test_a_new_map_is_timed_from_its_arrival_and_its_outlines_are_sent_once(ros_harness):
+    h, pub = map_harness(ros_harness)
+    pub.publish(grid_msg(wall_grid()))
+    h.wait_for(lambda: h.planner.world.map_layer is not None, 'the first map')
+    h.probe.send_start(-1.0, 0.0)
+    h.probe.send_goal(12.0, 0.0)
+    _, _, d1 = h.next_plan(0, lambda p, d: len(p) > 0, 'the first plan')
+    # the start and goal came after the map: the newest change is a goal, not a map
+    assert 'map_conversion_ms' not in d1
+    h.wait_for(lambda: h.probe.static_markers and h.probe.markers, 'the markers')
+    outline = {m.ns: m for m in h.probe.static_markers[-1].markers}['static']
+    assert len(outline.points) == 2 * map_segments(h.planner.world.map_layer)
+    assert 'static' not in {m.ns for m in h.probe.markers[-1].markers}
+    # a second plan on the same map: its markers, not the map's outlines again
+    n, plans = len(h.probe.paths), len(h.probe.markers)
+    h.probe.send_goal(12.0, 1.0)
+    h.next_plan(n, lambda p, d: len(p) > 0, 'the plan for the new goal')
+    h.wait_for(lambda: len(h.probe.markers) > plans, 'its markers')
+    assert len(h.probe.static_markers) == 1
+    # a changed map: timed from its arrival, conversion included, and drawn again
+    n = len(h.probe.paths)
+    moved = wall_grid(column=40, top=36)
+    pub.publish(grid_msg(moved))
+    _, _, d2 = h.next_plan(n, lambda p, d: len(p) > 0 and 'map_conversion_ms' in d,
+                           'the plan on the changed map')
+    conversion = float(d2['map_conversion_ms'])
+    assert conversion > 0
+    assert float(d2['change_to_publish_ms']) >= float(d2['planning_time_ms']) + conversion
+    h.wait_for(lambda: len(h.probe.static_markers) == 2, 'the new outlines')
+    outline = {m.ns: m for m in h.probe.static_markers[-1].markers}['static']
+    assert len(outline.points) == 2 * map_segments(h.planner.world.map_layer)
