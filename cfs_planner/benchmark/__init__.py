@@ -159,13 +159,16 @@ def run(args: argparse.Namespace) -> int:
             lambda c: scene_mod.scaling_scene(c, seed),
             lambda n: [m for m in make(n) if available[m.name][0]])
 
-    node = None
+    node = node_map = None
     if not args.no_node:
-        from cfs_planner.benchmark import node_latency
+        from cfs_planner.benchmark import node_latency, node_map_latency
         progress.note('replan latency through the ROS node ...')
         _quiet_gc()
         node = node_latency.measure(replans=10 if args.quick else 20)
         progress.note(f'node: {node.get("summary", node.get("error"))}')
+        progress.note('the node on a map: new maps and obstacles ...')
+        node_map = node_map_latency.measure(changes=5 if args.quick else 10)
+        progress.note(f'node on a map: {node_map.get("summary", node_map.get("error"))}')
 
     maps = maps_run.run(maps_plan, progress, out_dir, args.no_plots)
 
@@ -177,6 +180,9 @@ def run(args: argparse.Namespace) -> int:
     units = _solve_units(suite, progress)
     target_items += solve_units.targets(units)
     target_items += maps_run.target_items(maps)
+    if not args.no_node:
+        from cfs_planner.benchmark.node_map_latency import target_items as node_targets
+        target_items += node_targets(node, node_map)
     machine = report.machine_info()
     machine['load_average_start'] = load_start
     machine['load_average_end'] = writeup.load()
@@ -187,6 +193,7 @@ def run(args: argparse.Namespace) -> int:
     files += maps_run.plot_files(maps)
 
     elapsed = time.perf_counter() - t_start
+    node = {'obstacle': node, 'map': node_map} if node is not None else None
     text = writeup.markdown(report, rows, labels, target_items, available, refs, settings,
                             node, seed_replan, machine, files, suite, elapsed, args.quick)
     text += maps_run.markdown(maps, '##')
@@ -211,7 +218,8 @@ def run(args: argparse.Namespace) -> int:
         'records': records, 'references': refs, 'summary': rows, 'targets': target_items,
         'seed_replan': seed_replan, 'solve_units': units,
         'large_first_plans': large_first, 'scaling': scaling,
-        'node_latency': node, 'plots': files, 'maps': maps_run.document(maps),
+        'node_latency': node and node['obstacle'], 'node_map_latency': node and node['map'],
+        'plots': files, 'maps': maps_run.document(maps),
     }
     report.write_json(os.path.join(out_dir, 'results.json'), report.sanitize(document))
     print(text)

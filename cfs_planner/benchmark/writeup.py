@@ -20,16 +20,20 @@ def caps_text(settings, available):
 
 
 def node_text(report, node):
-    """Return the sentence on the replan latency through the node."""
+    """Return the sentences on the latency through the node: the seed scene, then a map."""
     if not node:
         return 'Replan latency through the node: not measured (--no-node).'
-    if node.get('error'):
-        return f'Replan latency through the node: not measured: {node["error"]}'
-    return (f'Replan latency through the node (in-process, obstacle message published -> new '
-            f'non-empty Path received, {node["replans"]} replans on {node["scene"]}, '
-            f'plan_quiet_period 0): median {report._ms(node["median_s"])} ms, p95 '
-            f'{report._ms(node["p95_s"])} ms, max {report._ms(node["max_s"])} ms. '
-            f'{node.get("note", "")}')
+    from cfs_planner.benchmark.node_map_latency import text as map_text
+    seed = node.get('obstacle') or {}
+    if seed.get('error'):
+        first = f'Replan latency through the node: not measured: {seed["error"]}'
+    else:
+        first = (f'Replan latency through the node (in-process, obstacle message published -> '
+                 f'new non-empty Path received, {seed["replans"]} replans on {seed["scene"]}, '
+                 f'plan_quiet_period 0, markers on): median {report._ms(seed["median_s"])} ms, '
+                 f'p95 {report._ms(seed["p95_s"])} ms, max {report._ms(seed["max_s"])} ms. '
+                 f'{seed.get("note", "")}')
+    return first + '\n\n' + map_text(node.get('map'))
 
 
 def markdown(report, rows, labels, target_items, available, refs, settings, node,
