@@ -167,7 +167,7 @@ def run(args: argparse.Namespace) -> int:
         node = node_latency.measure(replans=10 if args.quick else 20)
         progress.note(f'node: {node.get("summary", node.get("error"))}')
         progress.note('the node on a map: new maps and obstacles ...')
-        node_map = node_map_latency.measure(changes=5 if args.quick else 10)
+        node_map = node_map_latency.measure(changes=5 if args.quick else 20)
         progress.note(f'node on a map: {node_map.get("summary", node_map.get("error"))}')
 
     maps = maps_run.run(maps_plan, progress, out_dir, args.no_plots)
