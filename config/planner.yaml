@@ -50,7 +50,8 @@ cfs_planner:
     # unplanned change even while messages keep coming. Both in [0, 60].
     plan_quiet_period: 0.05
     plan_max_delay: 0.5
-    # Publish ~/markers (visualization_msgs/MarkerArray for RViz) after every plan.
+    # Publish ~/markers (visualization_msgs/MarkerArray for RViz) after every plan, and
+    # ~/static_markers (the map's and scene file's outlines) when they change.
     publish_markers: true
     # Maps (from map_topic and ~/load_map): a cell at or above occupied_threshold (1..100)
     # is an obstacle; unknown cells (-1) are obstacles unless allow_unknown. A change
