@@ -1,10 +1,10 @@
-"""Grid -> polygons: every blocked cell's square is covered, and not much more than that."""
+"""Grid -> polygons: every blocked cell's square is covered, and hardly more than that."""
 import pathlib
 
+from cfs_planner.core.maps import polygons as polygons_module
 from cfs_planner.core.maps.grid import GridMap
 from cfs_planner.core.maps.map_file import load_map
-from cfs_planner.core.maps.polygons import (blocked_polygons, CHAMFER, DEFAULT_TOLERANCE,
-                                            grid_obstacles)
+from cfs_planner.core.maps.polygons import blocked_polygons, DEFAULT_TOLERANCE, grid_obstacles
 import numpy as np
 import pytest
 import shapely
@@ -30,15 +30,14 @@ def assert_covers_and_stays_close(polygons, blocked, resolution=1.0, origin=(0.0
     uncovered = ~shapely.covers(union, boxes)
     assert not uncovered.any(), f'{uncovered.sum()} blocked cells not covered, e.g. ' \
                                 f'{boxes[uncovered][0]}'
-    # Every boundary point lies within the promised growth of some blocked cell.
-    reach = (CHAMFER + 2 * tolerance) * resolution
-    step = resolution / 4
-    probes = shapely.get_coordinates(shapely.segmentize(shapely.boundary(union), step))
-    tree = shapely.STRtree(boxes)
-    near = tree.query(shapely.points(probes), predicate='dwithin', distance=reach + step)
-    far = np.setdiff1d(np.arange(len(probes)), near[0])
-    assert len(far) == 0, f'{len(far)} boundary points beyond {reach} of any blocked cell, ' \
-                          f'e.g. {probes[far[0]]}'
+    # Every point of the cover lies within ``tolerance`` cells of a blocked cell (the
+    # buffer's arcs are inscribed polygons, 0.5 % short: hence the 1 %).
+    cells = shapely.union_all(boxes)
+    reach = shapely.buffer(cells, (1.01 * tolerance + 1e-4) * resolution)
+    beyond = shapely.difference(union, reach)
+    assert beyond.area <= 1e-9 * resolution ** 2, \
+        f'{beyond.area / resolution ** 2:.3g} cells of cover beyond {tolerance} cells, ' \
+        f'e.g. near {shapely.get_coordinates(beyond)[:1]}'
 
 
 @pytest.mark.parametrize('seed', range(12))
@@ -86,10 +85,12 @@ def test_an_outer_wall_is_one_polygon_with_a_hole():
              and len(ob.polygon.interiors) == 1]
     assert len(obstacles) == 2 and len(walls) == 1
     hole = shapely.Polygon(walls[0].polygon.interiors[0])
-    # The free room is 2.8 m x 1.8 m; the hole keeps it less at most the growth per side.
-    grow = (CHAMFER + 2 * DEFAULT_TOLERANCE) * 0.1
-    assert hole.area >= (2.8 - 2 * grow) * (1.8 - 2 * grow)
-    assert hole.contains(shapely.Point(0.5, 0.5))
+    # Straight walls stay where they are: the hole is the free room, 2.8 m x 1.8 m, and
+    # the pillar its 0.4 m square (the plain cover's walls stood 0.085 m out).
+    assert abs(hole.area - 2.8 * 1.8) < 1e-4
+    pillar = next(ob.polygon for ob in obstacles if not ob.polygon.interiors)
+    assert shapely.equals_exact(shapely.normalize(pillar), shapely.normalize(
+        shapely.box(1.0, 0.8, 1.4, 1.2)), tolerance=1e-5)
     assert_covers_and_stays_close([ob.polygon for ob in obstacles], blocked, 0.1)
 
 
@@ -161,3 +162,63 @@ def test_region_by_region_tracing_covers_and_matches_the_whole_map_trace(monkeyp
     assert_covers_and_stays_close(split, blocked)
     assert shapely.symmetric_difference(shapely.union_all(whole),
                                         shapely.union_all(split)).area < 1e-9
+
+
+def test_a_slanted_wall_becomes_one_chord_over_its_outer_corners():
+    # A 45 degree staircase: its notches are 0.71 cells deep, under the tolerance of 1.5,
+    # so one chord through the outer corners replaces the steps. The plain cover's
+    # diagonal stood CHAMFER + tolerance (1.85 cells) beyond those corners.
+    blocked = np.tril(np.ones((12, 12), dtype=bool))     # row >= col: below the diagonal
+    polygons = blocked_polygons(blocked)
+    assert len(polygons) == 1
+    polygon = polygons[0]
+    assert shapely.get_num_coordinates(polygon) <= 6
+    # The outer corners (col + 1, row) of the diagonal cells lie on the boundary.
+    corners = shapely.points(np.column_stack((np.arange(1, 13), np.arange(12))))
+    assert np.all(shapely.distance(shapely.boundary(polygon), corners) < 1e-4)
+    assert_covers_and_stays_close(polygons, blocked)
+
+
+def test_a_notch_deeper_than_the_tolerance_stays_open():
+    blocked = np.ones((10, 10), dtype=bool)
+    blocked[6:, 4:6] = False          # a slot 2 cells wide, 4 deep, open at the top
+    blocked[:2, 4:6] = False          # and one 2 deep at the bottom
+    tight = blocked_polygons(blocked, tolerance=1.5)
+    # The deep slot stays free; the shallow one may be filled, at most 1.5 cells deep.
+    assert not shapely.union_all(tight).intersects(shapely.box(4.05, 6.05, 5.95, 9.95))
+    assert_covers_and_stays_close(tight, blocked, tolerance=1.5)
+    filled = blocked_polygons(blocked, tolerance=4.5)
+    assert shapely.union_all(filled).area > shapely.union_all(tight).area + 4
+
+
+def test_cells_touching_inside_a_hole_need_no_repair(monkeypatch):
+    # Two free cells meeting at a corner make one hole whose ring passes that corner
+    # twice; a chord skipping one visit would cut across the blocked cell beside it.
+    # Those visits are kept, so the cover needs no repair by the exact cells (a union).
+    def no_union(*args, **kwargs):
+        raise AssertionError('the cover needed the exact cells added back')
+    monkeypatch.setattr(polygons_module.shapely, 'union', no_union)
+    for free in ([(2, 2), (3, 3)], [(2, 2), (3, 3), (3, 4)], [(2, 2), (2, 3), (3, 4), (3, 5)]):
+        blocked = np.ones((7, 8), dtype=bool)
+        for cell in free:
+            blocked[cell] = False
+        polygons = blocked_polygons(blocked)
+        monkeypatch.undo()
+        assert_covers_and_stays_close(polygons, blocked)
+        monkeypatch.setattr(polygons_module.shapely, 'union', no_union)
+
+
+@pytest.mark.parametrize('name', ['depot', 'tb3_sandbox', 'smoothers_world'])
+def test_shipped_maps_walls_stand_out_a_fifth_of_a_cell_at_most_on_average(name):
+    # What costs path length is the cover grown by the robot radius (0.2 m, 4 cells)
+    # beyond the cells grown as much: measured as area per length of that outline.
+    # The plain cover (grown CHAMFER + 0.5, simplified 0.5) measured 0.80 to 0.84 here.
+    grid = load_map(MAPS / f'{name}.yaml')
+    blocked = (grid.data >= 65) | (grid.data == -1)
+    cover = shapely.union_all([ob.polygon for ob in grid_obstacles(grid)])
+    cells = shapely.union_all(cell_boxes(blocked, grid.resolution, grid.origin))
+    radius = 0.2
+    grown_cells = shapely.buffer(cells, radius)
+    excess = shapely.difference(shapely.buffer(cover, radius), grown_cells).area
+    mean = excess / grown_cells.length / grid.resolution
+    assert mean < 0.2, mean

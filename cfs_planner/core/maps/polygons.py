@@ -1,29 +1,34 @@
 """
 Blocked cells -> obstacle polygons that cover every blocked cell, with few vertices.
 
-The steps, all vectorised (contourpy in C++, shapely/GEOS on arrays of geometries):
+The steps, all vectorised (contourpy in C++, shapely/GEOS and numpy on arrays):
 
 1. Trace: contourpy's filled contour at level 0.5 of the blocked cells (centre values,
    padded by a free ring; on large sparse maps region by region, scipy.ndimage labelling
-   them) gives polygons with holes whose edges run along the cell edges
-   but cut each corner on a diagonal. That cut enters a blocked cell by at most half a
-   cell diagonal's half, ``CHAMFER`` = 0.354 cells, and it already straightens the one-cell
-   staircases of slanted walls, so the next step has far fewer vertices to keep.
-2. Grow by ``CHAMFER + tolerance`` with mitre joins (square corners stay square), then
-   simplify by ``tolerance`` (Douglas-Peucker, topology kept). The simplification moves the
-   boundary inwards by at most ``tolerance``, so the result still covers every cell square.
-3. Check: each polygon must cover its exact cells (the trace with every diagonal cut
-   replaced by the cell corner it cut, less 1e-6 cells so that rings stay valid). GEOS can
-   drop a ring's start vertex beyond the tolerance; a polygon that fails the check gets
-   its exact cells added back (a union; rarely needed).
+   them) gives polygons with holes whose edges run along the cell edges but cut each
+   corner on a diagonal (by at most ``CHAMFER`` = 0.354 cells).
+2. Exact cells: every diagonal cut replaced by the cell corner it cut, less 1e-6 cells so
+   that rings stay valid where cells touch at a corner.
+3. Simplify outwards (:mod:`outer_simplify`): chords over the exact rings that fill notches
+   of free cells up to ``tolerance`` deep and never cut a cell (the corner gap aside;
+   a growth of ``_GROWTH``, mitre joins, closes it). A straight wall stays where it is,
+   a slanted or ragged one becomes chords over its outermost cell corners. A polygon
+   that came out invalid (a chord across a corner contact) gets the plain cover
+   instead: the trace grown by ``CHAMFER + t`` and simplified by ``t`` (Douglas-Peucker
+   both ways, so every wall stands ``CHAMFER + t`` out), t = min(tolerance, 0.5).
+4. Check: each polygon must cover its exact cells; one that does not gets them added
+   back (a union; not seen on the shipped maps).
 
-The result keeps, on real maps, about half a cell to a cell (mean) of extra clearance,
-and a few hundred to a few thousand vertices. No ROS here.
+The cover's walls stay on the cells' outermost corners. Grown by a robot radius of 0.2 m,
+the shipped maps' covers exceed their cells grown as much by 0.003 to 0.17 cells (mean
+over the outline; the plain cover: 0.67 to 0.84), with 140 to 5000 vertices (the plain
+cover: 140 to 5900). No ROS here.
 """
 import math
 from typing import Optional, Tuple
 
 from cfs_planner.core.maps.grid import blocked_cells, DEFAULT_OCCUPIED_THRESHOLD, GridMap
+from cfs_planner.core.maps.outer_simplify import outer_simplify
 from cfs_planner.core.scene import Obstacle
 import contourpy
 import numpy as np
@@ -31,7 +36,7 @@ from scipy import ndimage
 import shapely
 
 CHAMFER = 0.5 / math.sqrt(2.0)   # cells: how far a diagonal cut enters a cell's square
-DEFAULT_TOLERANCE = 0.5          # cells: the simplification tolerance
+DEFAULT_TOLERANCE = 1.5          # cells: how deep a notch of free cells may be filled
 # Cells: a margin on the growth so that the cover survives rounding to world coordinates.
 _EPSILON = 1e-6
 # Maps of at least this many cells are traced region by region when the regions' bounding
@@ -40,6 +45,12 @@ _SPLIT_MIN_CELLS = 10 ** 6
 _SPLIT_MAX_AREA = 0.5
 # Cells: the check's cells stop this short of a cut corner (a sliver of 4e-7 cells).
 _CORNER_GAP = 1e-6
+# Cells: how far a chord may pass inside a skipped vertex (that gap and a rounding more),
+# and the growth that makes up for it and for the gap.
+_CUT_GAP = 2e-6
+_GROWTH = 2 * _CUT_GAP
+# Cells: the plain cover's simplification tolerance (at most), where it stands in.
+_PLAIN_TOLERANCE = 0.5
 
 
 def _contour(blocked: np.ndarray):
@@ -100,6 +111,67 @@ def _exact(points: np.ndarray, rings: np.ndarray, polygons: np.ndarray) -> np.nd
                                      (2 * rings - np.arange(len(rings)), polygons))
 
 
+def _grown_and_simplified(points, rings, polygons, tol: float) -> np.ndarray:
+    """Return the plain cover: the trace grown by ``CHAMFER + tol``, simplified by ``tol``."""
+    contour = shapely.from_ragged_array(shapely.GeometryType.POLYGON, points,
+                                        (rings, polygons))
+    grown = shapely.buffer(contour, CHAMFER + tol + _EPSILON, join_style='mitre')
+    return shapely.simplify(grown, tol, preserve_topology=True) if tol > 0 else grown
+
+
+def _pinches(xy: np.ndarray, rings: np.ndarray, polygons: np.ndarray) -> np.ndarray:
+    """Return the vertices where a polygon's boundary meets itself at a cell corner."""
+    # Corners where cells touch diagonally appear twice in one polygon, _CORNER_GAP apart:
+    # a chord skipping one of them may cross the boundary's other side there.
+    lattice = np.round(xy)
+    near = np.all(np.abs(xy - lattice) < 1e-3, axis=1)
+    ring_of = np.repeat(np.arange(len(rings) - 1), np.diff(rings))
+    polygon_of = np.repeat(np.arange(len(polygons) - 1), np.diff(polygons))[ring_of]
+    closing = np.zeros(len(xy), dtype=bool)
+    closing[rings[1:] - 1] = True          # each ring's repeated first vertex
+    pick = np.flatnonzero(near & ~closing)
+    corner = lattice[pick].astype(np.int64)
+    corner -= corner.min(axis=0, initial=0)
+    side = int(corner.max(initial=0)) + 1
+    keys = (polygon_of[pick] * side + corner[:, 1]) * side + corner[:, 0]
+    _, inverse, counts = np.unique(keys, return_inverse=True, return_counts=True)
+    out = np.zeros(len(xy), dtype=bool)
+    out[pick[counts[inverse] > 1]] = True
+    return out
+
+
+def _start_at_a_corner(xy: np.ndarray, rings: np.ndarray) -> np.ndarray:
+    """Return the closed rings rotated to start at their lowest x + y: a cell corner."""
+    # The simplification keeps each ring's first vertex; the trace starts rings at the
+    # middle of a cell edge, which would stay as a needless vertex. The lowest x + y is
+    # an extreme point, and no cell edge's middle is one (edges run along the axes).
+    rings = rings.astype(np.int64)
+    sizes = np.diff(rings) - 1                          # without the repeated vertex
+    ring_of = np.repeat(np.arange(len(sizes)), sizes + 1)
+    total = xy[:, 0] + xy[:, 1]
+    total[rings[1:] - 1] = np.inf
+    lowest = total == np.minimum.reduceat(total, rings[:-1])[ring_of]
+    first = np.flatnonzero(lowest)
+    first = first[np.concatenate(([True], ring_of[first][1:] != ring_of[first][:-1]))]
+    shift = first - rings[:-1]
+    step = np.arange(len(xy)) - rings[:-1][ring_of]     # 0 .. size within each ring
+    index = rings[:-1][ring_of] + (step + shift[ring_of]) % sizes[ring_of]
+    return xy[index]
+
+
+def _outer_cover(exact: np.ndarray, tol: float) -> np.ndarray:
+    """Return the exact cells simplified outwards (:mod:`outer_simplify`), then grown."""
+    exact = shapely.orient_polygons(exact)
+    _, xy, (rings, polygons) = shapely.to_ragged_array(exact)
+    xy = _start_at_a_corner(xy, rings)
+    keep = outer_simplify(xy, rings, tol, _CUT_GAP, _pinches(xy, rings, polygons))
+    kept = np.add.reduceat(keep, rings[:-1].astype(np.int64))
+    simple = shapely.from_ragged_array(
+        shapely.GeometryType.POLYGON, xy[keep],
+        (np.concatenate(([0], np.cumsum(kept))), polygons))
+    return shapely.buffer(simple, _GROWTH, join_style='mitre')
+
+
 def blocked_polygons(blocked: np.ndarray, resolution: float = 1.0,
                      origin: Tuple[float, float] = (0.0, 0.0),
                      tolerance: Optional[float] = None) -> np.ndarray:
@@ -108,8 +180,10 @@ def blocked_polygons(blocked: np.ndarray, resolution: float = 1.0,
 
     ``blocked`` is a bool array (height, width), row 0 the lowest y; cell (row, col) is the
     square of side ``resolution`` whose lower-left corner is ``origin + resolution *
-    (col, row)``. ``tolerance`` (cells, default 0.5) trades vertices against clearance: the
-    polygons reach at most ``CHAMFER + 2 * tolerance`` cells beyond the blocked cells.
+    (col, row)``. ``tolerance`` (cells, default 1.5) is how deep a notch of free cells may
+    be filled: fewer vertices against clearance. The polygons reach at most ``tolerance``
+    cells (and 2e-5) beyond the blocked cells, and only where they fill a notch; a
+    polygon that needed the plain cover reaches ``CHAMFER + 2 * min(tolerance, 0.5)``.
     """
     blocked = np.asarray(blocked, dtype=bool)
     tol = DEFAULT_TOLERANCE if tolerance is None else float(tolerance)
@@ -119,11 +193,14 @@ def blocked_polygons(blocked: np.ndarray, resolution: float = 1.0,
     if traced is None:
         return np.empty(0, dtype=object)
     points, rings, polygons = traced
-    contour = shapely.from_ragged_array(shapely.GeometryType.POLYGON, points,
-                                        (rings, polygons))
-    grown = shapely.buffer(contour, CHAMFER + tol + _EPSILON, join_style='mitre')
-    cover = shapely.simplify(grown, tol, preserve_topology=True) if tol > 0 else grown
     exact = _exact(points, rings, polygons)
+    cover = _outer_cover(exact, tol)
+    # A chord may cross another part of its ring where cells touch at a corner: such a
+    # polygon is invalid and gets the plain cover instead.
+    invalid = ~shapely.is_valid(cover) | shapely.is_empty(cover)
+    if invalid.any():
+        plain = _grown_and_simplified(points, rings, polygons, min(tol, _PLAIN_TOLERANCE))
+        cover[invalid] = plain[invalid]
     missed = ~shapely.covers(cover, exact)
     if missed.any():
         # The check's cells stop short of cut corners: grow them past those by _EPSILON.
