@@ -34,16 +34,30 @@ def outer_simplify(xy: np.ndarray, ring_offsets: np.ndarray, tolerance: float,
     """
     xy = np.asarray(xy, dtype=float)
     offsets = np.asarray(ring_offsets, dtype=np.int64)
-    n = len(xy)
-    keep = np.zeros(n, dtype=bool)
-    if n == 0:
+    keep = np.zeros(len(xy), dtype=bool)
+    if len(xy) == 0:
         return keep
     starts, ends = offsets[:-1], offsets[1:] - 1
+    # Collinear vertices never need keeping: the rest of the work is on the others.
+    sub = _not_collinear(xy, starts, ends)
+    if fixed is not None:
+        sub |= np.asarray(fixed, dtype=bool)
+    index = np.flatnonzero(sub)
+    sub_offsets = np.searchsorted(index, offsets)
+    sub_keep = _simplify(xy[index], sub_offsets, tolerance, slack,
+                         None if fixed is None else np.asarray(fixed, dtype=bool)[index])
+    keep[index[sub_keep]] = True
+    return keep
+
+
+def _simplify(xy, offsets, tolerance, slack, fixed) -> np.ndarray:
+    """Return the keep mask of :func:`outer_simplify` when no vertex is collinear."""
+    starts, ends = offsets[:-1], offsets[1:] - 1
+    keep = np.zeros(len(xy), dtype=bool)
     keep[starts] = True
     keep[ends] = True
     if fixed is not None:
-        keep |= np.asarray(fixed, dtype=bool)
-    candidate = _not_collinear(xy, starts, ends)
+        keep |= fixed
     # A third vertex per ring, so that no chord starts and ends at the same point: the
     # one farthest from the start.
     ring = np.repeat(np.arange(len(starts)), offsets[1:] - offsets[:-1])
@@ -54,7 +68,7 @@ def outer_simplify(xy: np.ndarray, ring_offsets: np.ndarray, tolerance: float,
     chord = ~np.isin(kept[:-1], ends)      # a ring's last vertex starts no chord
     a, b = kept[:-1][chord], kept[1:][chord]
     while len(a):
-        a, b = _split_round(xy, candidate, keep, a, b, tolerance, slack)
+        a, b = _split_round(xy, keep, a, b, tolerance, slack)
     return keep
 
 
@@ -70,8 +84,8 @@ def _not_collinear(xy, starts, ends) -> np.ndarray:
     return out
 
 
-def _split_round(xy, candidate, keep, a, b, tolerance, slack):
-    """Split every chord (a, b) whose skipped candidates stray too far; return the new ones."""
+def _split_round(xy, keep, a, b, tolerance, slack):
+    """Split every chord (a, b) whose skipped vertices stray too far; return the new ones."""
     length = b - a - 1
     live = length > 0
     a, b, length = a[live], b[live], length[live]
@@ -87,8 +101,7 @@ def _split_round(xy, candidate, keep, a, b, tolerance, slack):
     side = side / np.where(norm > 0, norm, 1.0)[seg]
     # Worst first: cutting into the polygon beyond the slack, then filling too deep.
     score = np.where(side < -slack, 1e9 - side, np.where(side > tolerance, side, 0.0))
-    score[~candidate[k]] = 0.0
-    score[(norm == 0)[seg] & candidate[k]] = 1e18   # a chord of zero length: split anyway
+    score[(norm == 0)[seg]] = 1e18      # a chord of zero length: split it anyway
     worst = np.maximum.reduceat(score, first)
     bad = worst > 0
     if not bad.any():
