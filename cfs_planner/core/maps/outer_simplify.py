@@ -28,9 +28,10 @@ def outer_simplify(xy: np.ndarray, ring_offsets: np.ndarray, tolerance: float,
     LEFT (shapely.orient_polygons: exteriors counter-clockwise, holes clockwise). Every
     skipped vertex lies at most ``tolerance`` to the left of the chord that replaces it
     (the polygon grows into a notch) and at most ``slack`` to its right (the polygon
-    loses that much); each ring keeps its first and last vertex, at least one more, and
-    the vertices of the bool mask ``fixed``. The chords are judged one by one: where a
-    ring comes back near itself, a chord may cross its other part (keep those vertices).
+    loses that much; 1e-6 more for a vertex dropped as collinear). Each ring keeps its
+    first and last vertex, at least one more, and the vertices of the bool mask
+    ``fixed``. The chords are judged one by one: where a ring comes back near itself, a
+    chord may cross its other part (keep those vertices).
     """
     xy = np.asarray(xy, dtype=float)
     offsets = np.asarray(ring_offsets, dtype=np.int64)
