@@ -292,3 +292,19 @@ def test_the_method_table_counts_over_every_map():
     table = maps_report.method_table(records)
     row = next(line for line in table.splitlines() if 'later plans' in line)
     assert '| 2 | 2/2 (2) | 2/2 | 1.0200 (1.0300) | 20.0 (29.0) |' in row
+
+
+def test_the_ompl_row_counts_shorter_paths_and_tells_straight_line_ties_apart():
+    def rec(method, pair, length, time_s, stage='plan'):
+        return {'map': 'm', 'pair': pair, 'method': method, 'stage': stage, 'success': True,
+                'feasible': True, 'length': length, 'time_s': time_s}
+    recs = [rec('bitstar', 0, 10.0, 1.0), rec('cfs', 0, 9.99, 0.01),      # shorter, 100x
+            rec('bitstar', 1, 5.0, 0.002), rec('cfs', 1, 5.0, 0.001),     # a tie, 2x
+            rec('bitstar', 2, 7.0, 1.0), rec('cfs', 2, 7.1, 0.001)]       # longer, 1000x
+    row, = maps_report._ompl(recs)
+    assert row['measured'].startswith('shorter on 1/3, the same length on 1 (straight '
+                                      'lines), faster by 50x on 2/3')
+    assert row['met'] is False
+    row, = maps_report._ompl(recs[:2])
+    assert row['measured'].startswith('shorter on 1/1, faster by 50x on 1/1')
+    assert row['met'] is True

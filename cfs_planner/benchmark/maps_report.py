@@ -298,11 +298,15 @@ def _ompl(recs) -> List[Dict]:
         return [_target("OMPL: CFS shorter than BIT*'s 1 s path in under 1/50 of its time",
                         'every pair', 'not measured', None)]
     shorter = [k for k in both if cfs[k]['success'] and cfs[k]['length'] < bit[k]['length']]
+    # Equal to the float (a straight line both found): no path can be shorter; told apart.
+    ties = [k for k in both if k not in shorter and cfs[k]['success']
+            and abs(cfs[k]['length'] - bit[k]['length']) <= 1e-9 * bit[k]['length']]
     faster = [k for k in both if cfs[k]['time_s'] * TARGET_OMPL_SPEEDUP < bit[k]['time_s']]
     speed = [bit[k]['time_s'] / cfs[k]['time_s'] for k in both]
+    tied = f', the same length on {len(ties)} (straight lines)' if ties else ''
     return [_target("OMPL: CFS shorter than BIT*'s 1 s path, in under 1/50 of its time "
                     '(same pairs, plans on the loaded map)', 'every pair',
-                    f'shorter on {len(shorter)}/{len(both)}, faster by 50x on '
+                    f'shorter on {len(shorter)}/{len(both)}{tied}, faster by 50x on '
                     f'{len(faster)}/{len(both)} (BIT* time / CFS time: median '
                     f'{np.median(speed):.0f}x, min {np.min(speed):.2g}x)',
                     len(shorter) == len(both) and len(faster) == len(both))]
