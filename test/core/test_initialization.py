@@ -13,7 +13,7 @@ from cfs_planner.core.init.straight import inflated_pieces, straight_init
 from cfs_planner.core.obstacles.model import build_obstacle_model
 from cfs_planner.core.scene import Bounds, make_obstacle, Obstacle, Scene
 from cfs_planner.core.scene_file import load_scene
-from cfs_planner.core.search import tangency
+from cfs_planner.core.search import all_pairs, tangency
 from cfs_planner.core.search.astar import shortest_polyline, View
 from cfs_planner.core.search.disconnection import provably_disconnected
 from cfs_planner.core.search.margins import ARC_EXCESS, search_excess, search_margin
@@ -494,6 +494,7 @@ def test_search_finds_the_same_path_with_and_without_the_pair_table(name, monkey
     scene = load_scene(os.path.join(SCENES, name + '.yaml'))
     checker = CollisionChecker(scene)
     paths = []
+    monkeypatch.setattr(all_pairs, 'MAX_NODES', 0)    # A* both times (see test_all_pairs)
     for max_nodes, per_call in ((0, 20.0), (10 ** 6, 1e9)):   # never / at the first node
         monkeypatch.setattr(tangency.PairTest, 'MAX_NODES', max_nodes)
         monkeypatch.setattr(tangency.PairTest, 'PER_CALL', per_call)

@@ -9,6 +9,7 @@ import math
 from typing import Optional
 
 from cfs_planner.core.collision import CollisionChecker
+from cfs_planner.core.search.all_pairs import table_for
 from cfs_planner.core.search.endpoints import direct_clear, ends
 from cfs_planner.core.search.margins import MIN_SEARCH_MARGIN, search_margin, ZERO_WIDTH_FACTOR
 from cfs_planner.core.search.roadmap import Roadmap, roadmap_for
@@ -109,6 +110,11 @@ def astar(rm: Roadmap, start, goal, checker, margin):
         part = rm.component_of(start)
         if part is None or part != rm.component_of(goal):
             return None
+    table = table_for(rm)
+    if table is not None:
+        # A small roadmap searched before: every node pair's shortest way is known.
+        found = table.search(sources, targets, checker)
+        return None if found is None else found[0]
     direct = float(np.hypot(*(goal - start)))
     ellipse = np.hypot(nodes[:, 0] - start[0], nodes[:, 1] - start[1]) \
         + np.hypot(nodes[:, 0] - goal[0], nodes[:, 1] - goal[1])

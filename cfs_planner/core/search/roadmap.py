@@ -218,6 +218,8 @@ class Roadmap:
         self.seen = set()  # nodes expanded in a bounded search (tested over part only)
         self.leg_memo = {}  # (x, y, clearance) -> leg status per node, for the goal
         self.end_memo = {}  # (x, y, margin) -> the goal's place and exit point (endpoints)
+        self.searches = 0  # searches so far, and their all-pairs table (search.all_pairs)
+        self.table = None
 
     def tangent_candidates(self, u: int, view=None) -> np.ndarray:
         """
