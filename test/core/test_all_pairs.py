@@ -60,6 +60,7 @@ def test_the_table_finds_the_lengths_the_a_star_finds(name, monkeypatch):
     search(scene)                                  # the roadmap's first search: A*
     assert roadmap(scene).table is None
     used = 0
+    due = max(all_pairs.MIN_SEARCHES, len(roadmap(scene).nodes) // all_pairs.NODES_PER_SEARCH)
     for start, goal in [(scene.start, scene.goal)] + pairs_of(scene, rng, 12):
         s = scene.replace(start=start, goal=goal)
         by_table = search(s)
@@ -72,7 +73,7 @@ def test_the_table_finds_the_lengths_the_a_star_finds(name, monkeypatch):
         np.testing.assert_allclose(by_table[0], start)
         np.testing.assert_allclose(by_table[-1], goal)
         assert_path_free(s, by_table)
-    assert used == 13
+    assert used == 13 - (due - 1)             # from the search after the due count on
 
 
 @pytest.mark.parametrize('seed', range(6))

@@ -22,8 +22,12 @@ import shapely
 
 # Roadmaps with more nodes keep the A* (the table's set-up grows with the pairs).
 MAX_NODES = 600
-# Searches of one roadmap before its table is built (a first plan never pays for it).
+# Searches of one roadmap before its table is built (a first plan never pays for it), and
+# one more per this many nodes: the set-up (14 ms for tb3_sandbox's 287 nodes) should be
+# earned back by the searches it saves (about 0.5 ms each there), not spent on a roadmap
+# that a dropped box replaces after a plan or two.
 MIN_SEARCHES = 1
+NODES_PER_SEARCH = 50
 
 
 class NodeTable:
@@ -116,14 +120,14 @@ def _legs(rm, end):
 
 
 def table_for(rm) -> Optional[NodeTable]:
-    """Return the roadmap's table (built on its first search after MIN_SEARCHES), or None."""
+    """Return the roadmap's table (built once it has been searched often enough), or None."""
     if rm.table is not None:
         return rm.table
     if not 0 < len(rm.nodes) <= MAX_NODES:
         return None
     with rm.lock:
         rm.searches += 1
-        due = rm.searches > MIN_SEARCHES
+        due = rm.searches > max(MIN_SEARCHES, len(rm.nodes) // NODES_PER_SEARCH)
     if not due:
         return None
     table = NodeTable(rm)
