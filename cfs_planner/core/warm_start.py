@@ -22,7 +22,8 @@ def path_length(path: np.ndarray) -> float:
     path = np.asarray(path, dtype=float)
     if path.shape[0] < 2:
         return 0.0
-    return float(np.sum(np.linalg.norm(np.diff(path, axis=0), axis=1)))
+    d = path[1:] - path[:-1]
+    return float(np.hypot(d[:, 0], d[:, 1]).sum())
 
 
 def trim_warm_start(previous, start, goal, goal_tolerance: float = 1e-6) -> Optional[np.ndarray]:
