@@ -12,7 +12,7 @@ from typing import Optional
 
 from cfs_planner.core.cache import bounded_cache, wkb_keys
 from cfs_planner.core.geometry.polygon import object_array
-from cfs_planner.core.geometry.region import tiles
+from cfs_planner.core.geometry.region import tiled_parts
 import numpy as np
 import shapely
 from shapely.geometry import Polygon
@@ -27,31 +27,6 @@ def _fmt(p) -> str:
 
 SHRUNK_CACHE_SIZE = 4096
 _shrunk_cache = bounded_cache('shrunk obstacles', SHRUNK_CACHE_SIZE)
-# Polygons with more vertices than this are queried through tiles of about this size.
-TILE_VERTICES = 64
-_tile_cache = bounded_cache('obstacle tiles', SHRUNK_CACHE_SIZE)
-
-
-def _tiles(polygons: np.ndarray):
-    """Return the query parts of ``polygons`` and their owners (tiles cached per polygon)."""
-    counts = shapely.get_num_coordinates(polygons) if len(polygons) else np.zeros(0)
-    big = np.flatnonzero(counts > TILE_VERTICES)
-    if not big.size:
-        return polygons, np.arange(len(polygons))
-    cached = _tile_cache.get_or_build_many(
-        wkb_keys(polygons[big]),
-        lambda missing: [tiles(polygons[big[i]:big[i] + 1], TILE_VERTICES)[0] for i in missing])
-    tiled = dict(zip(big.tolist(), cached))
-    parts, owner = [], []
-    for k, poly in enumerate(polygons):
-        mine = tiled.get(k)
-        if mine is None:
-            parts.append(poly)
-            owner.append(k)
-        else:
-            parts.extend(mine)
-            owner.extend([k] * len(mine))
-    return object_array(parts), np.asarray(owner, dtype=np.int64)
 
 
 def _shrunk(polygons: np.ndarray) -> np.ndarray:
@@ -79,8 +54,9 @@ class CollisionChecker:
         self.inner = (b.min_x + r, b.min_y + r, b.max_x - r, b.max_y - r)
         self.ids = [ob.id for ob in scene.obstacles]
         self.polygons = object_array(ob.polygon for ob in scene.obstacles)
-        # Queries run on tiles of the large polygons (see _tiles); _query maps them back.
-        self.parts, self.owner = _tiles(self.polygons)
+        # Queries run on tiles of the large polygons (see tiled_parts); _query maps them
+        # back.
+        self.parts, self.owner = tiled_parts(self.polygons)
         if self.radius > TOLERANCE:
             # Collision when closer than radius - TOLERANCE to the original polygon.
             self._predicate = 'dwithin'

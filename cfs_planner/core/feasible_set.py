@@ -22,6 +22,7 @@ would otherwise cost more than solving them.
 from dataclasses import dataclass
 from typing import Optional
 
+from cfs_planner.core.obstacles.model import pieces_near
 from cfs_planner.core.separation import (candidate_pairs, MIN_SQUARE, pair_geometry_of,
                                          piece_arrays)
 import numpy as np
@@ -104,6 +105,8 @@ def segment_halfplanes(path: np.ndarray, model, inflation: float, reach=np.inf,
     """
     path = np.asarray(path, dtype=float)
     num_segments = path.shape[0] - 1
+    # Only the pieces that can be in reach (a lazy model decomposes just those).
+    model = pieces_near(model, path, float(inflation) + float(np.max(reach)))
     if model.num_pieces == 0 or num_segments <= 0:
         return _empty()
     reach = np.broadcast_to(np.asarray(reach, dtype=float), (num_segments,))
@@ -146,6 +149,7 @@ def point_halfplanes(path: np.ndarray, model, inflation: float, reach=np.inf,
     """
     path = np.asarray(path, dtype=float)
     n = path.shape[0] - 2
+    model = pieces_near(model, path, float(inflation) + float(np.max(reach)))
     if model.num_pieces == 0 or n <= 0:
         return _empty()
     pts = path[1:-1]

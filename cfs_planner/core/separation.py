@@ -71,7 +71,7 @@ class PieceArrays:
     touching tolerance).
     """
 
-    def __init__(self, verts: np.ndarray, counts: np.ndarray, bbox=None):
+    def __init__(self, verts: np.ndarray, counts: np.ndarray, bbox=None, scale=None):
         verts = np.asarray(verts, dtype=float)
         vx, vy = verts[:, :, 0], verts[:, :, 1]
         ex = np.roll(vx, -1, axis=1) - vx
@@ -85,7 +85,9 @@ class PieceArrays:
         self.data = np.ascontiguousarray(
             np.stack([vx, vy, ex, ey, inv_ee, inv_len, no_axis], axis=1))
         self.polygon = np.asarray(counts) >= 3
-        self.scale = float(np.abs(verts).max()) if verts.size else 0.0
+        if scale is None:
+            scale = float(np.abs(verts).max()) if verts.size else 0.0
+        self.scale = float(scale)
         # Above this many pieces the candidate pairs come from a tree over their boxes.
         self.tree = None
         if bbox is not None and len(bbox) > TREE_PIECES:
@@ -103,7 +105,8 @@ def piece_arrays(model) -> PieceArrays:
     hit = _piece_cache.get(key)
     if hit is not None and hit[0] is model:
         return hit[1]
-    arrays = PieceArrays(model.vertices, model.counts, model.bbox)
+    arrays = PieceArrays(model.vertices, model.counts, model.bbox,
+                         getattr(model, 'scale', None))
     _piece_cache.put(key, (model, arrays))
     return arrays
 

@@ -1,11 +1,18 @@
-"""The padded piece arrays, their cache and the empty scene."""
+"""The padded piece arrays, their cache, the empty scene and the lazily built pieces."""
 from cfs_planner.core.cache import clear_caches
 from cfs_planner.core.config import PlannerConfig
+from cfs_planner.core.feasible_set import point_halfplanes, segment_halfplanes
+from cfs_planner.core.geometry.decomposition import convex_decomposition
 from cfs_planner.core.geometry.polygon import signed_area
-from cfs_planner.core.obstacles.model import build_obstacle_model, empty_model, pieces_as_polygons
+from cfs_planner.core.obstacles.model import (build_obstacle_model, empty_model, LAZY_GROWTHS,
+                                              LazyObstacleModel, pieces_as_polygons)
+from cfs_planner.core.planner import plan
+from cfs_planner.core.result import Status
 from cfs_planner.core.scene import Bounds, make_obstacle, Scene
 import numpy as np
+from path_oracle import assert_path_free
 import pytest
+import shapely
 from shapely.geometry import Polygon
 
 SEED = [
@@ -76,3 +83,108 @@ def test_non_convex_obstacle_pieces_cover_it():
         union = union.union(g)
     assert union.symmetric_difference(ob.polygon).area < 1e-9
     assert set(model.owner.tolist()) == {9}
+
+
+def field(count=120, seed=3):
+    """Return a field of separate boxes and L shapes, more than LAZY_UNITS obstacles."""
+    rng = np.random.default_rng(seed)
+    obs = []
+    for k in range(count):
+        r, c = divmod(k, 12)
+        x, y = 1.0 + 2.0 * c + rng.uniform(0, 0.4), 1.0 + 2.0 * r + rng.uniform(0, 0.4)
+        w, h = rng.uniform(0.4, 1.2), rng.uniform(0.4, 1.2)
+        if k % 3:
+            pts = [(x, y), (x + w, y), (x + w, y + h), (x, y + h)]
+        else:   # an L: two pieces
+            pts = [(x, y), (x + w, y), (x + w, y + 0.3), (x + 0.3, y + 0.3), (x + 0.3, y + h),
+                   (x, y + h)]
+        obs.append(make_obstacle(k + 1, pts))
+    return Scene(Bounds(0, 0, 26, 2.0 * (count // 12) + 2), (0.5, 0.5), (25.5, 3.5),
+                 tuple(obs))
+
+
+def pieces_by_owner(model, indices):
+    return [(int(model.owner[p]), model.piece(p).tobytes()) for p in indices]
+
+
+def test_lazy_model_near_a_path_gives_the_whole_models_half_planes():
+    clear_caches()
+    scene = field()
+    lazy = build_obstacle_model(scene, PlannerConfig())
+    assert isinstance(lazy, LazyObstacleModel) and lazy.num_units == 120
+    path = np.array([[0.5, 0.5], [6.0, 2.5], [12.0, 3.0], [25.5, 3.5]])
+    for reach in (0.3, 1.5):
+        hp_lazy = segment_halfplanes(path, lazy, 0.1, reach)
+        part = lazy.near(path, 0.1 + reach)
+        assert lazy.num_decomposed < lazy.num_units      # only some obstacles decomposed
+        clear_caches()
+        whole = build_obstacle_model(scene, PlannerConfig()).full()
+        hp_whole = segment_halfplanes(path, whole, 0.1, reach)
+        # The same rows in the same order, from the same pieces.
+        for name in ('segment', 'normal', 'offset', 'distance', 'penetrating'):
+            np.testing.assert_array_equal(getattr(hp_lazy, name), getattr(hp_whole, name))
+        assert pieces_by_owner(part, hp_lazy.piece) == pieces_by_owner(whole, hp_whole.piece)
+        pts = point_halfplanes(path, lazy, 0.1, reach)
+        ref = point_halfplanes(path, whole, 0.1, reach)
+        np.testing.assert_array_equal(pts.offset, ref.offset)
+        np.testing.assert_array_equal(pts.normal, ref.normal)
+        clear_caches()
+        lazy = build_obstacle_model(scene, PlannerConfig())
+
+
+def test_lazy_model_reads_as_the_whole_model():
+    clear_caches()
+    scene = field()
+    lazy = build_obstacle_model(scene, PlannerConfig())
+    area = sum(g.area for g in pieces_as_polygons(lazy))     # decomposes everything
+    assert lazy.num_decomposed == lazy.num_units
+    assert area == pytest.approx(sum(ob.polygon.area for ob in scene.obstacles))
+    # Every obstacle's own pieces (small ones are not tiled), each owned by it.
+    assert lazy.num_pieces == sum(len(convex_decomposition(ob.polygon))
+                                  for ob in scene.obstacles)
+    assert set(lazy.owner.tolist()) == set(range(1, 121))
+    assert lazy.near(np.zeros((2, 2)), 1.0) is lazy.full()
+
+
+def test_lazy_model_decomposes_everything_once_in_steady_use():
+    clear_caches()
+    lazy = build_obstacle_model(field(), PlannerConfig())
+    done = 0
+    for k in range(LAZY_GROWTHS):    # each meets new obstacles
+        x = 0.5 + 6.0 * k
+        lazy.near(np.array([[x, 0.5], [x + 4.0, 4.5]]), 0.5)
+        assert done < lazy.num_decomposed < lazy.num_units
+        done = lazy.num_decomposed
+    assert lazy.near(np.array([[24.0, 15.0], [24.5, 15.0]]), 0.2) is lazy.full()
+
+
+def test_large_obstacles_are_decomposed_by_tiles_that_cover_them():
+    clear_caches()
+    t = np.linspace(0, 2 * np.pi, 400, endpoint=False)
+    wavy = np.c_[10 + (6 + 0.5 * np.sin(9 * t)) * np.cos(t), 10 + (6 + 0.5 * np.sin(9 * t))
+                 * np.sin(t)]
+    big = make_obstacle(1, wavy.tolist())
+    small = [make_obstacle(k + 2, [(1 + k % 9 * 2, 0.5), (1.5 + k % 9 * 2, 0.5),
+                                   (1.5 + k % 9 * 2, 1), (1 + k % 9 * 2, 1)])
+             for k in range(70)]
+    scene = Scene(Bounds(0, 0, 20, 20), (0.2, 0.2), (19.8, 19.8), (big,) + tuple(small))
+    lazy = build_obstacle_model(scene, PlannerConfig())
+    assert lazy.num_units > 71                              # the wavy disc is tiled
+    part = lazy.near(np.array([[15.0, 10.0], [17.0, 10.0]]), 0.5)
+    mine = [Polygon(part.piece(p)) for p in np.flatnonzero(part.owner == 1)]
+    assert mine and shapely.union_all(mine).area < 0.5 * big.polygon.area
+    whole = lazy.full()
+    pieces = [Polygon(whole.piece(p)) for p in np.flatnonzero(whole.owner == 1)]
+    union = shapely.union_all(pieces)
+    assert union.symmetric_difference(big.polygon).area < 1e-9
+    assert all(p.difference(big.polygon).area < 1e-12 for p in pieces)
+
+
+def test_a_plan_across_a_lazily_decomposed_field_is_free():
+    clear_caches()
+    scene = field()
+    result = plan(scene, PlannerConfig())
+    assert result.status is Status.OK
+    assert_path_free(scene, result.path)
+    lazy = build_obstacle_model(scene, PlannerConfig())
+    assert lazy.num_decomposed < lazy.num_units

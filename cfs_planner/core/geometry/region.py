@@ -5,9 +5,15 @@ Both serve speed on real maps and fields of obstacles while keeping the geometry
 """
 import math
 
+from cfs_planner.core.cache import bounded_cache, wkb_keys
 from cfs_planner.core.geometry.polygon import object_array
 import numpy as np
 import shapely
+
+# Polygons with more vertices than this are split into tiles of about this size, for the
+# collision checker's queries and the lazily built convex pieces (see tiled_parts).
+TILE_VERTICES = 64
+_tile_cache = bounded_cache('obstacle tiles', 4096)
 
 
 def box_minus_union(box, grown):
@@ -18,9 +24,25 @@ def box_minus_union(box, grown):
     boolean overlay; an isolated polygon strictly inside the box becomes a hole directly
     (the common case in a field of separate obstacles, and much faster).
     """
+    return _box_minus_union(box, grown, None)[0]
+
+
+def box_minus_union_tol(box, grown, eps: float):
+    """
+    Return ``(free, free_tol)``: :func:`box_minus_union` and it grown by ``eps`` (mitre).
+
+    ``free_tol`` is ``free.buffer(eps, join_style='mitre')``, made without buffering the
+    whole free space: the isolated holes are shrunk by ``eps`` one by one (vectorised), and
+    only the part made by overlay is buffered.
+    """
+    return _box_minus_union(box, grown, float(eps))
+
+
+def _box_minus_union(box, grown, eps):
+    """Return (free, free grown by ``eps`` or None); see :func:`box_minus_union_tol`."""
     grown = object_array(grown)
     if len(grown) == 0:
-        return box
+        return box, (None if eps is None else box.buffer(eps, join_style='mitre'))
     tree = shapely.STRtree(grown)
     a, b = tree.query(grown, predicate='intersects')
     n = len(grown)
@@ -40,23 +62,40 @@ def box_minus_union(box, grown):
     holes_ok = simple & alone
     rest = grown[~holes_ok]
     free = box.difference(shapely.union_all(rest)) if len(rest) else box
+    free_tol = None if eps is None else free.buffer(eps, join_style='mitre')
     if not holes_ok.any():
-        return free
+        return free, free_tol
     holes = grown[holes_ok]
+    out = _with_holes(free, shapely.get_exterior_ring(holes))
+    if out is None:   # a hole outside every part: should not happen; be exact
+        free = box.difference(shapely.union_all(grown))
+        return free, (None if eps is None else free.buffer(eps, join_style='mitre'))
+    if eps is None:
+        return out, None
+    # Growing the free space by eps shrinks each isolated hole by eps (mitre alike).
+    shrunk = shapely.get_parts(shapely.buffer(holes, -eps, join_style='mitre'))
+    shrunk = shrunk[(shapely.get_type_id(shrunk) == 3) & ~shapely.is_empty(shrunk)]
+    out_tol = _with_holes(free_tol, shapely.get_exterior_ring(shrunk))
+    if out_tol is None:
+        out_tol = out.buffer(eps, join_style='mitre')
+    return out, out_tol
+
+
+def _with_holes(free, exteriors):
+    """Return ``free`` with the rings ``exteriors`` (inside its parts) as holes, or None."""
     parts = list(shapely.get_parts(free))
-    if not parts:
+    if not parts or not len(exteriors):
         return free
     if len(parts) == 1:
-        owner = np.zeros(len(holes), dtype=np.int64)
+        owner = np.zeros(len(exteriors), dtype=np.int64)
     else:
-        probe = shapely.get_point(shapely.get_exterior_ring(holes), 0)
+        probe = shapely.get_point(exteriors, 0)
         h_idx, p_idx = shapely.STRtree(object_array(parts)).query(probe,
                                                                   predicate='intersects')
-        owner = np.full(len(holes), -1, dtype=np.int64)
+        owner = np.full(len(exteriors), -1, dtype=np.int64)
         owner[h_idx] = p_idx
-        if np.any(owner < 0):  # a hole outside every part: should not happen; be exact
-            return box.difference(shapely.union_all(grown))
-    exteriors = shapely.get_exterior_ring(holes)
+        if np.any(owner < 0):
+            return None
     out = []
     for k, part in enumerate(parts):
         mine = exteriors[owner == k]
@@ -110,4 +149,32 @@ def tiles(polygons, max_vertices: int):
             if pieces:
                 parts.append(pieces[0] if len(pieces) == 1 else shapely.MultiPolygon(pieces))
                 owner.append(k)
+    return object_array(parts), np.asarray(owner, dtype=np.int64)
+
+
+def tiled_parts(polygons):
+    """
+    Return ``polygons`` with those of more than ``TILE_VERTICES`` vertices as their tiles.
+
+    Returns ``(parts, owner)`` as :func:`tiles` does; the tiles are cached per polygon
+    geometry (a map's walls are tiled once, for the checker and the pieces alike).
+    """
+    polygons = object_array(polygons)
+    counts = shapely.get_num_coordinates(polygons) if len(polygons) else np.zeros(0)
+    big = np.flatnonzero(counts > TILE_VERTICES)
+    if not big.size:
+        return polygons, np.arange(len(polygons))
+    cached = _tile_cache.get_or_build_many(
+        wkb_keys(polygons[big]),
+        lambda missing: [tiles(polygons[big[i]:big[i] + 1], TILE_VERTICES)[0] for i in missing])
+    tiled = dict(zip(big.tolist(), cached))
+    parts, owner = [], []
+    for k, poly in enumerate(polygons):
+        mine = tiled.get(k)
+        if mine is None:
+            parts.append(poly)
+            owner.append(k)
+        else:
+            parts.extend(mine)
+            owner.extend([k] * len(mine))
     return object_array(parts), np.asarray(owner, dtype=np.int64)

@@ -5,13 +5,18 @@ A piece is a convex polygon plus a disc of radius ``radii[p]`` (a Minkowski sum)
 ``polygon`` model keeps the exact convex pieces of every obstacle (radius 0); the
 ``circle`` model is the seed's: small pieces enclosed in their smallest circles, stored as
 the centre (one vertex) and the radius. Building the pieces is cached per obstacle
-geometry, because the node replans often with mostly unchanged obstacles.
+geometry, because the node replans often with mostly unchanged obstacles; on a scene of
+many obstacles the polygon pieces are built lazily, only near the paths the loop looks at
+(:class:`LazyObstacleModel`).
 """
 from dataclasses import dataclass
-from typing import List, Sequence, Tuple
+import threading
+from typing import List, Optional, Sequence, Tuple
 
 from cfs_planner.core.cache import bounded_cache, wkb_keys
 from cfs_planner.core.geometry.decomposition import convex_decomposition
+from cfs_planner.core.geometry.polygon import object_array
+from cfs_planner.core.geometry.region import tiled_parts
 import numpy as np
 import shapely
 from shapely.geometry import Polygon
@@ -22,6 +27,11 @@ KINDS = ('polygon', 'circle')
 # to decompose, an unchanged one costs a dictionary look-up.
 PIECE_CACHE_SIZE = 4096
 MODEL_CACHE_SIZE = 64
+# Scenes with at most this many obstacles (after tiling) get all their pieces at once.
+LAZY_UNITS = 64
+# A lazy model that needed new pieces this many times is in steady use (later plans on a
+# map): the next time it decomposes everything, so no plan pays for growing it again.
+LAZY_GROWTHS = 3
 
 
 @dataclass(frozen=True, eq=False)
@@ -32,7 +42,9 @@ class ObstacleModel:
     ``vertices`` (P, V, 2): piece vertices, CCW, padded by repeating the last real vertex;
     ``counts`` (P,): real vertex counts; ``radii`` (P,): disc radius added to each piece
     (0 for polygon pieces); ``owner`` (P,): the obstacle id of each piece; ``bbox`` (P, 4):
-    ``[min_x, min_y, max_x, max_y]`` of each piece including its radius.
+    ``[min_x, min_y, max_x, max_y]`` of each piece including its radius; ``scale``: the
+    largest coordinate magnitude of the obstacles the pieces come from (None: of the pieces;
+    a part of a model keeps the whole model's, so its touching tolerance is the same).
     """
 
     kind: str
@@ -41,6 +53,7 @@ class ObstacleModel:
     radii: np.ndarray
     owner: np.ndarray
     bbox: np.ndarray
+    scale: Optional[float] = None
 
     @property
     def num_pieces(self) -> int:
@@ -58,7 +71,7 @@ def _readonly(a: np.ndarray) -> np.ndarray:
 
 
 def assemble(kind: str, pieces: Sequence[np.ndarray], radii: Sequence[float],
-             owners: Sequence[int]) -> ObstacleModel:
+             owners: Sequence[int], scale: Optional[float] = None) -> ObstacleModel:
     """Pad a list of (k, 2) CCW pieces into an :class:`ObstacleModel`."""
     if kind not in KINDS:
         raise ValueError(f'kind: must be one of {", ".join(KINDS)}, got {kind!r}')
@@ -81,7 +94,7 @@ def assemble(kind: str, pieces: Sequence[np.ndarray], radii: Sequence[float],
     else:
         bbox = np.zeros((0, 4))
     return ObstacleModel(kind, _readonly(vertices), _readonly(counts), _readonly(radii),
-                         _readonly(owner), _readonly(bbox))
+                         _readonly(owner), _readonly(bbox), scale)
 
 
 def empty_model(kind: str = 'polygon') -> ObstacleModel:
@@ -108,12 +121,27 @@ def obstacle_pieces(geometry, kind: str, circle_max_edge: float
     raise ValueError(f'obstacle_model: must be one of {", ".join(KINDS)}, got {kind!r}')
 
 
-def build_obstacle_model(scene, config) -> ObstacleModel:
+def _pieces_of(geometry, key, kind: str, edge: float, ob_id):
+    """Return the cached pieces and radii of one obstacle or tile (built when missing)."""
+    entry = _pieces_cache.get(key)
+    if entry is None:
+        try:
+            entry = obstacle_pieces(geometry, kind, edge)
+        except Exception as exc:  # name the obstacle, keep the cause
+            raise ValueError(f'obstacle {ob_id}: cannot build its {kind} pieces: '
+                             f'{exc}') from exc
+        _pieces_cache.put(key, entry)
+    return entry
+
+
+def build_obstacle_model(scene, config):
     """
     Build the pieces of every obstacle of ``scene`` under ``config.obstacle_model``.
 
     Cached per obstacle (keyed by its geometry, the model kind and, for circles,
-    ``config.circle_max_edge``) and per whole scene.
+    ``config.circle_max_edge``) and per whole scene. Polygon pieces come as a
+    :class:`LazyObstacleModel` (read like an :class:`ObstacleModel`, built where used);
+    circles as an :class:`ObstacleModel`.
     """
     kind = config.obstacle_model
     if kind not in KINDS:
@@ -127,23 +155,179 @@ def build_obstacle_model(scene, config) -> ObstacleModel:
     model = _model_cache.get(model_key)
     if model is not None:
         return model
-    pieces: List[np.ndarray] = []
-    radii: List[float] = []
-    owners: List[int] = []
-    for ob, key in zip(obstacles, keys):
-        entry = _pieces_cache.get(key)
-        if entry is None:
-            try:
-                entry = obstacle_pieces(ob.polygon, kind, edge)
-            except Exception as exc:  # name the obstacle, keep the cause
-                raise ValueError(f'obstacle {ob.id}: cannot build its {kind} pieces: '
-                                 f'{exc}') from exc
-            _pieces_cache.put(key, entry)
-        pieces.extend(entry[0])
-        radii.extend(entry[1])
-        owners.extend([ob.id] * len(entry[0]))
-    model = assemble(kind, pieces, radii, owners)
+    if kind == 'polygon':
+        model = LazyObstacleModel(obstacles, keys)
+    else:
+        pieces: List[np.ndarray] = []
+        radii: List[float] = []
+        owners: List[int] = []
+        for ob, key in zip(obstacles, keys):
+            entry = _pieces_of(ob.polygon, key, kind, edge, ob.id)
+            pieces.extend(entry[0])
+            radii.extend(entry[1])
+            owners.extend([ob.id] * len(entry[0]))
+        model = assemble(kind, pieces, radii, owners)
     _model_cache.put(model_key, model)
+    return model
+
+
+class LazyObstacleModel:
+    """
+    The polygon pieces of a scene's obstacles, decomposed only where the loop looks.
+
+    Obstacles of more than ``TILE_VERTICES`` vertices (a map's walls) are taken as their
+    tiles (:func:`cfs_planner.core.geometry.region.tiled_parts`), each tile decomposed on
+    its own; every obstacle or tile is a *unit*. :meth:`near` decomposes the units whose
+    boxes come within reach of a path and returns an :class:`ObstacleModel` of every unit
+    decomposed so far, in unit order: a superset of the pieces within reach, whose pieces
+    in reach come in the same order as in the whole model, so the feasible sets built from
+    it are those of the whole model. The attributes of an :class:`ObstacleModel`
+    (``vertices``, ``num_pieces``, ``piece()``, ...) are the whole model's (every unit
+    decomposed once, on first use). Scenes of at most ``LAZY_UNITS`` units are decomposed
+    whole at the first request, and every model at its ``LAZY_GROWTHS + 1``-th request
+    that needs new units. Thread-safe.
+    """
+
+    kind = 'polygon'
+
+    def __init__(self, obstacles, keys):
+        parts, owner = tiled_parts(object_array(ob.polygon for ob in obstacles))
+        self._parts = parts
+        self._ids = [obstacles[k].id for k in owner.tolist()]
+        tile = np.zeros(len(owner), dtype=np.int64)
+        if len(owner) > 1:   # position of each tile among its obstacle's tiles
+            first = np.flatnonzero(np.r_[True, owner[1:] != owner[:-1]])
+            tile = np.arange(len(owner)) - np.repeat(first, np.diff(np.r_[first, len(owner)]))
+        tiled = np.bincount(owner, minlength=len(obstacles))[owner] > 1
+        self._keys = [keys[k] + (('tile', int(t)),) if big else keys[k]
+                      for k, t, big in zip(owner.tolist(), tile.tolist(), tiled.tolist())]
+        bounds = shapely.bounds(parts)
+        self._scale = float(np.abs(bounds).max()) if len(parts) else 0.0
+        self._tree = None
+        self._done = np.zeros(len(parts), dtype=bool)
+        self._entries = [None] * len(parts)
+        self._model = None
+        self._full = None
+        self._growths = 0
+        self._lock = threading.Lock()
+
+    @property
+    def num_units(self) -> int:
+        """Return the number of units (obstacles and tiles)."""
+        return len(self._parts)
+
+    @property
+    def num_decomposed(self) -> int:
+        """Return how many units have been decomposed so far."""
+        return int(np.count_nonzero(self._done))
+
+    def _decompose(self, units) -> None:
+        for u in units:
+            self._entries[u] = _pieces_of(self._parts[u], self._keys[u], 'polygon', 0.0,
+                                          self._ids[u])
+        self._done[units] = True
+        done = np.flatnonzero(self._done)
+        pieces: List[np.ndarray] = []
+        owners: List[int] = []
+        for u in done.tolist():
+            pieces.extend(self._entries[u][0])
+            owners.extend([self._ids[u]] * len(self._entries[u][0]))
+        model = assemble('polygon', pieces, [0.0] * len(pieces), owners, self._scale)
+        self._model = model
+        if len(done) == len(self._done):
+            self._full = model
+
+    def near(self, path, reach: float) -> ObstacleModel:
+        """
+        Return a model holding at least every piece within ``reach`` of a segment of ``path``.
+
+        ``path`` is (M, 2); a piece is within reach when its box is (the test of
+        :func:`cfs_planner.core.separation.candidate_pairs`, for which this is a superset).
+        """
+        if self._full is not None:
+            return self._full
+        path = np.asarray(path, dtype=float).reshape(-1, 2)
+        reach = float(reach)
+        with self._lock:
+            if self._full is not None:
+                return self._full
+            if len(self._done) <= LAZY_UNITS or not np.isfinite(reach) \
+                    or not np.all(np.isfinite(path)):
+                self._decompose(np.flatnonzero(~self._done))
+                return self._full
+            if self._tree is None:
+                self._tree = shapely.STRtree(self._parts)
+            a, b = (path[:-1], path[1:]) if len(path) > 1 else (path, path)
+            lo = np.minimum(a, b) - reach
+            hi = np.maximum(a, b) + reach
+            units = np.unique(self._tree.query(shapely.box(lo[:, 0], lo[:, 1], hi[:, 0],
+                                                           hi[:, 1]))[1])
+            new = units[~self._done[units]]
+            if new.size and self._growths >= LAZY_GROWTHS:
+                self._decompose(np.flatnonzero(~self._done))
+                return self._full
+            if new.size or self._model is None:
+                self._growths += bool(new.size)
+                self._decompose(new)
+            return self._model
+
+    def full(self) -> ObstacleModel:
+        """Return the whole model (every unit decomposed)."""
+        if self._full is None:
+            with self._lock:
+                if self._full is None:
+                    self._decompose(np.flatnonzero(~self._done))
+        return self._full
+
+    @property
+    def vertices(self) -> np.ndarray:
+        """Return the whole model's ``vertices`` (see :class:`ObstacleModel`)."""
+        return self.full().vertices
+
+    @property
+    def counts(self) -> np.ndarray:
+        """Return the whole model's ``counts``."""
+        return self.full().counts
+
+    @property
+    def radii(self) -> np.ndarray:
+        """Return the whole model's ``radii``."""
+        return self.full().radii
+
+    @property
+    def owner(self) -> np.ndarray:
+        """Return the whole model's ``owner``."""
+        return self.full().owner
+
+    @property
+    def bbox(self) -> np.ndarray:
+        """Return the whole model's ``bbox``."""
+        return self.full().bbox
+
+    @property
+    def scale(self) -> float:
+        """Return the largest coordinate magnitude of the obstacles."""
+        return self._scale
+
+    @property
+    def num_pieces(self) -> int:
+        """P, the number of pieces of the whole model."""
+        return self.full().num_pieces
+
+    def piece(self, p: int) -> np.ndarray:
+        """Return the real vertices of piece ``p`` of the whole model."""
+        return self.full().piece(p)
+
+
+def pieces_near(model, path, reach: float):
+    """
+    Return the part of ``model`` the feasible sets of ``path`` need (within ``reach``).
+
+    For a :class:`LazyObstacleModel` its :meth:`~LazyObstacleModel.near`; any other model
+    is returned as it is.
+    """
+    if isinstance(model, LazyObstacleModel):
+        return model.near(path, reach)
     return model
 
 
