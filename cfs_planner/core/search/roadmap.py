@@ -12,7 +12,8 @@ import threading
 from cfs_planner.core.cache import bounded_cache, wkb_keys
 from cfs_planner.core.geometry.offset import inflate
 from cfs_planner.core.geometry.polygon import ring_neighbours, turn_signs
-from cfs_planner.core.geometry.region import box_minus_union
+from cfs_planner.core.geometry.region import box_minus_union_tol
+from cfs_planner.core.search.occlusion import Occluders
 from cfs_planner.core.search.tangency import NodeDirections, PairTest
 import numpy as np
 import shapely
@@ -22,6 +23,9 @@ ROADMAP_CACHE_SIZE = 16
 # A new obstacle set with at most this many obstacles more than a cached one is built
 # from that one (see roadmap_for).
 MAX_ADDED = 8
+# Batches of at least this many lines from one node first go through the sure blocked test
+# (:mod:`cfs_planner.core.search.occlusion`); smaller ones go to GEOS directly.
+OCCLUSION_LINES = 32
 
 
 class Roadmap:
@@ -52,11 +56,11 @@ class Roadmap:
             box_tol = shapely.box(lo_x - eps, lo_y - eps, hi_x + eps, hi_y + eps)
             polys = [ob.polygon for ob in scene.obstacles]
             if polys:
-                self.free = box_minus_union(box, inflate(polys, inflation, max_excess))
                 # Free space grown by a float tolerance: visibility is tested against it,
                 # so segments between nodes (vertices of ``free``) never meet its boundary
                 # (robust, and in GEOS much faster than boundary contact).
-                self.free_tol = self.free.buffer(eps, join_style='mitre')
+                self.free, self.free_tol = box_minus_union_tol(
+                    box, inflate(polys, inflation, max_excess), eps)
             else:
                 self.free, self.free_tol = box, box_tol
         self._finish()
@@ -121,6 +125,7 @@ class Roadmap:
         if len(self.parts) > 1:
             shapely.prepare(self.parts)
         self._nodes()
+        self._occluders = None
         self.lock = threading.Lock()
 
     def _nodes(self):
@@ -179,13 +184,32 @@ class Roadmap:
     def covers_point(self, p) -> bool:
         return bool(self.free_tol.covers(shapely.Point(float(p[0]), float(p[1]))))
 
+    def occluders(self) -> Occluders:
+        """Return the boundary chains of the sure blocked test (made on first use)."""
+        occ = self._occluders
+        if occ is None:
+            occ = self._occluders = Occluders(self.free_tol, self.eps * 1e9)
+        return occ
+
     def node_edges_visible(self, u: int, idx: np.ndarray) -> np.ndarray:
         """Tell for each node v of ``idx`` whether the segment from node ``u`` is visible."""
-        lines = np.empty((len(idx), 2, 2))
-        lines[:, 0] = self.nodes[u]
-        lines[:, 1] = self.nodes[idx]
-        # Nodes lie inside the grown free space: meeting its boundary is all to test.
-        return ~shapely.intersects(self.edge, shapely.linestrings(lines))
+        idx = np.asarray(idx, dtype=np.int64)
+        out = np.zeros(len(idx), dtype=bool)
+        rest = idx
+        if len(idx) >= OCCLUSION_LINES:
+            # Most lines in a field of obstacles are blocked near u: those the sure test
+            # finds need no GEOS call (the same answer, see occlusion.py).
+            unknown = np.flatnonzero(~self.occluders().blocked(self.nodes[u], self.nodes[idx]))
+            rest = idx[unknown]
+        else:
+            unknown = slice(None)
+        if len(rest):
+            lines = np.empty((len(rest), 2, 2))
+            lines[:, 0] = self.nodes[u]
+            lines[:, 1] = self.nodes[rest]
+            # Nodes lie inside the grown free space: meeting its boundary is all to test.
+            out[unknown] = ~shapely.intersects(self.edge, shapely.linestrings(lines))
+        return out
 
     def component_of(self, p):
         """Return the index of the free-space part that covers ``p``, or None."""
