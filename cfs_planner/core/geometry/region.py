@@ -43,9 +43,22 @@ def _box_minus_union(box, grown, eps):
     grown = object_array(grown)
     if len(grown) == 0:
         return box, (None if eps is None else box.buffer(eps, join_style='mitre'))
-    tree = shapely.STRtree(grown)
-    a, b = tree.query(grown, predicate='intersects')
     n = len(grown)
+    # Which polygons meet another: box overlaps from a tree, then the exact test with the
+    # larger polygon of each pair prepared (a map's walls would otherwise be tested
+    # unprepared against every polygon inside their box).
+    a, b = shapely.STRtree(grown).query(grown)
+    pair = a < b
+    a, b = a[pair], b[pair]
+    if len(a):
+        size = shapely.get_num_coordinates(grown)
+        swap = size[a] < size[b]
+        a, b = np.where(swap, b, a), np.where(swap, a, b)
+        shapely.prepare(grown[np.unique(a)])   # in place: prepared geometries answer alike
+        meet = shapely.intersects(grown[a], grown[b])
+        a, b = a[meet], b[meet]
+    meets = np.zeros(n, dtype=bool)
+    meets[a] = meets[b] = True
     x0, y0, x1, y1 = shapely.bounds(box)
     corners = shapely.get_coordinates(box)
     if (len(corners) == 5 and shapely.get_num_interior_rings(box) == 0
@@ -58,8 +71,7 @@ def _box_minus_union(box, grown, eps):
         inside = shapely.contains_properly(box, grown)
     simple = inside & (shapely.get_num_interior_rings(grown) == 0) \
         & (shapely.get_type_id(grown) == 3)
-    alone = np.bincount(a, minlength=n) == 1  # intersects only itself
-    holes_ok = simple & alone
+    holes_ok = simple & ~meets
     rest = grown[~holes_ok]
     free = box.difference(shapely.union_all(rest)) if len(rest) else box
     free_tol = None if eps is None else free.buffer(eps, join_style='mitre')
