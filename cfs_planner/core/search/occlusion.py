@@ -13,17 +13,16 @@ direction bin gives a profile that answers every line from ``u`` with one look-u
 lines it cannot call blocked go to GEOS.
 
 A hole of the free space, seen from outside its bounding box, covers the same arc as its
-convex hull, at the same farthest distance: holes are taken as their hulls (fewer vertices).
+convex hull, at the same farthest distance: holes are taken as their hulls (fewer vertices,
+and convex), the outer rings edge by edge.
 """
 import math
 
 import numpy as np
 import shapely
 
-# Chains of the outer rings have at most this many edges.
-CHAIN_EDGES = 16
 # Direction bins of the profile.
-BINS = 4096
+BINS = 1024
 # The profile looks at the chains in a square around the node holding about this many
 # chains on average (the scene's area per chain sets its size).
 WINDOW_CHAINS = 200
@@ -36,8 +35,11 @@ NEAR_MARGIN = 1e-7
 
 class Occluders:
     """
-    The chains of a free space's boundary (hull rings of holes, pieces of outer rings).
+    The chains of a free space's boundary: hull rings of its holes, edges of its outer rings.
 
+    Each chain is convex and seen from outside its box (chains whose box holds the node are
+    not used), so it covers less than a half-turn around the direction to its mean vertex:
+    the arc is the least and greatest angle relative to that direction, no unwrapping.
     ``free_tol`` is the region whose boundary blocks lines; ``scale`` the scene's size (for
     the margins). :meth:`blocked` gives the sure test of lines from one point.
     """
@@ -48,28 +50,28 @@ class Occluders:
         parts = shapely.get_parts(free_tol)
         chains = []
         if len(parts):
-            exteriors = shapely.get_exterior_ring(parts)
             rings, owner = shapely.get_rings(parts, return_index=True)
             # Each part's rings come exterior first, then its holes.
-            holes = rings[np.r_[False, owner[1:] == owner[:-1]]] if len(rings) else rings
-            if len(holes):
-                hulls = shapely.convex_hull(shapely.polygons(holes))
+            hole = np.r_[False, owner[1:] == owner[:-1]] if len(rings) else np.zeros(0, bool)
+            if hole.any():
+                hulls = shapely.convex_hull(shapely.polygons(rings[hole]))
                 hulls = hulls[shapely.get_type_id(hulls) == 3]
                 coords, ring = shapely.get_coordinates(shapely.get_exterior_ring(hulls),
                                                        return_index=True)
                 chains.extend(np.split(coords, np.flatnonzero(np.diff(ring)) + 1))
-            coords, ring = shapely.get_coordinates(exteriors, return_index=True)
-            for xy in np.split(coords, np.flatnonzero(np.diff(ring)) + 1):
-                for k in range(0, len(xy) - 1, CHAIN_EDGES):
-                    chains.append(xy[k:k + CHAIN_EDGES + 1])
-        chains = [c for c in chains if len(c) >= 2]
+            coords, ring = shapely.get_coordinates(rings[~hole], return_index=True)
+            if len(coords) > 1:
+                # Outer rings edge by edge (an edge is convex, a longer chain need not be).
+                same = ring[1:] == ring[:-1]
+                chains.extend(np.stack([coords[:-1][same], coords[1:][same]], axis=1))
         self.count = len(chains)
         if not chains:
             self.tree = None
             return
         self.sizes = np.array([len(c) for c in chains], dtype=np.int64)
-        self.starts = np.concatenate(([0], np.cumsum(self.sizes)[:-1]))
+        self.starts = np.cumsum(self.sizes) - self.sizes
         self.xy = np.concatenate(chains)
+        self.anchor = np.add.reduceat(self.xy, self.starts) / self.sizes[:, None]
         self.boxes = np.stack([np.minimum.reduceat(self.xy[:, 0], self.starts),
                                np.minimum.reduceat(self.xy[:, 1], self.starts),
                                np.maximum.reduceat(self.xy[:, 0], self.starts),
@@ -98,7 +100,7 @@ class Occluders:
         near = self.tree.query(shapely.box(x - reach, y - reach, x + reach, y + reach))
         b = self.boxes[near]
         m = self.margin
-        # Chains whose box holds u are left out: their angles need not unwrap robustly.
+        # Chains whose box holds u are left out (u may lie inside a hull there).
         near = near[~((b[:, 0] - m <= x) & (x <= b[:, 2] + m)
                       & (b[:, 1] - m <= y) & (y <= b[:, 3] + m))]
         if not near.size:
@@ -108,30 +110,27 @@ class Occluders:
         rows = np.repeat(self.starts[near] - first, sizes) + np.arange(int(sizes.sum()))
         px = self.xy[rows, 0] - x
         py = self.xy[rows, 1] - y
-        angle = np.arctan2(py, px)
-        # Unwrap along each chain: every edge turns by less than pi seen from u.
-        step = np.empty_like(angle)
-        step[1:] = angle[1:] - angle[:-1]
-        step = (step + math.pi) % (2.0 * math.pi) - math.pi
-        step[first] = angle[first]
-        lifted = np.cumsum(step)
-        lifted -= np.repeat(lifted[first] - angle[first], sizes)
-        lo = np.minimum.reduceat(lifted, first)
-        span = np.maximum.reduceat(lifted, first) - lo
-        far = np.maximum.reduceat(np.hypot(px, py), first) * (1.0 + DISTANCE_MARGIN) + m
+        a = self.anchor[near]
+        mid = np.arctan2(a[:, 1] - y, a[:, 0] - x)
+        # Angles relative to the mean vertex's direction: within a half-turn of it.
+        rel = (np.arctan2(py, px) - np.repeat(mid, sizes) + math.pi) % (2.0 * math.pi) \
+            - math.pi
+        lo = np.minimum.reduceat(rel, first)
+        span = np.maximum.reduceat(rel, first) - lo
+        far = np.maximum.reduceat(px * px + py * py, first)
+        far = np.sqrt(far) * (1.0 + DISTANCE_MARGIN) + m
         # The bins lying wholly inside each arc (margins kept), wrapped around the circle.
         width = 2.0 * math.pi / BINS
-        start = lo % (2.0 * math.pi)
+        start = (lo + mid) % (2.0 * math.pi)
         k0 = np.ceil((start + ANGLE_MARGIN) / width).astype(np.int64)
-        k1 = np.floor((start + span - ANGLE_MARGIN) / width).astype(np.int64)
-        ok = (span < 2.0 * math.pi - 1e-6) & (k1 > k0)
+        count = np.floor((start + span - ANGLE_MARGIN) / width).astype(np.int64) - k0
+        ok = count > 0
         if not ok.any():
             return out
-        k0, count, far = k0[ok], (k1 - k0)[ok], far[ok]
+        k0, count, far = k0[ok], count[ok], far[ok]
         offset = np.cumsum(count) - count
         bins = (np.repeat(k0 - offset, count) + np.arange(int(count.sum()))) % BINS
         profile = np.full(BINS, np.inf)
         np.minimum.at(profile, bins, np.repeat(far, count))
         direction = np.arctan2(vy, vx) % (2.0 * math.pi)
-        out = length > profile[(direction / width).astype(np.int64) % BINS]
-        return out
+        return length > profile[(direction / width).astype(np.int64) % BINS]
