@@ -48,7 +48,7 @@ class Occluders:
         self.scale = float(scale)
         self.margin = NEAR_MARGIN * self.scale
         parts = shapely.get_parts(free_tol)
-        chains = []
+        xy, sizes = [np.zeros((0, 2))], [np.zeros(0, dtype=np.int64)]
         if len(parts):
             rings, owner = shapely.get_rings(parts, return_index=True)
             # Each part's rings come exterior first, then its holes.
@@ -58,19 +58,22 @@ class Occluders:
                 hulls = hulls[shapely.get_type_id(hulls) == 3]
                 coords, ring = shapely.get_coordinates(shapely.get_exterior_ring(hulls),
                                                        return_index=True)
-                chains.extend(np.split(coords, np.flatnonzero(np.diff(ring)) + 1))
+                xy.append(coords)
+                sizes.append(np.bincount(ring)[np.unique(ring)])
             coords, ring = shapely.get_coordinates(rings[~hole], return_index=True)
             if len(coords) > 1:
                 # Outer rings edge by edge (an edge is convex, a longer chain need not be).
                 same = ring[1:] == ring[:-1]
-                chains.extend(np.stack([coords[:-1][same], coords[1:][same]], axis=1))
-        self.count = len(chains)
-        if not chains:
+                edges = np.stack([coords[:-1][same], coords[1:][same]], axis=1)
+                xy.append(edges.reshape(-1, 2))
+                sizes.append(np.full(len(edges), 2, dtype=np.int64))
+        self.sizes = np.concatenate(sizes)
+        self.count = len(self.sizes)
+        if not self.count:
             self.tree = None
             return
-        self.sizes = np.array([len(c) for c in chains], dtype=np.int64)
         self.starts = np.cumsum(self.sizes) - self.sizes
-        self.xy = np.concatenate(chains)
+        self.xy = np.concatenate(xy)
         self.anchor = np.add.reduceat(self.xy, self.starts) / self.sizes[:, None]
         self.boxes = np.stack([np.minimum.reduceat(self.xy[:, 0], self.starts),
                                np.minimum.reduceat(self.xy[:, 1], self.starts),
