@@ -15,8 +15,9 @@ from typing import Callable, Hashable, List, Sequence
 from cfs_planner.core.geometry.polygon import object_array
 import shapely
 
-# Geometries whose WKB is remembered (by object identity, see wkb_keys).
-WKB_MEMO_SIZE = 4096
+# Geometries whose WKB is remembered (by object identity, see wkb_keys): more than the
+# obstacles of the largest scenes (10,000), so each plan serialises them once.
+WKB_MEMO_SIZE = 16384
 
 
 class BoundedCache:

@@ -29,9 +29,10 @@ PIECE_CACHE_SIZE = 4096
 MODEL_CACHE_SIZE = 64
 # Scenes with at most this many obstacles (after tiling) get all their pieces at once.
 LAZY_UNITS = 64
-# A lazy model that needed new pieces this many times is in steady use (later plans on a
-# map): the next time it decomposes everything, so no plan pays for growing it again.
-LAZY_GROWTHS = 3
+# A lazy model that needed new pieces this many times is in use beyond its first plan (a
+# first plan on a map needs them once, at its first iteration): the next time it decomposes
+# everything, so one later plan pays for the rest and none pays for growing it again.
+LAZY_GROWTHS = 1
 
 
 @dataclass(frozen=True, eq=False)

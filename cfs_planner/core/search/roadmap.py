@@ -37,7 +37,8 @@ class Roadmap:
     Visibility is tested against the free space grown by a float tolerance, so touching
     or running along its boundary is allowed: a segment is visible when its first end lies
     in that grown free space and the segment does not meet its boundary (one vectorised,
-    prepared ``intersects``).
+    prepared ``intersects``; a batch from one node first goes through the sure blocked test
+    of :mod:`cfs_planner.core.search.occlusion`, which gives the same answers for less).
     """
 
     def __init__(self, scene, inflation: float, max_excess: float):
@@ -231,8 +232,11 @@ class Roadmap:
             out[same] = shapely.covers(self.free_tol, shapely.points(a[same]))
         if (~same).any():
             lines = shapely.linestrings(np.stack([a[~same], b[~same]], axis=1))
-            out[~same] = ~shapely.intersects(self.edge, lines) \
-                & shapely.covers(self.free_tol, shapely.points(a[~same]))
+            if np.all(a == a[0]):   # legs from one point (a start or goal): test it once
+                inside = self.covers_point(a[0])
+            else:
+                inside = shapely.covers(self.free_tol, shapely.points(a[~same]))
+            out[~same] = ~shapely.intersects(self.edge, lines) & inside
         return out
 
 
