@@ -140,11 +140,21 @@ class NodeDirections:
         dy = self.y - uy
         ca = dx * uay - dy * uax
         cb = dx * uby - dy * ubx
-        pre = np.flatnonzero(ca * cb >= -self.noise)
+        prod = ca * cb
+        pre = np.flatnonzero(prod >= -self.noise)
         if own is not None:
             pre = pre[pre != own]
-        bad = not_tangent(dx[pre], dy[pre], ca[pre], cb[pre], self.ax[pre], self.ay[pre],
-                          self.bx[pre], self.by[pre])
+        # not_tangent, with its test at ``node`` only where that can fail (a negative
+        # product, rare past the cheap test): the same operations, the same answers.
+        dx, dy = dx[pre], dy[pre]
+        tol = TANGENT_TOLERANCE * (np.abs(dx) + np.abs(dy))
+        ca2 = dx * self.ay[pre] - dy * self.ax[pre]
+        cb2 = dx * self.by[pre] - dy * self.bx[pre]
+        bad = (ca2 * cb2 < 0) & (np.abs(ca2) > tol) & (np.abs(cb2) > tol)
+        neg = np.flatnonzero(prod[pre] < 0)
+        if neg.size:
+            ca, cb = ca[pre[neg]], cb[pre[neg]]
+            bad[neg] |= (np.abs(ca) > tol[neg]) & (np.abs(cb) > tol[neg])
         return pre[~bad]
 
 
