@@ -138,6 +138,10 @@ def test_free_space_grown_by_the_tolerance_matches_the_buffer(seed):
     slow = box.difference(shapely.union_all(grown))
     ref = slow.buffer(eps, join_style='mitre')
     assert free.symmetric_difference(slow).area < 1e-12
+    # Groups of overlapping boxes inside the bounds become single holes, as in the overlay.
+    holes = [int(shapely.get_num_interior_rings(p)) for p in shapely.get_parts(free)]
+    assert sorted(holes) == sorted(int(shapely.get_num_interior_rings(p))
+                                   for p in shapely.get_parts(slow))
     assert free_tol.is_valid
     assert free_tol.symmetric_difference(ref).area < 1e-12
     assert shapely.hausdorff_distance(free_tol.boundary, ref.boundary) < 1e-9

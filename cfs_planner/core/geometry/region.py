@@ -8,6 +8,8 @@ import math
 from cfs_planner.core.cache import bounded_cache, wkb_keys
 from cfs_planner.core.geometry.polygon import object_array
 import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
 import shapely
 
 # Polygons with more vertices than this are split into tiles of about this size, for the
@@ -43,7 +45,6 @@ def _box_minus_union(box, grown, eps):
     grown = object_array(grown)
     if len(grown) == 0:
         return box, (None if eps is None else box.buffer(eps, join_style='mitre'))
-    n = len(grown)
     # Which polygons meet another: box overlaps from a tree, then the exact test with the
     # larger polygon of each pair prepared (a map's walls would otherwise be tested
     # unprepared against every polygon inside their box).
@@ -57,8 +58,8 @@ def _box_minus_union(box, grown, eps):
         shapely.prepare(grown[np.unique(a)])   # in place: prepared geometries answer alike
         meet = shapely.intersects(grown[a], grown[b])
         a, b = a[meet], b[meet]
-    meets = np.zeros(n, dtype=bool)
-    meets[a] = meets[b] = True
+    if len(a):
+        grown = _united_groups(grown, a, b)
     x0, y0, x1, y1 = shapely.bounds(box)
     corners = shapely.get_coordinates(box)
     if (len(corners) == 5 and shapely.get_num_interior_rings(box) == 0
@@ -71,7 +72,7 @@ def _box_minus_union(box, grown, eps):
         inside = shapely.contains_properly(box, grown)
     simple = inside & (shapely.get_num_interior_rings(grown) == 0) \
         & (shapely.get_type_id(grown) == 3)
-    holes_ok = simple & ~meets
+    holes_ok = simple   # no two polygons meet any more
     rest = grown[~holes_ok]
     free = box.difference(shapely.union_all(rest)) if len(rest) else box
     free_tol = None if eps is None else free.buffer(eps, join_style='mitre')
@@ -91,6 +92,28 @@ def _box_minus_union(box, grown, eps):
     if out_tol is None:
         out_tol = out.buffer(eps, join_style='mitre')
     return out, out_tol
+
+
+def _united_groups(grown, a, b):
+    """
+    Return ``grown`` with each group of meeting polygons (pairs ``a[i]``, ``b[i]``) united.
+
+    The groups are the connected components of the meeting pairs; uniting each on its own
+    is cheaper than one union of everything, and leaves polygons that meet no other, so
+    the groups strictly inside the box become holes directly.
+    """
+    n = len(grown)
+    count, label = connected_components(
+        coo_matrix((np.ones(len(a)), (a, b)), shape=(n, n)), directed=False)
+    size = np.bincount(label, minlength=count)
+    out = list(grown[size[label] == 1])
+    order = np.argsort(label, kind='stable')
+    starts = np.flatnonzero(np.r_[True, np.diff(label[order]) != 0])
+    for k, start in enumerate(starts):
+        members = order[start:starts[k + 1] if k + 1 < len(starts) else n]
+        if len(members) > 1:
+            out.append(shapely.union_all(grown[members]))
+    return object_array(out)
 
 
 def _with_holes(free, exteriors):
