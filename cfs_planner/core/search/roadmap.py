@@ -127,6 +127,7 @@ class Roadmap:
             shapely.prepare(self.parts)
         self._nodes()
         self._occluders = None
+        self._covered = {}
         self.lock = threading.Lock()
 
     def _nodes(self):
@@ -183,7 +184,16 @@ class Roadmap:
         return view.index[view.directions.compatible(self.directions.node(u), own)]
 
     def covers_point(self, p) -> bool:
-        return bool(self.free_tol.covers(shapely.Point(float(p[0]), float(p[1]))))
+        """Tell whether the grown free space covers ``p`` (the last few points remembered)."""
+        key = (float(p[0]), float(p[1]))
+        hit = self._covered.get(key)
+        if hit is None:
+            # A start or goal is asked about once per batch of its legs.
+            hit = bool(self.free_tol.covers(shapely.Point(*key)))
+            if len(self._covered) >= 16:
+                self._covered.clear()
+            self._covered[key] = hit
+        return hit
 
     def occluders(self) -> Occluders:
         """Return the boundary chains of the sure blocked test (made on first use)."""
