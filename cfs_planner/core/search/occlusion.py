@@ -4,9 +4,9 @@ A cheap, sure test that sight lines from a graph node are blocked, before GEOS t
 In a field of obstacles almost every line the search asks about is blocked (97 % on 3000
 obstacles), most of them close to the node it leaves, and GEOS pays microseconds for each
 against the whole free space. Seen from a point ``u`` off a polyline chain of the free
-space's boundary, the chain covers an arc of directions (its angles unwrapped along it, a
-connected set); every ray from ``u`` strictly inside that arc meets the chain no farther
-than the chain's farthest vertex. So a line from ``u`` whose direction lies strictly inside
+space's boundary, the directions to the chain's points form an arc (the chain is
+connected); every ray from ``u`` strictly inside that arc meets the chain no farther than
+the chain's farthest vertex. So a line from ``u`` whose direction lies strictly inside
 the arc and which is longer than that distance meets the boundary: it is blocked, which is
 exactly what GEOS would say. Over the chains near ``u``, the shortest such distance per
 direction bin gives a profile that answers every line from ``u`` with one look-up; only the
