@@ -16,13 +16,16 @@ from cfs_planner.core.search.roadmap import Roadmap, roadmap_for
 from cfs_planner.core.search.tangency import PairTest, tangent_at
 import numpy as np
 
-# The bounded search: first ellipse bound, straight distance * (1 + ELLIPSE_SLACK); growth
-# factor of the slack after a failed bound; a bound whose ellipse holds this share of the
-# nodes searches them all. A* expands the same nodes in a wider ellipse (those whose bound
-# is below the optimum), so a wide first one costs little and a failed one a whole
-# search: 0.1 was as fast or faster than 0.02 and 0.05 on every map (a detour round a
-# dropped box often needs more than 2 %).
-ELLIPSE_SLACK = 0.1
+# The bounded search: first ellipse bound, straight distance * (1 + slack); growth factor of
+# the slack after a failed bound; a bound whose ellipse holds this share of the nodes
+# searches them all. The first slack is ELLIPSE_SLACK_WIDE when that ellipse holds at most
+# ELLIPSE_WIDE_NODES nodes, else ELLIPSE_SLACK: A* expands the same nodes in a wider
+# ellipse, and a failed round costs a whole search (2 % failed on most detours round a box
+# dropped on a map), but where nodes are many each expansion's candidates cost in proportion
+# to the ellipse (the 3000-obstacle field took 0.9 s at 10 %, 0.54 s at 2 %).
+ELLIPSE_SLACK = 0.02
+ELLIPSE_SLACK_WIDE = 0.1
+ELLIPSE_WIDE_NODES = 1500
 ELLIPSE_GROWTH = 4.0
 ELLIPSE_FULL = 0.6
 # Graphs this small are searched whole at once: a search over a few hundred nodes costs
@@ -121,7 +124,9 @@ def astar(rm: Roadmap, start, goal, checker, margin):
     if len(nodes) <= ELLIPSE_MIN_NODES:
         found = _search(rm, sources, targets, goal, checker, None)
         return None if found is None else found[0]
-    slack = ELLIPSE_SLACK * max(direct, 1e-9)
+    wide = np.count_nonzero(ellipse <= direct * (1.0 + ELLIPSE_SLACK_WIDE))
+    slack = (ELLIPSE_SLACK_WIDE if wide <= ELLIPSE_WIDE_NODES else ELLIPSE_SLACK) \
+        * max(direct, 1e-9)
     while True:
         ub = direct + slack
         inside = ellipse <= ub
