@@ -3,32 +3,14 @@ import os
 
 from cfs_planner.core.cache import clear_caches
 from cfs_planner.core.collision import CollisionChecker
-from cfs_planner.core.config import PlannerConfig
 from cfs_planner.core.scene import Bounds, make_obstacle, Scene
 from cfs_planner.core.scene_file import load_scene
 from cfs_planner.core.search import all_pairs, astar
-from cfs_planner.core.search.astar import shortest_polyline
-from cfs_planner.core.search.margins import search_excess, search_margin
-from cfs_planner.core.search.roadmap import roadmap_for
 import numpy as np
 from path_oracle import assert_path_free
 import pytest
-
-CFG = PlannerConfig()
+from search_helpers import length, search, search_roadmap
 SCENES = os.path.join(os.path.dirname(__file__), '..', '..', 'config', 'scenes')
-
-
-def length(path):
-    return float(np.sum(np.hypot(*np.diff(path, axis=0).T)))
-
-
-def search(scene):
-    return shortest_polyline(scene, CFG, CollisionChecker(scene),
-                             max_excess=search_excess(scene, CFG))
-
-
-def roadmap(scene):
-    return roadmap_for(scene, scene.robot_radius + search_margin(CFG), search_excess(scene, CFG))
 
 
 def free_points(scene, rng, count):
@@ -58,13 +40,14 @@ def test_the_table_finds_the_lengths_the_a_star_finds(name, monkeypatch):
     rng = np.random.default_rng(7)
     clear_caches()
     search(scene)                                  # the roadmap's first search: A*
-    assert roadmap(scene).table is None
+    assert search_roadmap(scene).table is None
     used = 0
-    due = max(all_pairs.MIN_SEARCHES, len(roadmap(scene).nodes) // all_pairs.NODES_PER_SEARCH)
+    nodes = len(search_roadmap(scene).nodes)
+    due = max(all_pairs.MIN_SEARCHES, nodes // all_pairs.NODES_PER_SEARCH)
     for start, goal in [(scene.start, scene.goal)] + pairs_of(scene, rng, 12):
         s = scene.replace(start=start, goal=goal)
         by_table = search(s)
-        used += roadmap(s).table is not None
+        used += search_roadmap(s).table is not None
         by_a_star = a_star_only(s, monkeypatch)
         assert (by_table is None) == (by_a_star is None)
         if by_table is None:
@@ -97,7 +80,7 @@ def test_the_table_agrees_on_random_boxes_and_ends_near_obstacles(seed, radius, 
         if by_table is not None:
             assert length(by_table) == pytest.approx(length(by_a_star), rel=1e-9, abs=1e-9)
             assert_path_free(s, by_table)
-    assert roadmap(scene).table is not None
+    assert search_roadmap(scene).table is not None
 
 
 def test_large_roadmaps_keep_the_a_star(monkeypatch):
@@ -109,4 +92,4 @@ def test_large_roadmaps_keep_the_a_star(monkeypatch):
     monkeypatch.setattr(astar, '_search', lambda *a: calls.append(1) or real(*a))
     for _ in range(3):
         search(scene)
-    assert roadmap(scene).table is None and len(calls) >= 3
+    assert search_roadmap(scene).table is None and len(calls) >= 3

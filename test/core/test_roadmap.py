@@ -4,10 +4,10 @@ from cfs_planner.core.collision import CollisionChecker
 from cfs_planner.core.config import PlannerConfig
 from cfs_planner.core.scene import Bounds, make_obstacle, Scene
 from cfs_planner.core.search import roadmap
-from cfs_planner.core.search.astar import shortest_polyline
-from cfs_planner.core.search.margins import search_excess, search_margin
+from cfs_planner.core.search.margins import search_margin
 import numpy as np
 import pytest
+from search_helpers import length, search, search_roadmap
 import shapely
 
 CFG = PlannerConfig()
@@ -20,21 +20,6 @@ def boxes(rng, count, first_id=1):
         w, h = rng.uniform(0.2, 2.0), rng.uniform(0.2, 2.0)
         out.append(make_obstacle(first_id + k, [(x, y), (x + w, y), (x + w, y + h), (x, y + h)]))
     return tuple(out)
-
-
-def length(path):
-    return float(np.sum(np.hypot(*np.diff(path, axis=0).T)))
-
-
-def search(scene):
-    """Run the search as the global initialisation does (its arc excess)."""
-    return shortest_polyline(scene, CFG, CollisionChecker(scene),
-                             max_excess=search_excess(scene, CFG))
-
-
-def the_roadmap(scene):
-    margin = search_margin(CFG)
-    return roadmap.roadmap_for(scene, scene.robot_radius + margin, search_excess(scene, CFG))
 
 
 def clears(scene, path, margin):
@@ -54,10 +39,10 @@ def test_a_roadmap_with_added_obstacles_finds_the_paths_a_new_one_finds(seed, ra
     clear_caches()
     for start, goal in ends:           # fill the base roadmap's known edges
         search(base.replace(start=start, goal=goal))
-    old = the_roadmap(base)
+    old = search_roadmap(base)
     assert old.tested
     grown = base.replace(obstacles=base.obstacles + boxes(rng, 3, first_id=100))
-    added = the_roadmap(grown)
+    added = search_roadmap(grown)
     assert added is not old and added.tested      # built from the old one: edges inherited
     for start, goal in ends:
         scene = grown.replace(start=start, goal=goal)
@@ -75,7 +60,7 @@ def test_a_roadmap_with_added_obstacles_finds_the_paths_a_new_one_finds(seed, ra
         clear_caches()
         for s, g in ends:
             search(base.replace(start=s, goal=g))
-        assert the_roadmap(grown).tested
+        assert search_roadmap(grown).tested
 
 
 def test_an_added_obstacle_blocks_an_edge_known_to_be_visible():
@@ -92,7 +77,7 @@ def test_an_added_obstacle_blocks_an_edge_known_to_be_visible():
     narrow = base.replace(obstacles=(wall, gap))
     clear_caches()
     search(base)
-    assert the_roadmap(narrow).tested      # the edge over the wall was known: re-tested
+    assert search_roadmap(narrow).tested      # the edge over the wall was known: re-tested
     path = search(narrow)
     assert path is not None and clears(narrow, path, search_margin(CFG) / 2)
 
@@ -108,7 +93,7 @@ def test_an_obstacle_on_a_known_edge_between_surviving_nodes_blocks_it():
     # A small box across the edge from (4, 4) to (11, 4); both its ends stay graph nodes.
     c = make_obstacle(3, [(7, 3.5), (8, 3.5), (8, 4.5), (7, 4.5)])
     blocked = base.replace(obstacles=(a, b, c))
-    assert the_roadmap(blocked).tested
+    assert search_roadmap(blocked).tested
     path = search(blocked)
     assert path is not None and clears(blocked, path, search_margin(CFG) / 2)
     clear_caches()
@@ -124,7 +109,7 @@ def test_inherited_tangent_candidates_equal_the_ones_tested_anew(seed):
     base = Scene(Bounds(0, 0, 20, 10), (0.5, 0.5), (19.5, 9.5), boxes(rng, 14),
                  robot_radius=0.2)
     clear_caches()
-    old = the_roadmap(base)
+    old = search_roadmap(base)
     for u in range(len(old.nodes)):          # every base node's candidates known
         old.tangent_candidates(u)
     # Two free boxes, and one over a base node: its ring changes, so do its neighbours'.
