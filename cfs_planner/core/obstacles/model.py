@@ -27,8 +27,10 @@ KINDS = ('polygon', 'circle')
 # to decompose, an unchanged one costs a dictionary look-up.
 PIECE_CACHE_SIZE = 4096
 MODEL_CACHE_SIZE = 64
-# Scenes with at most this many obstacles (after tiling) get all their pieces at once.
-LAZY_UNITS = 64
+# Scenes with at most this many obstacles (after tiling) get all their pieces at once. A
+# small map's first plan gains from the lazy ones too (tb3_sandbox's 13 tiles and
+# obstacles: 16.0 -> 13.6 ms including the conversion, its later plans no slower).
+LAZY_UNITS = 8
 # A lazy model that needed new pieces this many times is in use beyond its first plan (a
 # first plan on a map needs them once, at its first iteration): the next time it decomposes
 # everything, so one later plan pays for the rest and none pays for growing it again.
