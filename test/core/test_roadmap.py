@@ -40,10 +40,11 @@ def test_a_roadmap_with_added_obstacles_finds_the_paths_a_new_one_finds(seed, ra
     for start, goal in ends:           # fill the base roadmap's known edges
         search(base.replace(start=start, goal=goal))
     old = search_roadmap(base)
-    assert old.tested
+    assert old.known_edges()[0].size
     grown = base.replace(obstacles=base.obstacles + boxes(rng, 3, first_id=100))
     added = search_roadmap(grown)
-    assert added is not old and added.tested      # built from the old one: edges inherited
+    # Built from the old one: its edges inherited.
+    assert added is not old and added.known_edges()[0].size
     for start, goal in ends:
         scene = grown.replace(start=start, goal=goal)
         checker = CollisionChecker(scene)
@@ -60,7 +61,7 @@ def test_a_roadmap_with_added_obstacles_finds_the_paths_a_new_one_finds(seed, ra
         clear_caches()
         for s, g in ends:
             search(base.replace(start=s, goal=g))
-        assert search_roadmap(grown).tested
+        assert search_roadmap(grown).known_edges()[0].size
 
 
 def test_an_added_obstacle_blocks_an_edge_known_to_be_visible():
@@ -77,7 +78,8 @@ def test_an_added_obstacle_blocks_an_edge_known_to_be_visible():
     narrow = base.replace(obstacles=(wall, gap))
     clear_caches()
     search(base)
-    assert search_roadmap(narrow).tested      # the edge over the wall was known: re-tested
+    # The edge over the wall was known: tested again.
+    assert search_roadmap(narrow).known_edges()[0].size
     path = search(narrow)
     assert path is not None and clears(narrow, path, search_margin(CFG) / 2)
 
@@ -93,7 +95,7 @@ def test_an_obstacle_on_a_known_edge_between_surviving_nodes_blocks_it():
     # A small box across the edge from (4, 4) to (11, 4); both its ends stay graph nodes.
     c = make_obstacle(3, [(7, 3.5), (8, 3.5), (8, 4.5), (7, 4.5)])
     blocked = base.replace(obstacles=(a, b, c))
-    assert search_roadmap(blocked).tested
+    assert search_roadmap(blocked).known_edges()[0].size
     path = search(blocked)
     assert path is not None and clears(blocked, path, search_margin(CFG) / 2)
     clear_caches()

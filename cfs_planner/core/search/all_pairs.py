@@ -18,7 +18,6 @@ import numpy as np
 import scipy.sparse as sp
 # Loads much of scipy (about 0.1 s, once per process): at import, not in a plan.
 from scipy.sparse.csgraph import shortest_path
-import shapely
 
 # Roadmaps with more nodes keep the A* (the table's set-up grows with the pairs).
 MAX_NODES = 600
@@ -43,9 +42,7 @@ class NodeTable:
             known = rm.vis[i, j]
         unknown = known == 0
         if unknown.any():
-            lines = shapely.linestrings(np.stack([nodes[i[unknown]], nodes[j[unknown]]], axis=1))
-            # Nodes lie inside the grown free space: meeting its boundary is all to test.
-            ok = ~shapely.intersects(rm.edge, lines)
+            ok = rm.node_pairs_visible(i[unknown], j[unknown])
             with rm.lock:
                 rm.record_edges(i[unknown], j[unknown], np.where(ok, 1, 2))
             known = known.copy()
@@ -110,12 +107,7 @@ def _legs(rm, end):
     nodes = rm.nodes
     cand = np.flatnonzero(tangent_at(rm.rel_a, rm.rel_b, end.point - nodes, rm.size_a,
                                      rm.size_b))
-    status = end.legs.status
-    unknown = cand[status[cand] == 0]
-    if unknown.size:
-        ok = end.legs.segments(nodes[unknown])
-        status[unknown] = np.where(ok, 1, 2)
-    free = cand[status[cand] == 1]
+    free = end.legs.free_among(cand)
     return free, np.hypot(nodes[free, 0] - end.point[0], nodes[free, 1] - end.point[1])
 
 

@@ -60,6 +60,13 @@ class Legs:
             return self.rm.segments_visible(a, b)
         return self.checker.segments_clear(a, b, self.extra)
 
+    def free_among(self, nodes: np.ndarray) -> np.ndarray:
+        """Return the nodes of ``nodes`` the point reaches by a clear leg (all checked now)."""
+        unknown = nodes[self.status[nodes] == 0]
+        if unknown.size:
+            self.status[unknown] = np.where(self.segments(self.rm.nodes[unknown]), 1, 2)
+        return nodes[self.status[nodes] == 1]
+
     def free(self, u: int) -> bool:
         """Tell whether the leg to node ``u`` is clear (checking a batch around it)."""
         st = self.status[u]

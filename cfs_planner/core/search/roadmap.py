@@ -87,21 +87,22 @@ class Roadmap:
             rm.free_tol = shapely.difference(
                 base.free_tol, shapely.buffer(grown, -rm.eps, join_style='mitre'))
         rm._finish()
-        rm._inherit_visibility(base, grown)
-        rm._inherit_candidates(base)
+        if len(rm.nodes) and len(base.nodes):
+            new_of = _index_of(base.nodes, rm.nodes)    # base node -> same place here, or -1
+            rm._inherit_visibility(base, grown, new_of)
+            rm._inherit_candidates(base, new_of.copy())
         return rm
 
-    def _inherit_candidates(self, base: 'Roadmap') -> None:
+    def _inherit_candidates(self, base: 'Roadmap', new_of: np.ndarray) -> None:
         """
         Let the nodes ``base`` also has take its tangent candidates (see tangent_candidates).
 
         Whether two nodes are tangent-compatible depends only on their places and ring
         neighbours, so a node with both unchanged keeps its candidates among the kept
-        nodes and only needs testing against the new obstacle's nodes.
+        nodes and only needs testing against the new obstacle's nodes. ``new_of`` maps
+        each base node to the node at the same place here (or -1); it is narrowed to those
+        whose neighbours are unchanged too.
         """
-        if not len(self.nodes) or not len(base.nodes):
-            return
-        new_of = _index_of(base.nodes, self.nodes)
         at = np.flatnonzero(new_of >= 0)
         old, new = base.directions, self.directions
         m = new_of[at]
@@ -127,14 +128,11 @@ class Roadmap:
         near = fresh[fresh_dirs.compatible(self.directions.node(u), None)]
         return np.union1d(mapped[mapped >= 0], near)
 
-    def _inherit_visibility(self, base: 'Roadmap', grown) -> None:
+    def _inherit_visibility(self, base: 'Roadmap', grown, new_of: np.ndarray) -> None:
         """Take ``base``'s known edges between nodes both roadmaps have (see with_added)."""
-        if not len(self.nodes) or not len(base.nodes):
-            return
         u, v, values = base.known_edges()
         if not u.size:
             return
-        new_of = _index_of(base.nodes, self.nodes)
         keep = (new_of[u] >= 0) & (new_of[v] >= 0)
         u, v, values = new_of[u[keep]], new_of[v[keep]], values[keep].copy()
         # A visible edge may cross the new obstacles only where its bounding box meets
@@ -159,17 +157,11 @@ class Roadmap:
         the known edges without scanning the k x k matrix.
         """
         u = np.asarray(u, dtype=np.int64).reshape(-1)
-        v = np.broadcast_to(np.asarray(v, dtype=np.int64), u.shape).copy() \
-            if np.ndim(v) == 0 else np.asarray(v, dtype=np.int64).reshape(-1)
+        v = np.asarray(v, dtype=np.int64).reshape(-1)
         values = np.asarray(values, dtype=np.int8).reshape(-1)
         self.vis[u, v] = values
         self.vis[v, u] = values
         self._edge_log.append((u, v, values))
-
-    @property
-    def tested(self) -> set:
-        """Return the nodes with a stored edge (every known edge has an end here)."""
-        return set(np.unique(self.known_edges()[0]).tolist())
 
     def known_edges(self):
         """Return ``(u, v, values)`` of every edge stored (see :meth:`record_edges`)."""
@@ -290,12 +282,14 @@ class Roadmap:
         else:
             unknown = slice(None)
         if len(rest):
-            lines = np.empty((len(rest), 2, 2))
-            lines[:, 0] = self.nodes[u]
-            lines[:, 1] = self.nodes[rest]
-            # Nodes lie inside the grown free space: meeting its boundary is all to test.
-            out[unknown] = ~shapely.intersects(self.edge, shapely.linestrings(lines))
+            out[unknown] = self.node_pairs_visible(np.full(len(rest), u), rest)
         return out
+
+    def node_pairs_visible(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """Tell for each pair of nodes ``a[i]``, ``b[i]`` whether the segment is visible."""
+        lines = np.stack([self.nodes[a], self.nodes[b]], axis=1)
+        # Nodes lie inside the grown free space: meeting its boundary is all to test.
+        return ~shapely.intersects(self.edge, shapely.linestrings(lines))
 
     def component_of(self, p):
         """Return the index of the free-space part that covers ``p``, or None."""
