@@ -10,6 +10,7 @@ import pathlib
 import threading
 import time
 
+import cfs_planner.ros.planning as ros_planning
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import (Point32, PolygonInstanceStamped, PoseStamped,
                                PoseWithCovarianceStamped, Quaternion)
@@ -130,6 +131,13 @@ class SlowPlanner:
         self.started = threading.Event()
         self.release = threading.Event()
         self.scenes = []
+
+    @classmethod
+    def installed(cls, monkeypatch) -> 'SlowPlanner':
+        """Put one in place of the node's planner (``cfs_planner.ros.planning.plan``)."""
+        slow = cls(ros_planning.plan)
+        monkeypatch.setattr(ros_planning, 'plan', slow)
+        return slow
 
     def __call__(self, scene, config=None, warm_start=None):
         self.scenes.append(scene)

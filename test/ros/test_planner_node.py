@@ -9,7 +9,6 @@ import cfs_planner.ros.convert as rc
 import cfs_planner.ros.node as planner_node
 from cfs_planner.ros.node import PlannerNode
 from cfs_planner.ros.path_wire import path_yaws
-import cfs_planner.ros.planning as ros_planning
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import Quaternion
 from nav_msgs.msg import Path
@@ -476,8 +475,7 @@ def test_a_scene_file_set_at_run_time_gives_bounds_and_static_obstacles(ros_harn
 
 def test_a_plan_crossed_by_an_obstacle_received_while_planning_is_not_published(
         ros_harness, monkeypatch):
-    slow = SlowPlanner(ros_planning.plan)
-    monkeypatch.setattr(ros_planning, 'plan', slow)
+    slow = SlowPlanner.installed(monkeypatch)
     h = ros_harness(PlannerNode)
     h.connect()
     h.probe.send_start(1.0, 3.0)

@@ -6,7 +6,6 @@ withdrawal (an empty Path and a WARN diagnostic) goes out before the replan's pa
 obstacle across the plan and for one that only comes within the robot's radius.
 """
 from cfs_planner.ros.node import PlannerNode
-import cfs_planner.ros.planning as ros_planning
 from diagnostic_msgs.msg import DiagnosticStatus
 import numpy as np
 import pytest
@@ -31,8 +30,7 @@ def test_an_obstacle_near_the_published_plan_withdraws_it_before_the_replan(
     assert gap < radius or crossing(first, [blocker]) is not None
     if radius:
         assert crossing(first, [blocker]) is None, 'clear for a point robot'
-    slow = SlowPlanner(ros_planning.plan)
-    monkeypatch.setattr(ros_planning, 'plan', slow)   # the replan waits for the test
+    slow = SlowPlanner.installed(monkeypatch)   # the replan waits for the test
     n = len(h.probe.paths)
     h.probe.send_obstacle(1, blocker)
     assert slow.started.wait(20.0), 'the replan started'
@@ -53,8 +51,7 @@ def test_an_obstacle_near_the_published_plan_withdraws_it_before_the_replan(
 
 def test_a_plan_for_a_goal_superseded_while_planning_is_never_published(
         ros_harness, monkeypatch):
-    slow = SlowPlanner(ros_planning.plan)
-    monkeypatch.setattr(ros_planning, 'plan', slow)
+    slow = SlowPlanner.installed(monkeypatch)
     h = ros_harness(PlannerNode)
     h.connect()
     h.probe.send_start(1.0, 1.0)
