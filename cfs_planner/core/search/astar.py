@@ -118,12 +118,12 @@ def astar(rm: Roadmap, start, goal, checker, margin):
         # A small roadmap searched before: every node pair's shortest way is known.
         found = table.search(sources, targets, checker)
         return None if found is None else found[0]
-    direct = float(np.hypot(*(goal - start)))
-    ellipse = np.hypot(nodes[:, 0] - start[0], nodes[:, 1] - start[1]) \
-        + np.hypot(nodes[:, 0] - goal[0], nodes[:, 1] - goal[1])
     if len(nodes) <= ELLIPSE_MIN_NODES:
         found = _search(rm, sources, targets, goal, checker, None)
         return None if found is None else found[0]
+    direct = float(np.hypot(*(goal - start)))
+    ellipse = np.hypot(nodes[:, 0] - start[0], nodes[:, 1] - start[1]) \
+        + np.hypot(nodes[:, 0] - goal[0], nodes[:, 1] - goal[1])
     wide = np.count_nonzero(ellipse <= direct * (1.0 + ELLIPSE_SLACK_WIDE))
     slack = (ELLIPSE_SLACK_WIDE if wide <= ELLIPSE_WIDE_NODES else ELLIPSE_SLACK) \
         * max(direct, 1e-9)
