@@ -39,14 +39,13 @@ class NodeTable:
         # Either way round: a pair tangent at both ends by one float evaluation is an edge.
         i, j = np.nonzero(np.triu(compatible | compatible.T, 1))
         with rm.lock:
-            known = rm.vis[i, j]
+            known = rm.vis[i, j]              # a copy (fancy indexing)
         unknown = known == 0
         if unknown.any():
-            ok = rm.node_pairs_visible(i[unknown], j[unknown])
+            values = np.where(rm.node_pairs_visible(i[unknown], j[unknown]), 1, 2)
             with rm.lock:
-                rm.record_edges(i[unknown], j[unknown], np.where(ok, 1, 2))
-            known = known.copy()
-            known[unknown] = np.where(ok, 1, 2)
+                rm.record_edges(i[unknown], j[unknown], values)
+            known[unknown] = values
         visible = known == 1
         i, j = i[visible], j[visible]
         length = np.hypot(*(nodes[j] - nodes[i]).T)
