@@ -222,3 +222,88 @@ def test_shipped_maps_walls_stand_out_a_fifth_of_a_cell_at_most_on_average(name)
     excess = shapely.difference(shapely.buffer(cover, radius), grown_cells).area
     mean = excess / grown_cells.length / grid.resolution
     assert mean < 0.2, mean
+
+
+def _whole_grid_window(blocked):
+    """Return the whole grid as the window, no frame: the trace as it was before windows."""
+    return (slice(0, blocked.shape[0]), slice(0, blocked.shape[1])), None
+
+
+@pytest.mark.parametrize('seed', range(8))
+def test_a_room_inside_a_blocked_border_is_traced_in_its_window_alone(monkeypatch, seed):
+    # A blocked border of random widths around a random room: the window holds the room
+    # and one ring of the border; the rest comes back as a frame. With a frame on every
+    # side the cover is the whole grid's (the window's outer ring is then a rectangle, its
+    # holes the same rings); without, the outer polygon's ring has other sides there, so
+    # its simplification may fill other notches: the same cells covered, the same bound.
+    rng = np.random.default_rng(200 + seed)
+    blocked = np.ones((rng.integers(20, 40), rng.integers(20, 40)), dtype=bool)
+    border = rng.integers(2, 8, size=4) * (rng.random(4) < 0.7 if seed % 2 else 1)
+    top, bottom, left, right = border
+    room = blocked[bottom:blocked.shape[0] - top, left:blocked.shape[1] - right]
+    room[...] = rng.random(room.shape) < 0.3
+    room[room.shape[0] // 2, :] = False     # a free row: the room is not all blocked
+    polygons = blocked_polygons(blocked, 0.05, (-3.0, 2.0))
+    assert_covers_and_stays_close(polygons, blocked, 0.05, (-3.0, 2.0))
+    monkeypatch.setattr(polygons_module, '_window', _whole_grid_window)
+    whole = blocked_polygons(blocked, 0.05, (-3.0, 2.0))
+    assert len(polygons) == len(whole)
+    if border.all():   # two cells or more: the window is inside the grid on every side
+        # The frame stands 1e-6 cells out, the traced outer walls 4e-6: that is all.
+        union, whole_union = shapely.union_all(polygons), shapely.union_all(whole)
+        assert shapely.symmetric_difference(union, whole_union).area \
+            < 1e-5 * 0.05 * whole_union.length
+        assert sum(shapely.get_num_coordinates(polygons)) \
+            == sum(shapely.get_num_coordinates(whole))
+
+
+def test_the_window_drops_free_margins_and_keeps_blocked_frames_whole():
+    blocked = np.ones((30, 40), dtype=bool)
+    blocked[10:20, 12:30] = False           # a room
+    blocked[14:16, 20:22] = True            # a pillar in it
+    (rows, cols), frame = polygons_module._window(blocked)
+    assert (rows, cols) == (slice(9, 21), slice(11, 31))
+    assert frame is not None and abs(frame.area - (30 * 40 - 12 * 20)) < 1e-3
+    polygons = blocked_polygons(blocked)
+    assert len(polygons) == 2               # the walls with the room as a hole, the pillar
+    walls = max(polygons, key=lambda p: p.area)
+    assert len(walls.interiors) == 1 and walls.covers(shapely.box(0, 0, 40, 30).boundary)
+    assert_covers_and_stays_close(polygons, blocked)
+    # Free margins: only the blocked cells' box is traced, and nothing is added.
+    sparse = np.zeros((30, 40), dtype=bool)
+    sparse[5:8, 6:9] = True
+    assert polygons_module._window(sparse) == ((slice(5, 8), slice(6, 9)), None)
+    assert shapely.equals_exact(shapely.normalize(blocked_polygons(sparse)[0]),
+                                shapely.normalize(shapely.box(6, 5, 9, 8)), tolerance=1e-4)
+
+
+def test_a_frame_in_two_parts_joins_each_part_to_its_own_walls():
+    # Blocked bands at the top and bottom, free rows between them across the whole width:
+    # the frame is two boxes, and the two walls stay two polygons.
+    blocked = np.zeros((30, 20), dtype=bool)
+    blocked[:8] = True
+    blocked[22:] = True
+    blocked[8, 3:6] = True                  # bumps on the walls
+    blocked[21, 10] = True
+    polygons = blocked_polygons(blocked)
+    assert len(polygons) == 2
+    assert all(p.geom_type == 'Polygon' for p in polygons)
+    assert_covers_and_stays_close(polygons, blocked)
+
+
+def test_tb3_sandbox_comes_out_as_from_the_whole_grid(monkeypatch):
+    # The room is a thirteenth of the map: traced alone, it must give the same cover.
+    grid = load_map(MAPS / 'tb3_sandbox.yaml')
+    polygons = grid_polygons_of(grid)
+    monkeypatch.setattr(polygons_module, '_window', _whole_grid_window)
+    whole = grid_polygons_of(grid)
+    assert len(polygons) == len(whole) == 10
+    assert sum(shapely.get_num_coordinates(polygons)) \
+        == sum(shapely.get_num_coordinates(whole))
+    union, whole_union = shapely.union_all(polygons), shapely.union_all(whole)
+    assert shapely.symmetric_difference(union, whole_union).area \
+        < 1e-5 * grid.resolution * whole_union.length
+
+
+def grid_polygons_of(grid):
+    return np.array([ob.polygon for ob in grid_obstacles(grid)], dtype=object)

@@ -3,6 +3,9 @@ Blocked cells -> obstacle polygons that cover every blocked cell, with few verti
 
 The steps, all vectorised (contourpy in C++, shapely/GEOS and numpy on arrays):
 
+0. Window: only the box that holds both blocked and free cells is traced; outside it
+   every cell is free, or every cell is blocked (a frame, joined to the polygons it
+   meets at the end: on tb3_sandbox, a room inside a blocked square, 1/13 of the map).
 1. Trace: contourpy's filled contour at level 0.5 of the blocked cells (centre values,
    padded by a free ring; on large sparse maps region by region, scipy.ndimage labelling
    them) gives polygons with holes whose edges run along the cell edges but cut each
@@ -58,8 +61,13 @@ def _contour(blocked: np.ndarray):
     height, width = blocked.shape
     z = np.zeros((height + 2, width + 2))
     z[1:-1, 1:-1] = blocked
-    generator = contourpy.contour_generator(
-        z=z, name='serial', fill_type=contourpy.FillType.ChunkCombinedOffsetOffset)
+    # The generator class itself: contour_generator() would also scan z for a mask (NaNs
+    # and infinities, none here) through numpy.ma, a third of the set-up on a small map.
+    y, x = np.indices(z.shape, dtype=float)       # 6x faster than numpy.meshgrid here
+    generator = contourpy.SerialContourGenerator(
+        x, y, z, None, corner_mask=True, line_type=contourpy.LineType.Separate,
+        fill_type=contourpy.FillType.ChunkCombinedOffsetOffset, quad_as_tri=False,
+        z_interp=contourpy.ZInterp.Linear, x_chunk_size=0, y_chunk_size=0)
     points, rings, polygons = generator.filled(0.5, 1.5)
     if not points or points[0] is None:
         return None
@@ -172,23 +180,56 @@ def _outer_cover(exact: np.ndarray, tol: float) -> np.ndarray:
     return shapely.buffer(simple, _GROWTH, join_style='mitre')
 
 
-def blocked_polygons(blocked: np.ndarray, resolution: float = 1.0,
-                     origin: Tuple[float, float] = (0.0, 0.0),
-                     tolerance: Optional[float] = None) -> np.ndarray:
+def _window(blocked: np.ndarray):
     """
-    Return polygons (an object array, one per connected blocked region) covering the cells.
+    Return the (rows, columns) slices to trace and the blocked cells outside them, or None.
 
-    ``blocked`` is a bool array (height, width), row 0 the lowest y; cell (row, col) is the
-    square of side ``resolution`` whose lower-left corner is ``origin + resolution *
-    (col, row)``. ``tolerance`` (cells, default 1.5) is how deep a notch of free cells may
-    be filled: fewer vertices against clearance. The polygons reach at most ``tolerance``
-    cells (and 2e-5) beyond the blocked cells, and only where they fill a notch; a
-    polygon that needed the plain cover reaches ``CHAMFER + 2 * min(tolerance, 0.5)``.
+    Outside the blocked cells' bounding box every cell is free; outside the free cells' box
+    every cell is blocked: the window is the first box and the second grown by a cell, and
+    the rest of the first box (a frame, a box in cell-corner units; None when there is no
+    rest) is all blocked. On Nav2's tb3_sandbox, a room in a blocked square, the window is
+    a thirteenth of the map. None when no cell is blocked.
     """
-    blocked = np.asarray(blocked, dtype=bool)
-    tol = DEFAULT_TOLERANCE if tolerance is None else float(tolerance)
-    if not (math.isfinite(tol) and tol >= 0):
-        raise ValueError(f'tolerance: must be a finite number >= 0, got {tolerance!r}')
+    rows, cols = blocked.any(axis=1), blocked.any(axis=0)
+    if not rows.any():
+        return None
+    lo = np.array([np.argmax(rows), np.argmax(cols)])
+    hi = np.array([len(rows) - np.argmax(rows[::-1]), len(cols) - np.argmax(cols[::-1])])
+    free_rows, free_cols = ~blocked.all(axis=1), ~blocked.all(axis=0)
+    if free_rows.any():
+        free_lo = np.array([np.argmax(free_rows), np.argmax(free_cols)]) - 1
+        free_hi = np.array([len(free_rows) - np.argmax(free_rows[::-1]),
+                            len(free_cols) - np.argmax(free_cols[::-1])]) + 1
+        in_lo, in_hi = np.maximum(lo, free_lo), np.minimum(hi, free_hi)
+    else:
+        in_lo, in_hi = lo, hi
+    frame = None
+    if np.any(in_lo != lo) or np.any(in_hi != hi):
+        # A cell's row is its y, its column its x; the frame is relative to the window.
+        # _EPSILON out, as the traced walls, so that the cover survives rounding to world
+        # units; the window's box as far on the sides where the two boxes meet (no sliver).
+        outer_lo, outer_hi = lo - in_lo - _EPSILON, hi - in_lo + _EPSILON
+        inner_lo = np.where(lo == in_lo, outer_lo, 0.0)
+        inner_hi = np.where(hi == in_hi, outer_hi, in_hi - in_lo)
+        frame = shapely.difference(shapely.box(*outer_lo[::-1], *outer_hi[::-1]),
+                                   shapely.box(*inner_lo[::-1], *inner_hi[::-1]))
+    return (slice(in_lo[0], in_hi[0]), slice(in_lo[1], in_hi[1])), frame
+
+
+def _with_frame(cover: np.ndarray, frame) -> np.ndarray:
+    """Return the cover with the blocked frame around it joined to the polygons it meets."""
+    # Those polygons hold the window's outer ring of cells (all blocked): each meets the
+    # frame along a side, the others stay a cell or more away. Where the window reaches
+    # the grid's edge, the union keeps a step of 3e-6 cells (4 vertices) at the frame's
+    # ends: the traced wall stands 4e-6 out, the frame 1e-6.
+    hit = shapely.intersects(cover, frame)
+    merged = shapely.get_parts(shapely.union_all(np.append(cover[hit], frame)))
+    first = int(np.argmax(hit)) if hit.any() else len(cover)
+    return np.concatenate((cover[:first], merged, cover[first:][~hit[first:]]))
+
+
+def _cover(blocked: np.ndarray, tol: float) -> np.ndarray:
+    """Return the checked cover of ``blocked`` (steps 1 to 4), in cell-corner units."""
     traced = _trace(blocked)
     if traced is None:
         return np.empty(0, dtype=object)
@@ -206,9 +247,37 @@ def blocked_polygons(blocked: np.ndarray, resolution: float = 1.0,
         # The check's cells stop short of cut corners: grow them past those by _EPSILON.
         cover[missed] = shapely.union(
             cover[missed], shapely.buffer(exact[missed], _EPSILON, join_style='mitre'))
-    ox, oy = (float(v) for v in origin)
+    return cover
+
+
+def blocked_polygons(blocked: np.ndarray, resolution: float = 1.0,
+                     origin: Tuple[float, float] = (0.0, 0.0),
+                     tolerance: Optional[float] = None) -> np.ndarray:
+    """
+    Return polygons (an object array, one per connected blocked region) covering the cells.
+
+    ``blocked`` is a bool array (height, width), row 0 the lowest y; cell (row, col) is the
+    square of side ``resolution`` whose lower-left corner is ``origin + resolution *
+    (col, row)``. ``tolerance`` (cells, default 1.5) is how deep a notch of free cells may
+    be filled: fewer vertices against clearance. The polygons reach at most ``tolerance``
+    cells (and 2e-5) beyond the blocked cells, and only where they fill a notch; a
+    polygon that needed the plain cover reaches ``CHAMFER + 2 * min(tolerance, 0.5)``.
+    """
+    blocked = np.asarray(blocked, dtype=bool)
+    tol = DEFAULT_TOLERANCE if tolerance is None else float(tolerance)
+    if not (math.isfinite(tol) and tol >= 0):
+        raise ValueError(f'tolerance: must be a finite number >= 0, got {tolerance!r}')
+    window = _window(blocked) if blocked.ndim == 2 else None
+    if window is None:
+        return np.empty(0, dtype=object)
+    (rows, cols), frame = window
+    cover = _cover(blocked[rows, cols], tol)
+    if frame is not None:
+        cover = _with_frame(cover, frame)
+    shift = np.array([cols.start, rows.start], dtype=float)
     res = float(resolution)
-    return shapely.transform(cover, lambda xy: xy * res + (ox, oy))
+    ox, oy = (float(v) for v in origin)
+    return shapely.transform(cover, lambda xy: (xy + shift) * res + (ox, oy))
 
 
 def grid_polygons(grid: GridMap, occupied_threshold=DEFAULT_OCCUPIED_THRESHOLD,
