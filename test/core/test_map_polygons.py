@@ -307,3 +307,54 @@ def test_tb3_sandbox_comes_out_as_from_the_whole_grid(monkeypatch):
 
 def grid_polygons_of(grid):
     return np.array([ob.polygon for ob in grid_obstacles(grid)], dtype=object)
+
+
+def _ragged(polygons):
+    _, xy, (rings, parts) = shapely.to_ragged_array(
+        shapely.orient_polygons(np.asarray(polygons, dtype=object)))
+    return xy, rings.astype(np.int64), parts
+
+
+@pytest.mark.parametrize('seed', range(6))
+def test_the_mitre_offset_is_geos_mitre_buffer_where_it_is_sure(seed):
+    # Random unions of cells, some with holes, moved 0.1 out: GEOS's buffer is the oracle.
+    rng = np.random.default_rng(300 + seed)
+    rows, cols = np.nonzero(rng.random((12, 12)) < 0.45)
+    cells = shapely.get_parts(shapely.union_all(shapely.box(cols, rows, cols + 1, rows + 1)))
+    cells = shapely.simplify(cells, 0.0)      # no straight vertices (GEOS drops them)
+    xy, rings, parts = _ragged(cells)
+    moved, bent, sure = polygons_module._mitre_offset(xy, rings, 0.1)
+    assert bent.all() and sure.all()      # right angles only: nothing straight or sharp
+    grown = shapely.from_ragged_array(shapely.GeometryType.POLYGON, moved, (rings, parts))
+    expected = shapely.buffer(cells, 0.1, join_style='mitre')
+    for got, want in zip(grown, expected):
+        if got.is_valid:   # where cells touch at a corner the offset crosses itself
+            assert shapely.symmetric_difference(got, want).area < 1e-9
+            assert shapely.get_num_coordinates(got) == shapely.get_num_coordinates(want)
+
+
+def test_the_mitre_offset_flags_sharp_corners_and_drops_straight_vertices():
+    spike = shapely.Polygon([(0, 0), (10, 0.2), (0, 0.4), (-1, 0.2)])  # 2.3 degrees at (10, .2)
+    square = shapely.Polygon([(0, 0), (1, 0), (2, 0), (2, 2), (0, 2)])  # (1, 0) is straight
+    xy, rings, _ = _ragged([spike, square])
+    moved, bent, sure = polygons_module._mitre_offset(xy, rings, 0.01)
+    assert sure.tolist() == [False, True]
+    straight = np.flatnonzero(~bent)
+    assert len(straight) == 1 and np.allclose(xy[straight[0]], (1, 0))
+    # The square's corners each moved diagonally out by the distance.
+    corners = moved[rings[1]:rings[2]][bent[rings[1]:rings[2]]]
+    assert np.allclose(np.sort(np.round(corners, 6), axis=0),
+                       np.sort(np.array([(-0.01, -0.01), (2.01, -0.01), (2.01, 2.01),
+                                         (-0.01, 2.01), (-0.01, -0.01)]), axis=0))
+
+
+def test_a_hole_touching_itself_at_a_corner_stays_open():
+    # Two free cells meeting at a corner: one hole whose ring passes that corner twice,
+    # where the offset crosses itself. GEOS's buffer stands in for it, not the plain cover
+    # (grown CHAMFER + 0.25 cells, which would close both free cells). A tolerance of
+    # 0.25: at 1.5 the simplification fills such a hole.
+    blocked = np.ones((7, 8), dtype=bool)
+    blocked[2, 2] = blocked[3, 3] = False
+    polygons = blocked_polygons(blocked, tolerance=0.25)
+    assert len(polygons) == 1 and abs(polygons[0].area - 54.0) < 1e-3
+    assert_covers_and_stays_close(polygons, blocked, tolerance=0.25)

@@ -65,11 +65,16 @@ def _simplify(xy, offsets, tolerance, slack, fixed) -> np.ndarray:
     far = np.hypot(*(xy - xy[starts[ring]]).T)
     farthest = far == np.maximum.reduceat(far, starts)[ring]
     keep[_first_per_group(np.flatnonzero(farthest), ring)] = True
-    kept = np.flatnonzero(keep)
-    chord = ~np.isin(kept[:-1], ends)      # a ring's last vertex starts no chord
-    a, b = kept[:-1][chord], kept[1:][chord]
-    while len(a):
-        a, b = _split_round(xy, keep, a, b, tolerance, slack)
+    # Every skipped vertex with the ends of its chord (the kept vertices around it): a
+    # round works on these flat arrays, a chord being a run of equal ends.
+    index = np.arange(len(xy))
+    before = np.maximum.accumulate(np.where(keep, index, 0))
+    after = np.minimum.accumulate(np.where(keep, index, len(xy))[::-1])[::-1]
+    v = np.flatnonzero(~keep)
+    a, b = before[v], after[v]
+    x, y = np.ascontiguousarray(xy[:, 0]), np.ascontiguousarray(xy[:, 1])
+    while len(v):
+        v, a, b = _split_round(x, y, keep, v, a, b, tolerance, slack)
     return keep
 
 
@@ -85,33 +90,41 @@ def _not_collinear(xy, starts, ends) -> np.ndarray:
     return out
 
 
-def _split_round(xy, keep, a, b, tolerance, slack):
-    """Split every chord (a, b) whose skipped vertices stray too far; return the new ones."""
-    length = b - a - 1
-    live = length > 0
-    a, b, length = a[live], b[live], length[live]
-    if not len(a):
-        return a, b
-    seg = np.repeat(np.arange(len(a)), length)
-    first = np.concatenate(([0], np.cumsum(length)[:-1]))
-    k = np.arange(len(seg)) - first[seg] + a[seg] + 1
-    chord = xy[b] - xy[a]
-    norm = np.hypot(chord[:, 0], chord[:, 1])
-    rel = xy[k] - xy[a[seg]]
-    side = (chord[seg, 0] * rel[:, 1] - chord[seg, 1] * rel[:, 0])
-    side = side / np.where(norm > 0, norm, 1.0)[seg]
+def _split_round(x, y, keep, v, a, b, tolerance, slack):
+    """
+    Split every chord whose skipped vertices stray too far at its worst vertex.
+
+    ``v`` are the skipped vertices (ascending), ``a`` and ``b`` the ends of their chords;
+    returns those of the chords still to look at.
+    """
+    ax, ay = x[a], y[a]
+    dx, dy = x[b] - ax, y[b] - ay
+    norm = np.hypot(dx, dy)
+    side = (dx * (y[v] - ay) - dy * (x[v] - ax)) / np.where(norm > 0, norm, 1.0)
     # Worst first: cutting into the polygon beyond the slack, then filling too deep.
     score = np.where(side < -slack, 1e9 - side, np.where(side > tolerance, side, 0.0))
-    score[(norm == 0)[seg]] = 1e18      # a chord of zero length: split it anyway
+    score[norm == 0] = 1e18           # a chord of zero length: split it anyway
+    new = np.empty(len(v), dtype=bool)
+    new[0] = True
+    np.not_equal(a[1:], a[:-1], out=new[1:])
+    first = np.flatnonzero(new)
+    chord = np.cumsum(new) - 1
     worst = np.maximum.reduceat(score, first)
     bad = worst > 0
     if not bad.any():
-        return a[:0], b[:0]
-    hits = _first_per_group(np.flatnonzero((score == worst[seg]) & bad[seg]), seg)
-    mid = k[hits]
+        return v[:0], a[:0], b[:0]
+    # The first worst vertex of each bad chord splits it.
+    hits = np.flatnonzero((score == worst[chord]) & bad[chord])
+    hits = hits[np.concatenate(([True], chord[hits][1:] != chord[hits][:-1]))]
+    mid = v[hits]
     keep[mid] = True
-    sa, sb = a[seg[hits]], b[seg[hits]]
-    return np.concatenate((sa, mid)), np.concatenate((mid, sb))
+    split = np.full(len(first), -1)
+    split[chord[hits]] = mid
+    at = split[chord]
+    stay = (at >= 0) & (v != at)
+    v, a, b, at = v[stay], a[stay], b[stay], at[stay]
+    after = v > at
+    return v, np.where(after, at, a), np.where(after, b, at)
 
 
 def _first_per_group(index: np.ndarray, group: np.ndarray) -> np.ndarray:

@@ -167,17 +167,66 @@ def _start_at_a_corner(xy: np.ndarray, rings: np.ndarray) -> np.ndarray:
     return xy[index]
 
 
-def _outer_cover(exact: np.ndarray, tol: float) -> np.ndarray:
-    """Return the exact cells simplified outwards (:mod:`outer_simplify`), then grown."""
+def _outer_cover(exact: np.ndarray, tol: float) -> Tuple[np.ndarray, np.ndarray]:
+    """Return the exact cells simplified outwards (:mod:`outer_simplify`), grown; valid ones."""
     exact = shapely.orient_polygons(exact)
     _, xy, (rings, polygons) = shapely.to_ragged_array(exact)
     xy = _start_at_a_corner(xy, rings)
     keep = outer_simplify(xy, rings, tol, _CUT_GAP, _pinches(xy, rings, polygons))
-    kept = np.add.reduceat(keep, rings[:-1].astype(np.int64))
-    simple = shapely.from_ragged_array(
-        shapely.GeometryType.POLYGON, xy[keep],
-        (np.concatenate(([0], np.cumsum(kept))), polygons))
-    return shapely.buffer(simple, _GROWTH, join_style='mitre')
+    simple_rings = _counts_to_offsets(np.add.reduceat(keep, rings[:-1].astype(np.int64)))
+    moved, bent, sure = _mitre_offset(xy[keep], simple_rings, _GROWTH)
+    grown_rings = _counts_to_offsets(np.add.reduceat(bent, simple_rings[:-1]))
+    cover = shapely.from_ragged_array(shapely.GeometryType.POLYGON, moved[bent],
+                                      (grown_rings, polygons))
+    valid = shapely.is_valid(cover)
+    # Rings that come back near themselves (a corner contact: the offset crosses there)
+    # and sharp corners get GEOS's buffer, which joins or bevels them.
+    redo = ~(valid & np.logical_and.reduceat(sure, polygons[:-1].astype(np.int64)))
+    if redo.any():
+        simple = shapely.from_ragged_array(shapely.GeometryType.POLYGON, xy[keep],
+                                           (simple_rings, polygons))
+        cover[redo] = shapely.buffer(simple[redo], _GROWTH, join_style='mitre')
+        valid[redo] = shapely.is_valid(cover[redo])
+    return cover, valid
+
+
+def _counts_to_offsets(counts: np.ndarray) -> np.ndarray:
+    """Return the offsets (a leading 0, then the running sum) of consecutive counts."""
+    return np.concatenate(([0], np.cumsum(counts))).astype(np.int64)
+
+
+def _mitre_offset(xy: np.ndarray, rings: np.ndarray, distance: float):
+    """
+    Return closed rings (polygon on their left) with every edge ``distance`` out.
+
+    Each vertex moves to where its two edges' offset lines meet (a mitre join): GEOS's
+    mitre buffer while no edge is shorter than the moves at its ends (else the ring
+    crosses itself) and no join is longer than the mitre limit, 5 times the distance.
+    Returns the moved vertices, a mask of those that are not straight (off the line of
+    their neighbours by 1e-3 of the distance or more; GEOS drops the others too) and a
+    bool per ring: its joins are within the limit and none of its edges has length 0.
+    """
+    start, closing = rings[:-1], rings[1:] - 1
+    edge = np.diff(xy, axis=0)      # edge k: vertex k to k + 1 (or the next ring's start)
+    length = np.hypot(edge[:, 0], edge[:, 1])
+    normal = np.column_stack((edge[:, 1], -edge[:, 0])) / np.maximum(length, 1e-300)[:, None]
+    in_normal = np.roll(normal, 1, axis=0)
+    in_normal[start] = normal[closing - 1]
+    in_length = np.roll(length, 1)
+    in_length[start] = length[closing - 1]
+    cos = 1.0 + np.einsum('ij,ij->i', in_normal, normal)      # 1 + cos(turn)
+    ok = (cos >= 2.0 / 25.0) & (length > 0)
+    ok[closing[:-1]] = True                 # the steps from ring to ring
+    moved = xy.copy()
+    moved[:-1] += distance * (in_normal + normal) / np.maximum(cos, 2.0 / 25.0)[:, None]
+    moved[closing] = moved[start]
+    # Off the line: the sine of the turn times the shorter edge (a lower bound).
+    sine = np.abs(in_normal[:, 0] * normal[:, 1] - in_normal[:, 1] * normal[:, 0])
+    bent = np.ones(len(xy), dtype=bool)
+    bent[:-1] = (sine * np.minimum(in_length, length) >= 1e-3 * distance) | (cos < 1.0)
+    bent[start] = True
+    bent[closing] = True
+    return moved, bent, np.logical_and.reduceat(np.append(ok, True), start)
 
 
 def _window(blocked: np.ndarray):
@@ -235,10 +284,10 @@ def _cover(blocked: np.ndarray, tol: float) -> np.ndarray:
         return np.empty(0, dtype=object)
     points, rings, polygons = traced
     exact = _exact(points, rings, polygons)
-    cover = _outer_cover(exact, tol)
+    cover, valid = _outer_cover(exact, tol)
     # A chord may cross another part of its ring where cells touch at a corner: such a
     # polygon is invalid and gets the plain cover instead.
-    invalid = ~shapely.is_valid(cover) | shapely.is_empty(cover)
+    invalid = ~valid | shapely.is_empty(cover)
     if invalid.any():
         plain = _grown_and_simplified(points, rings, polygons, min(tol, _PLAIN_TOLERANCE))
         cover[invalid] = plain[invalid]
