@@ -358,3 +358,40 @@ def test_a_hole_touching_itself_at_a_corner_stays_open():
     polygons = blocked_polygons(blocked, tolerance=0.25)
     assert len(polygons) == 1 and abs(polygons[0].area - 54.0) < 1e-3
     assert_covers_and_stays_close(polygons, blocked, tolerance=0.25)
+
+
+def test_rings_come_out_with_exteriors_counter_clockwise_and_holes_clockwise():
+    # A polygon with a hole, both rings the wrong way round, and one the right way.
+    wrong = shapely.Polygon(shapely.box(0, 0, 4, 4).exterior.coords[::-1],
+                            [shapely.box(1, 1, 2, 2).exterior.coords[::1]])
+    right = shapely.orient_polygons(shapely.box(5, 0, 6, 1))
+    _, xy, (rings, parts) = shapely.to_ragged_array(np.array([wrong, right], dtype=object))
+    assert not shapely.is_ccw(wrong.exterior)      # the case under test
+    out = polygons_module._oriented(xy, rings.astype(np.int64), parts.astype(np.int64))
+    _, want, _ = shapely.to_ragged_array(shapely.orient_polygons(
+        np.array([wrong, right], dtype=object)))
+    assert np.array_equal(out, want)
+
+
+@pytest.mark.parametrize('seed', range(8))
+def test_pinches_are_the_corners_a_polygon_visits_twice(seed):
+    # Oracle: count each vertex's cell corner per polygon in plain Python.
+    rng = np.random.default_rng(400 + seed)
+    blocked = rng.random((20, 20)) < [0.3, 0.55][seed % 2]
+    points, rings, parts = polygons_module._trace(blocked)
+    xy, rings, parts = polygons_module._exact(points, rings, parts)
+    got = polygons_module._pinches(xy, rings, parts, blocked)
+    visits = {}
+    for p in range(len(parts) - 1):
+        for r in range(parts[p], parts[p + 1]):
+            for i in range(rings[r], rings[r + 1] - 1):     # not the repeated vertex
+                x, y = xy[i]
+                cx, cy = round(x), round(y)
+                if abs(x - cx) < 1e-3 and abs(y - cy) < 1e-3:
+                    visits.setdefault((p, cx, cy), []).append(i)
+    want = np.zeros(len(xy), dtype=bool)
+    for index in visits.values():
+        if len(index) > 1:
+            want[index] = True
+    assert np.array_equal(got, want)
+    assert want.any() or seed % 2 == 0      # the denser grids' holes have corner contacts

@@ -103,8 +103,13 @@ def _trace(blocked: np.ndarray):
             np.asarray(polygons, dtype=np.uint32))
 
 
-def _exact(points: np.ndarray, rings: np.ndarray, polygons: np.ndarray) -> np.ndarray:
-    """Return the traced polygons, each diagonal cut replaced by (almost) the corner it cut."""
+def _exact(points: np.ndarray, rings: np.ndarray, polygons: np.ndarray):
+    """
+    Return the traced rings, each diagonal cut replaced by (almost) the corner it cut.
+
+    As (vertices, ring offsets, polygon offsets), the rings closed and oriented with the
+    polygon on their left (exteriors counter-clockwise, holes clockwise).
+    """
     # Every traced segment lies in one quad of cell centres; the quad's middle is the
     # lattice point both cell edges it joins end at. Stopping _CORNER_GAP short of it keeps
     # rings valid where cells touch diagonally (an exact corner would pinch the ring).
@@ -115,8 +120,26 @@ def _exact(points: np.ndarray, rings: np.ndarray, polygons: np.ndarray) -> np.nd
     both[1::2] = corners
     keep = np.ones(len(both), dtype=bool)
     keep[2 * (rings[1:-1] - 1) + 1] = False   # the bridges between consecutive rings
-    return shapely.from_ragged_array(shapely.GeometryType.POLYGON, both[keep],
-                                     (2 * rings - np.arange(len(rings)), polygons))
+    xy = both[keep]
+    rings = (2 * rings.astype(np.int64) - np.arange(len(rings)))
+    return _oriented(xy, rings, polygons.astype(np.int64)), rings, polygons
+
+
+def _oriented(xy: np.ndarray, rings: np.ndarray, polygons: np.ndarray) -> np.ndarray:
+    """Return the closed rings with exteriors counter-clockwise and holes clockwise."""
+    # contourpy traces them so; reversing a ring that is not is shapely.orient_polygons.
+    cross = xy[:-1, 0] * xy[1:, 1] - xy[1:, 0] * xy[:-1, 1]
+    cross[rings[1:-1] - 1] = 0.0               # the steps from ring to ring
+    area = np.add.reduceat(cross, rings[:-1])
+    exterior = np.zeros(len(rings) - 1, dtype=bool)
+    exterior[polygons[:-1]] = True
+    flip = np.flatnonzero(np.where(exterior, area < 0, area > 0))
+    if not len(flip):
+        return xy
+    index = np.arange(len(xy))
+    for r in flip.tolist():                     # not seen: contourpy's own orientation
+        index[rings[r]:rings[r + 1]] = index[rings[r]:rings[r + 1]][::-1]
+    return xy[index]
 
 
 def _grown_and_simplified(points, rings, polygons, tol: float) -> np.ndarray:
@@ -127,23 +150,36 @@ def _grown_and_simplified(points, rings, polygons, tol: float) -> np.ndarray:
     return shapely.simplify(grown, tol, preserve_topology=True) if tol > 0 else grown
 
 
-def _pinches(xy: np.ndarray, rings: np.ndarray, polygons: np.ndarray) -> np.ndarray:
+def _pinches(xy: np.ndarray, rings: np.ndarray, polygons: np.ndarray,
+             blocked: np.ndarray) -> np.ndarray:
     """Return the vertices where a polygon's boundary meets itself at a cell corner."""
     # Corners where cells touch diagonally appear twice in one polygon, _CORNER_GAP apart:
-    # a chord skipping one of them may cross the boundary's other side there.
+    # a chord skipping one of them may cross the boundary's other side there. Only those
+    # corners (two blocked cells, crosswise) can be visited twice: the others are looked
+    # up and left out first.
+    padded = np.zeros((blocked.shape[0] + 2, blocked.shape[1] + 2), dtype=bool)
+    padded[1:-1, 1:-1] = blocked
+    diagonal = padded[:-1, :-1] == padded[1:, 1:]
+    saddle = diagonal & (padded[:-1, 1:] == padded[1:, :-1]) \
+        & (padded[:-1, :-1] != padded[:-1, 1:])        # corner (y, x): cells y - 1, y
     lattice = np.round(xy)
-    near = np.all(np.abs(xy - lattice) < 1e-3, axis=1)
-    ring_of = np.repeat(np.arange(len(rings) - 1), np.diff(rings))
-    polygon_of = np.repeat(np.arange(len(polygons) - 1), np.diff(polygons))[ring_of]
-    closing = np.zeros(len(xy), dtype=bool)
-    closing[rings[1:] - 1] = True          # each ring's repeated first vertex
-    pick = np.flatnonzero(near & ~closing)
-    corner = lattice[pick].astype(np.int64)
-    corner -= corner.min(axis=0, initial=0)
-    side = int(corner.max(initial=0)) + 1
-    keys = (polygon_of[pick] * side + corner[:, 1]) * side + corner[:, 0]
-    _, inverse, counts = np.unique(keys, return_inverse=True, return_counts=True)
+    corner = lattice.astype(np.int64)
+    np.clip(corner[:, 0], 0, saddle.shape[1] - 1, out=corner[:, 0])
+    np.clip(corner[:, 1], 0, saddle.shape[0] - 1, out=corner[:, 1])
+    at = saddle[corner[:, 1], corner[:, 0]]
+    at[rings[1:] - 1] = False               # each ring's repeated first vertex
+    pick = np.flatnonzero(at)
+    gap = np.abs(xy[pick] - lattice[pick])
+    pick = pick[(gap[:, 0] < 1e-3) & (gap[:, 1] < 1e-3)]
     out = np.zeros(len(xy), dtype=bool)
+    if not len(pick):
+        return out
+    ring_of = np.searchsorted(rings, pick, side='right') - 1
+    polygon_of = np.searchsorted(polygons, ring_of, side='right') - 1
+    corner = lattice[pick].astype(np.int64) + 1
+    side = int(corner.max()) + 1
+    keys = (polygon_of * side + corner[:, 1]) * side + corner[:, 0]
+    _, inverse, counts = np.unique(keys, return_inverse=True, return_counts=True)
     out[pick[counts[inverse] > 1]] = True
     return out
 
@@ -167,12 +203,11 @@ def _start_at_a_corner(xy: np.ndarray, rings: np.ndarray) -> np.ndarray:
     return xy[index]
 
 
-def _outer_cover(exact: np.ndarray, tol: float) -> Tuple[np.ndarray, np.ndarray]:
-    """Return the exact cells simplified outwards (:mod:`outer_simplify`), grown; valid ones."""
-    exact = shapely.orient_polygons(exact)
-    _, xy, (rings, polygons) = shapely.to_ragged_array(exact)
+def _outer_cover(xy: np.ndarray, rings: np.ndarray, polygons: np.ndarray, blocked,
+                 tol: float) -> Tuple[np.ndarray, np.ndarray]:
+    """Return the exact rings simplified outwards (:mod:`outer_simplify`), grown; valid ones."""
     xy = _start_at_a_corner(xy, rings)
-    keep = outer_simplify(xy, rings, tol, _CUT_GAP, _pinches(xy, rings, polygons))
+    keep = outer_simplify(xy, rings, tol, _CUT_GAP, _pinches(xy, rings, polygons, blocked))
     simple_rings = _counts_to_offsets(np.add.reduceat(keep, rings[:-1].astype(np.int64)))
     moved, bent, sure = _mitre_offset(xy[keep], simple_rings, _GROWTH)
     grown_rings = _counts_to_offsets(np.add.reduceat(bent, simple_rings[:-1]))
@@ -283,8 +318,10 @@ def _cover(blocked: np.ndarray, tol: float) -> np.ndarray:
     if traced is None:
         return np.empty(0, dtype=object)
     points, rings, polygons = traced
-    exact = _exact(points, rings, polygons)
-    cover, valid = _outer_cover(exact, tol)
+    exact_rings = _exact(points, rings, polygons)
+    exact = shapely.from_ragged_array(shapely.GeometryType.POLYGON, exact_rings[0],
+                                      exact_rings[1:])
+    cover, valid = _outer_cover(*exact_rings, blocked, tol)
     # A chord may cross another part of its ring where cells touch at a corner: such a
     # polygon is invalid and gets the plain cover instead.
     invalid = ~valid | shapely.is_empty(cover)
