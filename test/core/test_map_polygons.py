@@ -1,6 +1,7 @@
 """Grid -> polygons: every blocked cell's square is covered, and hardly more than that."""
 import pathlib
 
+from cfs_planner.core.geometry.offset import mitre_offset
 from cfs_planner.core.maps import polygons as polygons_module
 from cfs_planner.core.maps.grid import GridMap
 from cfs_planner.core.maps.map_file import load_map
@@ -323,7 +324,7 @@ def test_the_mitre_offset_is_geos_mitre_buffer_where_it_is_sure(seed):
     cells = shapely.get_parts(shapely.union_all(shapely.box(cols, rows, cols + 1, rows + 1)))
     cells = shapely.simplify(cells, 0.0)      # no straight vertices (GEOS drops them)
     xy, rings, parts = _ragged(cells)
-    moved, bent, sure = polygons_module._mitre_offset(xy, rings, 0.1)
+    moved, bent, sure = mitre_offset(xy, rings, 0.1)
     assert bent.all() and sure.all()      # right angles only: nothing straight or sharp
     grown = shapely.from_ragged_array(shapely.GeometryType.POLYGON, moved, (rings, parts))
     expected = shapely.buffer(cells, 0.1, join_style='mitre')
@@ -337,7 +338,7 @@ def test_the_mitre_offset_flags_sharp_corners_and_drops_straight_vertices():
     spike = shapely.Polygon([(0, 0), (10, 0.2), (0, 0.4), (-1, 0.2)])  # 2.3 degrees at (10, .2)
     square = shapely.Polygon([(0, 0), (1, 0), (2, 0), (2, 2), (0, 2)])  # (1, 0) is straight
     xy, rings, _ = _ragged([spike, square])
-    moved, bent, sure = polygons_module._mitre_offset(xy, rings, 0.01)
+    moved, bent, sure = mitre_offset(xy, rings, 0.01)
     assert sure.tolist() == [False, True]
     straight = np.flatnonzero(~bent)
     assert len(straight) == 1 and np.allclose(xy[straight[0]], (1, 0))
@@ -395,3 +396,8 @@ def test_pinches_are_the_corners_a_polygon_visits_twice(seed):
             want[index] = True
     assert np.array_equal(got, want)
     assert want.any() or seed % 2 == 0      # the denser grids' holes have corner contacts
+
+
+def test_a_grid_that_is_not_two_dimensional_is_refused_by_name():
+    with pytest.raises(ValueError, match='blocked: must be a 2-D array'):
+        blocked_polygons(np.ones(5, dtype=bool))

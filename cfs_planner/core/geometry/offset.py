@@ -3,7 +3,8 @@ Growing polygons by a distance with polygonal arcs that lie outside the true one
 
 The global search needs obstacles grown by the robot radius (and a margin) as polygons
 that contain the true Minkowski sums, yet with few vertices; :func:`inflate` picks mitre
-or round corners to keep the excess below a bound.
+or round corners to keep the excess below a bound. :func:`mitre_offset` moves the rings
+of many polygons out by a tiny distance at once (the map cover's growth), without GEOS.
 """
 import math
 
@@ -75,3 +76,40 @@ def _round_inflate(polys, distance, max_excess):
     q = max(1, min(q, MAX_QUAD_SEGS))
     grow = distance / math.cos(3.0 * math.pi / (8.0 * q))
     return shapely.buffer(polys, grow, quad_segs=q)
+
+
+def mitre_offset(xy: np.ndarray, rings: np.ndarray, distance: float):
+    """
+    Return closed rings (polygon on their left) with every edge ``distance`` out, in numpy.
+
+    ``xy`` (N, 2) holds the rings one after another (first vertex repeated last),
+    ``rings`` (R + 1, int64) where each starts, as in shapely's ragged arrays.
+
+    Each vertex moves to where its two edges' offset lines meet (a mitre join): GEOS's
+    mitre buffer while no edge is shorter than the moves at its ends (else the ring
+    crosses itself) and no join is longer than the mitre limit, 5 times the distance.
+    Returns the moved vertices, a mask of those that are not straight (off the line of
+    their neighbours by 1e-3 of the distance or more; GEOS drops the others too) and a
+    bool per ring: its joins are within the limit and none of its edges has length 0.
+    """
+    start, closing = rings[:-1], rings[1:] - 1
+    edge = np.diff(xy, axis=0)      # edge k: vertex k to k + 1 (or the next ring's start)
+    length = np.hypot(edge[:, 0], edge[:, 1])
+    normal = np.column_stack((edge[:, 1], -edge[:, 0])) / np.maximum(length, 1e-300)[:, None]
+    in_normal = np.roll(normal, 1, axis=0)
+    in_normal[start] = normal[closing - 1]
+    in_length = np.roll(length, 1)
+    in_length[start] = length[closing - 1]
+    cos = 1.0 + np.einsum('ij,ij->i', in_normal, normal)      # 1 + cos(turn)
+    ok = (cos >= 2.0 / 25.0) & (length > 0)
+    ok[closing[:-1]] = True                 # the steps from ring to ring
+    moved = xy.copy()
+    moved[:-1] += distance * (in_normal + normal) / np.maximum(cos, 2.0 / 25.0)[:, None]
+    moved[closing] = moved[start]
+    # Off the line: the sine of the turn times the shorter edge (a lower bound).
+    sine = np.abs(in_normal[:, 0] * normal[:, 1] - in_normal[:, 1] * normal[:, 0])
+    bent = np.ones(len(xy), dtype=bool)
+    bent[:-1] = (sine * np.minimum(in_length, length) >= 1e-3 * distance) | (cos < 1.0)
+    bent[start] = True
+    bent[closing] = True
+    return moved, bent, np.logical_and.reduceat(np.append(ok, True), start)

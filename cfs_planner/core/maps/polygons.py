@@ -14,11 +14,13 @@ The steps, all vectorised (contourpy in C++, shapely/GEOS and numpy on arrays):
    that rings stay valid where cells touch at a corner.
 3. Simplify outwards (:mod:`outer_simplify`): chords over the exact rings that fill notches
    of free cells up to ``tolerance`` deep and never cut a cell (the corner gap aside;
-   a growth of ``_GROWTH``, mitre joins, closes it). A straight wall stays where it is,
-   a slanted or ragged one becomes chords over its outermost cell corners. A polygon
-   that came out invalid (a chord across a corner contact) gets the plain cover
-   instead: the trace grown by ``CHAMFER + t`` and simplified by ``t`` (Douglas-Peucker
-   both ways, so every wall stands ``CHAMFER + t`` out), t = min(tolerance, 0.5).
+   a growth of ``_GROWTH``, mitre joins, closes it: the vertices moved in numpy,
+   GEOS's buffer where a ring comes back to itself at a corner contact). A straight
+   wall stays where it is, a slanted or ragged one becomes chords over its outermost
+   cell corners. A polygon that came out invalid (a chord across a corner contact)
+   gets the plain cover instead: the trace grown by ``CHAMFER + t`` and simplified by
+   ``t`` (Douglas-Peucker both ways, so every wall stands ``CHAMFER + t`` out),
+   t = min(tolerance, 0.5).
 4. Check: each polygon must cover its exact cells; one that does not gets them added
    back (a union; not seen on the shipped maps).
 
@@ -30,6 +32,7 @@ cover: 140 to 5900). No ROS here.
 import math
 from typing import Optional, Tuple
 
+from cfs_planner.core.geometry.offset import mitre_offset
 from cfs_planner.core.maps.grid import blocked_cells, DEFAULT_OCCUPIED_THRESHOLD, GridMap
 from cfs_planner.core.maps.outer_simplify import outer_simplify
 from cfs_planner.core.scene import Obstacle
@@ -209,7 +212,7 @@ def _outer_cover(xy: np.ndarray, rings: np.ndarray, polygons: np.ndarray, blocke
     xy = _start_at_a_corner(xy, rings)
     keep = outer_simplify(xy, rings, tol, _CUT_GAP, _pinches(xy, rings, polygons, blocked))
     simple_rings = _counts_to_offsets(np.add.reduceat(keep, rings[:-1].astype(np.int64)))
-    moved, bent, sure = _mitre_offset(xy[keep], simple_rings, _GROWTH)
+    moved, bent, sure = mitre_offset(xy[keep], simple_rings, _GROWTH)
     grown_rings = _counts_to_offsets(np.add.reduceat(bent, simple_rings[:-1]))
     cover = shapely.from_ragged_array(shapely.GeometryType.POLYGON, moved[bent],
                                       (grown_rings, polygons))
@@ -228,40 +231,6 @@ def _outer_cover(xy: np.ndarray, rings: np.ndarray, polygons: np.ndarray, blocke
 def _counts_to_offsets(counts: np.ndarray) -> np.ndarray:
     """Return the offsets (a leading 0, then the running sum) of consecutive counts."""
     return np.concatenate(([0], np.cumsum(counts))).astype(np.int64)
-
-
-def _mitre_offset(xy: np.ndarray, rings: np.ndarray, distance: float):
-    """
-    Return closed rings (polygon on their left) with every edge ``distance`` out.
-
-    Each vertex moves to where its two edges' offset lines meet (a mitre join): GEOS's
-    mitre buffer while no edge is shorter than the moves at its ends (else the ring
-    crosses itself) and no join is longer than the mitre limit, 5 times the distance.
-    Returns the moved vertices, a mask of those that are not straight (off the line of
-    their neighbours by 1e-3 of the distance or more; GEOS drops the others too) and a
-    bool per ring: its joins are within the limit and none of its edges has length 0.
-    """
-    start, closing = rings[:-1], rings[1:] - 1
-    edge = np.diff(xy, axis=0)      # edge k: vertex k to k + 1 (or the next ring's start)
-    length = np.hypot(edge[:, 0], edge[:, 1])
-    normal = np.column_stack((edge[:, 1], -edge[:, 0])) / np.maximum(length, 1e-300)[:, None]
-    in_normal = np.roll(normal, 1, axis=0)
-    in_normal[start] = normal[closing - 1]
-    in_length = np.roll(length, 1)
-    in_length[start] = length[closing - 1]
-    cos = 1.0 + np.einsum('ij,ij->i', in_normal, normal)      # 1 + cos(turn)
-    ok = (cos >= 2.0 / 25.0) & (length > 0)
-    ok[closing[:-1]] = True                 # the steps from ring to ring
-    moved = xy.copy()
-    moved[:-1] += distance * (in_normal + normal) / np.maximum(cos, 2.0 / 25.0)[:, None]
-    moved[closing] = moved[start]
-    # Off the line: the sine of the turn times the shorter edge (a lower bound).
-    sine = np.abs(in_normal[:, 0] * normal[:, 1] - in_normal[:, 1] * normal[:, 0])
-    bent = np.ones(len(xy), dtype=bool)
-    bent[:-1] = (sine * np.minimum(in_length, length) >= 1e-3 * distance) | (cos < 1.0)
-    bent[start] = True
-    bent[closing] = True
-    return moved, bent, np.logical_and.reduceat(np.append(ok, True), start)
 
 
 def _window(blocked: np.ndarray):
@@ -353,7 +322,9 @@ def blocked_polygons(blocked: np.ndarray, resolution: float = 1.0,
     tol = DEFAULT_TOLERANCE if tolerance is None else float(tolerance)
     if not (math.isfinite(tol) and tol >= 0):
         raise ValueError(f'tolerance: must be a finite number >= 0, got {tolerance!r}')
-    window = _window(blocked) if blocked.ndim == 2 else None
+    if blocked.ndim != 2:
+        raise ValueError(f'blocked: must be a 2-D array of cells, got shape {blocked.shape}')
+    window = _window(blocked)
     if window is None:
         return np.empty(0, dtype=object)
     (rows, cols), frame = window
