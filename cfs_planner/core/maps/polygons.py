@@ -297,6 +297,7 @@ def _cover(blocked: np.ndarray, tol: float) -> np.ndarray:
     if invalid.any():
         plain = _grown_and_simplified(points, rings, polygons, min(tol, _PLAIN_TOLERANCE))
         cover[invalid] = plain[invalid]
+    shapely.prepare(cover)         # prepared covers: the same answers, a quarter faster
     missed = ~shapely.covers(cover, exact)
     if missed.any():
         # The check's cells stop short of cut corners: grow them past those by _EPSILON.
