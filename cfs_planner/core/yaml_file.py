@@ -54,9 +54,66 @@ SafeLoader.add_implicit_resolver(
     list('-+0123456789.'))
 
 
+_MAP, _SEQ, _STR = ('tag:yaml.org,2002:map', 'tag:yaml.org,2002:seq',
+                    'tag:yaml.org,2002:str')
+_INT, _FLOAT = 'tag:yaml.org,2002:int', 'tag:yaml.org,2002:float'
+_PLAIN_INT = re.compile(r'^[-+]?[1-9][0-9]*$|^0$')
+_PLAIN_FLOAT = re.compile(r'^[-+]?[0-9]+(?:\.[0-9]*)?(?:[eE][-+]?[0-9]+)?$')
+
+
+class _Unusual(Exception):
+    """A node the plain builder leaves to PyYAML's constructor (tags, merge keys, aliases)."""
+
+
+def _plain(node, loader, depth=0):
+    """
+    Build the Python value of a document of maps, lists, strings and plain numbers.
+
+    Scene files are lists of coordinate pairs: PyYAML's constructor, in pure Python, costs
+    as much as libyaml's whole parse there. Anything else (another tag, a merge key, a very
+    deep document) raises :class:`_Unusual`, and the document goes to the constructor.
+    """
+    tag = node.tag
+    if tag == _STR:
+        return node.value
+    if tag == _FLOAT and _PLAIN_FLOAT.match(node.value):
+        return float(node.value)
+    if tag == _INT and _PLAIN_INT.match(node.value):
+        return int(node.value)
+    if depth > 50:
+        raise _Unusual
+    if tag == _SEQ:
+        return [_plain(item, loader, depth + 1) for item in node.value]
+    if tag == _MAP:
+        out = {}
+        for key_node, value_node in node.value:
+            if key_node.tag != _STR or key_node.value == '<<':
+                raise _Unusual
+            key = key_node.value
+            if key in out:
+                raise yaml.constructor.ConstructorError(
+                    None, None, f'duplicate key {key!r}', key_node.start_mark)
+            out[key] = _plain(value_node, loader, depth + 1)
+        return out
+    if isinstance(node, yaml.ScalarNode) and tag in loader.yaml_constructors and tag not in (
+            _INT, _FLOAT):
+        return loader.construct_object(node)   # null, bool: no state, no aliases
+    raise _Unusual
+
+
 def load_yaml_text(text: str) -> Any:
     """Parse YAML text with :class:`SafeLoader` (raises yaml.YAMLError)."""
-    return yaml.load(text, Loader=SafeLoader)  # noqa: S506 (a SafeLoader subclass)
+    loader = SafeLoader(text)
+    try:
+        node = loader.get_single_node()
+        if node is None:
+            return None
+        try:
+            return _plain(node, loader)
+        except _Unusual:
+            return loader.construct_document(node)
+    finally:
+        loader.dispose()
 
 
 def read_yaml(path, expected: str) -> Any:

@@ -1,0 +1,69 @@
+"""The project's YAML reading: the plain builder gives what PyYAML's constructor gives."""
+import glob
+import math
+import os
+
+from cfs_planner.core import yaml_file
+import pytest
+import yaml
+
+ROOT = os.path.join(os.path.dirname(__file__), '..', '..')
+
+DOCUMENTS = [
+    'a: 1\nb: [1.5, 2e3, -3, 0x10, 1_000, .inf, -.nan, ~, true, off, "x", 2001-12-14]\n',
+    'x: &a [1, 2]\ny: *a\n',
+    '- 1\n- [2, {3: 4}]\n',
+    'a: !!str 12\nb: !!float 3\n',
+    'a: 012\nb: 0o17\nc: +12\nd: 1.\ne: 190:20:30\nf: -0\ng: 1e3\nh: 1E-3\ni: 0.5e-2\n',
+    'obstacles:\n  - {id: 1, points: [[0, 0], [1, 0.5], [-2.25, 3e-1]]}\n',
+    'nested: ' + '[' * 60 + '1' + ']' * 60 + '\n',
+    'empty_map: {}\nempty_list: []\nnull_value:\nquoted: "1.5"\n',
+]
+
+
+def _same(a, b):
+    if isinstance(a, float) and isinstance(b, float) and math.isnan(a) and math.isnan(b):
+        return True
+    if type(a) is not type(b):
+        return False
+    if isinstance(a, dict):
+        return a.keys() == b.keys() and all(_same(a[k], b[k]) for k in a)
+    if isinstance(a, list):
+        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b))
+    return a == b
+
+
+def _shipped():
+    names = []
+    for pattern in ('config/scenes/*.yaml', 'maps/*.yaml', 'test/data/*.yaml'):
+        names += sorted(glob.glob(os.path.join(ROOT, pattern)))
+    return names
+
+
+@pytest.mark.parametrize('text', DOCUMENTS + [open(p).read() for p in _shipped()])
+def test_values_equal_pyyaml_constructor(text):
+    expected = yaml.load(text, Loader=yaml_file.SafeLoader)  # noqa: S506
+    assert _same(yaml_file.load_yaml_text(text), expected)
+
+
+def test_shipped_files_are_found():
+    assert len(_shipped()) >= 10
+
+
+@pytest.mark.parametrize('text, problem', [
+    ('a: 1\na: 2\n', "duplicate key 'a'"),
+    ('outer:\n  inner: 1\n  inner: 2\n', "duplicate key 'inner'"),
+    ('{1: a, 1: b}', 'duplicate key 1'),
+    ('x: !foo 1\n', "tag '!foo'"),
+    ('a: [1\n', 'flow sequence'),
+    ('? [1, 2]\n: 3\n', 'unhashable key'),
+])
+def test_errors_are_kept(text, problem):
+    with pytest.raises(yaml.YAMLError) as err:
+        yaml_file.load_yaml_text(text)
+    assert problem in str(err.value)
+
+
+def test_empty_document_is_none():
+    assert yaml_file.load_yaml_text('# only a comment\n') is None
+    assert yaml_file.load_yaml_text('') is None
