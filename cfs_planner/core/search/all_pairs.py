@@ -68,7 +68,8 @@ class NodeTable:
         Return ``(path, cost)`` of the shortest way from any source to any target, or None.
 
         ``sources`` / ``targets`` are the :class:`~cfs_planner.core.search.endpoints.End`
-        options of the start and the goal, as A* gets them.
+        options of the start and the goal, as A* gets them; the caller has found the straight
+        line between the first of each (the start and the goal themselves) blocked.
         """
         rm = self.rm
         nodes = rm.nodes
@@ -90,7 +91,7 @@ class NodeTable:
         for cost, s, t in direct:
             if cost >= best_cost:
                 break
-            if direct_clear(sources[s], targets[t], checker):
+            if (s or t) and direct_clear(sources[s], targets[t], checker):
                 chain = sources[s].chain + targets[t].chain[::-1]
                 return np.asarray(chain, dtype=float), cost
         if best is None:
