@@ -275,9 +275,14 @@ class PathQP:
         else:
             point = which = rank = np.zeros(0, dtype=np.int64)
             need = np.zeros(n, dtype=np.int64)
-        if self._broken or np.any(need > self.capacity) or self.capacity.sum() > (
-                SHRINK_FACTOR * max(need.sum(), 2 * n)):
-            self._build(need + np.maximum(2, need // 2))
+        limit = SHRINK_FACTOR * max(need.sum(), 2 * n)
+        if self._broken or np.any(need > self.capacity) or self.capacity.sum() > limit:
+            want = need + np.maximum(2, need // 2)
+            # A pooled problem serves plan after plan: keep the room the earlier ones
+            # needed elsewhere on the path (where it is not too much for this one), or
+            # plans that alternate between two places set OSQP up again every time.
+            kept = np.maximum(want, self.capacity)
+            self._build(kept if not self._broken and kept.sum() <= limit else want)
         data = self._data
         data[:] = self._data_reset
         row_lo = np.full(self._m, -np.inf)

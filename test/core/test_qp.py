@@ -148,6 +148,29 @@ def test_more_half_planes_than_slots_rebuilds_and_honours_all():
         assert np.all(normals @ point >= 1.0 - 1e-6)
 
 
+def test_alternating_plans_keep_the_room_they_needed():
+    # Plans that need many rows at the start of the path, then at its end, then again at
+    # the start (a pooled problem on a map): the problem grows once for each place and is
+    # not set up again after that; every answer still honours its half-planes.
+    start, goal = np.array([0.0, 0.0]), np.array([10.0, 0.0])
+    n = 9
+    ref = np.stack([np.linspace(1.0, 9.0, n), np.full(n, 30.0)], axis=1)   # satisfies all
+    qp = PathQP(start, goal, n, 1.0, 0.1, 0.0, [-40, -40], [40, 40], slots=1)
+    angles = np.linspace(0.5, np.pi - 0.5, 6)
+    normals = np.stack([np.cos(angles), np.sin(angles)], axis=1)
+    near_start = halfplanes([1] * 6, normals, [1.0] * 6)
+    near_goal = halfplanes([n - 1] * 6, normals, [1.0] * 6)
+    builds = qp.rebuilds
+    for k in range(6):
+        hp = near_start if k % 2 == 0 else near_goal
+        seg = 1 if k % 2 == 0 else n - 1
+        sol = qp.solve(ref, hp, 10.0)
+        assert sol.ok
+        for point in (sol.x[seg - 1], sol.x[seg]):
+            assert np.all(normals @ point >= 1.0 - 1e-6)
+    assert qp.rebuilds == builds + 2
+
+
 def test_violated_reference_gets_slack_and_is_pushed_out():
     start, goal = np.array([0.0, 0.0]), np.array([4.0, 0.0])
     ref = np.array([[2.0, 0.5]])
