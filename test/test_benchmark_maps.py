@@ -156,6 +156,38 @@ def test_grid_dijkstra_goes_through_the_gap_and_stays_valid():
     assert GridDijkstra(_grid(closed), 0.1).plan(start, goal)[0] is None
 
 
+def test_grid_dijkstra_replan_equals_a_fresh_grid_with_the_box():
+    pytest.importorskip('skimage.graph')
+    from cfs_planner.benchmark.grid_peers import GridDijkstra
+    grid = _random_grid(5, shape=(50, 70), share=0.03)
+    radius = 0.1
+    dj = GridDijkstra(grid, radius)
+    start, goal = grid.center(30, 3), grid.center(30, 66)
+    before, _ = dj.plan(start, goal)
+    assert before is not None
+    # A box across the old path's middle, off the cell grid.
+    mid = before[len(before) // 2]
+    box = (mid[0] - 0.23, mid[1] - 0.31, mid[0] + 0.27, mid[1] + 0.19)
+    path, seconds = dj.replan(start, goal, box)
+    assert path is not None and seconds > 0
+    rect = shapely.box(*box)
+    assert shapely.distance(shapely.LineString(path), rect) >= radius - 1e-9
+    assert CellJudge(grid, radius).judge(path)['valid']
+    # The oracle: every cell's clearance to the box computed over the whole grid.
+    rows, cols = np.indices(grid.shape)
+    cx = grid.origin[0] + (cols + 0.5) * RES
+    cy = grid.origin[1] + (rows + 0.5) * RES
+    to_box = shapely.distance(rect, shapely.points(cx.ravel(), cy.ravel())).reshape(grid.shape)
+    fresh = GridDijkstra(grid, radius, clear=np.minimum(clearance(grid), to_box))
+    expected, _ = fresh.plan(start, goal)
+    length = np.hypot(*np.diff(path, axis=0).T).sum()
+    assert length == pytest.approx(np.hypot(*np.diff(expected, axis=0).T).sum(), rel=1e-12)
+    assert length > np.hypot(*np.diff(before, axis=0).T).sum()
+    # The loaded map is unchanged by the replan.
+    again, _ = dj.plan(start, goal)
+    assert np.array_equal(again, before)
+
+
 def test_ompl_rrtconnect_finds_a_valid_path():
     pytest.importorskip('ompl')
     from cfs_planner.benchmark.ompl_peer import OmplPeer
@@ -198,6 +230,22 @@ def test_targets_pair_the_times_and_take_the_worst_map():
     assert first['met'] is True and 'a 0.80x' in first['measured']     # 0.2 / (0.15 + 0.1)
     mean = next(t for t in items if t['target'].endswith('optimum, mean'))
     assert mean['met'] is True and '+0.200 %' in mean['measured']
+
+
+def test_replans_are_paired_with_the_dijkstra_replan_of_the_same_pair():
+    records = [_rec('a', 0, 'optimum', 1.0), _rec('a', 0, 'dijkstra', 0.1),
+               _rec('a', 0, 'cfs', 0.01), _rec('a', 0, 'optimum', 1.0, stage='replan'),
+               _rec('a', 0, 'dijkstra', 0.4, stage='replan'),
+               _rec('a', 0, 'cfs', 0.02, stage='replan')]
+    assert maps_report.pair_ratios(records, 'plan') == {'a': [pytest.approx(0.1)]}
+    assert maps_report.pair_ratios(records, 'replan') == {'a': [pytest.approx(0.05)]}
+    items = maps_report.targets(records, _infos('a'))
+    replan = next(t for t in items if t['target'].startswith('maps: replan after a dropped '
+                                                              'box / '))
+    assert replan['met'] is True and 'a 0.05x' in replan['measured']
+    rows = maps_report.speed_rows(records, _infos('a'))
+    assert rows[0]['dijkstra_median_s'] == pytest.approx(0.1)          # searches only
+    assert rows[0]['dijkstra_replan_median_s'] == pytest.approx(0.4)
 
 
 def test_an_invalid_path_fails_success_however_short():

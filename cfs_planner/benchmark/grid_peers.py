@@ -95,7 +95,8 @@ class GridDijkstra:
     free-cell mask (a costmap's inflation), :attr:`setup_s` that of scikit-image's graph
     set-up over the grid, kept for every query on the map (generous to the peer: NavFn
     copies its costmap per plan); each :meth:`plan` times only the search and the
-    traceback. Start and goal must be cell centres of free cells (as the suite's pairs are).
+    traceback. :meth:`replan` plans with an added box and times what that needs. Start and
+    goal must be cell centres of free cells (as the suite's pairs are).
     """
 
     def __init__(self, grid: Grid, radius: float, clear: Optional[np.ndarray] = None):
@@ -116,23 +117,70 @@ class GridDijkstra:
 
     def plan(self, start, goal) -> Tuple[Optional[np.ndarray], float]:
         """Return (path (M, 2) from start to goal or None, search seconds)."""
+        t0 = time.perf_counter()
+        cells = self._search(self.mcp, self.free, start, goal)
+        elapsed = time.perf_counter() - t0
+        return self._path(cells, start, goal), elapsed
+
+    def replan(self, start, goal, box) -> Tuple[Optional[np.ndarray], float]:
+        """
+        Return (path or None, seconds) after ``box`` (min_x, min_y, max_x, max_y) is added.
+
+        The seconds count what a grid planner has to redo for the new obstacle, and no
+        more: the clearance of the cells near the box (the box taken as an exact
+        rectangle; no other cell's can change), their free flags, scikit-image's graph over
+        the new costs (it cannot take new costs in place; NavFn copies its costmap for
+        every plan anyway), and the search. The map's own inflation is kept.
+        """
+        t0 = time.perf_counter()
+        grid, res = self.grid, self.grid.resolution
+        h, w = grid.shape
+        reach = move_threshold(self.radius, res * SQRT2)
+        x0, y0 = grid.origin
+        bx0, by0, bx1, by1 = (float(v) for v in box)
+        # Every cell whose centre is nearer than ``reach`` to the box (one cell to spare).
+        c0 = max(int(math.floor((bx0 - reach - x0) / res)) - 1, 0)
+        c1 = min(int(math.ceil((bx1 + reach - x0) / res)) + 1, w)
+        r0 = max(int(math.floor((by0 - reach - y0) / res)) - 1, 0)
+        r1 = min(int(math.ceil((by1 + reach - y0) / res)) + 1, h)
+        free, costs = self.free, self.costs
+        if c0 < c1 and r0 < r1:
+            cx = x0 + (np.arange(c0, c1) + 0.5) * res
+            cy = y0 + (np.arange(r0, r1) + 0.5) * res
+            dx = np.maximum(np.maximum(bx0 - cx, cx - bx1), 0.0)
+            dy = np.maximum(np.maximum(by0 - cy, cy - by1), 0.0)
+            near = np.hypot(dx[None, :], dy[:, None]) < reach
+            free = free.copy()
+            free[r0:r1, c0:c1] &= ~near
+            costs = costs.copy()
+            costs[r0:r1, c0:c1][near] = np.inf
+        from skimage.graph import MCP_Geometric
+        mcp = MCP_Geometric(costs, fully_connected=True)
+        cells = self._search(mcp, free, start, goal)
+        elapsed = time.perf_counter() - t0
+        return self._path(cells, start, goal), elapsed
+
+    def _search(self, mcp, free, start, goal) -> Optional[np.ndarray]:
+        """Return the cells (K, 2) of the shortest 8-connected way, or None."""
         a = self.grid.cell_of(start)
         b = self.grid.cell_of(goal)
-        t0 = time.perf_counter()
-        if not (self.free[a] and self.free[b]):
-            return None, time.perf_counter() - t0
-        mcp = self.mcp
+        if not (free[a] and free[b]):
+            return None
         cumulative, _ = mcp.find_costs([a], [b], find_all_ends=True)
         if not np.isfinite(cumulative[b]):
-            return None, time.perf_counter() - t0
-        cells = np.asarray(mcp.traceback(b), dtype=float)
-        elapsed = time.perf_counter() - t0
+            return None
+        return np.asarray(mcp.traceback(b), dtype=float)
+
+    def _path(self, cells, start, goal) -> Optional[np.ndarray]:
+        """Return the cells' centres as a path from ``start`` to ``goal`` (None stays None)."""
+        if cells is None:
+            return None
         res = self.grid.resolution
         path = np.column_stack((self.grid.origin[0] + (cells[:, 1] + 0.5) * res,
                                 self.grid.origin[1] + (cells[:, 0] + 0.5) * res))
         path[0] = start
         path[-1] = goal
-        return _drop_collinear(path), elapsed
+        return _drop_collinear(path)
 
 
 def _drop_collinear(path: np.ndarray) -> np.ndarray:

@@ -17,6 +17,7 @@ ROWS = (('cfs', 'first', 'CFS, first plan on the new map (conversion included)')
         ('cfs', 'plan', 'CFS, later plans on the loaded map'),
         ('cfs', 'replan', 'CFS, replan after a box is dropped on the path'),
         ('dijkstra', 'plan', 'grid Dijkstra (skimage MCP_Geometric, 8-connected), search'),
+        ('dijkstra', 'replan', 'grid Dijkstra, replan with the box (its cells, graph, search)'),
         ('rrtconnect', 'plan', 'OMPL RRTConnect + simplifySolution'),
         ('bitstar', 'plan', 'OMPL BIT* (1 s, path length)'),
         ('optimum', 'plan', 'exact optimum (core visibility graph, exact cells)'))
@@ -106,10 +107,20 @@ def summary(records: Sequence[Dict]) -> List[Dict]:
     return rows
 
 
+def _dijkstra_times(records, stage='plan') -> Dict:
+    """(map, pair) -> the grid Dijkstra's seconds at one stage (its paths only)."""
+    return {(r['map'], r['pair']): r['time_s'] for r in records
+            if r['method'] == 'dijkstra' and r['stage'] == stage and r['claimed']}
+
+
 def pair_ratios(records: Sequence[Dict], stage: str) -> Dict[str, List[float]]:
-    """Per map: CFS time / Dijkstra search time on the same pair, for one CFS stage."""
-    dij = {(r['map'], r['pair']): r['time_s'] for r in records
-           if r['method'] == 'dijkstra' and r['claimed']}
+    """
+    Per map: CFS time / the grid Dijkstra's on the same pair, for one CFS stage.
+
+    A new pair is paired with the Dijkstra's search on the loaded map, a replan with the
+    Dijkstra's replan after the same box (what it must redo for the box, and its search).
+    """
+    dij = _dijkstra_times(records, 'replan' if stage == 'replan' else 'plan')
     out: Dict[str, List[float]] = {}
     for r in records:
         if r['method'] == 'cfs' and r['stage'] == stage and (r['map'], r['pair']) in dij:
@@ -127,7 +138,8 @@ def speed_rows(records: Sequence[Dict], infos: Dict[str, Dict]) -> List[Dict]:
             return [r['time_s'] for r in records if r['map'] == name
                     and r['method'] == method and r['stage'] == stage]
         dij0 = next((r['time_s'] for r in records if r['map'] == name
-                     and r['method'] == 'dijkstra' and r['pair'] == 0), None)
+                     and r['method'] == 'dijkstra' and r['stage'] == 'plan'
+                     and r['pair'] == 0), None)
         dij_first = None if dij0 is None else (info['dijkstra_inflation_s']
                                                + info['dijkstra_setup_s'] + dij0)
         rows.append({
@@ -139,6 +151,7 @@ def speed_rows(records: Sequence[Dict], infos: Dict[str, Dict]) -> List[Dict]:
             'replan_median_s': _q(times('cfs', 'replan'), 50),
             'dijkstra_inflation_s': info['dijkstra_inflation_s'] + info['dijkstra_setup_s'],
             'dijkstra_median_s': _q(times('dijkstra'), 50),
+            'dijkstra_replan_median_s': _q(times('dijkstra', 'replan'), 50),
             'dijkstra_first_s': dij_first,
             'first_ratio': (info['first_plan_s'] / dij_first) if dij_first else None,
             'later_ratio': _q(later.get(name, []), 50),
@@ -157,9 +170,10 @@ def speed_table(rows: Sequence[Dict]) -> str:
     """Return the per-map speed table (times in ms)."""
     lines = ['| map (cells, obstacles / vertices) | pairs | conversion | first plan | later '
              'plans, median (p95) | replan | Dijkstra inflation + set-up | Dijkstra search, '
-             'median | later / Dijkstra (median of pairs) | replan / Dijkstra | first / '
-             'Dijkstra (inflation + search) | RRTConnect | BIT* | optimum (VG) |',
-             '|---|---|---|---|---|---|---|---|---|---|---|---|---|---|']
+             'median | Dijkstra replan with the box | later / Dijkstra (median of pairs) | '
+             'replan / Dijkstra replan | first / Dijkstra (inflation + search) | RRTConnect | '
+             'BIT* | optimum (VG) |',
+             '|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|']
     for r in rows:
         h, w = r['cells']
         lines.append(
@@ -167,7 +181,8 @@ def speed_table(rows: Sequence[Dict]) -> str:
             f'{_ms(r["conversion_s"])} | {_ms(r["first_plan_s"])} | '
             f'{_ms(r["later_median_s"])} ({_ms(r["later_p95_s"])}) | '
             f'{_ms(r["replan_median_s"])} | {_ms(r["dijkstra_inflation_s"])} | '
-            f'{_ms(r["dijkstra_median_s"])} | {_x(r["later_ratio"])} | '
+            f'{_ms(r["dijkstra_median_s"])} | {_ms(r["dijkstra_replan_median_s"])} | '
+            f'{_x(r["later_ratio"])} | '
             f'{_x(r["replan_ratio"])} | {_x(r["first_ratio"])} | {_ms(r["rrt_median_s"])} | '
             f'{_ms(r["bitstar_median_s"])} | {_ms(r["optimum_median_s"])} |')
     return '\n'.join(lines)
@@ -208,14 +223,16 @@ def targets(records: Sequence[Dict], infos: Dict[str, Dict],
     rows = speed_rows(records, infos)
     for stage, key, what in (('plan', 'later_ratio', 'new start/goal pair'),
                              ('replan', 'replan_ratio', 'replan after a dropped box')):
+        peer = 'grid Dijkstra' if stage == 'plan' else "grid Dijkstra's replan with the box"
+
         per_map = {r['map']: r[key] for r in rows}
         name, worst = _worst(per_map)
         if worst is None:
-            items.append(_target(f'maps: {what} / grid Dijkstra on the same pair',
+            items.append(_target(f'maps: {what} / {peer} on the same pair',
                                  f'<= {TARGET_LOADED:g}x', 'not measured', None))
             continue
         listed = ', '.join(f'{m} {v:.2f}x' for m, v in per_map.items() if v is not None)
-        items.append(_target(f'maps: {what} / grid Dijkstra on the same pair (median per map)',
+        items.append(_target(f'maps: {what} / {peer} on the same pair (median per map)',
                              f'<= {TARGET_LOADED:g}x on every map', listed,
                              worst <= TARGET_LOADED))
         items.append(_target(f'maps: {what}, worst map median', f'<= {TARGET_LOADED_WORST:g}x',
@@ -262,8 +279,7 @@ def _long_routes(recs, records, infos) -> List[Dict]:
              and r['stage'] == 'plan']
     if not longs:
         return []
-    dij = {(r['map'], r['pair']): r['time_s'] for r in records
-           if r['method'] == 'dijkstra' and r['claimed']}
+    dij = _dijkstra_times(records)
     ratios = [r['time_s'] / dij[(r['map'], r['pair'])] for r in longs
               if (r['map'], r['pair']) in dij]
     excess = [r['ratio'] - 1.0 for r in longs if r['ratio'] is not None]

@@ -186,7 +186,10 @@ def _method_text(maps: Dict) -> str:
         'centre clears the blocked squares by sqrt(r^2 + res^2/2) (so diagonal moves keep '
         "the radius), from scipy's `distance_transform_edt` (a lower bound, conservative by "
         '< 0.21 cells). Inflation = transform + mask; set-up = the MCP object over the grid, '
-        'built once per map; search = `find_costs` + `traceback` per pair.',
+        'built once per map; search = `find_costs` + `traceback` per pair. Its replan after '
+        'the same box = the cells near the box (their clearance to it as an exact rectangle) '
+        'and their free flags updated, the MCP object set up again over the new costs (it '
+        'cannot take them in place), and the search; a CFS replan is paired with that.',
         f'- OMPL {{RRTConnect + simplifySolution; BIT* with {s["bitstar_budget"]:g} s and '
         'PathLengthOptimizationObjective}, Python validity checker: a state must clear every '
         'blocked square (exactly) by sqrt(r^2 + step^2/4), with the motion step = half a '

@@ -252,13 +252,16 @@ def run_map(name: str, yaml_path: str, settings: MapSettings, progress,
         opt = shortest_polyline(Scene(bounds, s, g, with_box, RADIUS), config, margin=0.0)
         record(i, 'optimum', opt, time.perf_counter() - t0, stage='replan', extra_box=box,
                turning=None if opt is None else _turning(opt))
+        path, seconds = dj.replan(s, g, box.bounds)
+        record(i, 'dijkstra', path, seconds, stage='replan', extra_box=box)
         done += 1
     progress.step(f'{name:<16} replans      {done} after a {BOX_SIDE:g} m box')
 
     for i, (s, g) in enumerate(pairs):
         path, seconds = dj.plan(s, g)
         record(i, 'dijkstra', path, seconds)
-    times = [r['time_s'] for r in out.records if r['method'] == 'dijkstra']
+    times = [r['time_s'] for r in out.records if r['method'] == 'dijkstra'
+             and r['stage'] == 'plan']
     progress.step(f'{name:<16} dijkstra     search median {1e3 * _median(times):.0f} ms')
     _run_ompl(out, grid, dj.clear, pairs, settings, record, progress)
     out.info['optimum'] = optimum
