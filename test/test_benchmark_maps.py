@@ -240,8 +240,8 @@ def test_replans_are_paired_with_the_dijkstra_replan_of_the_same_pair():
     assert maps_report.pair_ratios(records, 'plan') == {'a': [pytest.approx(0.1)]}
     assert maps_report.pair_ratios(records, 'replan') == {'a': [pytest.approx(0.05)]}
     items = maps_report.targets(records, _infos('a'))
-    replan = next(t for t in items if t['target'].startswith('maps: replan after a dropped '
-                                                              'box / '))
+    head = 'maps: replan after a dropped box / '
+    replan = next(t for t in items if t['target'].startswith(head))
     assert replan['met'] is True and 'a 0.05x' in replan['measured']
     rows = maps_report.speed_rows(records, _infos('a'))
     assert rows[0]['dijkstra_median_s'] == pytest.approx(0.1)          # searches only
