@@ -179,7 +179,9 @@ def _method_text(maps: Dict) -> str:
         f'{s["long_length"]:g} m). Poses are cell centres.',
         "- CFS: `plan` on a Scene of `grid_obstacles(map)` with the map's extent as bounds "
         "and `path_resolution` = the map's resolution. Conversion = `grid_obstacles`; first "
-        'plan = conversion + plan with `clear_caches()` before; later plans = new pairs on '
+        f'plan = conversion + plan with `clear_caches()` before (median of '
+        f'{s["first_runs"]} such runs, as is the Dijkstra\'s inflation + set-up of the '
+        'first-plan ratio); later plans = new pairs on '
         f'the same obstacles; replans = {s["replans"]} pairs with a {maps_suite.BOX_SIDE:g} m '
         'box dropped at the middle of the path.',
         '- Grid Dijkstra: scikit-image `MCP_Geometric`, 8-connected, over the cells whose '

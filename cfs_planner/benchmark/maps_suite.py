@@ -42,6 +42,7 @@ class MapSettings:
     long_pairs: int = 3            # extra long warehouse routes
     long_length: float = 50.0      # metres of 8-connected grid route, at least
     replans: int = 5               # pairs replanned after a box is dropped on the path
+    first_runs: int = 3            # cold first plans (and Dijkstra builds); the median counts
     rrt_pairs: int = 20
     bitstar_pairs: int = 3
     bitstar_budget: float = 1.0
@@ -51,7 +52,8 @@ class MapSettings:
 
 FULL_MAPS = MapSettings()
 QUICK_MAPS = MapSettings(maps=('depot', '100by100_10'), pairs=2, long_pairs=0, replans=1,
-                         rrt_pairs=2, bitstar_pairs=1, plot_maps=('depot', '100by100_10'))
+                         rrt_pairs=2, bitstar_pairs=1, first_runs=1,
+                         plot_maps=('depot', '100by100_10'))
 
 
 def available():
@@ -147,9 +149,13 @@ def run_map(name: str, yaml_path: str, settings: MapSettings, progress,
     out.info['exact_polygons_s'] = time.perf_counter() - t0
     out.info['exact_vertices'] = int(sum(shapely.get_num_coordinates(o.polygon) for o in exact))
 
-    dj = GridDijkstra(grid, RADIUS)
-    out.info['dijkstra_inflation_s'] = dj.inflation_s
-    out.info['dijkstra_setup_s'] = dj.setup_s
+    # The set-up of both sides of the first-plan ratio is the median of a few builds: one
+    # cold run moves by half on a shared machine.
+    builds = [GridDijkstra(grid, RADIUS) for _ in range(settings.first_runs)]
+    dj = builds[-1]
+    out.info['dijkstra_inflation_s'] = _median([b.inflation_s for b in builds])
+    out.info['dijkstra_setup_s'] = _median([b.setup_s for b in builds])
+    del builds[:-1]
     eligible = map_pairs.eligible_cells(dj.clear, RADIUS)
     if name in NAV2_MAPS:
         cells = map_pairs.nav2_pairs(eligible, res, settings.pairs)
@@ -201,14 +207,17 @@ def run_map(name: str, yaml_path: str, settings: MapSettings, progress,
                   f'/{len(pairs)} pairs feasible')
 
     # The planner: first plan on the new map (conversion included), then the loaded map.
-    _quiet_gc()
-    clear_caches()
-    t0 = time.perf_counter()
-    obstacles = tuple(grid_obstacles(gm))
-    conversion = time.perf_counter() - t0
     s, g = pairs[0]
-    result = plan(Scene(bounds, s, g, obstacles, RADIUS), config)
-    first = time.perf_counter() - t0
+    conversions, firsts = [], []
+    for _ in range(settings.first_runs):   # each from cold caches; the last one's stay
+        _quiet_gc()
+        clear_caches()
+        t0 = time.perf_counter()
+        obstacles = tuple(grid_obstacles(gm))
+        conversions.append(time.perf_counter() - t0)
+        result = plan(Scene(bounds, s, g, obstacles, RADIUS), config)
+        firsts.append(time.perf_counter() - t0)
+    conversion, first = _median(conversions), _median(firsts)
     out.info.update({'conversion_s': conversion, 'first_plan_s': first,
                      'obstacles': len(obstacles), 'vertices': int(sum(
                          shapely.get_num_coordinates(o.polygon) for o in obstacles))})
