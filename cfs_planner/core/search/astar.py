@@ -32,6 +32,15 @@ ELLIPSE_FULL = 0.6
 # little more than one over a few, and a failed bounded round costs a whole search.
 ELLIPSE_MIN_NODES = 400
 
+# Edges of an expanded node whose f = g + h lies more than the bound above the cost the
+# search has reached wait until it gets there (most lines from a node in a field of
+# obstacles lead away from the goal and are never needed); the bound starts at DEFER_STEP
+# times the first cost above it and grows by DEFER_GROWTH each time the search passes it.
+DEFER_STEP = 0.002
+DEFER_GROWTH = 2.0
+# Fewer edges than this are tested at once: a later batch of its own would cost more.
+DEFER_LINES = 64
+
 # Kinds of heap entries.
 _REGULAR, _FROM_START, _TO_GOAL, _DIRECT = 0, 1, 2, 3
 
@@ -192,7 +201,55 @@ def _search(rm: Roadmap, sources, targets, goal, checker, view: Optional[View]):
     rax, ray = rel_a[:, 0].tolist(), rel_a[:, 1].tolist()
     rbx, rby = rel_b[:, 0].tolist(), rel_b[:, 1].tolist()
     tgt_xy = [(float(tgt.point[0]), float(tgt.point[1])) for tgt in targets]
-    while heap:
+
+    def relax(u, idx, newg):
+        """Test the edges u -> idx that improve g, and take the visible ones."""
+        fresh = ~closed[idx]
+        idx, newg = idx[fresh], newg[fresh]
+        better = newg < g[idx]
+        idx, newg = idx[better], newg[better]
+        if idx.size == 0:
+            return
+        with rm.lock:
+            unknown = idx[vis[u, idx] == 0]
+            if unknown.size:
+                ok = rm.node_edges_visible(u, unknown)
+                rm.record_edges(np.full(unknown.size, u), unknown, np.where(ok, 1, 2))
+            visible = vis[u, idx] == 1
+        idx, newg = idx[visible], newg[visible]
+        g[idx] = newg
+        parent[idx] = u
+        origin[idx] = origin[u]
+        for k, gk in zip(idx.tolist(), newg.tolist()):
+            heapq.heappush(heap, (gk + hs[k], k, _REGULAR, gk, 0, 0))
+
+    # Edges whose f (cost so far + h at the far end) lies above ``bound`` wait in
+    # ``deferred`` (per expanded node, in expansion order) and are taken, in that order,
+    # just before the search pops a cost above the bound: every relaxation of f <= the
+    # cost popped has then been made, so it pops what a plain A* pops (the parent taken
+    # between two ways of exactly equal cost aside), the same path at the same cost.
+    deferred = []   # [u, idx, newg, f, least f]
+    scale = max(heap[0][0] if heap else 0.0, 1e-9)
+    step = DEFER_STEP * scale
+    bound = (heap[0][0] if heap else 0.0) + step
+    while heap or deferred:
+        if not heap or heap[0][0] > bound:
+            low = heap[0][0] if heap else min(d[4] for d in deferred)
+            bound = max(bound, low) + step
+            step *= DEFER_GROWTH
+            later = []
+            for d in deferred:
+                if d[4] > bound:
+                    later.append(d)
+                    continue
+                now = d[3] <= bound
+                relax(d[0], d[1][now], d[2][now])
+                if not now.all():
+                    rest = ~now
+                    f = d[3][rest]
+                    later.append([d[0], d[1][rest], d[2][rest], f, float(f.min())])
+            deferred = later
+            continue
         f, u, kind, gu, s, t = heapq.heappop(heap)
         if kind == _DIRECT:
             if direct_clear(sources[s], targets[t], checker):
@@ -228,7 +285,6 @@ def _search(rm: Roadmap, sources, targets, goal, checker, view: Optional[View]):
                     gt = gu + math.hypot(tx, ty)
                     heapq.heappush(heap, (gt + tgt.cost, u, _TO_GOAL, gu, origin[u], t))
         idx = rm.tangent_candidates(u, view)
-        idx = idx[~closed[idx]]
         dx = rm.directions.x[idx] - hx
         dy = rm.directions.y[idx] - hy
         keep = (ix * dy - iy * dx) * side >= 0
@@ -236,20 +292,12 @@ def _search(rm: Roadmap, sources, targets, goal, checker, view: Optional[View]):
         if idx.size == 0:
             continue
         newg = gu + np.hypot(dx, dy)
-        better = newg < g[idx]
-        idx, newg = idx[better], newg[better]
-        if idx.size == 0:
-            continue
-        with rm.lock:
-            unknown = idx[vis[u, idx] == 0]
-            if unknown.size:
-                ok = rm.node_edges_visible(u, unknown)
-                rm.record_edges(np.full(unknown.size, u), unknown, np.where(ok, 1, 2))
-            visible = vis[u, idx] == 1
-        idx, newg = idx[visible], newg[visible]
-        g[idx] = newg
-        parent[idx] = u
-        origin[idx] = origin[u]
-        for k, gk in zip(idx.tolist(), newg.tolist()):
-            heapq.heappush(heap, (gk + hs[k], k, _REGULAR, gk, 0, 0))
+        if idx.size >= DEFER_LINES:
+            fk = newg + h[idx]
+            rest = np.flatnonzero(fk > bound)
+            if rest.size >= DEFER_LINES:
+                deferred.append([u, idx[rest], newg[rest], fk[rest], float(fk[rest].min())])
+                now = fk <= bound
+                idx, newg = idx[now], newg[now]
+        relax(u, idx, newg)
     return None
