@@ -34,18 +34,46 @@ SCENES = {'mixed': lambda: lattice_field(600, 'mixed'),
 
 
 @pytest.mark.parametrize('name', sorted(SCENES))
-@pytest.mark.parametrize('step, lines', [(astar.DEFER_STEP, astar.DEFER_LINES), (1e-6, 1)],
-                         ids=['default', 'many-raises'])
-def test_deferred_edges_give_the_path_of_testing_every_edge_at_once(name, step, lines,
+@pytest.mark.parametrize('step, lines, narrow', [
+    (astar.DEFER_STEP, astar.DEFER_LINES, astar.NARROW_NODES),
+    (1e-6, 1, 10 ** 9),
+    (astar.DEFER_STEP, astar.DEFER_LINES, 100),
+    (1e-6, 1, 100)], ids=['default', 'many-raises', 'narrowed', 'narrowed-many-raises'])
+def test_deferred_edges_give_the_path_of_testing_every_edge_at_once(name, step, lines, narrow,
                                                                     monkeypatch):
     scene = SCENES[name]()
     with monkeypatch.context() as m:
         m.setattr(astar, 'DEFER_LINES', 10 ** 9)      # nothing deferred: the plain A*
+        m.setattr(astar, 'NARROW_NODES', 10 ** 9)
         plain, plain_tests = run(scene)
     m = monkeypatch
     m.setattr(astar, 'DEFER_STEP', step)
     m.setattr(astar, 'DEFER_LINES', lines)
+    m.setattr(astar, 'NARROW_NODES', narrow)
     path, tests = run(scene)
     assert plain is not None and path is not None
     np.testing.assert_array_equal(path, plain)
     assert tests < plain_tests                        # and it did defer some
+
+
+def test_a_narrowed_view_holds_the_nodes_within_the_bound():
+    clear_caches()
+    scene = lattice_field(300, 'boxes')
+    rm = search_roadmap(scene)
+    start, goal = np.asarray(scene.start), np.asarray(scene.goal)
+    reach = np.hypot(*(rm.nodes - start).T) + np.hypot(*(rm.nodes - goal).T)
+    index = np.argsort(reach, kind='stable')[:len(reach) // 2]
+    view = astar.View(rm, index, reach[index])
+    bound = float(reach[index[len(index) // 3]])
+    view.narrow(bound)
+    assert set(view.index.tolist()) == set(np.flatnonzero(reach <= bound).tolist())
+    np.testing.assert_array_equal(view.member, np.isin(np.arange(len(reach)), view.index))
+    # The tangent test within the narrowed part and beyond it make the whole view's.
+    for u in index[:5].tolist():
+        whole = rm.tangent_candidates(u, astar.View(rm, index))
+        own = view.local[u] if view.local[u] < view.extent else None
+        near = view.index[view.directions.compatible(rm.directions.node(u), own)]
+        far = view.beyond(u, view.extent, rm)
+        assert sorted(whole.tolist()) == sorted(near.tolist() + far.tolist())
+    view.widen()
+    np.testing.assert_array_equal(view.index, index)

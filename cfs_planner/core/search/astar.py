@@ -40,6 +40,12 @@ DEFER_STEP = 0.002
 DEFER_GROWTH = 2.0
 # Fewer edges than this are tested at once: a later batch of its own would cost more.
 DEFER_LINES = 64
+# A view of at least this many nodes tests tangents only among those whose ellipse lies
+# within the bound, until the search first passes it (then the rest of them at once): an
+# edge to any other node has an f above the bound. REACH_NOISE: the relative margin on
+# the bound for the rounding of the ellipse sums.
+NARROW_NODES = 2000
+REACH_NOISE = 1e-9
 
 # Kinds of heap entries.
 _REGULAR, _FROM_START, _TO_GOAL, _DIRECT = 0, 1, 2, 3
@@ -88,16 +94,45 @@ class View:
     The graph nodes a bounded search may use (global indices and their local copies).
 
     Contiguous copies of the node coordinates and unit neighbour directions, so the
-    tangent test of every expansion runs over the subset only.
+    tangent test of every expansion runs over the subset only. Given ``reach`` (each
+    node's |start v| + |v goal|, ascending along ``index``), the nodes' tangent tests
+    can be narrowed to those within a reach (:meth:`narrow`): ``index``, ``directions``
+    and ``member`` then hold that first part only, ``every`` all of them.
     """
 
-    def __init__(self, rm: Roadmap, index: np.ndarray):
-        self.index = index
-        self.directions = rm.directions.subset(index)
+    def __init__(self, rm: Roadmap, index: np.ndarray, reach: Optional[np.ndarray] = None):
+        self.all_index = index
+        self.all_directions = rm.directions.subset(index)
+        self.reach = reach
         self.local = {int(g): k for k, g in enumerate(index)}
-        self.member = np.zeros(len(rm.nodes), dtype=bool)
-        self.member[index] = True
+        self.every = np.zeros(len(rm.nodes), dtype=bool)
+        self.every[index] = True
+        self.member = self.every
         self.pairs = PairTest(len(index))
+        self.extent = len(index)
+        self.index, self.directions = index, self.all_directions
+
+    def narrow(self, bound: float) -> None:
+        """Keep the first nodes, those of reach <= ``bound`` (and float noise above it)."""
+        n = int(np.searchsorted(self.reach, bound * (1.0 + REACH_NOISE), side='right'))
+        self.extent = n
+        self.index = self.all_index[:n]
+        self.directions = self.all_directions.subset(slice(0, n))
+        self.member = np.zeros_like(self.every)
+        self.member[self.index] = True
+
+    def widen(self) -> None:
+        """Take every node again."""
+        self.extent = len(self.all_index)
+        self.index, self.directions, self.member = \
+            self.all_index, self.all_directions, self.every
+
+    def beyond(self, u: int, start: int, rm: Roadmap) -> np.ndarray:
+        """Return the nodes at positions ``start``.. whose line to ``u`` is tangent at both."""
+        part = self.all_directions.subset(slice(start, None))
+        own = self.local.get(u, -1) - start
+        found = part.compatible(rm.directions.node(u), own if own >= 0 else None)
+        return self.all_index[start:][found]
 
 
 def astar(rm: Roadmap, start, goal, checker, margin):
@@ -142,8 +177,13 @@ def astar(rm: Roadmap, start, goal, checker, margin):
         if np.count_nonzero(inside) >= ELLIPSE_FULL * len(nodes):
             found = _search(rm, sources, targets, goal, checker, None)
             return None if found is None else found[0]
-        found = _search(rm, sources, targets, goal, checker,
-                        View(rm, np.flatnonzero(inside)))
+        index = np.flatnonzero(inside)
+        if len(index) >= NARROW_NODES:
+            index = index[np.argsort(ellipse[index], kind='stable')]
+            view = View(rm, index, ellipse[index])
+        else:
+            view = View(rm, index)
+        found = _search(rm, sources, targets, goal, checker, view)
         if found is not None and found[1] <= ub:
             return found[0]
         slack *= ELLIPSE_GROWTH
@@ -158,12 +198,15 @@ def _search(rm: Roadmap, sources, targets, goal, checker, view: Optional[View]):
 
     Edges between nodes are checked in one vectorised call per expanded node (only those
     that are tangent at both ends, turn towards the obstacle at the expanded node and
-    improve the best known cost) and remembered in the roadmap. Legs from the start and
-    to the goal are checked in small batches, only when the search reaches them in cost
-    order (see :class:`Legs`). A start or goal inside the search margin of an obstacle
-    is joined both directly (exact legs) and through its exit point (see
-    :func:`exit_point`): the search has several sources and targets and returns the
-    shortest way through any of them. Returns ``(path, cost)`` or None.
+    improve the best known cost) and remembered in the roadmap; those whose f lies far
+    above the cost reached wait until the search gets there (see DEFER_STEP), and a large
+    view's tangent tests wait likewise for the nodes beyond that cost's ellipse
+    (NARROW_NODES). Legs from the start and to the goal are checked in small batches,
+    only when the search reaches them in cost order (see :class:`Legs`). A start or goal
+    inside the search margin of an obstacle is joined both directly (exact legs) and
+    through its exit point (see :func:`exit_point`): the search has several sources and
+    targets and returns the shortest way through any of them. Returns ``(path, cost)``
+    or None.
     """
     nodes, rel_a, rel_b = rm.nodes, rm.rel_a, rm.rel_b
     n = len(nodes)
@@ -188,7 +231,7 @@ def _search(rm: Roadmap, sources, targets, goal, checker, view: Optional[View]):
     for s, src in enumerate(sources):
         ok = tangent_at(rel_a, rel_b, src.point - nodes, rm.size_a, rm.size_b)
         if view is not None:
-            ok &= view.member
+            ok &= view.every
         cand = np.flatnonzero(ok)
         d0 = src.cost + np.hypot(nodes[cand, 0] - src.point[0], nodes[cand, 1] - src.point[1])
         heap.extend((float(d + h[k]), int(k), _FROM_START, float(d), s, 0)
@@ -223,32 +266,68 @@ def _search(rm: Roadmap, sources, targets, goal, checker, view: Optional[View]):
         for k, gk in zip(idx.tolist(), newg.tolist()):
             heapq.heappush(heap, (gk + hs[k], k, _REGULAR, gk, 0, 0))
 
-    # Edges whose f (cost so far + h at the far end) lies above ``bound`` wait in
-    # ``deferred`` (per expanded node, in expansion order) and are taken, in that order,
-    # just before the search pops a cost above the bound: every relaxation of f <= the
-    # cost popped has then been made, so it pops what a plain A* pops (the parent taken
-    # between two ways of exactly equal cost aside), the same path at the same cost.
-    deferred = []   # [u, idx, newg, f, least f]
-    scale = max(heap[0][0] if heap else 0.0, 1e-9)
-    step = DEFER_STEP * scale
+    def take(rec, idx):
+        """Relax node ``rec[0]``'s tangent candidates ``idx`` of f <= bound; keep the rest."""
+        u, gu, ix, iy, side = rec[0], rec[6], rec[7], rec[8], rec[9]
+        dx = rm.directions.x[idx] - xs[u]
+        dy = rm.directions.y[idx] - ys[u]
+        keep = (ix * dy - iy * dx) * side >= 0
+        idx, dx, dy = idx[keep], dx[keep], dy[keep]
+        if idx.size == 0:
+            return
+        newg = gu + np.hypot(dx, dy)
+        if idx.size >= least:
+            fk = newg + h[idx]
+            rest = np.flatnonzero(fk > bound)
+            if rest.size >= least:
+                rec[1] = np.concatenate([rec[1], idx[rest]])
+                rec[2] = np.concatenate([rec[2], newg[rest]])
+                rec[3] = np.concatenate([rec[3], fk[rest]])
+                rec[4] = float(rec[3].min())
+                now = fk <= bound
+                idx, newg = idx[now], newg[now]
+        relax(u, idx, newg)
+
+    # Edges whose f (cost so far + h at the far end) lies above ``bound`` wait in their
+    # node's record (in expansion order) and are taken, in that order, just before the
+    # search pops a cost above the bound: every relaxation of f <= the cost popped has
+    # then been made, so it pops what a plain A* pops (the parent taken between two ways
+    # of exactly equal cost aside), the same path at the same cost. A narrowed view
+    # (View.narrow) leaves the candidates beyond it to the first time the bound is passed.
+    records = []   # [u, idx, newg, f, least f, first position not tested, gu, ix, iy, side]
+    none_i, none_f = np.zeros(0, dtype=np.int64), np.zeros(0)
+    step = DEFER_STEP * max(heap[0][0] if heap else 0.0, 1e-9)
     bound = (heap[0][0] if heap else 0.0) + step
-    while heap or deferred:
+    narrowed = view is not None and view.reach is not None
+    # A large view's batches are tested in hundreds of lines: any edge deferred pays.
+    least = 1 if narrowed else DEFER_LINES
+    if narrowed:
+        view.narrow(bound)
+    while heap or records:
         if not heap or heap[0][0] > bound:
-            low = heap[0][0] if heap else min(d[4] for d in deferred)
+            if heap:
+                low = heap[0][0]
+            else:
+                low = min([r[4] for r in records] + ([bound] if narrowed else []))
             bound = max(bound, low) + step
             step *= DEFER_GROWTH
-            later = []
-            for d in deferred:
-                if d[4] > bound:
-                    later.append(d)
-                    continue
-                now = d[3] <= bound
-                relax(d[0], d[1][now], d[2][now])
-                if not now.all():
+            if narrowed:
+                view.widen()
+            kept = []
+            for r in records:
+                if r[4] <= bound:
+                    now = r[3] <= bound
+                    relax(r[0], r[1][now], r[2][now])
                     rest = ~now
-                    f = d[3][rest]
-                    later.append([d[0], d[1][rest], d[2][rest], f, float(f.min())])
-            deferred = later
+                    r[1], r[2], r[3] = r[1][rest], r[2][rest], r[3][rest]
+                    r[4] = float(r[3].min()) if r[3].size else math.inf
+                if narrowed and r[5] < view.extent:
+                    first, r[5] = r[5], view.extent
+                    take(r, view.beyond(r[0], first, rm))
+                if r[3].size:
+                    kept.append(r)
+            records = kept
+            narrowed = False
             continue
         f, u, kind, gu, s, t = heapq.heappop(heap)
         if kind == _DIRECT:
@@ -284,20 +363,9 @@ def _search(rm: Roadmap, sources, targets, goal, checker, view: Optional[View]):
                 if (ix * ty - iy * tx) * side >= 0:
                     gt = gu + math.hypot(tx, ty)
                     heapq.heappush(heap, (gt + tgt.cost, u, _TO_GOAL, gu, origin[u], t))
-        idx = rm.tangent_candidates(u, view)
-        dx = rm.directions.x[idx] - hx
-        dy = rm.directions.y[idx] - hy
-        keep = (ix * dy - iy * dx) * side >= 0
-        idx, dx, dy = idx[keep], dx[keep], dy[keep]
-        if idx.size == 0:
-            continue
-        newg = gu + np.hypot(dx, dy)
-        if idx.size >= DEFER_LINES:
-            fk = newg + h[idx]
-            rest = np.flatnonzero(fk > bound)
-            if rest.size >= DEFER_LINES:
-                deferred.append([u, idx[rest], newg[rest], fk[rest], float(fk[rest].min())])
-                now = fk <= bound
-                idx, newg = idx[now], newg[now]
-        relax(u, idx, newg)
+        rec = [u, none_i, none_f, none_f, math.inf, view.extent if narrowed else 0,
+               gu, ix, iy, side]
+        take(rec, rm.tangent_candidates(u, view))
+        if rec[3].size or narrowed:
+            records.append(rec)
     return None
