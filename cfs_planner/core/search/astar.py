@@ -240,6 +240,8 @@ def _search(rm: Roadmap, sources, targets, goal, checker, view: Optional[View]):
         src.legs.cursor = 0
     heapq.heapify(heap)
     vis = rm.vis
+    with rm.lock:
+        vis.settle()   # what earlier searches found, readable by this one
     xs, ys, hs = rm.directions.x.tolist(), rm.directions.y.tolist(), h.tolist()
     rax, ray = rel_a[:, 0].tolist(), rel_a[:, 1].tolist()
     rbx, rby = rel_b[:, 0].tolist(), rel_b[:, 1].tolist()
@@ -254,11 +256,13 @@ def _search(rm: Roadmap, sources, targets, goal, checker, view: Optional[View]):
         if idx.size == 0:
             return
         with rm.lock:
-            unknown = idx[vis[u, idx] == 0]
+            known = vis.row(u, idx)
+            unknown = np.flatnonzero(known == 0)
             if unknown.size:
-                ok = rm.node_edges_visible(u, unknown)
-                rm.record_edges(np.full(unknown.size, u), unknown, np.where(ok, 1, 2))
-            visible = vis[u, idx] == 1
+                ok = rm.node_edges_visible(u, idx[unknown])
+                known[unknown] = np.where(ok, 1, 2)
+                rm.record_edges(np.full(unknown.size, u), idx[unknown], known[unknown])
+        visible = known == 1
         idx, newg = idx[visible], newg[visible]
         g[idx] = newg
         parent[idx] = u

@@ -13,6 +13,7 @@ from cfs_planner.core.cache import bounded_cache, wkb_keys
 from cfs_planner.core.geometry.offset import inflate
 from cfs_planner.core.geometry.polygon import ring_neighbours, turn_signs
 from cfs_planner.core.geometry.region import box_minus_union_tol
+from cfs_planner.core.search.edges import EdgeTable
 from cfs_planner.core.search.occlusion import Occluders
 from cfs_planner.core.search.tangency import NodeDirections, PairTest
 import numpy as np
@@ -159,8 +160,7 @@ class Roadmap:
         u = np.asarray(u, dtype=np.int64).reshape(-1)
         v = np.asarray(v, dtype=np.int64).reshape(-1)
         values = np.asarray(values, dtype=np.int8).reshape(-1)
-        self.vis[u, v] = values
-        self.vis[v, u] = values
+        self.vis.record(u, v, values)
         self._edge_log.append((u, v, values))
 
     def known_edges(self):
@@ -207,7 +207,7 @@ class Roadmap:
         # Unit neighbour directions for the fused tangent test (the search's hot loop).
         self.directions = NodeDirections.of_nodes(self.nodes, self.rel_a, self.rel_b)
         k = len(self.nodes)
-        self.vis = np.zeros((k, k), dtype=np.int8)  # 0 unknown, 1 visible, 2 blocked
+        self.vis = EdgeTable(k)  # 0 unknown, 1 visible, 2 blocked
         # Nodes whose row of ``vis`` was filled (every known edge has an end here), so the
         # known edges are found without reading all k * k entries.
         self._edge_log = []  # (u, v, values) chunks of the stored edges, see record_edges
