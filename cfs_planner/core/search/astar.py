@@ -240,6 +240,7 @@ def _search(rm: Roadmap, sources, targets, goal, checker, view: Optional[View]):
         src.legs.cursor = 0
     heapq.heapify(heap)
     vis = rm.vis
+    dense = vis.dense   # read directly: the hot loop's one look-up per expansion
     with rm.lock:
         vis.settle()   # what earlier searches found, readable by this one
     xs, ys, hs = rm.directions.x.tolist(), rm.directions.y.tolist(), h.tolist()
@@ -256,12 +257,13 @@ def _search(rm: Roadmap, sources, targets, goal, checker, view: Optional[View]):
         if idx.size == 0:
             return
         with rm.lock:
-            known = vis.row(u, idx)
-            unknown = np.flatnonzero(known == 0)
-            if unknown.size:
-                ok = rm.node_edges_visible(u, idx[unknown])
-                known[unknown] = np.where(ok, 1, 2)
-                rm.record_edges(np.full(unknown.size, u), idx[unknown], known[unknown])
+            known = dense[u, idx] if dense is not None else vis.row(u, idx)
+            unknown = known == 0
+            far = idx[unknown]
+            if far.size:
+                marks = np.where(rm.node_edges_visible(u, far), 1, 2)
+                known[unknown] = marks
+                rm.record_edges(np.full(far.size, u), far, marks)
         visible = known == 1
         idx, newg = idx[visible], newg[visible]
         g[idx] = newg
@@ -270,27 +272,31 @@ def _search(rm: Roadmap, sources, targets, goal, checker, view: Optional[View]):
         for k, gk in zip(idx.tolist(), newg.tolist()):
             heapq.heappush(heap, (gk + hs[k], k, _REGULAR, gk, 0, 0))
 
-    def take(rec, idx):
-        """Relax node ``rec[0]``'s tangent candidates ``idx`` of f <= bound; keep the rest."""
-        u, gu, ix, iy, side = rec[0], rec[6], rec[7], rec[8], rec[9]
+    def take(u, gu, ix, iy, side, idx):
+        """Relax node u's tangent candidates ``idx`` of f <= bound; return the rest, or None."""
         dx = rm.directions.x[idx] - xs[u]
         dy = rm.directions.y[idx] - ys[u]
         keep = (ix * dy - iy * dx) * side >= 0
         idx, dx, dy = idx[keep], dx[keep], dy[keep]
         if idx.size == 0:
-            return
+            return None
         newg = gu + np.hypot(dx, dy)
+        later = None
         if idx.size >= least:
             fk = newg + h[idx]
-            rest = np.flatnonzero(fk > bound)
-            if rest.size >= least:
-                rec[1] = np.concatenate([rec[1], idx[rest]])
-                rec[2] = np.concatenate([rec[2], newg[rest]])
-                rec[3] = np.concatenate([rec[3], fk[rest]])
-                rec[4] = float(rec[3].min())
-                now = fk <= bound
+            over = fk > bound
+            if np.count_nonzero(over) >= least:
+                later = idx[over], newg[over], fk[over]
+                now = ~over
                 idx, newg = idx[now], newg[now]
         relax(u, idx, newg)
+        return later
+
+    def keep_later(rec, later):
+        """Add the edges ``take`` left (or None) to record ``rec``."""
+        if later is not None:
+            rec[1], rec[2], rec[3] = (np.concatenate([a, b]) for a, b in zip(rec[1:4], later))
+            rec[4] = float(rec[3].min())
 
     # Edges whose f (cost so far + h at the far end) lies above ``bound`` wait in their
     # node's record (in expansion order) and are taken, in that order, just before the
@@ -327,7 +333,8 @@ def _search(rm: Roadmap, sources, targets, goal, checker, view: Optional[View]):
                     r[4] = float(r[3].min()) if r[3].size else math.inf
                 if narrowed and r[5] < view.extent:
                     first, r[5] = r[5], view.extent
-                    take(r, view.beyond(r[0], first, rm))
+                    keep_later(r, take(r[0], r[6], r[7], r[8], r[9],
+                                       view.beyond(r[0], first, rm)))
                 if r[3].size:
                     kept.append(r)
             records = kept
@@ -367,9 +374,10 @@ def _search(rm: Roadmap, sources, targets, goal, checker, view: Optional[View]):
                 if (ix * ty - iy * tx) * side >= 0:
                     gt = gu + math.hypot(tx, ty)
                     heapq.heappush(heap, (gt + tgt.cost, u, _TO_GOAL, gu, origin[u], t))
-        rec = [u, none_i, none_f, none_f, math.inf, view.extent if narrowed else 0,
-               gu, ix, iy, side]
-        take(rec, rm.tangent_candidates(u, view))
-        if rec[3].size or narrowed:
+        later = take(u, gu, ix, iy, side, rm.tangent_candidates(u, view))
+        if later is not None or narrowed:
+            rec = [u, none_i, none_f, none_f, math.inf, view.extent if narrowed else 0,
+                   gu, ix, iy, side]
+            keep_later(rec, later)
             records.append(rec)
     return None
