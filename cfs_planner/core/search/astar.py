@@ -32,10 +32,11 @@ ELLIPSE_FULL = 0.6
 # little more than one over a few, and a failed bounded round costs a whole search.
 ELLIPSE_MIN_NODES = 400
 
-# Edges of an expanded node whose f = g + h lies more than the bound above the cost the
+# An expanded node's edges whose f = g + h lies above a bound a little past the cost the
 # search has reached wait until it gets there (most lines from a node in a field of
-# obstacles lead away from the goal and are never needed); the bound starts at DEFER_STEP
-# times the first cost above it and grows by DEFER_GROWTH each time the search passes it.
+# obstacles lead away from the goal and are never needed): the bound starts DEFER_STEP
+# times the first cost above that cost, and the step grows by DEFER_GROWTH each time the
+# search passes the bound.
 DEFER_STEP = 0.002
 DEFER_GROWTH = 2.0
 # Fewer edges than this are tested at once: a later batch of its own would cost more.
