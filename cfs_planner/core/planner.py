@@ -34,7 +34,7 @@ from cfs_planner.core.feasible_set import point_halfplanes, segment_halfplanes
 from cfs_planner.core.init.global_path import global_init
 from cfs_planner.core.init.straight import straight_init
 from cfs_planner.core.objective import path_objective
-from cfs_planner.core.obstacles.model import build_obstacle_model
+from cfs_planner.core.obstacles.model import build_obstacle_model, plan_starts
 from cfs_planner.core.path_density import densify
 from cfs_planner.core.qp import POOL
 from cfs_planner.core.result import PlanResult, Status
@@ -120,6 +120,7 @@ class Planner:
         if problem is not None:
             return _failure(Status.GOAL_IN_COLLISION, f'The goal is not free: {problem}.', t0)
         model = build_obstacle_model(scene, config)
+        plan_starts(model)
         init, how = self._initial_path(scene, model, checker, warm_start)
         if init is None and provably_disconnected(scene):
             return _failure(Status.NO_PATH, 'No collision-free path joins the start and the '

@@ -4,8 +4,9 @@ from cfs_planner.core.config import PlannerConfig
 from cfs_planner.core.feasible_set import point_halfplanes, segment_halfplanes
 from cfs_planner.core.geometry.decomposition import convex_decomposition
 from cfs_planner.core.geometry.polygon import signed_area
-from cfs_planner.core.obstacles.model import (build_obstacle_model, empty_model, LAZY_GROWTHS,
-                                              LazyObstacleModel, pieces_as_polygons)
+from cfs_planner.core.obstacles.model import (build_obstacle_model, empty_model,
+                                              FIRST_PLAN_GROWTHS, LazyObstacleModel,
+                                              pieces_as_polygons, plan_starts)
 from cfs_planner.core.planner import plan
 from cfs_planner.core.result import Status
 from cfs_planner.core.scene import Bounds, make_obstacle, Scene
@@ -146,16 +147,37 @@ def test_lazy_model_reads_as_the_whole_model():
     assert lazy.near(np.zeros((2, 2)), 1.0) is lazy.full()
 
 
-def test_lazy_model_decomposes_everything_once_in_steady_use():
+def _grow(lazy, k):
+    x = 0.5 + 6.0 * (k % 4)
+    y = 0.5 + 4.0 * (k // 4)
+    return lazy.near(np.array([[x, y], [x + 4.0, y + 0.5]]), 0.5)
+
+
+def test_lazy_model_grows_in_its_first_plan_and_decomposes_everything_in_the_next():
     clear_caches()
     lazy = build_obstacle_model(field(), PlannerConfig())
+    plan_starts(lazy)
     done = 0
-    for k in range(LAZY_GROWTHS):    # each meets new obstacles
-        x = 0.5 + 6.0 * k
-        lazy.near(np.array([[x, 0.5], [x + 4.0, 4.5]]), 0.5)
+    for k in range(3):    # three iterations of the first plan, each meeting new obstacles
+        _grow(lazy, k)
         assert done < lazy.num_decomposed < lazy.num_units
         done = lazy.num_decomposed
+    _grow(lazy, 0)        # nothing new: no growth
+    assert lazy.num_decomposed == done
+    plan_starts(lazy)     # a later plan: what is decomposed serves as it is ...
+    _grow(lazy, 1)
+    assert lazy.num_decomposed == done
+    # ... and its first need of new pieces takes them all.
     assert lazy.near(np.array([[24.0, 15.0], [24.5, 15.0]]), 0.2) is lazy.full()
+
+
+def test_lazy_model_growth_in_one_plan_is_bounded():
+    clear_caches()
+    lazy = build_obstacle_model(field(), PlannerConfig())
+    for k in range(FIRST_PLAN_GROWTHS):
+        _grow(lazy, k)
+    assert lazy.num_decomposed < lazy.num_units
+    assert _grow(lazy, FIRST_PLAN_GROWTHS) is lazy.full()
 
 
 def test_large_obstacles_are_decomposed_by_tiles_that_cover_them():
@@ -188,3 +210,13 @@ def test_a_plan_across_a_lazily_decomposed_field_is_free():
     assert_path_free(scene, result.path)
     lazy = build_obstacle_model(scene, PlannerConfig())
     assert lazy.num_decomposed < lazy.num_units
+
+
+def test_the_planner_counts_its_plans_on_a_lazy_model():
+    clear_caches()
+    scene = field()
+    first = plan(scene.replace(start=(0.5, 0.5), goal=(7.1, 5.0)))
+    lazy = build_obstacle_model(scene, PlannerConfig())
+    assert first.ok and 0 < lazy.num_decomposed < lazy.num_units      # near its path
+    later = plan(scene.replace(start=(25.5, 21.5), goal=(17.0, 16.0)))   # elsewhere
+    assert later.ok and lazy.num_decomposed == lazy.num_units

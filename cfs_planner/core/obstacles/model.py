@@ -31,10 +31,11 @@ MODEL_CACHE_SIZE = 64
 # small map's first plan gains from the lazy ones too (tb3_sandbox's 13 tiles and
 # obstacles: 16.0 -> 13.6 ms including the conversion, its later plans no slower).
 LAZY_UNITS = 8
-# A lazy model that needed new pieces this many times is in use beyond its first plan (a
-# first plan on a map needs them once, at its first iteration): the next time it decomposes
-# everything, so one later plan pays for the rest and none pays for growing it again.
-LAZY_GROWTHS = 1
+# A lazy model grows as its first plan's iterations reach new units (a dense field's first
+# plan needs new ones at each of its first three), at most this many times; a later plan
+# that needs new units decomposes everything, so one later plan pays for the rest and none
+# pays for growing it again (growing re-assembles what was decomposed before).
+FIRST_PLAN_GROWTHS = 8
 
 
 @dataclass(frozen=True, eq=False)
@@ -187,8 +188,9 @@ class LazyObstacleModel:
     it are those of the whole model. The attributes of an :class:`ObstacleModel`
     (``vertices``, ``num_pieces``, ``piece()``, ...) are the whole model's (every unit
     decomposed once, on first use). Scenes of at most ``LAZY_UNITS`` units are decomposed
-    whole at the first request, and every model at its ``LAZY_GROWTHS + 1``-th request
-    that needs new units. Thread-safe.
+    whole at the first request; any other model grows during its first plan (see
+    :func:`plan_starts`), up to ``FIRST_PLAN_GROWTHS`` times, and is decomposed whole at
+    the first request of a later plan that needs new units. Thread-safe.
     """
 
     kind = 'polygon'
@@ -212,7 +214,13 @@ class LazyObstacleModel:
         self._model = None
         self._full = None
         self._growths = 0
+        self._plans = 0
         self._lock = threading.Lock()
+
+    def plan_starts(self) -> None:
+        """Count a plan that begins with this model (the first one grows it, see near)."""
+        with self._lock:
+            self._plans += 1
 
     @property
     def num_units(self) -> int:
@@ -266,7 +274,7 @@ class LazyObstacleModel:
             units = np.unique(self._tree.query(shapely.box(lo[:, 0], lo[:, 1], hi[:, 0],
                                                            hi[:, 1]))[1])
             new = units[~self._done[units]]
-            if new.size and self._growths >= LAZY_GROWTHS:
+            if new.size and (self._plans > 1 or self._growths >= FIRST_PLAN_GROWTHS):
                 self._decompose(np.flatnonzero(~self._done))
                 return self._full
             if new.size or self._model is None:
@@ -320,6 +328,12 @@ class LazyObstacleModel:
     def piece(self, p: int) -> np.ndarray:
         """Return the real vertices of piece ``p`` of the whole model."""
         return self.full().piece(p)
+
+
+def plan_starts(model) -> None:
+    """Tell ``model`` that a plan begins with it (only a lazy model keeps count)."""
+    if isinstance(model, LazyObstacleModel):
+        model.plan_starts()
 
 
 def pieces_near(model, path, reach: float):
