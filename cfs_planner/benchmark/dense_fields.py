@@ -49,7 +49,8 @@ def lattice_field(count: int, shapes: str, seed: int = scenes.DEFAULT_SEED,
 
 
 def first_plans(progress=None) -> List[Dict]:
-    """Time one first plan (every cache cleared) on each dense field."""
+    """Time one first plan (every cache and the QP pool cleared) on each dense field."""
+    from cfs_planner.core import qp
     from cfs_planner.core.collision import CollisionChecker
     from cfs_planner.core.config import PlannerConfig
     from cfs_planner.core.planner import clear_caches, plan
@@ -57,6 +58,7 @@ def first_plans(progress=None) -> List[Dict]:
     for count, shapes, label in FIELDS:
         scene = lattice_field(count, shapes)
         clear_caches()
+        qp.POOL.clear()   # as a new process finds it: no problem set up before
         t0 = time.perf_counter()
         result = plan(scene, PlannerConfig())
         elapsed = time.perf_counter() - t0
