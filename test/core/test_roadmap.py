@@ -2,6 +2,7 @@
 from cfs_planner.core.cache import clear_caches
 from cfs_planner.core.collision import CollisionChecker
 from cfs_planner.core.config import PlannerConfig
+from cfs_planner.core.geometry import region
 from cfs_planner.core.scene import Bounds, make_obstacle, Scene
 from cfs_planner.core.search import roadmap
 from cfs_planner.core.search.margins import search_margin
@@ -114,6 +115,9 @@ def test_inherited_tangent_candidates_equal_the_ones_tested_anew(seed):
     old = search_roadmap(base)
     for u in range(len(old.nodes)):          # every base node's candidates known
         old.tangent_candidates(u)
+    # Without its table of all pairs (a roadmap of more than PairTest.MAX_NODES nodes):
+    # the candidates are inherited node by node.
+    old.pairs.table = None
     # Two free boxes, and one over a base node: its ring changes, so do its neighbours'.
     x, y = old.nodes[len(old.nodes) // 2] + 0.1
     extra = boxes(rng, 2, first_id=100) + (
@@ -128,3 +132,60 @@ def test_inherited_tangent_candidates_equal_the_ones_tested_anew(seed):
         assert np.array_equal(np.sort(added.tangent_candidates(u)),
                               np.sort(scratch.tangent_candidates(u)))
     assert inherited >= len(added.nodes) // 2     # the test exercised the inheritance
+
+
+def map_like_base(rng):
+    """Return a field of boxes with walls along two sides."""
+    walls = (make_obstacle(500, [(0, 0), (20, 0), (20, 0.3), (0, 0.3)]),
+             make_obstacle(501, [(0, 0), (0.3, 0), (0.3, 10), (0, 10)]))
+    return Scene(Bounds(0, 0, 20, 10), (0.5, 0.5), (19.5, 9.5), boxes(rng, 14) + walls,
+                 robot_radius=0.2)
+
+
+@pytest.mark.parametrize('seed', range(4))
+def test_an_inherited_table_of_all_pairs_equals_the_table_made_anew(seed):
+    # A base with its table passes it on: kept pairs read from it, the fresh nodes' rows and
+    # columns computed. It must equal the table of the new roadmap's own nodes, bit for bit.
+    rng = np.random.default_rng(seed)
+    clear_caches()
+    old = search_roadmap(map_like_base(rng))
+    old.pairs.table = old.directions.matrix()
+    x, y = old.nodes[len(old.nodes) // 3] + 0.1          # one box over a base node
+    extra = boxes(rng, 2, first_id=100) + (
+        make_obstacle(200, [(x, y), (x + 0.6, y), (x + 0.6, y + 0.5), (x, y + 0.5)]),)
+    added = roadmap.Roadmap.with_added(old, [ob.polygon for ob in extra])
+    assert added.pairs.table is not None
+    fresh = added.directions.matrix()
+    assert added.pairs.table.shape == fresh.shape
+    assert np.array_equal(added.pairs.table, fresh)
+    for u in range(len(added.nodes)):
+        assert np.array_equal(added.tangent_candidates(u), np.flatnonzero(fresh[u]))
+
+
+@pytest.mark.parametrize('seed', range(4))
+@pytest.mark.parametrize('local', [False, True])
+def test_a_replans_roadmap_equals_one_built_from_scratch(seed, local, monkeypatch):
+    # The free space cut locally (region.minus_local, forced on this small scene) or by one
+    # difference: the same nodes and the same region as a roadmap of the whole new set.
+    if local:
+        monkeypatch.setattr(region, 'LOCAL_MIN_VERTICES', 0)
+    rng = np.random.default_rng(100 + seed)
+    base = map_like_base(rng)
+    clear_caches()
+    search(base)
+    old = search_roadmap(base)
+    grown = base.replace(obstacles=base.obstacles + boxes(rng, 3, first_id=100))
+    added = search_roadmap(grown)
+    assert added is not old and added.known_edges()[0].size     # built from the base
+    clear_caches()
+    scratch = search_roadmap(grown)
+    assert scratch is not added
+    order = np.lexsort(added.nodes.T)
+    fresh_order = np.lexsort(scratch.nodes.T)
+    assert np.array_equal(added.nodes[order], scratch.nodes[fresh_order])
+    assert np.allclose(added.prev[order], scratch.prev[fresh_order], atol=1e-9)
+    assert shapely.symmetric_difference(added.free, scratch.free).area <= 1e-9
+    assert len(added.parts) == len(scratch.parts)
+    for k in range(0, len(added.nodes), 7):
+        p = added.nodes[k]
+        assert added.covers_point(p) and scratch.covers_point(p)

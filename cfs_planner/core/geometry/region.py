@@ -16,6 +16,9 @@ import shapely
 # collision checker's queries and the lazily built convex pieces (see tiled_parts).
 TILE_VERTICES = 64
 _tile_cache = bounded_cache('obstacle tiles', 4096)
+# Free spaces of fewer vertices are cut by one GEOS difference (see minus_local): below
+# about this size it costs less than the bookkeeping of the parts and holes.
+LOCAL_MIN_VERTICES = 1000
 
 
 def box_minus_union(box, grown):
@@ -92,6 +95,73 @@ def _box_minus_union(box, grown, eps):
     if out_tol is None:
         out_tol = out.buffer(eps, join_style='mitre')
     return out, out_tol
+
+
+def minus_local(free, cut):
+    """
+    Return ``free`` minus the polygon ``cut`` (small), redoing only what ``cut`` meets.
+
+    The same region as ``shapely.difference(free, cut)`` for much less on a map's free
+    space (one polygon of many holes): the parts ``cut`` misses stay as they are, and in a
+    part it meets only the holes it meets are united with it (into one new hole). A part
+    whose outer ring ``cut`` meets loses ``cut`` and those holes from its outer ring
+    alone, the other holes put back. Where ``cut`` and the holes enclose a pocket of free
+    space, the part is cut by ``shapely.difference`` as a whole, and so is a free space of
+    fewer than ``LOCAL_MIN_VERTICES`` vertices.
+    """
+    if free.is_empty or cut.is_empty:
+        return free
+    if shapely.get_num_coordinates(free) < LOCAL_MIN_VERTICES:
+        return shapely.difference(free, cut)
+    parts = shapely.get_parts(free)
+    x0, y0, x1, y1 = shapely.bounds(cut)
+    pb = shapely.bounds(parts)
+    near = np.flatnonzero((pb[:, 0] <= x1) & (pb[:, 2] >= x0) & (pb[:, 1] <= y1)
+                          & (pb[:, 3] >= y0))
+    shapely.prepare(cut)
+    out = list(parts)
+    changed = False
+    for k in near[shapely.intersects(cut, parts[near])]:
+        out[k] = _part_minus(parts[k], cut, (x0, y0, x1, y1))
+        changed = True
+    if not changed:
+        return free
+    pieces = shapely.get_parts(object_array(out))
+    pieces = pieces[(shapely.get_type_id(pieces) == 3) & ~shapely.is_empty(pieces)]
+    if not len(pieces):
+        return shapely.Polygon()
+    return pieces[0] if len(pieces) == 1 else shapely.multipolygons(pieces)
+
+
+def _part_minus(part, cut, box):
+    """Return one polygon ``part`` minus ``cut`` (see :func:`minus_local`)."""
+    x0, y0, x1, y1 = box
+    rings = shapely.get_rings(part)
+    outer, holes = rings[0], rings[1:]
+    if len(holes):
+        hb = shapely.bounds(holes)
+        maybe = (hb[:, 0] <= x1) & (hb[:, 2] >= x0) & (hb[:, 1] <= y1) & (hb[:, 3] >= y0)
+        meet = np.zeros(len(holes), dtype=bool)
+        if maybe.any():
+            meet[maybe] = shapely.intersects(cut, shapely.polygons(holes[maybe]))
+    else:
+        meet = np.zeros(0, dtype=bool)
+    lump = shapely.union_all(np.r_[object_array([cut]), shapely.polygons(holes[meet])])
+    shell = shapely.polygons(outer)
+    kept = holes[~meet]
+    if (shapely.get_type_id(lump) == 3 and shapely.get_num_interior_rings(lump) == 0
+            and shapely.contains_properly(shell, lump)):
+        # Strictly inside the outer ring, no pocket: one more hole.
+        return shapely.polygons(outer, holes=np.r_[kept, object_array(
+            [shapely.get_exterior_ring(lump)])])
+    if shapely.get_num_interior_rings(shapely.get_parts(lump)).sum() == 0:
+        trimmed = shapely.difference(shell, lump)
+        if not len(kept):
+            return trimmed
+        done = _with_holes(trimmed, kept)
+        if done is not None:
+            return done
+    return shapely.difference(part, cut)
 
 
 def _united_groups(grown, a, b):

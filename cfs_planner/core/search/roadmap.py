@@ -12,9 +12,9 @@ import threading
 from cfs_planner.core.cache import bounded_cache, wkb_keys
 from cfs_planner.core.geometry.offset import inflate
 from cfs_planner.core.geometry.polygon import ring_neighbours, turn_signs
-from cfs_planner.core.geometry.region import box_minus_union_tol
+from cfs_planner.core.geometry.region import box_minus_union_tol, minus_local
 from cfs_planner.core.search.occlusion import Occluders
-from cfs_planner.core.search.tangency import NodeDirections, PairTest
+from cfs_planner.core.search.tangency import NodeDirections, not_tangent, PairTest
 import numpy as np
 import shapely
 
@@ -82,9 +82,9 @@ class Roadmap:
         if base.free.is_empty or grown.is_empty:
             rm.free, rm.free_tol = base.free, base.free_tol
         else:
-            rm.free = shapely.difference(base.free, grown)
+            rm.free = minus_local(base.free, grown)
             # The grown free space loses the new obstacles shrunk by the same tolerance.
-            rm.free_tol = shapely.difference(
+            rm.free_tol = minus_local(
                 base.free_tol, shapely.buffer(grown, -rm.eps, join_style='mitre'))
         rm._finish()
         if len(rm.nodes) and len(base.nodes):
@@ -101,7 +101,8 @@ class Roadmap:
         neighbours, so a node with both unchanged keeps its candidates among the kept
         nodes and only needs testing against the new obstacle's nodes. ``new_of`` maps
         each base node to the node at the same place here (or -1); it is narrowed to those
-        whose neighbours are unchanged too.
+        whose neighbours are unchanged too. A base with the table of all pairs passes it
+        on whole: its rows and columns of kept nodes, the fresh ones computed.
         """
         at = np.flatnonzero(new_of >= 0)
         old, new = base.directions, self.directions
@@ -113,20 +114,26 @@ class Roadmap:
         kept = np.flatnonzero(new_of >= 0)
         base_of[new_of[kept]] = kept
         fresh = np.flatnonzero(base_of < 0)
-        self._inherit = (base, base_of, new_of, fresh, new.subset(fresh))
+        if base.pairs.table is not None and self.pairs.k <= PairTest.MAX_NODES:
+            self.pairs.table = _inherited_table(base.pairs.table, new, base_of, fresh)
+            return
+        self._inherit = (base, base_of, new_of, fresh, None)
 
     def _inherited_candidates(self, u: int):
         """Return node ``u``'s candidates from the base roadmap's, or None."""
-        base, base_of, new_of, fresh, fresh_dirs = self._inherit
+        base, base_of, new_of, fresh, near_fresh = self._inherit
         b = base_of[u]
         if b < 0:
             return None
         known = base.cand.get(int(b))
         if known is None:
             return None
+        if near_fresh is None:
+            # Every node against the fresh ones at once (a few dozen expansions ask).
+            near_fresh = _compatible_block(self.directions, np.arange(len(self.nodes)), fresh)
+            self._inherit = (base, base_of, new_of, fresh, near_fresh)
         mapped = new_of[known]
-        near = fresh[fresh_dirs.compatible(self.directions.node(u), None)]
-        return np.union1d(mapped[mapped >= 0], near)
+        return np.union1d(mapped[mapped >= 0], fresh[near_fresh[u]])
 
     def _inherit_visibility(self, base: 'Roadmap', grown, new_of: np.ndarray) -> None:
         """Take ``base``'s known edges between nodes both roadmaps have (see with_added)."""
@@ -317,6 +324,45 @@ class Roadmap:
                 inside = shapely.covers(self.free_tol, shapely.points(a[~same]))
             out[~same] = ~shapely.intersects(self.edge, lines) & inside
         return out
+
+
+def _compatible_block(dirs: NodeDirections, i: np.ndarray, j: np.ndarray) -> np.ndarray:
+    """
+    Return the (len(i), len(j)) block of ``dirs.matrix()`` at rows ``i``, columns ``j``.
+
+    The same floating-point operations element by element as :meth:`NodeDirections.matrix`
+    (so the same answers), without the rest of the table.
+    """
+    x, y, ax, ay, bx, by = dirs.x, dirs.y, dirs.ax, dirs.ay, dirs.bx, dirs.by
+    dx = x[None, j] - x[i, None]
+    dy = y[None, j] - y[i, None]
+    ca = dx * ay[i, None] - dy * ax[i, None]
+    cb = dx * by[i, None] - dy * bx[i, None]
+    out = ca * cb >= -dirs.noise
+    out &= ~not_tangent(dx, dy, ca, cb, ax[None, j], ay[None, j], bx[None, j], by[None, j])
+    out &= i[:, None] != j[None, :]
+    return out
+
+
+def _inherited_table(table: np.ndarray, dirs: NodeDirections, base_of: np.ndarray,
+                     fresh: np.ndarray) -> np.ndarray:
+    """
+    Return the table of all pairs of a roadmap built from a base that has its own.
+
+    ``base_of`` maps each node to the base node with the same place and neighbours (or
+    -1, the ``fresh`` nodes): pairs of kept nodes are read from the base's ``table``,
+    the fresh nodes' rows and columns computed (see :func:`_compatible_block`).
+    """
+    k = len(base_of)
+    # Rows then columns by ``take`` (a 2-D fancy index costs about eight times as much);
+    # the fresh nodes read row and column 0 until they are overwritten.
+    at = np.where(base_of >= 0, base_of, 0)
+    out = table.take(at, axis=0).take(at, axis=1)
+    if fresh.size:
+        every = np.arange(k)
+        out[fresh, :] = _compatible_block(dirs, fresh, every)
+        out[:, fresh] = _compatible_block(dirs, every, fresh)
+    return out
 
 
 def _index_of(points: np.ndarray, among: np.ndarray) -> np.ndarray:
