@@ -3,9 +3,11 @@ import os
 
 from cfs_planner.core.cache import clear_caches
 from cfs_planner.core.collision import CollisionChecker
+from cfs_planner.core.config import PlannerConfig
 from cfs_planner.core.scene import Bounds, make_obstacle, Scene
 from cfs_planner.core.scene_file import load_scene
-from cfs_planner.core.search import all_pairs, astar
+from cfs_planner.core.search import all_pairs, astar, roadmap
+from cfs_planner.core.search.margins import search_margin
 import numpy as np
 from path_oracle import assert_path_free
 import pytest
@@ -93,3 +95,92 @@ def test_large_roadmaps_keep_the_a_star(monkeypatch):
     for _ in range(3):
         search(scene)
     assert search_roadmap(scene).table is None and len(calls) >= 3
+
+
+@pytest.mark.parametrize('name', ['seed', 'dense_field', 'maze', 'thin_walls'])
+@pytest.mark.parametrize('seed', range(3))
+def test_a_replan_on_a_tabled_roadmap_finds_the_fresh_searchs_length(
+        name, seed, monkeypatch):
+    # A box dropped on the path of a roadmap with its table: the new roadmap's first
+    # searches are one Dijkstra over its whole graph (GraphSearch). The same length as the
+    # A* on a roadmap of the new obstacles built from nothing, and a free path.
+    scene = load_scene(os.path.join(SCENES, name + '.yaml'))
+    rng = np.random.default_rng(seed)
+    monkeypatch.setattr(all_pairs, 'NODES_PER_SEARCH', 10 ** 6)    # the table from search 2
+    clear_caches()
+    ends = pairs_of(scene, rng, 8)
+    for start, goal in ends:
+        search(scene.replace(start=start, goal=goal))
+    assert search_roadmap(scene).table is not None
+    tried = 0
+    for start, goal in ends:
+        s = scene.replace(start=start, goal=goal)
+        path = search(s)
+        if path is None or len(path) < 3:
+            continue
+        c = path[len(path) // 2] + 0.05                # a box beside a corner of the path
+        box = make_obstacle(900, [(c[0], c[1]), (c[0] + 0.4, c[1]), (c[0] + 0.4, c[1] + 0.4),
+                                  (c[0], c[1] + 0.4)])
+        replan = s.replace(obstacles=s.obstacles + (box,))
+        checker = CollisionChecker(replan)
+        if not (checker.point_is_free(start) and checker.point_is_free(goal)):
+            continue
+        found = search(replan)
+        assert search_roadmap(replan).graph_search is not None     # GraphSearch was used
+        with monkeypatch.context() as m:
+            m.setattr(astar, 'roadmap_for', lambda sc, i, e: roadmap.Roadmap(sc, i, e))
+            fresh = a_star_only(replan, monkeypatch)
+        assert (found is None) == (fresh is None)
+        if found is not None:
+            assert length(found) == pytest.approx(length(fresh), rel=1e-9, abs=1e-9)
+            np.testing.assert_allclose(found[0], start)
+            np.testing.assert_allclose(found[-1], goal)
+            assert_path_free(replan, found)
+        tried += 1
+    assert tried
+
+
+@pytest.mark.parametrize('seed', range(6))
+@pytest.mark.parametrize('radius', [0.0, 0.3])
+def test_replans_agree_with_a_fresh_search_for_ends_near_obstacles(seed, radius, monkeypatch):
+    # As above, after two boxes are added to a roadmap with its table: ends within the
+    # search margin (exact legs, exit points with their cost) and pairs with no path.
+    rng = np.random.default_rng(50 + seed)
+    boxes = []
+    for k in range(12):
+        x, y = rng.uniform(1, 16), rng.uniform(1, 8)
+        w, h = rng.uniform(0.3, 3), rng.uniform(0.3, 3)
+        boxes.append(make_obstacle(k + 1, [(x, y), (x + w, y), (x + w, y + h), (x, y + h)]))
+    scene = Scene(Bounds(0, 0, 20, 10), (0.5, 0.5), (19.5, 9.5), tuple(boxes[:10]), radius)
+    monkeypatch.setattr(all_pairs, 'NODES_PER_SEARCH', 10 ** 6)
+    clear_caches()
+    for start, goal in [(scene.start, scene.goal)] * 3:
+        search(scene.replace(start=start, goal=goal))
+    assert search_roadmap(scene).table is not None
+    monkeypatch.setattr(all_pairs, 'NODES_PER_SEARCH', 1)   # no table for the new roadmap
+    grown = scene.replace(obstacles=tuple(boxes))
+    # Half the starts beside a box, closer than the search margin (legs checked exactly,
+    # an exit point whose leg counts in the cost).
+    gap = radius + search_margin(PlannerConfig()) / 2
+    beside = [(float(np.min(b.polygon.exterior.xy[0])) - gap,
+               float(np.mean(b.polygon.exterior.xy[1][:4]))) for b in boxes]
+    checker = CollisionChecker(grown)
+    beside = [p for p in beside if checker.point_is_free(p)]
+    assert beside
+    ends = pairs_of(grown, rng, 10)
+    ends = [((p if k % 2 else a), b) for k, ((a, b), p) in enumerate(
+        zip(ends, beside * len(ends)))]
+    used = 0
+    for start, goal in ends:
+        s = grown.replace(start=start, goal=goal)
+        found = search(s)
+        used += search_roadmap(s).graph_search is not None
+        assert search_roadmap(s).table is None
+        with monkeypatch.context() as m:
+            m.setattr(astar, 'roadmap_for', lambda sc, i, e: roadmap.Roadmap(sc, i, e))
+            fresh = a_star_only(s, monkeypatch)
+        assert (found is None) == (fresh is None)
+        if found is not None:
+            assert length(found) == pytest.approx(length(fresh), rel=1e-9, abs=1e-9)
+            assert_path_free(s, found)
+    assert used

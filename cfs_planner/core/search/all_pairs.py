@@ -10,14 +10,13 @@ checked as the search's :class:`~cfs_planner.core.search.endpoints.Legs` check t
 straight lines between the ends where clear; so the answer is the same optimum.
 """
 import math
-from typing import Optional
 
 from cfs_planner.core.search.endpoints import direct_clear
 from cfs_planner.core.search.tangency import tangent_at
 import numpy as np
 import scipy.sparse as sp
 # Loads much of scipy (about 0.1 s, once per process): at import, not in a plan.
-from scipy.sparse.csgraph import shortest_path
+from scipy.sparse.csgraph import dijkstra, shortest_path
 
 # Roadmaps with more nodes keep the A* (the table's set-up grows with the pairs).
 MAX_NODES = 600
@@ -33,24 +32,8 @@ class NodeTable:
     """Every node pair's shortest distance over the roadmap's visibility graph, and the way."""
 
     def __init__(self, rm):
-        nodes = rm.nodes
-        n = len(nodes)
-        compatible = rm.directions.matrix()
-        # Either way round: a pair tangent at both ends by one float evaluation is an edge.
-        i, j = np.nonzero(np.triu(compatible | compatible.T, 1))
-        with rm.lock:
-            known = rm.vis[i, j]              # a copy (fancy indexing)
-        unknown = known == 0
-        if unknown.any():
-            values = np.where(rm.node_pairs_visible(i[unknown], j[unknown]), 1, 2)
-            with rm.lock:
-                rm.record_edges(i[unknown], j[unknown], values)
-            known[unknown] = values
-        visible = known == 1
-        i, j = i[visible], j[visible]
-        length = np.hypot(*(nodes[j] - nodes[i]).T)
-        # Coincident nodes (touching obstacles): a zero weight would read as no edge.
-        length = np.maximum(length, 1e-12 * max(float(np.ptp(nodes)), 1.0))
+        n = len(rm.nodes)
+        i, j, length = visible_edges(rm)
         graph = sp.csr_matrix((length, (i, j)), shape=(n, n))
         self.distance, self.previous = shortest_path(graph, method='D', directed=False,
                                                      return_predecessors=True)
@@ -85,20 +68,131 @@ class NodeTable:
                 if cost < best_cost:
                     best_cost, best = cost, (s, t, int(si[k // ti.size]), int(ti[k % ti.size]))
         # The straight lines between the ends, shortest first, where they beat the nodes.
-        direct = sorted((src.cost + tgt.cost + float(np.hypot(*(src.point - tgt.point))), s, t)
-                        for s, src in enumerate(sources) for t, tgt in enumerate(targets))
-        for cost, s, t in direct:
-            if cost >= best_cost:
-                break
-            if direct_clear(sources[s], targets[t], checker):
-                chain = sources[s].chain + targets[t].chain[::-1]
-                return np.asarray(chain, dtype=float), cost
+        direct = _direct(sources, targets, best_cost, checker)
+        if direct is not None:
+            return direct
         if best is None:
             return None
         s, t, a, b = best
         mid = [nodes[k] for k in self.way(a, b)]
         chain = sources[s].chain + mid + targets[t].chain[::-1]
         return np.asarray(chain, dtype=float), best_cost
+
+
+def visible_edges(rm):
+    """
+    Return ``(i, j, length)`` of every edge of the roadmap's graph (``i < j``).
+
+    Edges are the node pairs tangent at both ends, either way round, that are visible;
+    the pairs not tested yet are tested now (and stored in the roadmap).
+    """
+    nodes = rm.nodes
+    compatible = rm.pairs.table if rm.pairs.table is not None else rm.directions.matrix()
+    # Either way round: a pair tangent at both ends by one float evaluation is an edge.
+    i, j = np.nonzero(compatible | compatible.T)
+    i, j = i[i < j], j[i < j]             # (np.triu costs more than this, on a bool table)
+    with rm.lock:
+        known = rm.vis[i, j]              # a copy (fancy indexing)
+    unknown = known == 0
+    if unknown.any():
+        values = np.where(rm.node_pairs_visible(i[unknown], j[unknown]), 1, 2)
+        with rm.lock:
+            rm.record_edges(i[unknown], j[unknown], values)
+        known[unknown] = values
+    visible = known == 1
+    i, j = i[visible], j[visible]
+    length = np.hypot(*(nodes[j] - nodes[i]).T)
+    # Coincident nodes (touching obstacles): a zero weight would read as no edge.
+    return i, j, np.maximum(length, _tiny(nodes))
+
+
+def _tiny(nodes) -> float:
+    """Return the least weight of an edge (scipy reads a zero weight as no edge)."""
+    return 1e-12 * max(float(np.ptp(nodes)) if len(nodes) else 0.0, 1.0)
+
+
+class GraphSearch:
+    """
+    One Dijkstra per search over a roadmap's whole graph, for a roadmap built from a tabled one.
+
+    A roadmap made by adding an obstacle to one with a table (a replan after an obstacle
+    message) inherits every edge the base tested, so its graph is known but for the new
+    obstacle's nodes: those are tested once, and each search is one Dijkstra (scipy, in C)
+    from the start's legs to the goal's, over the same graph as :class:`NodeTable`.
+    """
+
+    def __init__(self, rm):
+        self.rm = rm
+        i, j, length = visible_edges(rm)
+        n = len(rm.nodes)
+        # Both ways, as scipy's directed Dijkstra reads them (its undirected mode pays for
+        # the symmetric copy on every call), in compressed rows made here (scipy's own
+        # conversion costs more than the rest of the set-up).
+        rows, cols = np.r_[i, j], np.r_[j, i]
+        order = np.argsort(rows, kind='stable')
+        self.indices = cols[order].astype(np.int32)
+        self.data = np.r_[length, length][order]
+        self.indptr = np.r_[0, np.cumsum(np.bincount(rows, minlength=n))].astype(np.int32)
+
+    def search(self, sources, targets, checker):
+        """Return ``(path, cost)`` as :meth:`NodeTable.search` does, or None."""
+        rm = self.rm
+        nodes = rm.nodes
+        n = len(nodes)
+        start_at, start_end = _best_legs(rm, sources, n)
+        goal_at, goal_end = _best_legs(rm, targets, n)
+        a = np.flatnonzero(np.isfinite(start_at))
+        best_cost, way = math.inf, None
+        if a.size and np.isfinite(goal_at).any():
+            # Node n is the start: one more row, its legs (plus the ends' costs).
+            graph = sp.csr_matrix(
+                (np.r_[self.data, np.maximum(start_at[a], _tiny(nodes))],
+                 np.r_[self.indices, a.astype(np.int32)],
+                 np.r_[self.indptr, np.int32(self.indptr[-1] + a.size)]),
+                shape=(n + 1, n + 1))
+            distance, previous = dijkstra(graph, directed=True, indices=n,
+                                          return_predecessors=True)
+            total = distance[:n] + goal_at
+            b = int(np.argmin(total))
+            if math.isfinite(total[b]):
+                best_cost, way = float(total[b]), [b]
+                while previous[way[-1]] != n:
+                    way.append(int(previous[way[-1]]))
+                way.reverse()
+        direct = _direct(sources, targets, best_cost, checker)
+        if direct is not None:
+            return direct
+        if way is None:
+            return None
+        s, t = int(start_end[way[0]]), int(goal_end[way[-1]])
+        chain = sources[s].chain + [nodes[k] for k in way] + targets[t].chain[::-1]
+        return np.asarray(chain, dtype=float), best_cost
+
+
+def _best_legs(rm, ends, n):
+    """Return per node the cheapest way from any of ``ends`` by a clear leg, and which end."""
+    cost = np.full(n, np.inf)
+    which = np.zeros(n, dtype=np.int64)
+    for k, end in enumerate(ends):
+        at, length = _legs(rm, end)
+        length = length + end.cost
+        better = length < cost[at]
+        cost[at[better]] = length[better]
+        which[at[better]] = k
+    return cost, which
+
+
+def _direct(sources, targets, best_cost, checker):
+    """Return the shortest clear straight line between two ends cheaper than ``best_cost``."""
+    direct = sorted((src.cost + tgt.cost + float(np.hypot(*(src.point - tgt.point))), s, t)
+                    for s, src in enumerate(sources) for t, tgt in enumerate(targets))
+    for cost, s, t in direct:
+        if cost >= best_cost:
+            break
+        if direct_clear(sources[s], targets[t], checker):
+            chain = sources[s].chain + targets[t].chain[::-1]
+            return np.asarray(chain, dtype=float), cost
+    return None
 
 
 def _legs(rm, end):
@@ -110,8 +204,14 @@ def _legs(rm, end):
     return free, np.hypot(nodes[free, 0] - end.point[0], nodes[free, 1] - end.point[1])
 
 
-def table_for(rm) -> Optional[NodeTable]:
-    """Return the roadmap's table (built once it has been searched often enough), or None."""
+def table_for(rm):
+    """
+    Return the roadmap's table (built once it has been searched often enough), or None.
+
+    Before its table is due, a roadmap built from a base with one (``rm.base_tabled``, see
+    :meth:`~cfs_planner.core.search.roadmap.Roadmap.with_added`) gets a
+    :class:`GraphSearch` instead: the same answers from the same graph.
+    """
     if rm.table is not None:
         return rm.table
     if not 0 < len(rm.nodes) <= MAX_NODES:
@@ -120,7 +220,11 @@ def table_for(rm) -> Optional[NodeTable]:
         rm.searches += 1
         due = rm.searches > max(MIN_SEARCHES, len(rm.nodes) // NODES_PER_SEARCH)
     if not due:
-        return None
+        if not rm.base_tabled:
+            return None
+        if rm.graph_search is None:
+            rm.graph_search = GraphSearch(rm)
+        return rm.graph_search
     table = NodeTable(rm)
     rm.table = table
     return table

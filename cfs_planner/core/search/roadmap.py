@@ -87,6 +87,8 @@ class Roadmap:
             rm.free_tol = minus_local(
                 base.free_tol, shapely.buffer(grown, -rm.eps, join_style='mitre'))
         rm._finish()
+        # Every pair of the base tested (its table): so are this one's but for the new nodes.
+        rm.base_tabled = base.table is not None
         if len(rm.nodes) and len(base.nodes):
             new_of = _index_of(base.nodes, rm.nodes)    # base node -> same place here, or -1
             rm._inherit_visibility(base, grown, new_of)
@@ -226,6 +228,8 @@ class Roadmap:
         self.end_memo = {}  # (x, y, margin) -> the goal's place and exit point (endpoints)
         self.searches = 0  # searches so far, and their all-pairs table (search.all_pairs)
         self.table = None
+        self.base_tabled = False  # built from a roadmap with its table (see with_added)
+        self.graph_search = None  # its search over the whole graph (search.all_pairs)
 
     def tangent_candidates(self, u: int, view=None) -> np.ndarray:
         """
