@@ -184,3 +184,33 @@ def test_replans_agree_with_a_fresh_search_for_ends_near_obstacles(seed, radius,
             assert length(found) == pytest.approx(length(fresh), rel=1e-9, abs=1e-9)
             assert_path_free(s, found)
     assert used
+
+
+@pytest.mark.parametrize('seed', range(4))
+def test_the_inherited_graph_equals_the_graph_tested_anew(seed):
+    # GraphSearch takes the base's edges between unchanged nodes (tested again near the new
+    # obstacle) and tests the fresh nodes' pairs: every edge of the new roadmap's graph.
+    rng = np.random.default_rng(70 + seed)
+    boxes = []
+    for k in range(14):
+        x, y = rng.uniform(1, 18), rng.uniform(1, 8)
+        w, h = rng.uniform(0.3, 2), rng.uniform(0.3, 2)
+        boxes.append(make_obstacle(k + 1, [(x, y), (x + w, y), (x + w, y + h), (x, y + h)]))
+    scene = Scene(Bounds(0, 0, 20, 10), (0.5, 0.5), (19.5, 9.5), tuple(boxes[:11]), 0.2)
+    clear_caches()
+    base = search_roadmap(scene)
+    base.table = all_pairs.NodeTable(base)
+    rm = search_roadmap(scene.replace(obstacles=tuple(boxes)))
+    assert rm.inherited is not None and rm.inherited.fresh.size
+    i, j, length = all_pairs.inherited_edges(rm)
+    fi, fj, flength = all_pairs.visible_edges(rm)
+    mine = sorted(zip(i.tolist(), j.tolist()))
+    anew = sorted(zip(fi.tolist(), fj.tolist()))
+    assert mine == anew and len(mine) > len(rm.nodes)
+    # And the roadmap's visibility of each edge agrees with a roadmap built from nothing.
+    scratch = roadmap.Roadmap(scene.replace(obstacles=tuple(boxes)), rm.inflation,
+                              rm.max_excess)
+    at = {tuple(p): k for k, p in enumerate(scratch.nodes.tolist())}
+    a = np.array([at[tuple(rm.nodes[u].tolist())] for u in i])
+    b = np.array([at[tuple(rm.nodes[v].tolist())] for v in j])
+    assert scratch.node_pairs_visible(a, b).all()

@@ -124,11 +124,11 @@ def test_inherited_tangent_candidates_equal_the_ones_tested_anew(seed):
         make_obstacle(200, [(x, y), (x + 0.6, y), (x + 0.6, y + 0.5), (x, y + 0.5)]),)
     added = roadmap.Roadmap.with_added(old, [ob.polygon for ob in extra])
     scratch = roadmap.Roadmap.with_added(old, [ob.polygon for ob in extra])
-    scratch._inherit = None
+    scratch.inherited = None
     assert np.array_equal(added.nodes, scratch.nodes)
     inherited = 0
     for u in range(len(added.nodes)):
-        inherited += added._inherited_candidates(u) is not None
+        inherited += added.inherited.candidates(u) is not None
         assert np.array_equal(np.sort(added.tangent_candidates(u)),
                               np.sort(scratch.tangent_candidates(u)))
     assert inherited >= len(added.nodes) // 2     # the test exercised the inheritance
@@ -154,10 +154,10 @@ def test_an_inherited_table_of_all_pairs_equals_the_table_made_anew(seed):
     extra = boxes(rng, 2, first_id=100) + (
         make_obstacle(200, [(x, y), (x + 0.6, y), (x + 0.6, y + 0.5), (x, y + 0.5)]),)
     added = roadmap.Roadmap.with_added(old, [ob.polygon for ob in extra])
-    assert added.pairs.table is not None
+    assert added.pair_table() is not None
     fresh = added.directions.matrix()
-    assert added.pairs.table.shape == fresh.shape
-    assert np.array_equal(added.pairs.table, fresh)
+    assert added.pair_table().shape == fresh.shape
+    assert np.array_equal(added.pair_table(), fresh)
     for u in range(len(added.nodes)):
         assert np.array_equal(added.tangent_candidates(u), np.flatnonzero(fresh[u]))
 

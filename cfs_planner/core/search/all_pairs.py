@@ -34,6 +34,7 @@ class NodeTable:
     def __init__(self, rm):
         n = len(rm.nodes)
         i, j, length = visible_edges(rm)
+        self.edges = (i, j)               # for a roadmap built from this one (GraphSearch)
         graph = sp.csr_matrix((length, (i, j)), shape=(n, n))
         self.distance, self.previous = shortest_path(graph, method='D', directed=False,
                                                      return_predecessors=True)
@@ -86,11 +87,41 @@ def visible_edges(rm):
     Edges are the node pairs tangent at both ends, either way round, that are visible;
     the pairs not tested yet are tested now (and stored in the roadmap).
     """
-    nodes = rm.nodes
-    compatible = rm.pairs.table if rm.pairs.table is not None else rm.directions.matrix()
+    compatible = rm.pair_table()
+    if compatible is None:
+        compatible = rm.directions.matrix()
     # Either way round: a pair tangent at both ends by one float evaluation is an edge.
     i, j = np.nonzero(compatible | compatible.T)
     i, j = i[i < j], j[i < j]             # (np.triu costs more than this, on a bool table)
+    return _tested(rm, i, j)
+
+
+def inherited_edges(rm):
+    """
+    Return :func:`visible_edges` of a roadmap built from a base with its table.
+
+    The base's edges between nodes both roadmaps have (unchanged) stay edges unless the
+    added obstacle blocks them (the roadmap tested them again: see Roadmap.with_added);
+    its other pairs were tested blocked. So only the pairs with a fresh node are new.
+    """
+    inh = rm.inherited
+    bi, bj = inh.base.table.edges
+    i, j = inh.new_of[bi], inh.new_of[bj]
+    keep = (i >= 0) & (j >= 0)
+    i, j = i[keep], j[keep]
+    rows, cols = inh.blocks()
+    r, x = np.nonzero(rows | cols.T)
+    f = inh.fresh[r]
+    # Pairs of two fresh nodes come twice (once from each); kept-kept pairs never here.
+    a, b = np.minimum(f, x), np.maximum(f, x)
+    key = np.unique(a * len(rm.nodes) + b)
+    a, b = key // len(rm.nodes), key % len(rm.nodes)
+    return _tested(rm, np.r_[np.minimum(i, j), a], np.r_[np.maximum(i, j), b])
+
+
+def _tested(rm, i, j):
+    """Return the visible pairs of ``i[k]``, ``j[k]`` and their lengths (testing the unknown)."""
+    nodes = rm.nodes
     with rm.lock:
         known = rm.vis[i, j]              # a copy (fancy indexing)
     unknown = known == 0
@@ -123,7 +154,7 @@ class GraphSearch:
 
     def __init__(self, rm):
         self.rm = rm
-        i, j, length = visible_edges(rm)
+        i, j, length = inherited_edges(rm)
         n = len(rm.nodes)
         # Both ways, as scipy's directed Dijkstra reads them (its undirected mode pays for
         # the symmetric copy on every call), in compressed rows made here (scipy's own
@@ -208,7 +239,7 @@ def table_for(rm):
     """
     Return the roadmap's table (built once it has been searched often enough), or None.
 
-    Before its table is due, a roadmap built from a base with one (``rm.base_tabled``, see
+    Before its table is due, a roadmap built from a base with one (see
     :meth:`~cfs_planner.core.search.roadmap.Roadmap.with_added`) gets a
     :class:`GraphSearch` instead: the same answers from the same graph.
     """
@@ -220,7 +251,7 @@ def table_for(rm):
         rm.searches += 1
         due = rm.searches > max(MIN_SEARCHES, len(rm.nodes) // NODES_PER_SEARCH)
     if not due:
-        if not rm.base_tabled:
+        if rm.inherited is None or rm.inherited.base.table is None:
             return None
         if rm.graph_search is None:
             rm.graph_search = GraphSearch(rm)

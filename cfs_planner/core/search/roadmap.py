@@ -13,8 +13,9 @@ from cfs_planner.core.cache import bounded_cache, wkb_keys
 from cfs_planner.core.geometry.offset import inflate
 from cfs_planner.core.geometry.polygon import ring_neighbours, turn_signs
 from cfs_planner.core.geometry.region import box_minus_union_tol, minus_local
+from cfs_planner.core.search.inherit import Inheritance
 from cfs_planner.core.search.occlusion import Occluders
-from cfs_planner.core.search.tangency import NodeDirections, not_tangent, PairTest
+from cfs_planner.core.search.tangency import NodeDirections, PairTest
 import numpy as np
 import shapely
 
@@ -72,9 +73,11 @@ class Roadmap:
         Return ``base``'s roadmap with more obstacles (``polygons``, not yet grown).
 
         Adding an obstacle to a map only cuts its grown shape out of the free space: a
-        local boolean operation instead of growing and uniting every obstacle again. The
-        edges already found blocked stay blocked, and those found visible are tested
-        again against the new obstacles only.
+        local boolean operation instead of growing and uniting every obstacle again
+        (:func:`~cfs_planner.core.geometry.region.minus_local`). The edges already found
+        blocked stay blocked, and those found visible are tested again against the new
+        obstacles only; the unchanged nodes keep what the base knew of their pairs
+        (:mod:`cfs_planner.core.search.inherit`).
         """
         rm = cls.__new__(cls)
         rm.inflation, rm.max_excess, rm.eps = base.inflation, base.max_excess, base.eps
@@ -87,55 +90,11 @@ class Roadmap:
             rm.free_tol = minus_local(
                 base.free_tol, shapely.buffer(grown, -rm.eps, join_style='mitre'))
         rm._finish()
-        # Every pair of the base tested (its table): so are this one's but for the new nodes.
-        rm.base_tabled = base.table is not None
         if len(rm.nodes) and len(base.nodes):
             new_of = _index_of(base.nodes, rm.nodes)    # base node -> same place here, or -1
             rm._inherit_visibility(base, grown, new_of)
-            rm._inherit_candidates(base, new_of.copy())
+            rm.inherited = Inheritance(base, rm, new_of.copy())
         return rm
-
-    def _inherit_candidates(self, base: 'Roadmap', new_of: np.ndarray) -> None:
-        """
-        Let the nodes ``base`` also has take its tangent candidates (see tangent_candidates).
-
-        Whether two nodes are tangent-compatible depends only on their places and ring
-        neighbours, so a node with both unchanged keeps its candidates among the kept
-        nodes and only needs testing against the new obstacle's nodes. ``new_of`` maps
-        each base node to the node at the same place here (or -1); it is narrowed to those
-        whose neighbours are unchanged too. A base with the table of all pairs passes it
-        on whole: its rows and columns of kept nodes, the fresh ones computed.
-        """
-        at = np.flatnonzero(new_of >= 0)
-        old, new = base.directions, self.directions
-        m = new_of[at]
-        moved = ~((old.ax[at] == new.ax[m]) & (old.ay[at] == new.ay[m])
-                  & (old.bx[at] == new.bx[m]) & (old.by[at] == new.by[m]))
-        new_of[at[moved]] = -1
-        base_of = np.full(len(self.nodes), -1, dtype=np.int64)
-        kept = np.flatnonzero(new_of >= 0)
-        base_of[new_of[kept]] = kept
-        fresh = np.flatnonzero(base_of < 0)
-        if base.pairs.table is not None and self.pairs.k <= PairTest.MAX_NODES:
-            self.pairs.table = _inherited_table(base.pairs.table, new, base_of, fresh)
-            return
-        self._inherit = (base, base_of, new_of, fresh, None)
-
-    def _inherited_candidates(self, u: int):
-        """Return node ``u``'s candidates from the base roadmap's, or None."""
-        base, base_of, new_of, fresh, near_fresh = self._inherit
-        b = base_of[u]
-        if b < 0:
-            return None
-        known = base.cand.get(int(b))
-        if known is None:
-            return None
-        if near_fresh is None:
-            # Every node against the fresh ones at once (a few dozen expansions ask).
-            near_fresh = _compatible_block(self.directions, np.arange(len(self.nodes)), fresh)
-            self._inherit = (base, base_of, new_of, fresh, near_fresh)
-        mapped = new_of[known]
-        return np.union1d(mapped[mapped >= 0], fresh[near_fresh[u]])
 
     def _inherit_visibility(self, base: 'Roadmap', grown, new_of: np.ndarray) -> None:
         """Take ``base``'s known edges between nodes both roadmaps have (see with_added)."""
@@ -221,14 +180,13 @@ class Roadmap:
         # known edges are found without reading all k * k entries.
         self._edge_log = []  # (u, v, values) chunks of the stored edges, see record_edges
         self.cand = {}  # node -> nodes tangent-compatible with it
-        self._inherit = None  # what with_added keeps to take the base's candidates
+        self.inherited = None  # what with_added keeps of the base (search.inherit)
         self.pairs = PairTest(k)
         self.seen = set()  # nodes expanded in a bounded search (tested over part only)
         self.leg_memo = {}  # (x, y, clearance) -> leg status per node, for the goal
         self.end_memo = {}  # (x, y, margin) -> the goal's place and exit point (endpoints)
         self.searches = 0  # searches so far, and their all-pairs table (search.all_pairs)
         self.table = None
-        self.base_tabled = False  # built from a roadmap with its table (see with_added)
         self.graph_search = None  # its search over the whole graph (search.all_pairs)
 
     def tangent_candidates(self, u: int, view=None) -> np.ndarray:
@@ -241,8 +199,8 @@ class Roadmap:
         numpy overhead.
         """
         cand = self.cand.get(u)
-        if cand is None and self._inherit is not None:
-            cand = self._inherited_candidates(u)
+        if cand is None and self.inherited is not None and self.pair_table() is None:
+            cand = self.inherited.candidates(u)
             if cand is not None:
                 self.cand[u] = cand
         if cand is None and (view is None or u in self.seen):
@@ -260,6 +218,13 @@ class Roadmap:
         if rows is not None:
             return view.index[np.flatnonzero(rows[own])]
         return view.index[view.directions.compatible(self.directions.node(u), own)]
+
+    def pair_table(self):
+        """Return the table of all pairs when made (or inherited from the base), else None."""
+        if self.pairs.table is None and self.inherited is not None \
+                and self.pairs.k <= PairTest.MAX_NODES:
+            self.pairs.table = self.inherited.pair_table()
+        return self.pairs.table
 
     def covers_point(self, p) -> bool:
         """Tell whether the grown free space covers ``p`` (the last few points remembered)."""
@@ -328,45 +293,6 @@ class Roadmap:
                 inside = shapely.covers(self.free_tol, shapely.points(a[~same]))
             out[~same] = ~shapely.intersects(self.edge, lines) & inside
         return out
-
-
-def _compatible_block(dirs: NodeDirections, i: np.ndarray, j: np.ndarray) -> np.ndarray:
-    """
-    Return the (len(i), len(j)) block of ``dirs.matrix()`` at rows ``i``, columns ``j``.
-
-    The same floating-point operations element by element as :meth:`NodeDirections.matrix`
-    (so the same answers), without the rest of the table.
-    """
-    x, y, ax, ay, bx, by = dirs.x, dirs.y, dirs.ax, dirs.ay, dirs.bx, dirs.by
-    dx = x[None, j] - x[i, None]
-    dy = y[None, j] - y[i, None]
-    ca = dx * ay[i, None] - dy * ax[i, None]
-    cb = dx * by[i, None] - dy * bx[i, None]
-    out = ca * cb >= -dirs.noise
-    out &= ~not_tangent(dx, dy, ca, cb, ax[None, j], ay[None, j], bx[None, j], by[None, j])
-    out &= i[:, None] != j[None, :]
-    return out
-
-
-def _inherited_table(table: np.ndarray, dirs: NodeDirections, base_of: np.ndarray,
-                     fresh: np.ndarray) -> np.ndarray:
-    """
-    Return the table of all pairs of a roadmap built from a base that has its own.
-
-    ``base_of`` maps each node to the base node with the same place and neighbours (or
-    -1, the ``fresh`` nodes): pairs of kept nodes are read from the base's ``table``,
-    the fresh nodes' rows and columns computed (see :func:`_compatible_block`).
-    """
-    k = len(base_of)
-    # Rows then columns by ``take`` (a 2-D fancy index costs about eight times as much);
-    # the fresh nodes read row and column 0 until they are overwritten.
-    at = np.where(base_of >= 0, base_of, 0)
-    out = table.take(at, axis=0).take(at, axis=1)
-    if fresh.size:
-        every = np.arange(k)
-        out[fresh, :] = _compatible_block(dirs, fresh, every)
-        out[:, fresh] = _compatible_block(dirs, every, fresh)
-    return out
 
 
 def _index_of(points: np.ndarray, among: np.ndarray) -> np.ndarray:

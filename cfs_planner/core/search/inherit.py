@@ -1,0 +1,95 @@
+"""
+What a roadmap built by adding obstacles to another takes from it (Roadmap.with_added).
+
+Whether two nodes are tangent-compatible depends only on their places and ring neighbours,
+so the nodes an added obstacle leaves unchanged keep what the base knew about their pairs:
+tangent candidates, rows of the table of all pairs, and (search.all_pairs) the edges of its
+graph. Only the fresh nodes (the obstacle's corners, nodes whose neighbours changed) are
+tested, once, against every node.
+"""
+from cfs_planner.core.search.tangency import NodeDirections, not_tangent
+import numpy as np
+
+
+class Inheritance:
+    """
+    The base of a roadmap, its nodes matched to the new ones, and the fresh nodes' pairs.
+
+    ``new_of`` maps each base node to the node at the same place in ``rm`` (or -1); it is
+    narrowed to those whose ring neighbours are unchanged too. ``base_of`` is the inverse
+    (-1 for the ``fresh`` nodes).
+    """
+
+    def __init__(self, base, rm, new_of: np.ndarray):
+        at = np.flatnonzero(new_of >= 0)
+        old, new = base.directions, rm.directions
+        m = new_of[at]
+        moved = ~((old.ax[at] == new.ax[m]) & (old.ay[at] == new.ay[m])
+                  & (old.bx[at] == new.bx[m]) & (old.by[at] == new.by[m]))
+        new_of[at[moved]] = -1
+        base_of = np.full(len(rm.nodes), -1, dtype=np.int64)
+        kept = np.flatnonzero(new_of >= 0)
+        base_of[new_of[kept]] = kept
+        self.base, self.directions = base, new
+        self.new_of, self.base_of = new_of, base_of
+        self.fresh = np.flatnonzero(base_of < 0)
+        self._blocks = None
+
+    def blocks(self):
+        """
+        Return ``(rows, cols)``: the fresh nodes' rows and columns of the table of all pairs.
+
+        ``rows[r, x]`` tells whether ``fresh[r]`` -> ``x`` is tangent-compatible (the
+        per-node test of ``fresh[r]``), ``cols[x, r]`` the same of ``x`` -> ``fresh[r]``;
+        made once. The table is symmetric (the line the other way round has the same
+        crosses, negated exactly), so ``cols`` is ``rows`` transposed.
+        """
+        if self._blocks is None:
+            rows = compatible_rows(self.directions, self.fresh)
+            self._blocks = (rows, rows.T)
+        return self._blocks
+
+    def pair_table(self):
+        """Return the new roadmap's table of all pairs from the base's, or None without one."""
+        table = self.base.pairs.table
+        if table is None:
+            return None
+        # Rows then columns by ``take`` (a 2-D fancy index costs about eight times as much);
+        # the fresh nodes read row and column 0 until they are overwritten.
+        at = np.where(self.base_of >= 0, self.base_of, 0)
+        out = table.take(at, axis=0).take(at, axis=1)
+        if self.fresh.size:
+            rows, cols = self.blocks()
+            out[self.fresh, :] = rows
+            out[:, self.fresh] = cols
+        return out
+
+    def candidates(self, u: int):
+        """Return node ``u``'s candidates from the base roadmap's, or None."""
+        b = self.base_of[u]
+        if b < 0:
+            return None
+        known = self.base.cand.get(int(b))
+        if known is None:
+            return None
+        mapped = self.new_of[known]
+        return np.union1d(mapped[mapped >= 0], self.fresh[self.blocks()[1][u]])
+
+
+def compatible_rows(dirs: NodeDirections, rows: np.ndarray) -> np.ndarray:
+    """
+    Return ``dirs.matrix()[rows]`` without the rest of the table.
+
+    The same floating-point operations element by element as :meth:`NodeDirections.matrix`,
+    so the same answers.
+    """
+    x, y, ax, ay, bx, by = dirs.x, dirs.y, dirs.ax, dirs.ay, dirs.bx, dirs.by
+    i = rows[:, None]
+    dx = x[None, :] - x[i]
+    dy = y[None, :] - y[i]
+    ca = dx * ay[i] - dy * ax[i]
+    cb = dx * by[i] - dy * bx[i]
+    out = ca * cb >= -dirs.noise
+    out &= ~not_tangent(dx, dy, ca, cb, ax[None, :], ay[None, :], bx[None, :], by[None, :])
+    out[np.arange(len(rows)), rows] = False
+    return out
