@@ -34,6 +34,7 @@ class Inheritance:
         self.new_of, self.base_of = new_of, base_of
         self.fresh = np.flatnonzero(base_of < 0)
         self._blocks = None
+        self._fresh_dirs = None
 
     def blocks(self):
         """
@@ -72,8 +73,13 @@ class Inheritance:
         known = self.base.cand.get(int(b))
         if known is None:
             return None
+        if self._fresh_dirs is None:
+            self._fresh_dirs = self.directions.subset(self.fresh)
+        # Against the fresh nodes one node at a time: a search on a large roadmap asks a few
+        # dozen nodes, fewer than the whole block would cost.
+        near = self._fresh_dirs.compatible(self.directions.node(u), None)
         mapped = self.new_of[known]
-        return np.union1d(mapped[mapped >= 0], self.fresh[self.blocks()[1][u]])
+        return np.union1d(mapped[mapped >= 0], self.fresh[near])
 
 
 def compatible_rows(dirs: NodeDirections, rows: np.ndarray) -> np.ndarray:
