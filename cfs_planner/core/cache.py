@@ -140,14 +140,33 @@ def clear_caches() -> None:
 _wkb_memo = bounded_cache('wkb keys', WKB_MEMO_SIZE)
 
 
+# Whole lists of geometries (by the identity of each) -> their keys: a plan asks for the
+# keys of one scene's obstacles several times (model, roadmap, tiles).
+WKB_LISTS = 16
+_wkb_lists = bounded_cache('wkb key lists', WKB_LISTS)
+
+
 def wkb_keys(geometries) -> List[bytes]:
     """
     Return the WKB of each shapely geometry as bytes, remembered per geometry object.
 
     Each plan asks for the keys of the same obstacles several times (pieces, shrunk
-    polygons, the search's free space); serialising them once per object saves that.
+    polygons, the search's free space); serialising them once per object saves that, and
+    the same objects in the same order are answered whole.
     """
     geoms = list(geometries)
+    ids = tuple(map(id, geoms))
+    hit = _wkb_lists.get(ids)
+    # The entry holds the geometries, so equal ids mean the same objects.
+    if hit is not None:
+        return list(hit[1])
+    out = _wkb_keys(geoms)
+    _wkb_lists.put(ids, (tuple(geoms), tuple(out)))
+    return out
+
+
+def _wkb_keys(geoms) -> List[bytes]:
+    """Return :func:`wkb_keys` of a list, through the per-object memo."""
     out = [None] * len(geoms)
     missing = []
     for k, (g, hit) in enumerate(zip(geoms, _wkb_memo.get_many([id(g) for g in geoms]))):

@@ -59,3 +59,16 @@ def test_get_or_build_many_builds_only_the_missing_values_in_one_call():
     assert calls == [[0, 2]]
     assert c.get_or_build_many(['a', 'b', 'c'], build) == ['built 0', 'B', 'built 2']
     assert calls == [[0, 2]]          # all cached now: no call
+
+
+def test_wkb_keys_of_a_list_seen_before_follow_its_objects():
+    a, b = shapely.box(0, 0, 1, 1), shapely.box(2, 2, 3, 4)
+    cache.clear_caches()
+    first = cache.wkb_keys([a, b])
+    assert cache.wkb_keys([a, b]) == first                     # the whole list remembered
+    assert cache.wkb_keys([b, a]) == first[::-1]               # another order: its own
+    c = shapely.box(5, 5, 6, 6)
+    assert cache.wkb_keys([a, b, c]) == first + [bytes(shapely.to_wkb(c))]
+    keys = cache.wkb_keys([a, b])
+    keys.append(b'changed by the caller')
+    assert cache.wkb_keys([a, b]) == first                     # a copy was handed out

@@ -73,3 +73,16 @@ def test_random_cuts_of_a_field_equal_the_boolean_difference(seed):
         assert same_region(free_next, exact)
         assert len(shapely.get_parts(free_next)) == len(shapely.get_parts(exact))
         free = free_next                   # cuts on cuts, as replans after several boxes
+
+
+def test_tiled_parts_keep_small_polygons_and_cover_large_ones_in_order():
+    star = shapely.Point(10, 5).buffer(3, quad_segs=64)            # 257 vertices: tiled
+    polys = [shapely.box(0, 0, 1, 1), star, shapely.box(2, 2, 3, 3), star.buffer(0.5)]
+    parts, owner = region.tiled_parts(polys)
+    assert len(parts) == len(owner) and np.all(np.diff(owner) >= 0)
+    assert list(np.unique(owner)) == [0, 1, 2, 3]
+    assert parts[owner == 0][0] is polys[0] and parts[owner == 2][0] is polys[2]
+    for k in (1, 3):
+        mine = parts[owner == k]
+        assert len(mine) > 1
+        assert same_region(shapely.union_all(mine), polys[k])

@@ -272,14 +272,15 @@ def tiled_parts(polygons):
     cached = _tile_cache.get_or_build_many(
         wkb_keys(polygons[big]),
         lambda missing: [tiles(polygons[big[i]:big[i] + 1], TILE_VERTICES)[0] for i in missing])
-    tiled = dict(zip(big.tolist(), cached))
-    parts, owner = [], []
-    for k, poly in enumerate(polygons):
-        mine = tiled.get(k)
-        if mine is None:
-            parts.append(poly)
-            owner.append(k)
-        else:
-            parts.extend(mine)
-            owner.extend([k] * len(mine))
-    return object_array(parts), np.asarray(owner, dtype=np.int64)
+    # Each polygon in its place, the large ones as their runs of tiles (no loop over all).
+    sizes = np.ones(len(polygons), dtype=np.int64)
+    sizes[big] = [len(t) for t in cached]
+    first = np.cumsum(sizes) - sizes
+    owner = np.repeat(np.arange(len(polygons), dtype=np.int64), sizes)
+    parts = np.empty(int(sizes.sum()), dtype=object)
+    small = np.ones(len(polygons), dtype=bool)
+    small[big] = False
+    parts[first[small]] = polygons[small]
+    for k, mine in zip(big.tolist(), cached):
+        parts[first[k]:first[k] + len(mine)] = object_array(mine)
+    return parts, owner
