@@ -189,3 +189,25 @@ def test_a_replans_roadmap_equals_one_built_from_scratch(seed, local, monkeypatc
     for k in range(0, len(added.nodes), 7):
         p = added.nodes[k]
         assert added.covers_point(p) and scratch.covers_point(p)
+
+
+def test_a_roadmap_built_from_another_does_not_keep_it_alive():
+    # Obstacle messages on a map build each roadmap from the one before: holding the base
+    # would keep the whole chain (each with its k x k visibility table) past the cache.
+    import gc
+    import weakref
+    rng = np.random.default_rng(5)
+    base = map_like_base(rng)
+    clear_caches()
+    search(base)
+    old = search_roadmap(base)
+    gone = weakref.ref(old)
+    grown = base.replace(obstacles=base.obstacles + boxes(rng, 2, first_id=100))
+    added = search_roadmap(grown)
+    assert added.inherited is not None
+    del old
+    clear_caches()
+    gc.collect()
+    assert gone() is None
+    assert np.array_equal(added.tangent_candidates(0),             # still usable alone
+                          np.flatnonzero(added.directions.matrix()[0]))

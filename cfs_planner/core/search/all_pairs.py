@@ -4,10 +4,12 @@ Shortest paths between every two nodes of a small roadmap, for the searches that
 A roadmap of at most ``MAX_NODES`` nodes that is searched again (a map or a scene planned on
 more than once: a robot's day on one map) gets, once, every tangent-compatible edge tested
 and the shortest path between every two nodes (scipy's Dijkstra, in C). A later search is
-then the legs of its start and goal and one table lookup. The graph is the one A* searches
-(:mod:`cfs_planner.core.search.astar`): edges between nodes tangent at both ends, legs
-checked as the search's :class:`~cfs_planner.core.search.endpoints.Legs` check them, the
-straight lines between the ends where clear; so the answer is the same optimum.
+then the legs of its start and goal and one table lookup. A roadmap built from such a one
+by adding an obstacle (a replan) knows its graph too, but for the new nodes: until its own
+table is due, each search is one Dijkstra over it (:class:`GraphSearch`). The graph is the
+one A* searches (:mod:`cfs_planner.core.search.astar`): edges between nodes tangent at both
+ends, legs checked as the search's :class:`~cfs_planner.core.search.endpoints.Legs` check
+them, the straight lines between the ends where clear; so the answer is the same optimum.
 """
 import math
 
@@ -105,7 +107,7 @@ def inherited_edges(rm):
     its other pairs were tested blocked. So only the pairs with a fresh node are new.
     """
     inh = rm.inherited
-    bi, bj = inh.base.table.edges
+    bi, bj = inh.edges
     i, j = inh.new_of[bi], inh.new_of[bj]
     keep = (i >= 0) & (j >= 0)
     i, j = i[keep], j[keep]
@@ -251,7 +253,7 @@ def table_for(rm):
         rm.searches += 1
         due = rm.searches > max(MIN_SEARCHES, len(rm.nodes) // NODES_PER_SEARCH)
     if not due:
-        if rm.inherited is None or rm.inherited.base.table is None:
+        if rm.inherited is None or rm.inherited.edges is None:
             return None
         if rm.graph_search is None:
             rm.graph_search = GraphSearch(rm)

@@ -13,7 +13,10 @@ import numpy as np
 
 class Inheritance:
     """
-    The base of a roadmap, its nodes matched to the new ones, and the fresh nodes' pairs.
+    What a roadmap takes of its base: matched nodes, candidates, tables, graph edges.
+
+    The base's tangent candidates, its table of all pairs, its graph's edges (``edges``,
+    when it has its all-pairs table), and the fresh nodes' pairs.
 
     ``new_of`` maps each base node to the node at the same place in ``rm`` (or -1); it is
     narrowed to those whose ring neighbours are unchanged too. ``base_of`` is the inverse
@@ -30,7 +33,12 @@ class Inheritance:
         base_of = np.full(len(rm.nodes), -1, dtype=np.int64)
         kept = np.flatnonzero(new_of >= 0)
         base_of[new_of[kept]] = kept
-        self.base, self.directions = base, new
+        # What is needed of the base, not the base itself: a roadmap built from one built
+        # from another must not keep the whole chain of roadmaps alive.
+        self.base_cand = base.cand
+        self.base_pairs = base.pairs.table
+        self.edges = None if base.table is None else base.table.edges
+        self.directions = new
         self.new_of, self.base_of = new_of, base_of
         self.fresh = np.flatnonzero(base_of < 0)
         self._blocks = None
@@ -52,7 +60,7 @@ class Inheritance:
 
     def pair_table(self):
         """Return the new roadmap's table of all pairs from the base's, or None without one."""
-        table = self.base.pairs.table
+        table = self.base_pairs
         if table is None:
             return None
         # Rows then columns by ``take`` (a 2-D fancy index costs about eight times as much);
@@ -70,7 +78,7 @@ class Inheritance:
         b = self.base_of[u]
         if b < 0:
             return None
-        known = self.base.cand.get(int(b))
+        known = self.base_cand.get(int(b))
         if known is None:
             return None
         if self._fresh_dirs is None:
