@@ -4,20 +4,21 @@ Shortest paths between every two nodes of a small roadmap, for the searches that
 A roadmap of at most ``MAX_NODES`` nodes that is searched again (a map or a scene planned on
 more than once: a robot's day on one map) gets, once, every tangent-compatible edge tested
 and the shortest path between every two nodes (scipy's Dijkstra, in C). A later search is
-then the legs of its start and goal and one table lookup. The graph is the one A* searches
-(:mod:`cfs_planner.core.search.astar`): edges between nodes tangent at both ends, legs
-checked as the search's :class:`~cfs_planner.core.search.endpoints.Legs` check them, the
-straight lines between the ends where clear; so the answer is the same optimum.
+then the legs of its start and goal and one table lookup. A roadmap built from such a one
+by adding an obstacle (a replan) knows its graph too, but for the new nodes: until its own
+table is due, each search is one Dijkstra over it (:class:`GraphSearch`). The graph is the
+one A* searches (:mod:`cfs_planner.core.search.astar`): edges between nodes tangent at both
+ends, legs checked as the search's :class:`~cfs_planner.core.search.endpoints.Legs` check
+them, the straight lines between the ends where clear; so the answer is the same optimum.
 """
 import math
-from typing import Optional
 
 from cfs_planner.core.search.endpoints import direct_clear
 from cfs_planner.core.search.tangency import tangent_at
 import numpy as np
 import scipy.sparse as sp
 # Loads much of scipy (about 0.1 s, once per process): at import, not in a plan.
-from scipy.sparse.csgraph import shortest_path
+from scipy.sparse.csgraph import dijkstra, shortest_path
 
 # Roadmaps with more nodes keep the A* (the table's set-up grows with the pairs).
 MAX_NODES = 600
@@ -33,24 +34,9 @@ class NodeTable:
     """Every node pair's shortest distance over the roadmap's visibility graph, and the way."""
 
     def __init__(self, rm):
-        nodes = rm.nodes
-        n = len(nodes)
-        compatible = rm.directions.matrix()
-        # Either way round: a pair tangent at both ends by one float evaluation is an edge.
-        i, j = np.nonzero(np.triu(compatible | compatible.T, 1))
-        with rm.lock:
-            known = rm.vis[i, j]              # a copy (fancy indexing)
-        unknown = known == 0
-        if unknown.any():
-            values = np.where(rm.node_pairs_visible(i[unknown], j[unknown]), 1, 2)
-            with rm.lock:
-                rm.record_edges(i[unknown], j[unknown], values)
-            known[unknown] = values
-        visible = known == 1
-        i, j = i[visible], j[visible]
-        length = np.hypot(*(nodes[j] - nodes[i]).T)
-        # Coincident nodes (touching obstacles): a zero weight would read as no edge.
-        length = np.maximum(length, 1e-12 * max(float(np.ptp(nodes)), 1.0))
+        n = len(rm.nodes)
+        i, j, length = visible_edges(rm)
+        self.edges = (i, j)               # for a roadmap built from this one (GraphSearch)
         graph = sp.csr_matrix((length, (i, j)), shape=(n, n))
         self.distance, self.previous = shortest_path(graph, method='D', directed=False,
                                                      return_predecessors=True)
@@ -68,8 +54,7 @@ class NodeTable:
         Return ``(path, cost)`` of the shortest way from any source to any target, or None.
 
         ``sources`` / ``targets`` are the :class:`~cfs_planner.core.search.endpoints.End`
-        options of the start and the goal, as A* gets them; the caller has found the straight
-        line between the first of each (the start and the goal themselves) blocked.
+        options of the start and the goal, as A* gets them.
         """
         rm = self.rm
         nodes = rm.nodes
@@ -86,20 +71,166 @@ class NodeTable:
                 if cost < best_cost:
                     best_cost, best = cost, (s, t, int(si[k // ti.size]), int(ti[k % ti.size]))
         # The straight lines between the ends, shortest first, where they beat the nodes.
-        direct = sorted((src.cost + tgt.cost + float(np.hypot(*(src.point - tgt.point))), s, t)
-                        for s, src in enumerate(sources) for t, tgt in enumerate(targets))
-        for cost, s, t in direct:
-            if cost >= best_cost:
-                break
-            if (s or t) and direct_clear(sources[s], targets[t], checker):
-                chain = sources[s].chain + targets[t].chain[::-1]
-                return np.asarray(chain, dtype=float), cost
+        direct = _direct(sources, targets, best_cost, checker)
+        if direct is not None:
+            return direct
         if best is None:
             return None
         s, t, a, b = best
         mid = [nodes[k] for k in self.way(a, b)]
         chain = sources[s].chain + mid + targets[t].chain[::-1]
         return np.asarray(chain, dtype=float), best_cost
+
+
+def visible_edges(rm):
+    """
+    Return ``(i, j, length)`` of every edge of the roadmap's graph (``i < j``).
+
+    Edges are the node pairs tangent at both ends, either way round, that are visible;
+    the pairs not tested yet are tested now (and stored in the roadmap).
+    """
+    compatible = rm.pair_table()
+    if compatible is None:
+        compatible = rm.directions.matrix()
+    # Either way round: a pair tangent at both ends by one float evaluation is an edge.
+    i, j = np.nonzero(compatible | compatible.T)
+    i, j = i[i < j], j[i < j]             # (np.triu costs more than this, on a bool table)
+    return _tested(rm, i, j)
+
+
+def inherited_edges(rm):
+    """
+    Return :func:`visible_edges` of a roadmap built from a base with its table.
+
+    The base's edges between nodes both roadmaps have (unchanged) stay edges unless the
+    added obstacle blocks them (the roadmap tested them again: see Roadmap.with_added);
+    its other pairs were tested blocked. So only the pairs with a fresh node are new.
+    """
+    inh = rm.inherited
+    bi, bj = inh.edges
+    i, j = inh.new_of[bi], inh.new_of[bj]
+    keep = (i >= 0) & (j >= 0)
+    i, j = i[keep], j[keep]
+    rows, cols = inh.blocks()
+    r, x = np.nonzero(rows | cols.T)
+    f = inh.fresh[r]
+    # Pairs of two fresh nodes come twice (once from each); kept-kept pairs never here.
+    a, b = np.minimum(f, x), np.maximum(f, x)
+    key = np.unique(a * len(rm.nodes) + b)
+    a, b = key // len(rm.nodes), key % len(rm.nodes)
+    return _tested(rm, np.r_[np.minimum(i, j), a], np.r_[np.maximum(i, j), b])
+
+
+def _tested(rm, i, j):
+    """Return the visible pairs of ``i[k]``, ``j[k]`` and their lengths (testing the unknown)."""
+    nodes = rm.nodes
+    with rm.lock:
+        known = rm.vis[i, j]              # a copy (fancy indexing)
+    unknown = known == 0
+    if unknown.any():
+        values = np.where(rm.node_pairs_visible(i[unknown], j[unknown]), 1, 2)
+        with rm.lock:
+            rm.record_edges(i[unknown], j[unknown], values)
+        known[unknown] = values
+    visible = known == 1
+    i, j = i[visible], j[visible]
+    length = np.hypot(*(nodes[j] - nodes[i]).T)
+    # Coincident nodes (touching obstacles): a zero weight would read as no edge.
+    return i, j, np.maximum(length, _tiny(nodes))
+
+
+def _tiny(nodes) -> float:
+    """Return the least weight of an edge (scipy reads a zero weight as no edge)."""
+    return 1e-12 * max(float(np.ptp(nodes)) if len(nodes) else 0.0, 1.0)
+
+
+class GraphSearch:
+    """
+    One Dijkstra per search over a roadmap's whole graph, for a roadmap built from a tabled one.
+
+    A roadmap made by adding an obstacle to one with a table (a replan after an obstacle
+    message) inherits every edge the base tested, so its graph is known but for the new
+    obstacle's nodes: those are tested once, and each search is one Dijkstra (scipy, in C)
+    from the start's legs to the goal's, over the same graph as :class:`NodeTable`.
+    """
+
+    def __init__(self, rm):
+        self.rm = rm
+        i, j, length = inherited_edges(rm)
+        n = len(rm.nodes)
+        # Both ways, as scipy's directed Dijkstra reads them (its undirected mode pays for
+        # the symmetric copy on every call), in compressed rows made here (scipy's own
+        # conversion costs more than the rest of the set-up).
+        rows, cols = np.r_[i, j], np.r_[j, i]
+        order = np.argsort(rows, kind='stable')
+        self.indices = cols[order].astype(np.int32)
+        self.data = np.r_[length, length][order]
+        self.indptr = np.r_[0, np.cumsum(np.bincount(rows, minlength=n))].astype(np.int32)
+
+    def search(self, sources, targets, checker):
+        """Return ``(path, cost)`` as :meth:`NodeTable.search` does, or None."""
+        rm = self.rm
+        nodes = rm.nodes
+        n = len(nodes)
+        start_at, start_end = _best_legs(rm, sources, n)
+        goal_at, goal_end = _best_legs(rm, targets, n)
+        a = np.flatnonzero(np.isfinite(start_at))
+        best_cost, way = math.inf, None
+        if a.size and np.isfinite(goal_at).any():
+            # Node n is the start: one more row, its legs (plus the ends' costs).
+            graph = sp.csr_matrix(
+                (np.r_[self.data, np.maximum(start_at[a], _tiny(nodes))],
+                 np.r_[self.indices, a.astype(np.int32)],
+                 np.r_[self.indptr, np.int32(self.indptr[-1] + a.size)]),
+                shape=(n + 1, n + 1))
+            distance, previous = dijkstra(graph, directed=True, indices=n,
+                                          return_predecessors=True)
+            total = distance[:n] + goal_at
+            b = int(np.argmin(total))
+            if math.isfinite(total[b]):
+                best_cost, way = float(total[b]), [b]
+                while previous[way[-1]] != n:
+                    way.append(int(previous[way[-1]]))
+                way.reverse()
+        direct = _direct(sources, targets, best_cost, checker)
+        if direct is not None:
+            return direct
+        if way is None:
+            return None
+        s, t = int(start_end[way[0]]), int(goal_end[way[-1]])
+        chain = sources[s].chain + [nodes[k] for k in way] + targets[t].chain[::-1]
+        return np.asarray(chain, dtype=float), best_cost
+
+
+def _best_legs(rm, ends, n):
+    """Return per node the cheapest way from any of ``ends`` by a clear leg, and which end."""
+    cost = np.full(n, np.inf)
+    which = np.zeros(n, dtype=np.int64)
+    for k, end in enumerate(ends):
+        at, length = _legs(rm, end)
+        length = length + end.cost
+        better = length < cost[at]
+        cost[at[better]] = length[better]
+        which[at[better]] = k
+    return cost, which
+
+
+def _direct(sources, targets, best_cost, checker):
+    """
+    Return the shortest clear straight line between two ends cheaper than ``best_cost``.
+
+    The line between the first of each (the start and the goal themselves) is not tested:
+    the caller (:func:`~cfs_planner.core.search.astar.astar`) found it blocked.
+    """
+    direct = sorted((src.cost + tgt.cost + float(np.hypot(*(src.point - tgt.point))), s, t)
+                    for s, src in enumerate(sources) for t, tgt in enumerate(targets))
+    for cost, s, t in direct:
+        if cost >= best_cost:
+            break
+        if (s or t) and direct_clear(sources[s], targets[t], checker):
+            chain = sources[s].chain + targets[t].chain[::-1]
+            return np.asarray(chain, dtype=float), cost
+    return None
 
 
 def _legs(rm, end):
@@ -111,8 +242,14 @@ def _legs(rm, end):
     return free, np.hypot(nodes[free, 0] - end.point[0], nodes[free, 1] - end.point[1])
 
 
-def table_for(rm) -> Optional[NodeTable]:
-    """Return the roadmap's table (built once it has been searched often enough), or None."""
+def table_for(rm):
+    """
+    Return the roadmap's table (built once it has been searched often enough), or None.
+
+    Before its table is due, a roadmap built from a base with one (see
+    :meth:`~cfs_planner.core.search.roadmap.Roadmap.with_added`) gets a
+    :class:`GraphSearch` instead: the same answers from the same graph.
+    """
     if rm.table is not None:
         return rm.table
     if not 0 < len(rm.nodes) <= MAX_NODES:
@@ -121,7 +258,11 @@ def table_for(rm) -> Optional[NodeTable]:
         rm.searches += 1
         due = rm.searches > max(MIN_SEARCHES, len(rm.nodes) // NODES_PER_SEARCH)
     if not due:
-        return None
+        if rm.inherited is None or rm.inherited.edges is None:
+            return None
+        if rm.graph_search is None:
+            rm.graph_search = GraphSearch(rm)
+        return rm.graph_search
     table = NodeTable(rm)
     rm.table = table
     return table

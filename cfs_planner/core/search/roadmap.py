@@ -12,8 +12,9 @@ import threading
 from cfs_planner.core.cache import bounded_cache, wkb_keys
 from cfs_planner.core.geometry.offset import inflate
 from cfs_planner.core.geometry.polygon import ring_neighbours, turn_signs
-from cfs_planner.core.geometry.region import box_minus_union_tol
+from cfs_planner.core.geometry.region import box_minus_union_tol, minus_local
 from cfs_planner.core.search.edges import EdgeTable
+from cfs_planner.core.search.inherit import Inheritance
 from cfs_planner.core.search.occlusion import Occluders
 from cfs_planner.core.search.tangency import NodeDirections, PairTest
 import numpy as np
@@ -73,9 +74,11 @@ class Roadmap:
         Return ``base``'s roadmap with more obstacles (``polygons``, not yet grown).
 
         Adding an obstacle to a map only cuts its grown shape out of the free space: a
-        local boolean operation instead of growing and uniting every obstacle again. The
-        edges already found blocked stay blocked, and those found visible are tested
-        again against the new obstacles only.
+        local boolean operation instead of growing and uniting every obstacle again
+        (:func:`~cfs_planner.core.geometry.region.minus_local`). The edges already found
+        blocked stay blocked, and those found visible are tested again against the new
+        obstacles only; the unchanged nodes keep what the base knew of their pairs
+        (:mod:`cfs_planner.core.search.inherit`).
         """
         rm = cls.__new__(cls)
         rm.inflation, rm.max_excess, rm.eps = base.inflation, base.max_excess, base.eps
@@ -83,51 +86,16 @@ class Roadmap:
         if base.free.is_empty or grown.is_empty:
             rm.free, rm.free_tol = base.free, base.free_tol
         else:
-            rm.free = shapely.difference(base.free, grown)
+            rm.free = minus_local(base.free, grown)
             # The grown free space loses the new obstacles shrunk by the same tolerance.
-            rm.free_tol = shapely.difference(
+            rm.free_tol = minus_local(
                 base.free_tol, shapely.buffer(grown, -rm.eps, join_style='mitre'))
         rm._finish()
         if len(rm.nodes) and len(base.nodes):
             new_of = _index_of(base.nodes, rm.nodes)    # base node -> same place here, or -1
             rm._inherit_visibility(base, grown, new_of)
-            rm._inherit_candidates(base, new_of.copy())
+            rm.inherited = Inheritance(base, rm, new_of.copy())
         return rm
-
-    def _inherit_candidates(self, base: 'Roadmap', new_of: np.ndarray) -> None:
-        """
-        Let the nodes ``base`` also has take its tangent candidates (see tangent_candidates).
-
-        Whether two nodes are tangent-compatible depends only on their places and ring
-        neighbours, so a node with both unchanged keeps its candidates among the kept
-        nodes and only needs testing against the new obstacle's nodes. ``new_of`` maps
-        each base node to the node at the same place here (or -1); it is narrowed to those
-        whose neighbours are unchanged too.
-        """
-        at = np.flatnonzero(new_of >= 0)
-        old, new = base.directions, self.directions
-        m = new_of[at]
-        moved = ~((old.ax[at] == new.ax[m]) & (old.ay[at] == new.ay[m])
-                  & (old.bx[at] == new.bx[m]) & (old.by[at] == new.by[m]))
-        new_of[at[moved]] = -1
-        base_of = np.full(len(self.nodes), -1, dtype=np.int64)
-        kept = np.flatnonzero(new_of >= 0)
-        base_of[new_of[kept]] = kept
-        fresh = np.flatnonzero(base_of < 0)
-        self._inherit = (base, base_of, new_of, fresh, new.subset(fresh))
-
-    def _inherited_candidates(self, u: int):
-        """Return node ``u``'s candidates from the base roadmap's, or None."""
-        base, base_of, new_of, fresh, fresh_dirs = self._inherit
-        b = base_of[u]
-        if b < 0:
-            return None
-        known = base.cand.get(int(b))
-        if known is None:
-            return None
-        mapped = new_of[known]
-        near = fresh[fresh_dirs.compatible(self.directions.node(u), None)]
-        return np.union1d(mapped[mapped >= 0], near)
 
     def _inherit_visibility(self, base: 'Roadmap', grown, new_of: np.ndarray) -> None:
         """Take ``base``'s known edges between nodes both roadmaps have (see with_added)."""
@@ -212,13 +180,14 @@ class Roadmap:
         # known edges are found without reading all k * k entries.
         self._edge_log = []  # (u, v, values) chunks of the stored edges, see record_edges
         self.cand = {}  # node -> nodes tangent-compatible with it
-        self._inherit = None  # what with_added keeps to take the base's candidates
+        self.inherited = None  # what with_added keeps of the base (search.inherit)
         self.pairs = PairTest(k)
         self.seen = set()  # nodes expanded in a bounded search (tested over part only)
         self.leg_memo = {}  # (x, y, clearance) -> leg status per node, for the goal
         self.end_memo = {}  # (x, y, margin) -> the goal's place and exit point (endpoints)
         self.searches = 0  # searches so far, and their all-pairs table (search.all_pairs)
         self.table = None
+        self.graph_search = None  # its search over the whole graph (search.all_pairs)
 
     def tangent_candidates(self, u: int, view=None) -> np.ndarray:
         """
@@ -230,8 +199,8 @@ class Roadmap:
         numpy overhead.
         """
         cand = self.cand.get(u)
-        if cand is None and self._inherit is not None:
-            cand = self._inherited_candidates(u)
+        if cand is None and self.inherited is not None and self.pair_table() is None:
+            cand = self.inherited.candidates(u)
             if cand is not None:
                 self.cand[u] = cand
         if cand is None and (view is None or u in self.seen):
@@ -249,6 +218,13 @@ class Roadmap:
         if rows is not None:
             return view.index[np.flatnonzero(rows[own])]
         return view.index[view.directions.compatible(self.directions.node(u), own)]
+
+    def pair_table(self):
+        """Return the table of all pairs when made (or inherited from the base), else None."""
+        if self.pairs.table is None and self.inherited is not None \
+                and self.pairs.k <= PairTest.MAX_NODES:
+            self.pairs.table = self.inherited.pair_table()
+        return self.pairs.table
 
     def covers_point(self, p) -> bool:
         """Tell whether the grown free space covers ``p`` (the last few points remembered)."""
