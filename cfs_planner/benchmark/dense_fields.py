@@ -8,6 +8,10 @@ second, where rejection sampling would take minutes. The start and goal lie in t
 margins left and right, a quarter and three quarters up, so the route crosses the field
 diagonally.
 """
+import json
+import os
+import subprocess
+import sys
 import time
 from typing import Dict, List
 
@@ -48,25 +52,52 @@ def lattice_field(count: int, shapes: str, seed: int = scenes.DEFAULT_SEED,
                  tuple(polys), robot_radius=radius, name=f'{shapes}-{count}')
 
 
-def first_plans(progress=None) -> List[Dict]:
-    """Time one first plan (every cache and the QP pool cleared) on each dense field."""
+def first_plan(count: int, shapes: str) -> Dict:
+    """Time the first plan on one dense field in this process (every cache cleared)."""
     from cfs_planner.core import qp
     from cfs_planner.core.collision import CollisionChecker
     from cfs_planner.core.config import PlannerConfig
     from cfs_planner.core.planner import clear_caches, plan
+    scene = lattice_field(count, shapes)
+    clear_caches()
+    qp.POOL.clear()   # as a new process finds it: no problem set up before
+    t0 = time.perf_counter()
+    result = plan(scene, PlannerConfig())
+    elapsed = time.perf_counter() - t0
+    ok = bool(result.ok and CollisionChecker(scene).path_is_free(result.path))
+    clear_caches()
+    return {'first_s': elapsed, 'ok': ok, 'status': str(result.status)}
+
+
+def first_plans(progress=None, runs: int = 3, timeout: float = 600.0) -> List[Dict]:
+    """
+    Time the first plan on each dense field in ``runs`` new Python processes (the median).
+
+    As the command line would plan it, imports before the timing. The benchmark's own
+    process is no first plan's place: after the maps suite it planned the 3000-obstacle
+    field in 0.39 s, before them in 0.24 s, and a new process takes 0.27-0.35 s (freshly
+    allocated memory, then the machine's load).
+    """
+    here = os.path.dirname(os.path.abspath(__file__))
+    env = dict(os.environ)
+    env['PYTHONPATH'] = os.path.normpath(os.path.join(here, '..', '..')) + os.pathsep \
+        + env.get('PYTHONPATH', '')
+    code = ('import json, sys; from cfs_planner.benchmark.dense_fields import first_plan; '
+            'print(json.dumps(first_plan(int(sys.argv[1]), sys.argv[2])))')
     out = []
     for count, shapes, label in FIELDS:
-        scene = lattice_field(count, shapes)
-        clear_caches()
-        qp.POOL.clear()   # as a new process finds it: no problem set up before
-        t0 = time.perf_counter()
-        result = plan(scene, PlannerConfig())
-        elapsed = time.perf_counter() - t0
-        ok = bool(result.ok and CollisionChecker(scene).path_is_free(result.path))
-        out.append({'obstacles': count, 'label': label, 'first_s': elapsed, 'ok': ok,
-                    'status': str(result.status)})
+        rows = []
+        for _ in range(runs):
+            done = subprocess.run([sys.executable, '-c', code, str(count), shapes],
+                                  capture_output=True, text=True, timeout=timeout, env=env,
+                                  check=True)
+            rows.append(json.loads(done.stdout.strip().splitlines()[-1]))
+        times = [r['first_s'] for r in rows]
+        row = {'first_s': float(np.median(times)), 'runs_s': times,
+               'ok': all(r['ok'] for r in rows), 'status': rows[-1]['status']}
+        out.append({'obstacles': count, 'label': label, 'process': 'fresh interpreter',
+                    **row})
         if progress:
-            progress.step(f'dense field {label}: first plan {elapsed:.2f} s '
-                          f'{"ok" if ok else "FAILED"}')
-    clear_caches()
+            progress.step(f'dense field {label}: first plan {row["first_s"]:.2f} s '
+                          f'{"ok" if row["ok"] else "FAILED"}')
     return out

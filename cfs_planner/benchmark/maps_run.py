@@ -150,12 +150,15 @@ def markdown(maps: Dict, level: str = '##') -> str:
                   '', maps_report.NAV2_LITERATURE, '',
                   f'Versions: {_versions()}. The suite took {maps["elapsed_s"]:.0f} s.', '']
     if maps['dense']:
-        parts += [f'{sub} Dense fields', '', '| field | first plan | ok |', '|---|---|---|']
-        parts += [f'| {d["label"]} | {d["first_s"]:.2f} s | {"yes" if d["ok"] else "NO"} |'
+        parts += [f'{sub} Dense fields', '', '| field | first plan, median (runs) | ok |',
+                  '|---|---|---|']
+        parts += [f'| {d["label"]} | {d["first_s"]:.2f} s (' + ', '.join(
+                  f'{t:.2f}' for t in d.get('runs_s', [])) + f') | {"yes" if d["ok"] else "NO"} |'
                   for d in maps['dense']]
         parts += ['', 'Obstacles one per cell of a jittered 2.2 m lattice (0.4 m lanes open), '
-                  'start and goal at opposite corners, radius 0, default configuration, every '
-                  'cache cleared before the plan.', '']
+                  'start and goal at opposite corners, radius 0, default configuration; the '
+                  'median of 3 first plans, each in a new Python process (imports before the '
+                  'timing), as the command line would plan it.', '']
     if maps['plots']:
         parts += ['Plots: ' + ', '.join(f'`{p}`' for p in maps['plots']) + '.', '']
     return '\n'.join(parts)
