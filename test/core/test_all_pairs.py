@@ -61,17 +61,23 @@ def test_the_table_finds_the_lengths_the_a_star_finds(name, monkeypatch):
     assert used == 13 - (due - 1)             # from the search after the due count on
 
 
+def _random_boxes(rng, count, x_high, size_high):
+    """Return ``count`` boxes at random in [1, x_high] x [1, 8], sides up to ``size_high``."""
+    boxes = []
+    for k in range(count):
+        x, y = rng.uniform(1, x_high), rng.uniform(1, 8)
+        w, h = rng.uniform(0.3, size_high), rng.uniform(0.3, size_high)
+        boxes.append(make_obstacle(k + 1, [(x, y), (x + w, y), (x + w, y + h), (x, y + h)]))
+    return boxes
+
+
 @pytest.mark.parametrize('seed', range(6))
 @pytest.mark.parametrize('radius', [0.0, 0.3])
 def test_the_table_agrees_on_random_boxes_and_ends_near_obstacles(seed, radius, monkeypatch):
     # Ends drawn anywhere free: many lie within the search margin of an obstacle (legs
     # checked exactly, exit points), and some pairs have no path.
     rng = np.random.default_rng(seed)
-    boxes = []
-    for k in range(10):
-        x, y = rng.uniform(1, 16), rng.uniform(1, 8)
-        w, h = rng.uniform(0.3, 3), rng.uniform(0.3, 3)
-        boxes.append(make_obstacle(k + 1, [(x, y), (x + w, y), (x + w, y + h), (x, y + h)]))
+    boxes = _random_boxes(rng, 10, 16, 3)
     scene = Scene(Bounds(0, 0, 20, 10), (0.5, 0.5), (19.5, 9.5), tuple(boxes), radius)
     clear_caches()
     for start, goal in pairs_of(scene, rng, 10):
@@ -127,17 +133,23 @@ def test_a_replan_on_a_tabled_roadmap_finds_the_fresh_searchs_length(
             continue
         found = search(replan)
         assert search_roadmap(replan).graph_search is not None     # GraphSearch was used
-        with monkeypatch.context() as m:
-            m.setattr(astar, 'roadmap_for', lambda sc, i, e: roadmap.Roadmap(sc, i, e))
-            fresh = a_star_only(replan, monkeypatch)
-        assert (found is None) == (fresh is None)
+        _assert_as_a_fresh_search(replan, found, monkeypatch)
         if found is not None:
-            assert length(found) == pytest.approx(length(fresh), rel=1e-9, abs=1e-9)
             np.testing.assert_allclose(found[0], start)
             np.testing.assert_allclose(found[-1], goal)
-            assert_path_free(replan, found)
         tried += 1
     assert tried
+
+
+def _assert_as_a_fresh_search(scene, found, monkeypatch):
+    """Check that ``found`` is as long as the path of an A* on a fresh roadmap, and free."""
+    with monkeypatch.context() as m:
+        m.setattr(astar, 'roadmap_for', lambda sc, i, e: roadmap.Roadmap(sc, i, e))
+        fresh = a_star_only(scene, monkeypatch)
+    assert (found is None) == (fresh is None)
+    if found is not None:
+        assert length(found) == pytest.approx(length(fresh), rel=1e-9, abs=1e-9)
+        assert_path_free(scene, found)
 
 
 @pytest.mark.parametrize('seed', range(6))
@@ -146,11 +158,7 @@ def test_replans_agree_with_a_fresh_search_for_ends_near_obstacles(seed, radius,
     # As above, after two boxes are added to a roadmap with its table: ends within the
     # search margin (exact legs, exit points with their cost) and pairs with no path.
     rng = np.random.default_rng(50 + seed)
-    boxes = []
-    for k in range(12):
-        x, y = rng.uniform(1, 16), rng.uniform(1, 8)
-        w, h = rng.uniform(0.3, 3), rng.uniform(0.3, 3)
-        boxes.append(make_obstacle(k + 1, [(x, y), (x + w, y), (x + w, y + h), (x, y + h)]))
+    boxes = _random_boxes(rng, 12, 16, 3)
     scene = Scene(Bounds(0, 0, 20, 10), (0.5, 0.5), (19.5, 9.5), tuple(boxes[:10]), radius)
     monkeypatch.setattr(all_pairs, 'NODES_PER_SEARCH', 10 ** 6)
     clear_caches()
@@ -176,13 +184,7 @@ def test_replans_agree_with_a_fresh_search_for_ends_near_obstacles(seed, radius,
         found = search(s)
         used += search_roadmap(s).graph_search is not None
         assert search_roadmap(s).table is None
-        with monkeypatch.context() as m:
-            m.setattr(astar, 'roadmap_for', lambda sc, i, e: roadmap.Roadmap(sc, i, e))
-            fresh = a_star_only(s, monkeypatch)
-        assert (found is None) == (fresh is None)
-        if found is not None:
-            assert length(found) == pytest.approx(length(fresh), rel=1e-9, abs=1e-9)
-            assert_path_free(s, found)
+        _assert_as_a_fresh_search(s, found, monkeypatch)
     assert used
 
 
@@ -191,11 +193,7 @@ def test_the_inherited_graph_equals_the_graph_tested_anew(seed):
     # GraphSearch takes the base's edges between unchanged nodes (tested again near the new
     # obstacle) and tests the fresh nodes' pairs: every edge of the new roadmap's graph.
     rng = np.random.default_rng(70 + seed)
-    boxes = []
-    for k in range(14):
-        x, y = rng.uniform(1, 18), rng.uniform(1, 8)
-        w, h = rng.uniform(0.3, 2), rng.uniform(0.3, 2)
-        boxes.append(make_obstacle(k + 1, [(x, y), (x + w, y), (x + w, y + h), (x, y + h)]))
+    boxes = _random_boxes(rng, 14, 18, 2)
     scene = Scene(Bounds(0, 0, 20, 10), (0.5, 0.5), (19.5, 9.5), tuple(boxes[:11]), 0.2)
     clear_caches()
     base = search_roadmap(scene)
