@@ -51,14 +51,12 @@ def resample_keep_corners(polyline, n: int, exact: bool = False) -> np.ndarray:
     if rest > 0:
         order = np.argsort(-(share - alloc), kind='stable')
         alloc[order[:rest]] += 1
-    out = [pts[:1]]
-    for k in range(len(legs)):
-        m = alloc[k]
-        if m:
-            t = (np.arange(1, m + 1) / (m + 1))[:, None]
-            out.append(pts[k] + t * (pts[k + 1] - pts[k]))
-        out.append(pts[k + 1:k + 2])
-    return np.vstack(out)
+    # Leg k gives its first vertex and its alloc[k] points at t = j / (alloc[k] + 1).
+    per_leg = alloc + 1
+    leg = np.repeat(np.arange(len(legs)), per_leg)
+    j = np.arange(leg.size) - np.repeat(np.cumsum(per_leg) - per_leg, per_leg)
+    t = (j / per_leg[leg])[:, None]
+    return np.vstack([pts[leg] + t * (pts[leg + 1] - pts[leg]), pts[-1:]])
 
 
 def reduce_corners(polyline, n: int, checker: CollisionChecker) -> np.ndarray:
