@@ -41,10 +41,12 @@ DEFER_STEP = 0.002
 DEFER_GROWTH = 2.0
 # Fewer edges than this are tested at once: a later batch of its own would cost more.
 DEFER_LINES = 64
-# A view of at least this many nodes tests tangents only among those whose ellipse lies
-# within the bound, until the search first passes it (then the rest of them at once): an
-# edge to any other node has an f above the bound. REACH_NOISE: the relative margin on
-# the bound for the rounding of the ellipse sums.
+# A graph of at least this many nodes, once an ellipse holds as many, is searched whole in
+# the order of the nodes' ellipse sums, each expanded node's tangents tested only among
+# those an edge of f within the bound can reach (see _search): a failed round had cost a
+# whole search (a wall across 3000 obstacles: two failed rounds, then a full search that
+# tested every node's tangents over all 26,000). REACH_NOISE: the relative margin on the
+# bound for the rounding of the ellipse sums.
 NARROW_NODES = 2000
 REACH_NOISE = 1e-9
 
@@ -96,44 +98,35 @@ class View:
 
     Contiguous copies of the node coordinates and unit neighbour directions, so the
     tangent test of every expansion runs over the subset only. Given ``reach`` (each
-    node's |start v| + |v goal|, ascending along ``index``), the nodes' tangent tests
-    can be narrowed to those within a reach (:meth:`narrow`): ``index``, ``directions``
-    and ``member`` then hold that first part only, ``every`` all of them.
+    node's |start v| + |v goal|, ascending along ``index``), the search tests each
+    expanded node's tangents in slices of that order (:meth:`extents`, :meth:`between`),
+    as far as its bound needs them.
     """
 
     def __init__(self, rm: Roadmap, index: np.ndarray, reach: Optional[np.ndarray] = None):
-        self.all_index = index
-        self.all_directions = rm.directions.subset(index)
+        self.index = index
+        self.directions = rm.directions.subset(index)
         self.reach = reach
-        self.local = {int(g): k for k, g in enumerate(index)}
-        self.every = np.zeros(len(rm.nodes), dtype=bool)
-        self.every[index] = True
-        self.member = self.every
+        self.position = np.full(len(rm.nodes), -1, dtype=np.int64)
+        self.position[index] = np.arange(len(index))
+        self.member = np.zeros(len(rm.nodes), dtype=bool)
+        self.member[index] = True
         self.pairs = PairTest(len(index))
-        self.extent = len(index)
-        self.index, self.directions = index, self.all_directions
+        if reach is not None:
+            self.reach_of = np.full(len(rm.nodes), np.inf)
+            self.reach_of[index] = reach
 
-    def narrow(self, bound: float) -> None:
-        """Keep the first nodes, those of reach <= ``bound`` (and float noise above it)."""
-        n = int(np.searchsorted(self.reach, bound * (1.0 + REACH_NOISE), side='right'))
-        self.extent = n
-        self.index = self.all_index[:n]
-        self.directions = self.all_directions.subset(slice(0, n))
-        self.member = np.zeros_like(self.every)
-        self.member[self.index] = True
+    def extents(self, bounds) -> np.ndarray:
+        """Return how many first nodes have a reach <= each of ``bounds`` (float noise over)."""
+        return np.searchsorted(self.reach, np.asarray(bounds) + REACH_NOISE * self.reach[-1],
+                               side='right')
 
-    def widen(self) -> None:
-        """Take every node again."""
-        self.extent = len(self.all_index)
-        self.index, self.directions, self.member = \
-            self.all_index, self.all_directions, self.every
-
-    def beyond(self, u: int, start: int, rm: Roadmap) -> np.ndarray:
-        """Return the nodes at positions ``start``.. whose line to ``u`` is tangent at both."""
-        part = self.all_directions.subset(slice(start, None))
-        own = self.local.get(u, -1) - start
-        found = part.compatible(rm.directions.node(u), own if own >= 0 else None)
-        return self.all_index[start:][found]
+    def between(self, u: int, start: int, stop: int, rm: Roadmap) -> np.ndarray:
+        """Return the nodes at positions ``start:stop`` whose line to ``u`` is tangent at both."""
+        part = self.directions.subset(slice(start, stop))
+        own = int(self.position[u]) - start
+        found = part.compatible(rm.directions.node(u), own if 0 <= own < stop - start else None)
+        return self.index[start:stop][found]
 
 
 def astar(rm: Roadmap, start, goal, checker, margin):
@@ -146,7 +139,9 @@ def astar(rm: Roadmap, start, goal, checker, margin):
     (in open fields the shortest path is barely longer, and the ellipse holds a small
     share of the nodes) and grows by ``ELLIPSE_GROWTH`` (or to the cost of the path
     found, which then suffices) until the search succeeds or the ellipse holds every
-    node. See :func:`_search` for the search itself.
+    node. A large graph (``NARROW_NODES``) is searched whole instead, once the ellipse
+    holds that many nodes or a round has failed, its tangent tests narrowed to the
+    bound the search has reached. See :func:`_search` for the search itself.
     """
     nodes = rm.nodes
     sources = ends(rm, start, checker, margin, memo=False)
@@ -172,9 +167,18 @@ def astar(rm: Roadmap, start, goal, checker, margin):
     wide = np.count_nonzero(ellipse <= direct * (1.0 + ELLIPSE_SLACK_WIDE))
     slack = (ELLIPSE_SLACK_WIDE if wide <= ELLIPSE_WIDE_NODES else ELLIPSE_SLACK) \
         * max(direct, 1e-9)
+    first = slack
     while True:
         ub = direct + slack
         inside = ellipse <= ub
+        if len(nodes) >= NARROW_NODES and (
+                slack > first or np.count_nonzero(inside) >= NARROW_NODES):
+            # Every node, in the order of reach: it cannot fail, and its tangent tests
+            # reach no further than a round's that succeeds.
+            index = np.argsort(ellipse, kind='stable')
+            found = _search(rm, sources, targets, goal, checker,
+                            View(rm, index, ellipse[index]))
+            return None if found is None else found[0]
         if np.count_nonzero(inside) >= ELLIPSE_FULL * len(nodes):
             found = _search(rm, sources, targets, goal, checker, None)
             return None if found is None else found[0]
@@ -200,10 +204,11 @@ def _search(rm: Roadmap, sources, targets, goal, checker, view: Optional[View]):
     Edges between nodes are checked in one vectorised call per expanded node (only those
     that are tangent at both ends, turn towards the obstacle at the expanded node and
     improve the best known cost) and remembered in the roadmap; those whose f lies far
-    above the cost reached wait until the search gets there (see DEFER_STEP), and a large
-    view's tangent tests wait likewise for the nodes beyond that cost's ellipse
-    (NARROW_NODES). Legs from the start and to the goal are checked in small batches,
-    only when the search reaches them in cost order (see :class:`Legs`). A start or goal
+    above the cost reached wait until the search gets there (see DEFER_STEP), and in a
+    view sorted by reach the tangent tests wait likewise for the nodes no edge within
+    that cost can reach (NARROW_NODES). Legs from the start and to the goal are checked
+    in small batches, only when the search reaches them in cost order (see
+    :class:`Legs`). A start or goal
     inside the search margin of an obstacle is joined both directly (exact legs) and
     through its exit point (see :func:`exit_point`): the search has several sources and
     targets and returns the shortest way through any of them. Returns ``(path, cost)``
@@ -232,7 +237,7 @@ def _search(rm: Roadmap, sources, targets, goal, checker, view: Optional[View]):
     for s, src in enumerate(sources):
         ok = tangent_at(rel_a, rel_b, src.point - nodes, rm.size_a, rm.size_b)
         if view is not None:
-            ok &= view.every
+            ok &= view.member
         cand = np.flatnonzero(ok)
         d0 = src.cost + np.hypot(nodes[cand, 0] - src.point[0], nodes[cand, 1] - src.point[1])
         heap.extend((float(d + h[k]), int(k), _FROM_START, float(d), s, 0)
@@ -303,43 +308,45 @@ def _search(rm: Roadmap, sources, targets, goal, checker, view: Optional[View]):
     # node's record (in expansion order) and are taken, in that order, just before the
     # search pops a cost above the bound: every relaxation of f <= the cost popped has
     # then been made, so it pops what a plain A* pops (the parent taken between two ways
-    # of exactly equal cost aside), the same path at the same cost. A narrowed view
-    # (View.narrow) leaves the candidates beyond it to the first time the bound is passed.
-    records = []   # [u, idx, newg, f, least f, first position not tested, gu, ix, iy, side]
+    # of exactly equal cost aside), the same path at the same cost. In a view sorted by
+    # reach, an edge u -> v has f >= reach(v) + excess(u) (excess = f(u) - reach(u), by
+    # |u v| >= |start v| - |start u|), so each node's tangents are tested only as far
+    # as that can lie within the bound, the next slice each time the bound is raised.
+    records = []   # [u, idx, newg, f, least f, positions tested, gu, ix, iy, side, excess]
     none_i, none_f = np.zeros(0, dtype=np.int64), np.zeros(0)
     step = DEFER_STEP * max(heap[0][0] if heap else 0.0, 1e-9)
     bound = (heap[0][0] if heap else 0.0) + step
     narrowed = view is not None and view.reach is not None
     # A large view's batches are tested in hundreds of lines: any edge deferred pays.
     least = 1 if narrowed else DEFER_LINES
-    if narrowed:
-        view.narrow(bound)
+    size = len(view.index) if narrowed else 0
     while heap or records:
         if not heap or heap[0][0] > bound:
             if heap:
                 low = heap[0][0]
             else:
-                low = min([r[4] for r in records] + ([bound] if narrowed else []))
+                # Nothing queued: the least f any record can still give.
+                low = min(r[4] if r[5] >= size else min(r[4], r[10] + view.reach[r[5]])
+                          for r in records)
             bound = max(bound, low) + step
             step *= DEFER_GROWTH
             if narrowed:
-                view.widen()
+                reach = view.extents(bound - np.array([r[10] for r in records]))
             kept = []
-            for r in records:
+            for i, r in enumerate(records):
                 if r[4] <= bound:
                     now = r[3] <= bound
                     relax(r[0], r[1][now], r[2][now])
                     rest = ~now
                     r[1], r[2], r[3] = r[1][rest], r[2][rest], r[3][rest]
                     r[4] = float(r[3].min()) if r[3].size else math.inf
-                if narrowed and r[5] < view.extent:
-                    first, r[5] = r[5], view.extent
+                if narrowed and reach[i] > r[5]:
+                    first, r[5] = r[5], int(reach[i])
                     keep_later(r, take(r[0], r[6], r[7], r[8], r[9],
-                                       view.beyond(r[0], first, rm)))
-                if r[3].size:
+                                       view.between(r[0], first, r[5], rm)))
+                if r[3].size or r[5] < size:
                     kept.append(r)
             records = kept
-            narrowed = False
             continue
         f, u, kind, gu, s, t = heapq.heappop(heap)
         if kind == _DIRECT:
@@ -375,10 +382,20 @@ def _search(rm: Roadmap, sources, targets, goal, checker, view: Optional[View]):
                 if (ix * ty - iy * tx) * side >= 0:
                     gt = gu + math.hypot(tx, ty)
                     heapq.heappush(heap, (gt + tgt.cost, u, _TO_GOAL, gu, origin[u], t))
-        later = take(u, gu, ix, iy, side, rm.tangent_candidates(u, view))
-        if later is not None or narrowed:
-            rec = [u, none_i, none_f, none_f, math.inf, view.extent if narrowed else 0,
-                   gu, ix, iy, side]
+        if narrowed:
+            cand = rm.remembered_candidates(u)
+            excess = f - view.reach_of[u]
+            if cand is not None:
+                cand, tested = cand[view.member[cand]], size
+            else:
+                tested = int(view.extents(bound - excess))
+                cand = view.between(u, 0, tested, rm)
+        else:
+            cand = rm.tangent_candidates(u, view)
+        later = take(u, gu, ix, iy, side, cand)
+        if later is not None or (narrowed and tested < size):
+            rec = [u, none_i, none_f, none_f, math.inf, tested if narrowed else 0,
+                   gu, ix, iy, side, excess if narrowed else 0.0]
             keep_later(rec, later)
             records.append(rec)
     return None

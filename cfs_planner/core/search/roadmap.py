@@ -8,6 +8,7 @@ more than joining the new start.
 """
 from collections import Counter
 import threading
+from typing import Optional
 
 from cfs_planner.core.cache import bounded_cache, wkb_keys
 from cfs_planner.core.geometry.offset import inflate
@@ -198,26 +199,38 @@ class Roadmap:
         gets the test of all pairs at once (:class:`PairTest`), the same answers for less
         numpy overhead.
         """
+        cand = self.remembered_candidates(u, view is None)
+        if cand is not None:
+            return cand if view is None else cand[view.member[cand]]
+        own = int(view.position[u])
+        own = None if own < 0 else own
+        rows = None if own is None else view.pairs.rows(view.directions.matrix)
+        if rows is not None:
+            return view.index[np.flatnonzero(rows[own])]
+        return view.index[view.directions.compatible(self.directions.node(u), own)]
+
+    def remembered_candidates(self, u: int, every: bool = False) -> Optional[np.ndarray]:
+        """
+        Return node u's tangent candidates over every node, when known or worth knowing.
+
+        Known: tested before or kept from the base roadmap. Worth testing over every
+        node (and remembering) with ``every``, or when u was expanded in a search over
+        part of the nodes before (a replan on the same obstacles), so a node expanded
+        again costs a lookup; else None, and u counts as expanded.
+        """
         cand = self.cand.get(u)
         if cand is None and self.inherited is not None and self.pair_table() is None:
             cand = self.inherited.candidates(u)
             if cand is not None:
                 self.cand[u] = cand
-        if cand is None and (view is None or u in self.seen):
-            # Over every node, remembered: a node expanded again (a replan on the same
-            # obstacles) then costs a lookup.
+        if cand is None and (every or u in self.seen):
             rows = self.pairs.rows(self.directions.matrix)
             cand = np.flatnonzero(rows[u]) if rows is not None else \
                 self.directions.compatible(self.directions.node(u), u)
             self.cand[u] = cand
-        if cand is not None:
-            return cand if view is None else cand[view.member[cand]]
-        self.seen.add(u)
-        own = view.local.get(u)
-        rows = None if own is None else view.pairs.rows(view.directions.matrix)
-        if rows is not None:
-            return view.index[np.flatnonzero(rows[own])]
-        return view.index[view.directions.compatible(self.directions.node(u), own)]
+        if cand is None:
+            self.seen.add(u)
+        return cand
 
     def pair_table(self):
         """Return the table of all pairs when made (or inherited from the base), else None."""
