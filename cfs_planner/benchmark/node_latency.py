@@ -177,6 +177,18 @@ class NodeBench:
         return {'latencies': latencies, 'lost': lost,
                 'diagnostics': self.diagnostics[first_diag or 0:]}
 
+    def boxes_at(self, spots):
+        """
+        Return a change for :meth:`timed`: change ``i`` moves obstacle 1000 to a new box.
+
+        The box alternates between the two ``spots`` and steps 5 cm on each time, so every
+        message is a new obstacle.
+        """
+        def change(i):
+            cx, cy = spots[i % 2]
+            self.pub_obstacle.publish(self.box(1000, cx + 0.05 * (i // 2), cy))
+        return change
+
     def close(self) -> None:
         """Stop spinning, then destroy the nodes and the Context."""
         for ex in self._executors:
@@ -192,6 +204,26 @@ class NodeBench:
             self._rclpy.shutdown(context=self.context)
         except Exception:  # noqa: BLE001
             pass
+
+
+def with_bench(overrides, body) -> Dict:
+    """
+    Return ``body(bench)`` on a new :class:`NodeBench` with ``overrides``, or {'error': why}.
+
+    Failed discovery or anything raised becomes the error (a benchmark reports, it does not
+    crash); the bench is closed in every case.
+    """
+    bench = None
+    try:
+        bench = NodeBench(overrides)
+        if not bench.discover():
+            return {'error': 'discovery between the two in-process nodes timed out'}
+        return body(bench)
+    except Exception as exc:  # noqa: BLE001 - report, do not crash the benchmark
+        return {'error': f'{type(exc).__name__}: {exc}'}
+    finally:
+        if bench is not None:
+            bench.close()
 
 
 def summarise(run: Dict, what: str) -> Dict:
@@ -233,26 +265,15 @@ def measure(replans: int = 20, scene_path: Optional[str] = None,
         return {'error': f'the node cannot be imported ({type(exc).__name__}: {exc})'}
     from cfs_planner.benchmark.scenes import default_scene_dir
     scene_path = scene_path or os.path.join(default_scene_dir(), 'seed.yaml')
-    bench = None
-    try:
-        bench = NodeBench([Parameter('scene_file', value=scene_path),
-                           Parameter('plan_quiet_period', value=0.0),
-                           Parameter('publish_markers', value=bool(markers)),
-                           Parameter('odom_topic', value='')])
-        if not bench.discover():
-            return {'error': 'discovery between the two in-process nodes timed out'}
+
+    def run_on(bench):
         t0 = time.perf_counter()
         bench.pub_start.publish(bench.pose(0.0, 0.0))
         bench.pub_goal.publish(bench.pose(10.0, 0.0))
         if bench.wait_path(t0, 10.0) is None:
             return {'error': 'the node published no path for the seed scene within 10 s'}
-        spots = [(8.8, 2.6), (9.3, 5.2)]       # one near the seed path, one away from it
-
-        def publish(i):
-            cx, cy = spots[i % 2]
-            bench.pub_obstacle.publish(bench.box(1000, cx + 0.05 * (i // 2), cy))
-
-        run = bench.timed(publish, replans)
+        # One near the seed path, one away from it.
+        run = bench.timed(bench.boxes_at([(8.8, 2.6), (9.3, 5.2)]), replans)
         if not run['latencies']:
             return {'error': f'no replan answered within {WAIT_S:g} s'}
         out = summarise(run, f'obstacle message -> new Path on {os.path.basename(scene_path)}')
@@ -267,8 +288,8 @@ def measure(replans: int = 20, scene_path: Optional[str] = None,
             out['note'] += (" The node's change_to_publish_ms less planning_time_ms: median "
                             f'{out["node_added_median_ms"]:.2f} ms.')
         return out
-    except Exception as exc:  # noqa: BLE001 - report, do not crash the benchmark
-        return {'error': f'{type(exc).__name__}: {exc}'}
-    finally:
-        if bench is not None:
-            bench.close()
+
+    return with_bench([Parameter('scene_file', value=scene_path),
+                       Parameter('plan_quiet_period', value=0.0),
+                       Parameter('publish_markers', value=bool(markers)),
+                       Parameter('odom_topic', value='')], run_on)

@@ -62,7 +62,7 @@ def measure(changes: int = 10, map_path: Optional[str] = None, markers: bool = T
     """Time new maps and obstacles on a map through the node; {'error': why} if impossible."""
     try:
         from rclpy.parameter import Parameter
-        from cfs_planner.benchmark.node_latency import NodeBench, summarise
+        from cfs_planner.benchmark.node_latency import summarise, with_bench
         from cfs_planner.ros.maps import grid_message
     except Exception as exc:  # noqa: BLE001 - no ROS here: say so in the report
         return {'error': f'the node cannot be imported ({type(exc).__name__}: {exc})'}
@@ -75,16 +75,10 @@ def measure(changes: int = 10, map_path: Optional[str] = None, markers: bool = T
             return {'error': 'no maps/ in the repository nor ../shared/maps'}
         map_path = os.path.join(directory, f'{DEFAULT_MAP}.yaml')
     name = os.path.splitext(os.path.basename(map_path))[0]
-    bench = None
-    try:
+
+    def run_on(bench):
         grid = load_map(map_path)
         (start, goal), clear = _pair_and_spots(grid, RADIUS)
-        bench = NodeBench([Parameter('plan_quiet_period', value=0.0),
-                           Parameter('robot_radius', value=RADIUS),
-                           Parameter('publish_markers', value=bool(markers)),
-                           Parameter('odom_topic', value='')])
-        if not bench.discover():
-            return {'error': 'discovery between the two in-process nodes timed out'}
 
         def grid_msg(data):
             g = GridMap(data, grid.resolution, grid.origin, source=name)
@@ -119,13 +113,8 @@ def measure(changes: int = 10, map_path: Optional[str] = None, markers: bool = T
         # the original map back, then boxes on it
         bench.pub_map.publish(grid_msg(grid.data))
         time.sleep(0.5)
-        spots = [_centre(grid, on_cell), _centre(grid, far_cell)]
-
-        def drop(i):
-            cx, cy = spots[i % 2]
-            bench.pub_obstacle.publish(bench.box(1000, cx + 0.05 * (i // 2), cy))
-
-        box_run = bench.timed(drop, changes)
+        box_run = bench.timed(bench.boxes_at([_centre(grid, on_cell), _centre(grid, far_cell)]),
+                              changes)
         out = {'map': name, 'domain_id': bench.domain, 'markers': bool(markers),
                'start': list(start), 'goal': list(goal), 'first_plan_s': first_s}
         for key, run, what in (('new_map', map_run, f'new map -> new Path on {name}'),
@@ -136,11 +125,11 @@ def measure(changes: int = 10, map_path: Optional[str] = None, markers: bool = T
         out['summary'] = '; '.join(out[k].get('summary', out[k].get('error', ''))
                                    for k in ('new_map', 'obstacle'))
         return out
-    except Exception as exc:  # noqa: BLE001 - report, do not crash the benchmark
-        return {'error': f'{type(exc).__name__}: {exc}'}
-    finally:
-        if bench is not None:
-            bench.close()
+
+    return with_bench([Parameter('plan_quiet_period', value=0.0),
+                       Parameter('robot_radius', value=RADIUS),
+                       Parameter('publish_markers', value=bool(markers)),
+                       Parameter('odom_topic', value='')], run_on)
 
 
 def target_items(seed: Optional[Dict], on_map: Optional[Dict]) -> List[Dict]:
