@@ -8,14 +8,10 @@ second, where rejection sampling would take minutes. The start and goal lie in t
 margins left and right, a quarter and three quarters up, so the route crosses the field
 diagonally.
 """
-import json
-import os
-import subprocess
-import sys
 import time
 from typing import Dict, List
 
-from cfs_planner.benchmark import scenes
+from cfs_planner.benchmark import fresh_process, scenes
 from cfs_planner.core.scene import Bounds, make_obstacle, Scene
 import numpy as np
 
@@ -78,20 +74,12 @@ def first_plans(progress=None, runs: int = 3, timeout: float = 600.0) -> List[Di
     field in 0.39 s, before them in 0.24 s, and a new process takes 0.27-0.35 s (freshly
     allocated memory, then the machine's load).
     """
-    here = os.path.dirname(os.path.abspath(__file__))
-    env = dict(os.environ)
-    env['PYTHONPATH'] = os.path.normpath(os.path.join(here, '..', '..')) + os.pathsep \
-        + env.get('PYTHONPATH', '')
-    code = ('import json, sys; from cfs_planner.benchmark.dense_fields import first_plan; '
-            'print(json.dumps(first_plan(int(sys.argv[1]), sys.argv[2])))')
     out = []
     for count, shapes, label in FIELDS:
         rows = []
         for _ in range(runs):
-            done = subprocess.run([sys.executable, '-c', code, str(count), shapes],
-                                  capture_output=True, text=True, timeout=timeout, env=env,
-                                  check=True)
-            rows.append(json.loads(done.stdout.strip().splitlines()[-1]))
+            rows.append(fresh_process.call('cfs_planner.benchmark.dense_fields', 'first_plan',
+                                           count, shapes, timeout=timeout))
         times = [r['first_s'] for r in rows]
         row = {'first_s': float(np.median(times)), 'runs_s': times,
                'ok': all(r['ok'] for r in rows), 'status': rows[-1]['status']}

@@ -10,13 +10,11 @@ them in a fresh interpreter (:func:`measure_in_child`), as the command line woul
 benchmark's own process, after the maps, a cold plan took twice as long (its heap, not the
 planner).
 """
-import json
 import os
-import subprocess
-import sys
 import time
 from typing import Dict
 
+from cfs_planner.benchmark import fresh_process
 import numpy as np
 
 REPLAN_GOAL = 5.0      # solves
@@ -70,15 +68,8 @@ def measure(scene_path: str, repeats: int = 30) -> Dict:
 
 def measure_in_child(scene_path: str, repeats: int = 30, timeout: float = 300.0) -> Dict:
     """Run :func:`measure` in a new Python process (imports done before any timing)."""
-    code = ('import json, sys; from cfs_planner.benchmark.solve_units import measure; '
-            'print(json.dumps(measure(sys.argv[1], int(sys.argv[2]))))')
-    here = os.path.dirname(os.path.abspath(__file__))
-    env = dict(os.environ)
-    root = os.path.normpath(os.path.join(here, '..', '..'))
-    env['PYTHONPATH'] = root + os.pathsep + env.get('PYTHONPATH', '')
-    out = subprocess.run([sys.executable, '-c', code, scene_path, str(repeats)],
-                         capture_output=True, text=True, timeout=timeout, env=env, check=True)
-    units = json.loads(out.stdout.strip().splitlines()[-1])
+    units = fresh_process.call('cfs_planner.benchmark.solve_units', 'measure', scene_path,
+                               repeats, timeout=timeout)
     units['process'] = 'fresh interpreter'
     return units
 
