@@ -113,6 +113,9 @@ class Planner:
         start = np.asarray(scene.start, dtype=float)
         goal = np.asarray(scene.goal, dtype=float)
         checker = CollisionChecker(scene)
+        line = self._straight_line(scene, checker, start, goal)
+        if line is not None:
+            return self._finished(line, t0)
         problem = checker.point_collision(start)
         if problem is not None:
             return _failure(Status.START_IN_COLLISION, f'The start is not free: {problem}.', t0)
@@ -146,6 +149,46 @@ class Planner:
                             'and the straight initialisation found none either).', t0)
         return self._run(scene, model, checker, deadline, t0, how, init)
 
+    def _straight_line(self, scene, checker, start, goal) -> Optional[PlanResult]:
+        """
+        Return the straight line as the plan when it is the CFS's answer, else None.
+
+        A straight line with evenly spaced points is where the QP's objective is least
+        (every segment as long as the others, no turn, no step from the reference); when
+        it keeps the robot radius plus the safety margin from every obstacle, it also meets
+        every half-plane built from it, so the first QP would return it and the loop would
+        stop there. It is also the shortest path. The one exact test of the whole segment
+        covers every piece of it. Only for the exact pieces and the global initialisation:
+        the seed's circles and straight start are kept as the seed has them.
+        """
+        config = self.config
+        if config.obstacle_model != 'polygon' or config.initialization != 'global' \
+                or not (np.all(np.isfinite(start)) and np.all(np.isfinite(goal))) \
+                or np.array_equal(start, goal):
+            return None
+        lo_x, lo_y, hi_x, hi_y = checker.inner
+        for p in (start, goal):
+            if not (lo_x <= p[0] <= hi_x and lo_y <= p[1] <= hi_y):
+                return None
+        if not checker.segments_clear(start, goal, extra=float(config.safety_margin))[0]:
+            return None
+        n = config.num_waypoints
+        t = (np.arange(1, n + 1) / (n + 1))[:, None]
+        path = np.vstack([start, start + t * (goal - start), goal])
+        return PlanResult(
+            status=Status.OK, path=path, length=path_length(path), iterations=0,
+            reason='Planned as the straight line: it keeps the robot radius plus the '
+                   'safety margin from every obstacle, so it is the shortest path and the '
+                   'optimum of the first QP; no iteration was needed.',
+            converged=True, initial_path=path.copy())
+
+    def _finished(self, result: PlanResult, t0: float) -> PlanResult:
+        """Densify an OK result's path to ``path_resolution`` (after the loop) and time it."""
+        if result.ok and self.config.path_resolution:   # after the loop: not in the QP
+            result.path = densify(result.path, self.config.path_resolution)
+        result.time_s = time.perf_counter() - t0
+        return result
+
     def _run(self, scene, model, checker, deadline, t0, how, init, max_iterations=None):
         init = np.asarray(init, dtype=float).copy()
         init[0] = scene.start
@@ -153,11 +196,7 @@ class Planner:
         loop = _Loop(scene, self.config, model, checker, init, how, deadline, self.qp_settings)
         if max_iterations is not None:
             loop.max_iterations = max_iterations
-        result = loop.run()
-        if result.ok and self.config.path_resolution:   # after the loop: not in the QP
-            result.path = densify(result.path, self.config.path_resolution)
-        result.time_s = time.perf_counter() - t0
-        return result
+        return self._finished(loop.run(), t0)
 
 
 class _Loop:

@@ -3,7 +3,9 @@ import math
 import pathlib
 
 from cfs_planner.core import planner, qp
+from cfs_planner.core.collision import CollisionChecker
 from cfs_planner.core.config import PlannerConfig
+from cfs_planner.core.obstacles.model import build_obstacle_model
 from cfs_planner.core.planner import plan
 from cfs_planner.core.result import Status
 from cfs_planner.core.scene import Bounds, make_obstacle, Scene
@@ -273,18 +275,21 @@ def test_enclosed_goal_has_no_path():
     assert result.reason.endswith('(obstacles grown by the robot radius cut them apart).')
 
 
-def _wall_with_a_gap(gap):
+def _wall_with_a_gap(gap, goal_y=3.0):
     lo = box(1, 4, 0, 5, 3 - gap / 2)
     hi = box(2, 4, 3 + gap / 2, 5, 6)
-    return Scene(Bounds(0, 0, 10, 6), (1.0, 3.0), (9.0, 3.0), (lo, hi), robot_radius=0.2)
+    return Scene(Bounds(0, 0, 10, 6), (1.0, 3.0), (9.0, goal_y), (lo, hi), robot_radius=0.2)
 
 
 def test_a_gap_just_wider_than_the_robot_is_found_by_the_straight_fallback():
     # 0.404 for a robot of width 0.4: the search (radius + 0.003 each side) finds no way,
-    # the straight line through the gap does.
-    result = plan(_wall_with_a_gap(0.404))
+    # the straight initialisation's loop through the gap does. The goal is off the gap's
+    # axis, so the straight line itself is not free (2.3 cm too close to a wall).
+    scene = _wall_with_a_gap(0.404, goal_y=3.05)
+    assert not CollisionChecker(scene).path_is_free([scene.start, scene.goal])
+    result = plan(scene)
     assert result.status is Status.OK, result.reason
-    assert_collision_free(_wall_with_a_gap(0.404), result.path)
+    assert_collision_free(scene, result.path)
     assert result.reason.startswith('Planned from the straight line')
     assert result.reason.endswith('The global search found no path with its extra '
                                   'clearance; the straight initialisation did.')
@@ -598,3 +603,44 @@ def test_the_first_step_from_the_search_is_judged_at_ten_times_the_tolerance():
     strict = plan(scene, PlannerConfig(tolerance=config.tolerance / 10))
     assert strict.ok and strict.iterations >= 2
     assert strict.length <= default.length <= strict.length * (1 + 1e-3)
+
+
+def _beside_the_line(gap):
+    """Return a scene with a box whose top edge is ``gap`` beyond the radius below y = 3."""
+    top = 3.0 - 0.2 - gap
+    return Scene(Bounds(0, 0, 10, 6), (1.0, 3.0), (9.0, 3.0),
+                 (box(1, 4, top - 1.0, 6, top),), robot_radius=0.2)
+
+
+def test_a_free_straight_line_is_planned_without_iterating():
+    scene = _beside_the_line(0.05)
+    result = plan(scene)
+    assert result.ok and result.converged and result.iterations == 0, result.reason
+    n = PlannerConfig().num_waypoints
+    expected = np.column_stack([np.linspace(1.0, 9.0, n + 2), np.full(n + 2, 3.0)])
+    np.testing.assert_allclose(result.path, expected, rtol=0, atol=1e-12)
+    assert result.length == pytest.approx(8.0, abs=1e-12)
+    assert_collision_free(scene, result.path)
+    # The claim behind the shortcut: the CFS loop started from that line returns it.
+    p = planner.Planner()
+    looped = p._run(scene, build_obstacle_model(scene, p.config), CollisionChecker(scene),
+                    None, 0.0, 'global search', expected)
+    assert looped.ok and looped.iterations >= 1
+    assert np.max(np.abs(looped.path - expected)) < 1e-4
+
+
+def test_a_line_inside_the_safety_margin_is_planned_by_the_loop():
+    # Free by the radius but closer than radius + safety margin: the CFS moves it away.
+    scene = _beside_the_line(0.5 * PlannerConfig().safety_margin)
+    assert CollisionChecker(scene).path_is_free([scene.start, scene.goal])
+    result = plan(scene)
+    assert result.ok and result.iterations >= 1, result.reason
+    assert_collision_free(scene, result.path)
+    assert result.reason.startswith('Planned from the global search')
+
+
+def test_the_seed_configuration_keeps_its_loop_on_a_free_line():
+    seed_like = PlannerConfig(obstacle_model='circle', initialization='straight',
+                              objective='squared')
+    result = plan(_beside_the_line(0.05), seed_like)
+    assert result.ok and result.iterations >= 1, result.reason
