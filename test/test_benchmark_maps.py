@@ -168,6 +168,7 @@ def test_grid_dijkstra_replan_equals_a_fresh_grid_with_the_box():
     # A box across the old path's middle, off the cell grid.
     mid = before[len(before) // 2]
     box = (mid[0] - 0.23, mid[1] - 0.31, mid[0] + 0.27, mid[1] + 0.19)
+    free, costs = dj.free.copy(), dj.costs.copy()
     path, seconds = dj.replan(start, goal, box)
     assert path is not None and seconds > 0
     rect = shapely.box(*box)
@@ -183,7 +184,8 @@ def test_grid_dijkstra_replan_equals_a_fresh_grid_with_the_box():
     length = np.hypot(*np.diff(path, axis=0).T).sum()
     assert length == pytest.approx(np.hypot(*np.diff(expected, axis=0).T).sum(), rel=1e-12)
     assert length > np.hypot(*np.diff(before, axis=0).T).sum()
-    # The loaded map is unchanged by the replan.
+    # The loaded map is unchanged by the replan (the box went in place and came out).
+    assert np.array_equal(dj.free, free) and np.array_equal(dj.costs, costs)
     again, _ = dj.plan(start, goal)
     assert np.array_equal(again, before)
 

@@ -128,9 +128,10 @@ class GridDijkstra:
 
         The seconds count what a grid planner has to redo for the new obstacle, and no
         more: the clearance of the cells near the box (the box taken as an exact
-        rectangle; no other cell's can change), their free flags, scikit-image's graph over
-        the new costs (it cannot take new costs in place; NavFn copies its costmap for
-        every plan anyway), and the search. The map's own inflation is kept.
+        rectangle; no other cell's can change) and their free flags, updated in place,
+        scikit-image's graph over the new costs (it cannot take new costs in place; NavFn
+        copies its costmap for every plan anyway), and the search. The map's own inflation
+        is kept, and the window the box changed is restored after the timing.
         """
         t0 = time.perf_counter()
         grid, res = self.grid, self.grid.resolution
@@ -144,20 +145,25 @@ class GridDijkstra:
         r0 = max(int(math.floor((by0 - reach - y0) / res)) - 1, 0)
         r1 = min(int(math.ceil((by1 + reach - y0) / res)) + 1, h)
         free, costs = self.free, self.costs
-        if c0 < c1 and r0 < r1:
-            cx = x0 + (np.arange(c0, c1) + 0.5) * res
-            cy = y0 + (np.arange(r0, r1) + 0.5) * res
-            dx = np.maximum(np.maximum(bx0 - cx, cx - bx1), 0.0)
-            dy = np.maximum(np.maximum(by0 - cy, cy - by1), 0.0)
-            near = np.hypot(dx[None, :], dy[:, None]) < reach
-            free = free.copy()
-            free[r0:r1, c0:c1] &= ~near
-            costs = costs.copy()
-            costs[r0:r1, c0:c1][near] = np.inf
-        from skimage.graph import MCP_Geometric
-        mcp = MCP_Geometric(costs, fully_connected=True)
-        cells = self._search(mcp, free, start, goal)
-        elapsed = time.perf_counter() - t0
+        window = (slice(max(r0, 0), max(r1, 0)), slice(max(c0, 0), max(c1, 0)))
+        # The box goes into the map's own grids, as a costmap takes a new obstacle; only
+        # its window is saved, and put back after the timing (the next query sees the map).
+        saved = free[window].copy(), costs[window].copy()
+        try:
+            if c0 < c1 and r0 < r1:
+                cx = x0 + (np.arange(c0, c1) + 0.5) * res
+                cy = y0 + (np.arange(r0, r1) + 0.5) * res
+                dx = np.maximum(np.maximum(bx0 - cx, cx - bx1), 0.0)
+                dy = np.maximum(np.maximum(by0 - cy, cy - by1), 0.0)
+                near = np.hypot(dx[None, :], dy[:, None]) < reach
+                free[window] &= ~near
+                costs[window][near] = np.inf
+            from skimage.graph import MCP_Geometric
+            mcp = MCP_Geometric(costs, fully_connected=True)   # copies the costs
+            cells = self._search(mcp, free, start, goal)
+            elapsed = time.perf_counter() - t0
+        finally:
+            free[window], costs[window] = saved
         return self._path(cells, start, goal), elapsed
 
     def _search(self, mcp, free, start, goal) -> Optional[np.ndarray]:
