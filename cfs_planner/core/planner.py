@@ -21,7 +21,9 @@ iteration limit or the time budget; the first step from the search's path is jud
 times the tolerance (it mostly takes back the search's own extra clearance). The best
 iterate that passes the exact shapely check
 (:class:`cfs_planner.core.collision.CollisionChecker`) is returned; a path that fails it is
-never returned as OK.
+never returned as OK. A free straight line (radius plus safety margin from every obstacle)
+is the plan at once, without the loop: it is what the first QP would return
+(:meth:`Planner._straight_line`).
 """
 from dataclasses import replace
 import time
