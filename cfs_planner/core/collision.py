@@ -169,6 +169,13 @@ class CollisionChecker:
         if len(path) == 1:
             problem = self.point_collision(path[0])
             return None if problem is None else 'point 0: ' + problem
+        if np.any(path[1:] != path[0]) \
+                and not self._query(object_array([shapely.linestrings(path)]))[1].size:
+            # The whole path as one line first: it is within the distance of (or meets) an
+            # obstacle exactly when one of its segments is, and one query of one line costs
+            # a quarter of one per segment; the segments are only needed to name a problem.
+            # (A line of one repeated point has no extent for the tree: not this way.)
+            return None
         seg = np.stack([path[:-1], path[1:]], axis=1)
         degenerate = np.all(seg[:, 0] == seg[:, 1], axis=1)
         geoms = np.empty(len(seg), dtype=object)

@@ -88,9 +88,11 @@ def upper_hessian(bands: np.ndarray) -> sp.csc_matrix:
 
 def banded_form(bands: np.ndarray, z: np.ndarray) -> float:
     """Return ``sum over coordinates of z' Q z`` for a whole sequence ``z`` (N + 2, 2)."""
-    value = float(np.sum(bands[0][:, None] * z * z))
-    value += 2.0 * float(np.sum(bands[1, :-1][:, None] * z[:-1] * z[1:]))
-    value += 2.0 * float(np.sum(bands[2, :-2][:, None] * z[:-2] * z[2:]))
+    x, y = z[:, 0], z[:, 1]
+    # Per band, the products of the two coordinates summed, then one dot with the band.
+    value = float(bands[0] @ (x * x + y * y))
+    value += 2.0 * float(bands[1, :-1] @ (x[:-1] * x[1:] + y[:-1] * y[1:]))
+    value += 2.0 * float(bands[2, :-2] @ (x[:-2] * x[2:] + y[:-2] * y[2:]))
     return value
 
 

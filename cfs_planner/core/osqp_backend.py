@@ -12,9 +12,11 @@ import osqp
 OSQP_INFTY = float(osqp.constant('OSQP_INFTY'))
 
 
-def update(solver, q, lower, upper, ax):
+def update(solver, q, lower, upper, ax, px=None):
     """
-    Update q, l, u (always together: osqp 1.x drops a lone l or u) and A's values.
+    Update q, l, u (always together: osqp 1.x drops a lone l or u), A's and P's values.
+
+    ``px`` None keeps P; new values of both matrices in one call cost one factorisation.
 
     ``OSQP.update`` looks its infinity constant up through an import on every call, which
     costs more than the update; with the pinned osqp 1.1.3 the extension object is called
@@ -22,11 +24,14 @@ def update(solver, q, lower, upper, ax):
     """
     ext = getattr(solver, '_solver', None)
     if ext is None or not hasattr(ext, 'update_data_vec'):
-        solver.update(q=q, l=lower, u=upper, Ax=ax)
+        if px is None:
+            solver.update(q=q, l=lower, u=upper, Ax=ax)
+        else:
+            solver.update(q=q, l=lower, u=upper, Ax=ax, Px=px)
         return
     ext.update_data_vec(q=q, l=np.maximum(lower, -OSQP_INFTY),
                         u=np.minimum(upper, OSQP_INFTY))
-    ext.update_data_mat(P_x=None, P_i=None, A_x=ax, A_i=None)
+    ext.update_data_mat(P_x=px, P_i=None, A_x=ax, A_i=None)
 
 
 def setup(P, q, A, lower, upper, settings) -> osqp.OSQP:
@@ -44,8 +49,7 @@ def setup(P, q, A, lower, upper, settings) -> osqp.OSQP:
     ext = getattr(solver, 'ext', None)
     known = getattr(getattr(ext, 'OSQPSettings', None), '__dict__', {})
     direct = (ext is not None and hasattr(ext, 'OSQPSolver') and hasattr(ext, 'CSC')
-              and hasattr(solver, 'raises_error') and 'rho' not in settings
-              and all(k in known for k in settings))
+              and hasattr(solver, 'raises_error') and all(k in known for k in settings))
     if not direct:
         solver.setup(P, q, A, lower, upper, **settings)
         return solver

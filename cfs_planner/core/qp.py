@@ -48,6 +48,11 @@ _DEFAULT_SETTINGS = {
     'polishing': True,
     'warm_starting': True,
     'scaling': 0,
+    # ADMM's step size (OSQP's default 0.1). The plans' QPs converge in fewer iterations
+    # at 1: a map's single step from the search's path in 50 instead of 87 on average, the
+    # seed scenes' in 61 instead of 106, a 3000-obstacle field's in 183 instead of 250;
+    # the straight line's steps take about as many either way.
+    'rho': 1.0,
 }
 
 
@@ -120,6 +125,7 @@ class PathQP:
         self._hessian_size = hessian.indptr[-1]
         self._weights = None
         self._solver = None
+        self._new_p = False
         self.set_ends(start, goal)
         self.slots = 0
         self.rebuilds = 0
@@ -152,12 +158,8 @@ class PathQP:
         self._bands = quadratic_bands(self.n, self.a, self.b, self.c, w)
         self.P.data[:self._hessian_size] = hessian_values(self._bands)
         self._end_terms()
-        if self._solver is not None:
-            ext = getattr(self._solver, '_solver', None)
-            if ext is not None and hasattr(ext, 'update_data_mat'):
-                ext.update_data_mat(P_x=self.P.data, P_i=None, A_x=None, A_i=None)
-            else:
-                self._solver.update(Px=self.P.data)
+        # OSQP gets the new values with the next solve's A: one factorisation, not two.
+        self._new_p = True
 
     def _end_terms(self):
         """Compute the linear term and the constant that the fixed start and goal give."""
@@ -220,6 +222,7 @@ class PathQP:
         row_lo[2 * n:3 * n] = 0.0
         row_hi[2 * n:3 * n] = 0.0
         self._solver = setup(self.P, np.zeros(cols), A, row_lo, row_hi, self.settings)
+        self._new_p = False
         self._run_settings = (bool(self.settings['polishing']), self.settings['max_iter'])
         self._broken = False
         self._fresh = True
@@ -245,7 +248,7 @@ class PathQP:
         ref = np.asarray(ref, dtype=float).reshape(self.n, 2)
         z = np.vstack([self.start[None, :], x, self.goal[None, :]])
         # z' Q z holds b * |x|^2; the reference term adds b * (|ref|^2 - 2 ref . x).
-        return banded_form(self._bands, z) + self.b * float(np.sum(ref * ref - 2.0 * ref * x))
+        return banded_form(self._bands, z) + self.b * float(np.vdot(ref, ref - 2.0 * x))
 
     def solve(self, ref: np.ndarray, halfplanes, delta, soft_above: float = 0.0) -> QPSolution:
         """
@@ -305,7 +308,9 @@ class PathQP:
                             np.full(n, self.penalty)])
         is_soft = bool(soft.any())
         try:
-            update(self._solver, q, row_lo, row_hi, data)
+            update(self._solver, q, row_lo, row_hi, data,
+                   self.P.data if self._new_p else None)
+            self._new_p = False
             solver = self._solver
             # A soft step only has to lead the way out: no polishing, fewer iterations.
             # A hard step is polished (also with only the trust-region boxes active): the

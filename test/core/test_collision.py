@@ -340,3 +340,38 @@ def test_free_space_is_empty_when_the_radius_leaves_no_room_in_one_direction():
     assert CollisionChecker(narrow).free_space().is_empty
     wide = Scene(Bounds(0, 0, 4, 10), (2, 3), (2, 7), robot_radius=2.5)
     assert CollisionChecker(wide).free_space().is_empty
+
+
+@settings(max_examples=80, deadline=None)
+@given(st.lists(st.tuples(st.floats(0.3, 9.7), st.floats(0.3, 9.7)), min_size=2, max_size=9),
+       st.sampled_from([0.0, 0.25]))
+def test_a_path_of_many_segments_is_judged_as_its_segments_are_one_by_one(points, radius):
+    """The whole-path query first: the verdict and the segment named are the segments' own."""
+    obstacles = ((1, BOX), (2, TRIANGLE), (3, [(1, 6), (3, 6), (3, 6.5), (1, 6.5)]))
+    checker = CollisionChecker(scene(radius=radius, obstacles=obstacles))
+    polys = [shapely.Polygon(p) for _, p in obstacles]
+    path = np.asarray(points)
+    lines = [shapely.LineString(path[i:i + 2]) if not np.all(path[i] == path[i + 1])
+             else shapely.Point(path[i]) for i in range(len(path) - 1)]
+
+    # The oracle per segment, with the checker's 1e-9 tolerance band either side.
+    def verdict(geom):
+        if radius > 0:
+            d = min(shapely.distance(geom, p) for p in polys)
+            return ('free' if d >= radius - 1e-9 + 1e-12 else
+                    'blocked' if d < radius - 1e-9 - 1e-12 else 'either')
+        grow = [shapely.buffer(p, -1e-9 + 1e-12, join_style='mitre') for p in polys]
+        shrink = [shapely.buffer(p, -1e-9 - 1e-12, join_style='mitre') for p in polys]
+        if not any(geom.intersects(p) for p in shrink):
+            return 'free'
+        return 'blocked' if any(geom.intersects(p) for p in grow) else 'either'
+
+    verdicts = [verdict(g) for g in lines]
+    problem = checker.first_collision(path)
+    if all(v == 'free' for v in verdicts):
+        assert problem is None
+    if 'blocked' in verdicts:
+        assert problem is not None and problem.startswith('segment ')
+        named = int(problem.split()[1])
+        assert named <= verdicts.index('blocked')
+        assert verdicts[named] != 'free'

@@ -303,6 +303,20 @@ def test_direct_setup_solves_like_the_public_osqpsetup():
     # A setting the extension does not know takes the public way (which rejects it).
     with pytest.raises(ValueError):
         setup(P, q, A, lower, upper, {'no_such_setting': 1})
+    # A step size set up directly is the one the public way gives: the same iterations,
+    # which (with a fixed step) differ from one step size to another.
+    iterations = set()
+    for rho in (0.1, 1.0, 5.0):
+        fixed = dict(settings, rho=rho, adaptive_rho=False)
+        direct = setup(P, q, A, lower, upper, fixed)
+        assert not direct._derivative_cache and direct.settings.rho == rho
+        public = osqp.OSQP()
+        public.setup(P, q, A, lower, upper, **fixed)
+        a, b = direct.solve(raise_error=False), public.solve(raise_error=False)
+        assert a.info.iter == b.info.iter
+        np.testing.assert_allclose(a.x, b.x, atol=1e-12)
+        iterations.add(a.info.iter)
+    assert len(iterations) == 3
     # Settings are applied: one ADMM iteration cannot solve it.
     capped = setup(P, q, A, lower, upper, {'verbose': False, 'max_iter': 1,
                                            'polishing': False})
