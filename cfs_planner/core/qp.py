@@ -18,15 +18,18 @@ The OSQP problem is set up once and then only its values change (``q``, ``Ax``, 
 unused rows inactive (``l = -inf``). In osqp 1.x ``l`` and ``u`` must be updated together
 (one alone is silently not applied), so they always are. The problem is set up again only
 when a point needs more rows than it has (or far fewer: inactive rows still cost in every
-factorisation).
+factorisation). It comes in two forms over the same rows (:mod:`cfs_planner.core.qp_rows`):
+the soft one has a slack per point, the hard one (every step from a collision-free
+reference) does without. Set-up problems are pooled for later plans
+(:mod:`cfs_planner.core.qp_pool`).
 """
-from collections import OrderedDict
 from dataclasses import dataclass
-import threading
 
 from cfs_planner.core.objective import banded_form, hessian_values, quadratic_bands, \
     upper_hessian
 from cfs_planner.core.osqp_backend import setup, update
+from cfs_planner.core.qp_pool import QPPool
+from cfs_planner.core.qp_rows import rows_for
 import numpy as np
 import osqp
 import scipy.sparse as sp
@@ -96,7 +99,8 @@ class PathQP:
     half-planes (or misses them by at most ``soft_above``), and free only where the
     reference violates them more (an infeasible start such as the straight line): then the
     problem stays feasible and the penalty pushes the path out, while a feasible reference
-    keeps every constraint exact.
+    keeps every constraint exact. A plan's steps take the hard form, without the slacks,
+    until one needs a slack (see :meth:`solve`).
     """
 
     def __init__(self, start, goal, num_points: int, a: float, b: float, c: float,
@@ -124,14 +128,21 @@ class PathQP:
         self.P = sp.csc_matrix((data, indices, indptr), shape=(cols, cols))
         self._hessian_size = hessian.indptr[-1]
         self._weights = None
-        self._solver = None
-        self._new_p = False
+        self._solvers = {False: None, True: None}    # by softness, set up when first needed
+        self._stale_p = set()                         # solvers that have not got P's values
         self.set_ends(start, goal)
         self.slots = 0
         self.rebuilds = 0
         self.slack = np.zeros(self.n)
-        self._solver = None
         self._build(np.full(self.n, 2 * max(1, int(slots))))
+        self._set_up(False, np.r_[np.zeros(2 * self.n), self.penalty],
+                     self._lower_rows()[:self._rows.hard_rows],
+                     self._upper_rows()[:self._rows.hard_rows])
+
+    @property
+    def _solver(self):
+        """Return the hard form's OSQP solver (tests reach it to make it fail)."""
+        return self._solvers[False]
 
     # -- assembly ---------------------------------------------------------------------------
 
@@ -141,6 +152,7 @@ class PathQP:
         self.goal = np.asarray(goal, dtype=float).reshape(2)
         self._end_terms()
         self._fresh = True
+        self._soft_plan = False
 
     def set_length_weights(self, weights) -> None:
         """
@@ -159,7 +171,7 @@ class PathQP:
         self.P.data[:self._hessian_size] = hessian_values(self._bands)
         self._end_terms()
         # OSQP gets the new values with the next solve's A: one factorisation, not two.
-        self._new_p = True
+        self._stale_p = {soft for soft, solver in self._solvers.items() if solver is not None}
 
     def _end_terms(self):
         """Compute the linear term and the constant that the fixed start and goal give."""
@@ -179,54 +191,51 @@ class PathQP:
 
     def _build(self, capacity):
         """
-        Set up OSQP with ``capacity[i]`` half-plane rows for interior point ``i``.
+        Lay out ``capacity[i]`` half-plane rows for interior point ``i`` (see qp_rows).
 
-        Variables: ``[x_1, y_1, ..., x_N, y_N, s_1, ..., s_N]``. Rows: the 2N coordinate
-        boxes, the N slack bounds, then the half-plane rows of point 1, point 2, ... Every
-        column holds its own box row and the half-plane rows of its point (x and y get the
-        normal, the slack a 1), so the pattern is fixed while no point needs more rows.
-        Unused rows are inactive (``l = -inf``).
+        The pattern is fixed while no point needs more rows; unused rows are inactive
+        (``l = -inf``). Each form's OSQP solver is set up when a solve first needs it.
         """
-        n = self.n
-        cap = np.maximum(np.asarray(capacity, dtype=np.int64).reshape(n), 1)
-        self.capacity = cap
-        self.slots = int(cap.max())
-        cols = 3 * n
-        first = 3 * n + np.concatenate([[0], np.cumsum(cap)[:-1]])     # first row per point
-        self._first_row = first
-        self._m = 3 * n + int(cap.sum())
-        per_col = np.concatenate([np.repeat(cap, 2), cap]) + 1
-        indptr = np.concatenate([[0], np.cumsum(per_col)]).astype(np.int64)
-        point_of_col = np.concatenate([np.repeat(np.arange(n), 2), np.arange(n)])
-        # Row index of every stored entry, column by column.
-        col_of_entry = np.repeat(np.arange(cols), per_col)
-        pos = np.arange(indptr[-1]) - indptr[col_of_entry]          # 0 = the box row
-        pt = point_of_col[col_of_entry]
-        indices = np.where(pos == 0, col_of_entry, first[pt] + pos - 1)
-        self._indices = indices.astype(np.int64)
-        self._indptr = indptr
-        # Where the normal of point i's r-th row goes: x at xptr[i] + r, y at yptr[i] + r.
-        self._xptr = indptr[0:2 * n:2] + 1
-        self._yptr = indptr[1:2 * n:2] + 1
-        self._slack_entries = pos[col_of_entry >= 2 * n] > 0
-        data = np.zeros(indptr[-1])
-        data[pos == 0] = 1.0
-        data[(col_of_entry >= 2 * n) & (pos > 0)] = 1.0   # the slack enters its point's rows
-        self._data = data
-        self._data_reset = data.copy()
-        A = sp.csc_matrix((data.copy(), self._indices, self._indptr), shape=(self._m, cols))
-        row_lo = np.full(self._m, -np.inf)
-        row_hi = np.full(self._m, np.inf)
-        row_lo[:2 * n] = np.tile(self.lower, n)
-        row_hi[:2 * n] = np.tile(self.upper, n)
-        row_lo[2 * n:3 * n] = 0.0
-        row_hi[2 * n:3 * n] = 0.0
-        self._solver = setup(self.P, np.zeros(cols), A, row_lo, row_hi, self.settings)
-        self._new_p = False
-        self._run_settings = (bool(self.settings['polishing']), self.settings['max_iter'])
+        rows = rows_for(self.n, capacity)
+        self._rows = rows
+        self.capacity = rows.capacity
+        self.slots = int(rows.capacity.max())
+        self._m = rows.rows
+        self._data = rows.data.copy()
+        self._solvers = {False: None, True: None}
+        self._stale_p = set()
+        self._last = None
         self._broken = False
         self._fresh = True
         self.rebuilds += 1
+
+    def _lower_rows(self) -> np.ndarray:
+        lo = np.full(self._m, -np.inf)
+        lo[:2 * self.n] = np.tile(self.lower, self.n)
+        lo[self._rows.hard_rows - 1:] = 0.0
+        return lo
+
+    def _upper_rows(self) -> np.ndarray:
+        hi = np.full(self._m, np.inf)
+        hi[:2 * self.n] = np.tile(self.upper, self.n)
+        hi[self._rows.hard_rows - 1:] = 0.0
+        return hi
+
+    def _set_up(self, soft: bool, q, row_lo, row_hi):
+        """Set up the hard or soft form's solver with these values (their form's sizes)."""
+        n, size = self.n, self._hessian_size
+        if soft:
+            P = self.P
+        else:
+            P = sp.csc_matrix((self.P.data[:size + 1], self.P.indices[:size + 1],
+                               self.P.indptr[:2 * n + 2]), shape=(2 * n + 1, 2 * n + 1))
+        solver = setup(P, q, self._rows.matrix(self._data, soft), row_lo, row_hi,
+                       self.settings)
+        self._solvers[soft] = solver
+        self._stale_p.discard(soft)
+        if soft:
+            self._run_settings = (bool(self.settings['polishing']), self.settings['max_iter'])
+        return solver
 
     def move_limits(self, ref: np.ndarray, delta) -> tuple:
         """
@@ -286,47 +295,74 @@ class PathQP:
             # plans that alternate between two places set OSQP up again every time.
             kept = np.maximum(want, self.capacity)
             self._build(kept if not self._broken and kept.sum() <= limit else want)
+        rows = self._rows
+        hard_rows = rows.hard_rows
         data = self._data
-        data[:] = self._data_reset
+        data[:] = rows.data
         row_lo = np.full(self._m, -np.inf)
         row_hi = np.full(self._m, np.inf)
         lo, hi = self.move_limits(ref, delta)
         row_lo[:2 * n] = lo.reshape(-1)
         row_hi[:2 * n] = hi.reshape(-1)
-        row_lo[2 * n:3 * n] = 0.0
+        row_lo[hard_rows - 1:] = 0.0
         soft = np.zeros(n, dtype=bool)
         if num:
             normal = halfplanes.normal[which]
             offset = halfplanes.offset[which]
-            data[self._xptr[point] + rank] = normal[:, 0]
-            data[self._yptr[point] + rank] = normal[:, 1]
-            row_lo[self._first_row[point] + rank] = offset
+            data[rows.xptr[point] + rank] = normal[:, 0]
+            data[rows.yptr[point] + rank] = normal[:, 1]
+            row_lo[rows.first_row[point] + rank] = offset
             gap = offset - np.einsum('kd,kd->k', normal, ref[point])
             soft[point[gap > soft_above]] = True
-        row_hi[2 * n:3 * n] = np.where(soft, np.inf, 0.0)
+        row_hi[hard_rows - 1:] = np.where(soft, np.inf, 0.0)
         q = np.concatenate([(self._fixed_q - 2.0 * self.b * ref).reshape(-1),
                             np.full(n, self.penalty)])
         is_soft = bool(soft.any())
+        # Without a free slack the slacks are all zero: the hard form, without them but
+        # the first (a third fewer variables and rows for ADMM: a map's step from the
+        # search's path 15 % faster), takes the step, until a plan needs a slack: the soft
+        # form from then on, each step warm-started from the one before. The seed's
+        # point-wise sets come from the straight line, whose steps soon need slacks and
+        # take more ADMM iterations in the hard form (about a third more on the seed
+        # scenes): the soft form from its first step.
+        self._soft_plan = form = (self._soft_plan or is_soft
+                                  or getattr(halfplanes, 'ends', None) is not None)
+        cols = 3 * n if form else 2 * n + 1
+        m = self._m if form else hard_rows
+        entries = data.shape[0] if form else rows.hard_entries
         try:
-            update(self._solver, q, row_lo, row_hi, data,
-                   self.P.data if self._new_p else None)
-            self._new_p = False
-            solver = self._solver
-            # A soft step only has to lead the way out: no polishing, fewer iterations.
-            # A hard step is polished (also with only the trust-region boxes active): the
-            # ADMM tolerance is loose, polishing makes the active constraints exact.
-            wanted = (bool(self.settings['polishing'] and not is_soft),
-                      min(SOFT_MAX_ITER, self.settings['max_iter']) if is_soft
-                      else self.settings['max_iter'])
-            if wanted != self._run_settings:
-                solver.update_settings(polishing=wanted[0], max_iter=wanted[1])
-                self._run_settings = wanted
+            solver = self._solvers[form]
+            if solver is None:
+                solver = self._set_up(form, q[:cols], row_lo[:m], row_hi[:m])
+            else:
+                update(solver, q[:cols], row_lo[:m], row_hi[:m], data[:entries],
+                       self.P.data[:self.P.nnz if form else self._hessian_size + 1]
+                       if form in self._stale_p else None)
+                self._stale_p.discard(form)
+            if form:
+                # A soft step only has to lead the way out: no polishing, fewer
+                # iterations. A hard step is polished (also with only the trust-region
+                # boxes active): the ADMM tolerance is loose, polishing makes the active
+                # constraints exact.
+                wanted = (bool(self.settings['polishing'] and not is_soft),
+                          min(SOFT_MAX_ITER, self.settings['max_iter']) if is_soft
+                          else self.settings['max_iter'])
+                if wanted != self._run_settings:
+                    solver.update_settings(polishing=wanted[0], max_iter=wanted[1])
+                    self._run_settings = wanted
+            last = self._last
             if self._fresh:
                 # A new plan (a pooled problem may come from another scene): start from
                 # the reference, and from zero multipliers rather than another problem's.
-                solver.warm_start(x=np.concatenate([ref.reshape(-1), np.zeros(n)]),
-                                  y=np.zeros(self._m))
+                solver.warm_start(x=np.concatenate([ref.reshape(-1), np.zeros(cols - 2 * n)]),
+                                  y=np.zeros(m))
                 self._fresh = False
+            elif last is not None and last[0] != form:
+                # From the other form's last answer: the points, and the multipliers of
+                # the rows both forms have (no slack, no slack multiplier).
+                x, y = last[1][:2 * n + 1], last[2][:hard_rows]
+                solver.warm_start(x=np.concatenate([x, np.zeros(cols - 2 * n - 1)]),
+                                  y=np.concatenate([y, np.zeros(m - hard_rows)]))
             res = solver.solve(raise_error=False)
         except Exception as exc:  # OSQP raising is a solver failure, not a crash
             self._broken = True
@@ -334,7 +370,7 @@ class PathQP:
                               f'{exc}', False, float('nan'), 0, is_soft, False)
         status = str(res.info.status)
         z = np.array(res.x, dtype=float)
-        finite = z.shape == (3 * n,) and bool(np.all(np.isfinite(z)))
+        finite = z.shape == (cols,) and bool(np.all(np.isfinite(z)))
         ok = finite and res.info.status_val == osqp.SolverStatus.OSQP_SOLVED
         # An approximate answer is a usable next reference (every path is checked exactly
         # before it is returned): of a soft problem always, of a hard one (a large scene
@@ -342,70 +378,19 @@ class PathQP:
         # iterations. A non-finite answer or an error is a failure.
         usable = ok or (finite and res.info.status_val in _APPROXIMATE
                         and (is_soft or int(res.info.iter) >= SOFT_MAX_ITER))
-        if z.shape == (3 * n,):
+        self.slack = np.zeros(n)
+        if z.shape == (cols,):
             x = z[:2 * n].reshape(n, 2)
-            self.slack = np.maximum(z[2 * n:], 0.0)
+            if form:
+                self.slack = np.maximum(z[2 * n:], 0.0)
+            self._last = (form, z, np.array(res.y, dtype=float))
         else:
             x = np.full((n, 2), np.nan)
-            self.slack = np.zeros(n)
+            self._last = None
         obj = float('nan')
         if ok:
             obj = self.objective(x, ref)
         return QPSolution(x, status, ok, obj, int(res.info.iter), is_soft, usable)
-
-
-class QPPool:
-    """
-    Set-up OSQP problems kept for reuse by later plans with the same size and weights.
-
-    Setting up OSQP (and its sparse matrices) costs about as much as a whole plan of a
-    small scene; a replan with the same configuration takes a problem from the pool and
-    only changes start, goal and bounds. Thread-safe; a problem is used by one plan at a
-    time.
-    """
-
-    def __init__(self, max_keys: int = 8, per_key: int = 2):
-        self.max_keys = max_keys
-        self.per_key = per_key
-        self._free = OrderedDict()
-        self._lock = threading.Lock()
-
-    @staticmethod
-    def _key(num_points, a, b, c, settings):
-        return (int(num_points), float(a), float(b), float(c),
-                tuple(sorted((settings or {}).items())))
-
-    def acquire(self, start, goal, num_points, a, b, c, lower, upper, settings=None) -> PathQP:
-        """Return a PathQP for these ends, size, weights and bounds (pooled or new)."""
-        key = self._key(num_points, a, b, c, settings)
-        qp = None
-        with self._lock:
-            free = self._free.get(key)
-            if free:
-                qp = free.pop()
-                self._free.move_to_end(key)
-        if qp is None:
-            return PathQP(start, goal, num_points, a, b, c, lower, upper, settings=settings)
-        qp.set_ends(start, goal)
-        qp.lower = np.asarray(lower, dtype=float).reshape(2)
-        qp.upper = np.asarray(upper, dtype=float).reshape(2)
-        return qp
-
-    def release(self, qp: PathQP, settings=None):
-        """Give a problem back for reuse."""
-        key = self._key(qp.n, qp.a, qp.b, qp.c, settings)
-        with self._lock:
-            free = self._free.setdefault(key, [])
-            if len(free) < self.per_key:
-                free.append(qp)
-            self._free.move_to_end(key)
-            while len(self._free) > self.max_keys:
-                self._free.popitem(last=False)
-
-    def clear(self):
-        """Drop every pooled problem."""
-        with self._lock:
-            self._free.clear()
 
 
 POOL = QPPool()

@@ -274,7 +274,8 @@ def test_an_approximate_hard_answer_is_usable_only_after_a_real_effort(monkeypat
         qp = PathQP(start, goal, 2, 1.0, 0.01, 0.0, [-10, -10], [10, 10])
         info = types.SimpleNamespace(status='maximum iterations reached', iter=iterations,
                                      status_val=osqp.SolverStatus.OSQP_MAX_ITER_REACHED)
-        answer = types.SimpleNamespace(x=np.array([1.0, 0.5, 2.0, 0.5, 0.0, 0.0]), info=info)
+        answer = types.SimpleNamespace(x=np.array([1.0, 0.5, 2.0, 0.5, 0.0]), y=np.zeros(qp._m),
+                                       info=info)   # a hard step: one slack
         monkeypatch.setattr(qp._solver, 'solve', lambda raise_error=False: answer)
         sol = qp.solve(ref, hp, 10.0)
         assert not sol.ok and sol.usable is usable
@@ -322,3 +323,35 @@ def test_direct_setup_solves_like_the_public_osqpsetup():
                                            'polishing': False})
     res = capped.solve(raise_error=False)
     assert res.info.status_val == osqp.SolverStatus.OSQP_MAX_ITER_REACHED
+
+
+def test_the_hard_form_is_the_soft_form_with_its_slacks_at_zero():
+    """A step without slacks gives the answer of the soft form with every slack fixed."""
+    from cfs_planner.core.qp_rows import rows_for
+    rows = rows_for(3, [1, 3, 2])
+    soft = rows.matrix(rows.data, True).toarray()
+    hard = rows.matrix(rows.data, False).toarray()
+    # The hard form: the points' columns and the first slack's, the rows before the
+    # other slacks' bounds.
+    np.testing.assert_array_equal(hard, soft[:rows.hard_rows, :2 * 3 + 1])
+    assert rows.hard_rows == 2 * 3 + 6 + 1 and rows.rows == 2 * 3 + 6 + 3
+    start, goal = np.array([0.0, 0.0]), np.array([4.0, 0.0])
+    ref = np.array([[1.0, 1.5], [2.0, 1.5], [3.0, 1.5]])
+    hp = halfplanes([1, 2], [[0.0, 1.0], [0.1, 1.0]], [1.0, 1.2])
+    violated = halfplanes([1], [[0.0, 1.0]], [2.0])
+    hard_only = PathQP(start, goal, 3, 1.0, 0.1, 0.0, [-10, -10], [10, 10])
+    first = hard_only.solve(ref, hp, 10.0)
+    assert first.ok and not first.soft and hard_only._solvers[True] is None
+    switched = PathQP(start, goal, 3, 1.0, 0.1, 0.0, [-10, -10], [10, 10])
+    assert switched.solve(ref, violated, 10.0).soft          # the soft form from here on
+    second = switched.solve(ref, hp, 10.0)
+    assert second.ok and not second.soft and switched._solvers[True] is not None
+    np.testing.assert_allclose(first.x, second.x, atol=1e-6)
+    assert np.all(switched.slack < 1e-9) and np.all(hard_only.slack == 0.0)
+    for x in (first.x, second.x):
+        assert x[0, 1] >= 1.0 - 1e-6 and x[1, 1] >= 1.0 - 1e-6
+        assert 0.1 * x[1, 0] + x[1, 1] >= 1.2 - 1e-6 and 0.1 * x[2, 0] + x[2, 1] >= 1.2 - 1e-6
+    # A new plan on the pooled problem starts in the hard form again.
+    switched.set_ends(start, goal)
+    third = switched.solve(ref, hp, 10.0)
+    np.testing.assert_allclose(third.x, first.x, atol=1e-6)

@@ -1,0 +1,79 @@
+"""
+The fixed sparsity of the QP's constraints: rows per interior point, with and without slacks.
+
+:class:`cfs_planner.core.qp.PathQP` keeps the pattern of OSQP's ``A`` fixed while only its
+values change: every interior point owns a number of half-plane rows (its capacity),
+unused ones inactive. The problem comes in two forms over the same rows: the soft one, with
+one slack per point that relaxes its half-planes (a reference that violates them), and the
+hard one, whose slacks are all fixed at zero: it keeps only the first, so that its bound
+row is always active (OSQP prints a line when it polishes without any active row). The
+soft form's variables, rows and stored entries extend the hard one's (the other slack
+columns and rows come last), so the hard form's arrays are prefixes of the soft form's and
+one set of arrays serves both.
+"""
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+
+@dataclass(frozen=True)
+class Rows:
+    """
+    The constraint pattern of ``n`` interior points with ``capacity[i]`` half-plane rows each.
+
+    Variables ``[x_1, y_1, ..., x_N, y_N]`` (hard) and then ``s_1 .. s_N`` (soft). Rows: the
+    2N coordinate boxes, the half-plane rows of point 1, point 2, ... (``first_row[i]`` the
+    first of point i), then (soft) the N slack bounds. Column by column (CSC), x and y hold
+    their box row and their point's half-plane rows (the normal goes at ``xptr[i] + r`` and
+    ``yptr[i] + r`` for point i's r-th row), a slack its point's half-plane rows and its own
+    bound row (all ones). ``data`` holds the values with every normal zero; the hard form
+    is the first ``2N + 1`` columns, ``hard_rows`` rows and ``hard_entries`` entries.
+    """
+
+    n: int
+    capacity: np.ndarray
+    first_row: np.ndarray
+    hard_rows: int
+    rows: int
+    indptr: np.ndarray
+    indices: np.ndarray
+    xptr: np.ndarray
+    yptr: np.ndarray
+    data: np.ndarray
+    hard_entries: int
+
+    def matrix(self, data: np.ndarray, soft: bool) -> sp.csc_matrix:
+        """Return ``A`` of one form with the values ``data`` (of the soft form's length)."""
+        n = self.n
+        if soft:
+            return sp.csc_matrix((data, self.indices, self.indptr), shape=(self.rows, 3 * n))
+        end = self.hard_entries
+        return sp.csc_matrix((data[:end], self.indices[:end], self.indptr[:2 * n + 2]),
+                             shape=(self.hard_rows, 2 * n + 1))
+
+
+def rows_for(n: int, capacity) -> Rows:
+    """Return the :class:`Rows` of ``n`` points with ``capacity`` (N,) rows each (at least 1)."""
+    cap = np.maximum(np.asarray(capacity, dtype=np.int64).reshape(n), 1)
+    first = 2 * n + np.concatenate([[0], np.cumsum(cap)[:-1]])
+    slots = 2 * n + int(cap.sum())        # the rows before the slack bounds
+    cols = 3 * n
+    # Every column: its point's half-plane rows plus one more (a box row first, a slack
+    # bound row last).
+    per_col = np.concatenate([np.repeat(cap, 2), cap]) + 1
+    indptr = np.concatenate([[0], np.cumsum(per_col)]).astype(np.int64)
+    point_of_col = np.concatenate([np.repeat(np.arange(n), 2), np.arange(n)])
+    col_of_entry = np.repeat(np.arange(cols), per_col)
+    pos = np.arange(indptr[-1]) - indptr[col_of_entry]
+    pt = point_of_col[col_of_entry]
+    slack = col_of_entry >= 2 * n
+    indices = np.where(slack, np.where(pos < cap[pt], first[pt] + pos, slots + pt),
+                       np.where(pos == 0, col_of_entry, first[pt] + pos - 1))
+    data = np.zeros(indptr[-1])
+    data[(pos == 0) & ~slack] = 1.0      # the boxes
+    data[slack] = 1.0                    # a slack enters its point's rows and its bound
+    return Rows(n=n, capacity=cap, first_row=first, hard_rows=slots + 1,
+                rows=slots + n, indptr=indptr, indices=indices.astype(np.int64),
+                xptr=indptr[0:2 * n:2] + 1, yptr=indptr[1:2 * n:2] + 1, data=data,
+                hard_entries=int(indptr[2 * n + 1]))
