@@ -27,6 +27,24 @@ def _fmt(p) -> str:
 
 SHRUNK_CACHE_SIZE = 4096
 _shrunk_cache = bounded_cache('shrunk obstacles', SHRUNK_CACHE_SIZE)
+# The obstacles' arrays, tiles and tree per obstacle tuple (a map's later plans share one:
+# its 200 obstacles took 50 us to gather and index for every plan).
+_indexed = bounded_cache('indexed obstacles', 8)
+
+
+def _indexed_obstacles(obstacles: tuple):
+    """Return ``(ids, polygons, parts, owner, tree)`` of ``obstacles`` (cached per tuple)."""
+    # Keyed by the tuple's id; the entry holds the tuple, so the id is not reused meanwhile.
+    hit = _indexed.get(id(obstacles))
+    if hit is not None and hit[0] is obstacles:
+        return hit[1]
+    ids = [ob.id for ob in obstacles]
+    polygons = object_array(ob.polygon for ob in obstacles)
+    # Queries run on tiles of the large polygons (see tiled_parts); _query maps them back.
+    parts, owner = tiled_parts(polygons)
+    entry = (ids, polygons, parts, owner, shapely.STRtree(parts))
+    _indexed.put(id(obstacles), (obstacles, entry))
+    return entry
 
 
 def _shrunk(polygons: np.ndarray) -> np.ndarray:
@@ -52,11 +70,8 @@ class CollisionChecker:
         b = scene.bounds
         r = self.radius
         self.inner = (b.min_x + r, b.min_y + r, b.max_x - r, b.max_y - r)
-        self.ids = [ob.id for ob in scene.obstacles]
-        self.polygons = object_array(ob.polygon for ob in scene.obstacles)
-        # Queries run on tiles of the large polygons (see tiled_parts); _query maps them
-        # back.
-        self.parts, self.owner = tiled_parts(self.polygons)
+        self.ids, self.polygons, self.parts, self.owner, self.tree = _indexed_obstacles(
+            tuple(scene.obstacles))
         if self.radius > TOLERANCE:
             # Collision when closer than radius - TOLERANCE to the original polygon.
             self._predicate = 'dwithin'
@@ -69,7 +84,6 @@ class CollisionChecker:
             self._predicate = 'intersects'
             self._distance = None
             self._shrunk_of = np.full(len(self.parts), None, dtype=object)
-        self.tree = shapely.STRtree(self.parts)
         # Answers for points already asked (a plan asks about its start and goal again in
         # the search); a checker belongs to one scene, so they cannot change.
         self._points = {}

@@ -375,3 +375,16 @@ def test_a_path_of_many_segments_is_judged_as_its_segments_are_one_by_one(points
         named = int(problem.split()[1])
         assert named <= verdicts.index('blocked')
         assert verdicts[named] != 'free'
+
+
+def test_checkers_of_one_obstacle_tuple_share_its_index_and_a_new_tuple_gets_its_own():
+    from cfs_planner.core.scene import Obstacle
+    sc = scene(radius=0.2)
+    first, second = CollisionChecker(sc), CollisionChecker(sc)
+    assert first.tree is second.tree                    # one map, many plans: indexed once
+    box = Obstacle(9, shapely.box(6, 6, 7, 7))
+    more = Scene(sc.bounds, sc.start, sc.goal, sc.obstacles + (box,), robot_radius=0.2)
+    other = CollisionChecker(more)
+    assert other.tree is not first.tree and other.ids == [1, 9]
+    assert 'obstacle 9' in other.first_collision([[5, 6.5], [8, 6.5]])
+    assert first.path_is_free([[5, 6.5], [8, 6.5]])    # the first scene has no box
