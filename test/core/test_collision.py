@@ -343,10 +343,20 @@ def test_free_space_is_empty_when_the_radius_leaves_no_room_in_one_direction():
 
 
 @settings(max_examples=80, deadline=None)
-@given(st.lists(st.tuples(st.floats(0.3, 9.7), st.floats(0.3, 9.7)), min_size=2, max_size=9),
+@given(st.lists(st.tuples(st.floats(0.3, 9.7), st.floats(0.3, 9.7)), min_size=2, max_size=9)
+       .flatmap(lambda pts: st.tuples(st.just(pts), st.integers(1, 40))),
        st.sampled_from([0.0, 0.25]))
-def test_a_path_of_many_segments_is_judged_as_its_segments_are_one_by_one(points, radius):
-    """The whole-path query first: the verdict and the segment named are the segments' own."""
+def test_a_path_of_many_segments_is_judged_as_its_segments_are_one_by_one(drawn, radius):
+    """The whole path as one line first: the verdict and segment named are the segments'."""
+    corners, per_leg = drawn
+    # Legs cut into ``per_leg`` pieces, the corners repeated at times (zero-length
+    # segments).
+    points = [corners[0]]
+    for a, b in zip(corners[:-1], corners[1:]):
+        for t in np.linspace(0.0, 1.0, per_leg + 1)[1:]:
+            points.append(tuple(np.asarray(a) + t * (np.asarray(b) - np.asarray(a))))
+        if per_leg % 3 == 0:
+            points.extend([b] * per_leg)
     obstacles = ((1, BOX), (2, TRIANGLE), (3, [(1, 6), (3, 6), (3, 6.5), (1, 6.5)]))
     checker = CollisionChecker(scene(radius=radius, obstacles=obstacles))
     polys = [shapely.Polygon(p) for _, p in obstacles]
@@ -388,3 +398,14 @@ def test_checkers_of_one_obstacle_tuple_share_its_index_and_a_new_tuple_gets_its
     assert other.tree is not first.tree and other.ids == [1, 9]
     assert 'obstacle 9' in other.first_collision([[5, 6.5], [8, 6.5]])
     assert first.path_is_free([[5, 6.5], [8, 6.5]])    # the first scene has no box
+
+
+def test_a_path_of_one_repeated_point_and_a_long_one_blocked_at_its_end():
+    checker = CollisionChecker(scene(radius=0.1))
+    still = [[1.0, 1.0]] * 14 + [[1.0, 1.5]]                   # 13 zero-length segments
+    assert checker.path_is_free(still)
+    inside = [[3.0, 3.0]] * 14 + [[3.0, 3.5]]                  # ... in the box
+    assert 'segment 0 ' in checker.first_collision(inside)
+    through = [[0.5, 5.0], [0.5, 6.0]] * 8 + [[0.5, 3.0], [5.0, 3.0]]   # the box, at the end
+    problem = checker.first_collision(through)
+    assert problem.startswith(f'segment {len(through) - 2} ') and 'obstacle 1' in problem
