@@ -340,3 +340,72 @@ def test_free_space_is_empty_when_the_radius_leaves_no_room_in_one_direction():
     assert CollisionChecker(narrow).free_space().is_empty
     wide = Scene(Bounds(0, 0, 4, 10), (2, 3), (2, 7), robot_radius=2.5)
     assert CollisionChecker(wide).free_space().is_empty
+
+
+@settings(max_examples=80, deadline=None)
+@given(st.lists(st.tuples(st.floats(0.3, 9.7), st.floats(0.3, 9.7)), min_size=2, max_size=9)
+       .flatmap(lambda pts: st.tuples(st.just(pts), st.integers(1, 40))),
+       st.sampled_from([0.0, 0.25]))
+def test_a_path_of_many_segments_is_judged_as_its_segments_are_one_by_one(drawn, radius):
+    """The whole path as one line first: the verdict and segment named are the segments'."""
+    corners, per_leg = drawn
+    # Legs cut into ``per_leg`` pieces, the corners repeated at times (zero-length
+    # segments).
+    points = [corners[0]]
+    for a, b in zip(corners[:-1], corners[1:]):
+        for t in np.linspace(0.0, 1.0, per_leg + 1)[1:]:
+            points.append(tuple(np.asarray(a) + t * (np.asarray(b) - np.asarray(a))))
+        if per_leg % 3 == 0:
+            points.extend([b] * per_leg)
+    obstacles = ((1, BOX), (2, TRIANGLE), (3, [(1, 6), (3, 6), (3, 6.5), (1, 6.5)]))
+    checker = CollisionChecker(scene(radius=radius, obstacles=obstacles))
+    polys = [shapely.Polygon(p) for _, p in obstacles]
+    path = np.asarray(points)
+    lines = [shapely.LineString(path[i:i + 2]) if not np.all(path[i] == path[i + 1])
+             else shapely.Point(path[i]) for i in range(len(path) - 1)]
+
+    # The oracle per segment, with the checker's 1e-9 tolerance band either side.
+    def verdict(geom):
+        if radius > 0:
+            d = min(shapely.distance(geom, p) for p in polys)
+            return ('free' if d >= radius - 1e-9 + 1e-12 else
+                    'blocked' if d < radius - 1e-9 - 1e-12 else 'either')
+        grow = [shapely.buffer(p, -1e-9 + 1e-12, join_style='mitre') for p in polys]
+        shrink = [shapely.buffer(p, -1e-9 - 1e-12, join_style='mitre') for p in polys]
+        if not any(geom.intersects(p) for p in shrink):
+            return 'free'
+        return 'blocked' if any(geom.intersects(p) for p in grow) else 'either'
+
+    verdicts = [verdict(g) for g in lines]
+    problem = checker.first_collision(path)
+    if all(v == 'free' for v in verdicts):
+        assert problem is None
+    if 'blocked' in verdicts:
+        assert problem is not None and problem.startswith('segment ')
+        named = int(problem.split()[1])
+        assert named <= verdicts.index('blocked')
+        assert verdicts[named] != 'free'
+
+
+def test_checkers_of_one_obstacle_tuple_share_its_index_and_a_new_tuple_gets_its_own():
+    from cfs_planner.core.scene import Obstacle
+    sc = scene(radius=0.2)
+    first, second = CollisionChecker(sc), CollisionChecker(sc)
+    assert first.tree is second.tree                    # one map, many plans: indexed once
+    box = Obstacle(9, shapely.box(6, 6, 7, 7))
+    more = Scene(sc.bounds, sc.start, sc.goal, sc.obstacles + (box,), robot_radius=0.2)
+    other = CollisionChecker(more)
+    assert other.tree is not first.tree and other.ids == [1, 9]
+    assert 'obstacle 9' in other.first_collision([[5, 6.5], [8, 6.5]])
+    assert first.path_is_free([[5, 6.5], [8, 6.5]])    # the first scene has no box
+
+
+def test_a_path_of_one_repeated_point_and_a_long_one_blocked_at_its_end():
+    checker = CollisionChecker(scene(radius=0.1))
+    still = [[1.0, 1.0]] * 14 + [[1.0, 1.5]]                   # 13 zero-length segments
+    assert checker.path_is_free(still)
+    inside = [[3.0, 3.0]] * 14 + [[3.0, 3.5]]                  # ... in the box
+    assert 'segment 0 ' in checker.first_collision(inside)
+    through = [[0.5, 5.0], [0.5, 6.0]] * 8 + [[0.5, 3.0], [5.0, 3.0]]   # the box, at the end
+    problem = checker.first_collision(through)
+    assert problem.startswith(f'segment {len(through) - 2} ') and 'obstacle 1' in problem
