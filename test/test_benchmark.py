@@ -106,6 +106,9 @@ def test_the_seed_scene_is_counted_in_solves_of_its_own_problem():
     # a replan solves that very problem at least once, so it costs at least about one
     assert units['replan_solves'] > 0.5
     assert units['replan_solves'] == units['replan_s'] / units['solve_s']
+    # The planner's own solve of the same step, reported beside the fixed unit.
+    assert units['own_solve_s'] > 0
+    assert units['replan_own_solves'] == units['replan_s'] / units['own_solve_s']
     rows = solve_units.targets({**units, 'replan_solves': 4.9, 'command_line_solves': 10.1})
     assert [r['met'] for r in rows] == [True, False]
     assert solve_units.targets(None) == []

@@ -100,13 +100,17 @@ class PathQP:
     reference violates them more (an infeasible start such as the straight line): then the
     problem stays feasible and the penalty pushes the path out, while a feasible reference
     keeps every constraint exact. A plan's steps take the hard form, without the slacks,
-    until one needs a slack (see :meth:`solve`).
+    until one needs a slack (see :meth:`solve`); ``soft_form`` keeps every step in the soft
+    form.
     """
 
     def __init__(self, start, goal, num_points: int, a: float, b: float, c: float,
                  lower, upper, slots: int = 1, settings=None, penalty: float = None,
-                 penalty_quadratic: float = None):
+                 penalty_quadratic: float = None, soft_form: bool = False):
         self.n = int(num_points)
+        # Every step in the soft form (the problem's full form, as before the hard form
+        # existed): the benchmark's fixed unit of work, and tests.
+        self.soft_form = bool(soft_form)
         self.a, self.b, self.c = float(a), float(b), float(c)
         self.lower = np.asarray(lower, dtype=float).reshape(2)
         self.upper = np.asarray(upper, dtype=float).reshape(2)
@@ -325,7 +329,7 @@ class PathQP:
         # point-wise sets come from the straight line, whose steps soon need slacks and
         # take more ADMM iterations in the hard form (about a third more on the seed
         # scenes): the soft form from its first step.
-        self._soft_plan = form = (self._soft_plan or is_soft
+        self._soft_plan = form = (self.soft_form or self._soft_plan or is_soft
                                   or getattr(halfplanes, 'ends', None) is not None)
         cols = 3 * n if form else 2 * n + 1
         m = self._m if form else hard_rows

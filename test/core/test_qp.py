@@ -355,3 +355,10 @@ def test_the_hard_form_is_the_soft_form_with_its_slacks_at_zero():
     switched.set_ends(start, goal)
     third = switched.solve(ref, hp, 10.0)
     np.testing.assert_allclose(third.x, first.x, atol=1e-6)
+    # soft_form keeps every step in the soft form, with the same answer.
+    full = PathQP(start, goal, 3, 1.0, 0.1, 0.0, [-10, -10], [10, 10], soft_form=True)
+    for _ in range(2):
+        step = full.solve(ref, hp, 10.0)
+        assert step.ok and full._solvers[True] is not None and full._last[0]   # soft
+        np.testing.assert_allclose(step.x, first.x, atol=1e-6)
+        full.set_ends(start, goal)
