@@ -5,8 +5,8 @@ from cfs_planner.core.feasible_set import point_halfplanes, segment_halfplanes
 from cfs_planner.core.geometry.decomposition import convex_decomposition
 from cfs_planner.core.geometry.polygon import signed_area
 from cfs_planner.core.obstacles.model import (build_obstacle_model, empty_model,
-                                              FIRST_PLAN_GROWTHS, LazyObstacleModel,
-                                              pieces_as_polygons, plan_starts)
+                                              LazyObstacleModel, pieces_as_polygons,
+                                              PLAN_GROWTHS, plan_starts)
 from cfs_planner.core.planner import plan
 from cfs_planner.core.result import Status
 from cfs_planner.core.scene import Bounds, make_obstacle, Scene
@@ -153,7 +153,7 @@ def _grow(lazy, k):
     return lazy.near(np.array([[x, y], [x + 4.0, y + 0.5]]), 0.5)
 
 
-def test_lazy_model_grows_in_its_first_plan_and_decomposes_everything_in_the_next():
+def test_lazy_model_grows_in_every_plan_by_what_it_needs():
     clear_caches()
     lazy = build_obstacle_model(field(), PlannerConfig())
     plan_starts(lazy)
@@ -167,17 +167,47 @@ def test_lazy_model_grows_in_its_first_plan_and_decomposes_everything_in_the_nex
     plan_starts(lazy)     # a later plan: what is decomposed serves as it is ...
     _grow(lazy, 1)
     assert lazy.num_decomposed == done
-    # ... and its first need of new pieces takes them all.
-    assert lazy.near(np.array([[24.0, 15.0], [24.5, 15.0]]), 0.2) is lazy.full()
+    # ... and its need of new pieces adds those only.
+    far = np.array([[24.0, 15.0], [24.5, 15.0]])
+    part = lazy.near(far, 0.2)
+    assert done < lazy.num_decomposed < lazy.num_units
+    assert len(lazy.near(far, 0.2).owner) == len(part.owner)   # nothing new the second time
+
+
+def test_a_grown_model_equals_the_model_assembled_at_once():
+    clear_caches()
+    scene = field()
+    lazy = build_obstacle_model(scene, PlannerConfig())
+    for k in (5, 0, 9, 2, 7, 1):      # growths out of unit order
+        plan_starts(lazy)
+        _grow(lazy, k)
+    grown = lazy.near(np.array([[0.5, 0.5], [0.6, 0.5]]), 0.1)
+    assert lazy.num_decomposed < lazy.num_units
+    # The whole model, decomposed and assembled in one go from cold caches.
+    clear_caches()
+    whole = build_obstacle_model(scene, PlannerConfig()).full()
+    # Its rows of the grown model's obstacles (none is tiled), in the same order, and
+    # padded as assemble pads them.
+    mine = np.isin(whole.owner, grown.owner)
+    assert 0 < grown.num_pieces == np.count_nonzero(mine)
+    width = grown.vertices.shape[1]
+    assert width == grown.counts.max()
+    for name in ('counts', 'radii', 'owner', 'bbox'):
+        np.testing.assert_array_equal(getattr(grown, name), getattr(whole, name)[mine])
+    np.testing.assert_array_equal(grown.vertices, whole.vertices[mine][:, :width])
+    assert grown.scale == whole.scale
+    # The rest added to it, it is the whole model.
+    for name in ('vertices', 'counts', 'owner', 'bbox'):
+        np.testing.assert_array_equal(getattr(lazy.full(), name), getattr(whole, name))
 
 
 def test_lazy_model_growth_in_one_plan_is_bounded():
     clear_caches()
     lazy = build_obstacle_model(field(), PlannerConfig())
-    for k in range(FIRST_PLAN_GROWTHS):
+    for k in range(PLAN_GROWTHS):
         _grow(lazy, k)
     assert lazy.num_decomposed < lazy.num_units
-    assert _grow(lazy, FIRST_PLAN_GROWTHS) is lazy.full()
+    assert _grow(lazy, PLAN_GROWTHS) is lazy.full()
 
 
 def test_large_obstacles_are_decomposed_by_tiles_that_cover_them():
@@ -218,5 +248,6 @@ def test_the_planner_counts_its_plans_on_a_lazy_model():
     first = plan(scene.replace(start=(0.5, 0.5), goal=(7.1, 5.0)))
     lazy = build_obstacle_model(scene, PlannerConfig())
     assert first.ok and 0 < lazy.num_decomposed < lazy.num_units      # near its path
+    done = lazy.num_decomposed
     later = plan(scene.replace(start=(25.5, 21.5), goal=(17.0, 16.0)))   # elsewhere
-    assert later.ok and lazy.num_decomposed == lazy.num_units
+    assert later.ok and done < lazy.num_decomposed < lazy.num_units

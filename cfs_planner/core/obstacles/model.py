@@ -9,7 +9,7 @@ geometry, because the node replans often with mostly unchanged obstacles; on a s
 many obstacles the polygon pieces are built lazily, only near the paths the loop looks at
 (:class:`LazyObstacleModel`).
 """
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 import threading
 from typing import List, Optional, Sequence, Tuple
 
@@ -31,11 +31,12 @@ MODEL_CACHE_SIZE = 64
 # small map's first plan gains from the lazy ones too (tb3_sandbox's 13 tiles and
 # obstacles: 16.0 -> 13.6 ms including the conversion, its later plans no slower).
 LAZY_UNITS = 8
-# A lazy model grows as its first plan's iterations reach new units (a dense field's first
-# plan needs new ones at each of its first three), at most this many times; a later plan
-# that needs new units decomposes everything, so one later plan pays for the rest and none
-# pays for growing it again (growing re-assembles what was decomposed before).
-FIRST_PLAN_GROWTHS = 8
+# A lazy model grows as a plan's iterations reach new units (a dense field's first plan
+# needs new ones at each of its first three), at most this many times per plan; a plan that
+# needs more decomposes everything. A growth adds the new units' pieces to the arrays of
+# those decomposed before (no re-assembly), so a later plan takes only what its path needs
+# (the first one on a map had decomposed all the rest: 20-30 ms on a Nav2 100by100 map).
+PLAN_GROWTHS = 8
 
 
 @dataclass(frozen=True, eq=False)
@@ -104,6 +105,38 @@ def assemble(kind: str, pieces: Sequence[np.ndarray], radii: Sequence[float],
 def empty_model(kind: str = 'polygon') -> ObstacleModel:
     """Return a model with no pieces (P = 0) and correctly shaped arrays."""
     return assemble(kind, [], [], [])
+
+
+def _widen(vertices: np.ndarray, width: int) -> np.ndarray:
+    """Pad (P, V, 2) ``vertices`` to ``width`` columns by repeating each row's last one."""
+    if vertices.shape[1] >= width:
+        return vertices
+    return np.concatenate([vertices, np.repeat(vertices[:, -1:], width - vertices.shape[1],
+                                               axis=1)], axis=1)
+
+
+def merge_models(a: ObstacleModel, a_keys: np.ndarray, b: ObstacleModel,
+                 b_keys: np.ndarray) -> Tuple[ObstacleModel, np.ndarray]:
+    """
+    Merge two models' pieces in the order of their (P,) sort keys; return it and its keys.
+
+    Rows with equal keys keep ``a``'s before ``b``'s. The result is the model
+    :func:`assemble` makes of the merged pieces (same arrays, same padding); ``a``'s scale.
+    """
+    if b.num_pieces == 0:
+        return a, a_keys
+    if a.num_pieces == 0:
+        return replace(b, scale=a.scale), b_keys
+    width = max(a.vertices.shape[1], b.vertices.shape[1])
+    keys = np.concatenate([a_keys, b_keys])
+    order = np.argsort(keys, kind='stable')
+
+    def rows(x, y):
+        return _readonly(np.concatenate([x, y])[order])
+    model = ObstacleModel(a.kind, rows(_widen(a.vertices, width), _widen(b.vertices, width)),
+                          rows(a.counts, b.counts), rows(a.radii, b.radii),
+                          rows(a.owner, b.owner), rows(a.bbox, b.bbox), a.scale)
+    return model, keys[order]
 
 
 _pieces_cache = bounded_cache('obstacle pieces', PIECE_CACHE_SIZE)
@@ -188,9 +221,9 @@ class LazyObstacleModel:
     it are those of the whole model. The attributes of an :class:`ObstacleModel`
     (``vertices``, ``num_pieces``, ``piece()``, ...) are the whole model's (every unit
     decomposed once, on first use). Scenes of at most ``LAZY_UNITS`` units are decomposed
-    whole at the first request; any other model grows during its first plan (see
-    :func:`plan_starts`), up to ``FIRST_PLAN_GROWTHS`` times, and is decomposed whole at
-    the first request of a later plan that needs new units. Thread-safe.
+    whole at the first request; any other model grows as each plan needs new units (see
+    :func:`plan_starts`), up to ``PLAN_GROWTHS`` times per plan, and is decomposed whole
+    when a plan needs more. Thread-safe.
     """
 
     kind = 'polygon'
@@ -210,17 +243,16 @@ class LazyObstacleModel:
         self._scale = float(np.abs(bounds).max()) if len(parts) else 0.0
         self._tree = None
         self._done = np.zeros(len(parts), dtype=bool)
-        self._entries = [None] * len(parts)
         self._model = None
+        self._model_units = np.zeros(0, dtype=np.int64)   # the unit of each of its pieces
         self._full = None
-        self._growths = 0
-        self._plans = 0
+        self._growths = 0       # in the current plan
         self._lock = threading.Lock()
 
     def plan_starts(self) -> None:
-        """Count a plan that begins with this model (the first one grows it, see near)."""
+        """Tell the model a plan begins: its growths (see near) count from zero again."""
         with self._lock:
-            self._plans += 1
+            self._growths = 0
 
     @property
     def num_units(self) -> int:
@@ -233,20 +265,26 @@ class LazyObstacleModel:
         return int(np.count_nonzero(self._done))
 
     def _decompose(self, units) -> None:
-        for u in units:
-            self._entries[u] = _pieces_of(self._parts[u], self._keys[u], 'polygon', 0.0,
-                                          self._ids[u])
-        self._done[units] = True
-        done = np.flatnonzero(self._done)
+        """Decompose ``units`` (not done yet); add their pieces to the model in unit order."""
+        units = np.asarray(units, dtype=np.int64)
         pieces: List[np.ndarray] = []
         owners: List[int] = []
-        for u in done.tolist():
-            pieces.extend(self._entries[u][0])
-            owners.extend([self._ids[u]] * len(self._entries[u][0]))
-        model = assemble('polygon', pieces, [0.0] * len(pieces), owners, self._scale)
-        self._model = model
-        if len(done) == len(self._done):
-            self._full = model
+        of_unit: List[int] = []
+        for u in units.tolist():
+            entry = _pieces_of(self._parts[u], self._keys[u], 'polygon', 0.0, self._ids[u])
+            pieces.extend(entry[0])
+            owners.extend([self._ids[u]] * len(entry[0]))
+            of_unit.extend([u] * len(entry[0]))
+        self._done[units] = True
+        added = assemble('polygon', pieces, [0.0] * len(pieces), owners, self._scale)
+        if self._model is None:
+            self._model = added
+            self._model_units = np.array(of_unit, dtype=np.int64)
+        else:
+            self._model, self._model_units = merge_models(
+                self._model, self._model_units, added, np.array(of_unit, dtype=np.int64))
+        if self._done.all():
+            self._full = self._model
 
     def near(self, path, reach: float) -> ObstacleModel:
         """
@@ -274,7 +312,7 @@ class LazyObstacleModel:
             units = np.unique(self._tree.query(shapely.box(lo[:, 0], lo[:, 1], hi[:, 0],
                                                            hi[:, 1]))[1])
             new = units[~self._done[units]]
-            if new.size and (self._plans > 1 or self._growths >= FIRST_PLAN_GROWTHS):
+            if new.size and self._growths >= PLAN_GROWTHS:
                 self._decompose(np.flatnonzero(~self._done))
                 return self._full
             if new.size or self._model is None:
