@@ -4,6 +4,7 @@ from cfs_planner.core.config import PlannerConfig
 from cfs_planner.core.feasible_set import point_halfplanes, segment_halfplanes
 from cfs_planner.core.geometry.decomposition import convex_decomposition
 from cfs_planner.core.geometry.polygon import signed_area
+from cfs_planner.core.obstacles import model as model_module
 from cfs_planner.core.obstacles.model import (build_obstacle_model, empty_model,
                                               LazyObstacleModel, pieces_as_polygons,
                                               PLAN_GROWTHS, plan_starts)
@@ -153,7 +154,8 @@ def _grow(lazy, k):
     return lazy.near(np.array([[x, y], [x + 4.0, y + 0.5]]), 0.5)
 
 
-def test_lazy_model_grows_in_every_plan_by_what_it_needs():
+def test_lazy_model_grows_in_every_plan_by_what_it_needs(monkeypatch):
+    monkeypatch.setattr(model_module, 'REST_VERTICES', 0)    # a large map's rest
     clear_caches()
     lazy = build_obstacle_model(field(), PlannerConfig())
     plan_starts(lazy)
@@ -174,7 +176,8 @@ def test_lazy_model_grows_in_every_plan_by_what_it_needs():
     assert len(lazy.near(far, 0.2).owner) == len(part.owner)   # nothing new the second time
 
 
-def test_a_grown_model_equals_the_model_assembled_at_once():
+def test_a_grown_model_equals_the_model_assembled_at_once(monkeypatch):
+    monkeypatch.setattr(model_module, 'REST_VERTICES', 0)
     clear_caches()
     scene = field()
     lazy = build_obstacle_model(scene, PlannerConfig())
@@ -242,12 +245,40 @@ def test_a_plan_across_a_lazily_decomposed_field_is_free():
     assert lazy.num_decomposed < lazy.num_units
 
 
-def test_the_planner_counts_its_plans_on_a_lazy_model():
+def test_the_planner_counts_its_plans_on_a_lazy_model(monkeypatch):
     clear_caches()
     scene = field()
     first = plan(scene.replace(start=(0.5, 0.5), goal=(7.1, 5.0)))
     lazy = build_obstacle_model(scene, PlannerConfig())
     assert first.ok and 0 < lazy.num_decomposed < lazy.num_units      # near its path
+    # A later plan elsewhere: the field's rest is small, so it is decomposed at once.
+    later = plan(scene.replace(start=(25.5, 21.5), goal=(17.0, 16.0)))
+    assert later.ok and lazy.num_decomposed == lazy.num_units
+    # On a larger rest, the later plan takes what it needs only.
+    monkeypatch.setattr(model_module, 'REST_VERTICES', 0)
+    clear_caches()
+    plan(scene.replace(start=(0.5, 0.5), goal=(7.1, 5.0)))
+    lazy = build_obstacle_model(scene, PlannerConfig())
     done = lazy.num_decomposed
-    later = plan(scene.replace(start=(25.5, 21.5), goal=(17.0, 16.0)))   # elsewhere
+    later = plan(scene.replace(start=(25.5, 21.5), goal=(17.0, 16.0)))
     assert later.ok and done < lazy.num_decomposed < lazy.num_units
+    assert_path_free(scene, later.path)
+
+
+def test_only_the_first_later_growth_may_take_the_rest_at_once(monkeypatch):
+    clear_caches()
+    lazy = build_obstacle_model(field(), PlannerConfig())
+    plan_starts(lazy)
+    _grow(lazy, 0)
+    # A threshold below the rest: the first later growth leaves it lazy ...
+    monkeypatch.setattr(model_module, 'REST_VERTICES', 0)
+    plan_starts(lazy)
+    _grow(lazy, 1)
+    done = lazy.num_decomposed
+    assert done < lazy.num_units
+    # ... and no later one takes it whole, however small the rest has become (one plan
+    # would pay for all of it).
+    monkeypatch.setattr(model_module, 'REST_VERTICES', 10 ** 9)
+    plan_starts(lazy)
+    _grow(lazy, 2)
+    assert done < lazy.num_decomposed < lazy.num_units

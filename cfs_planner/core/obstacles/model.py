@@ -37,6 +37,11 @@ LAZY_UNITS = 8
 # those decomposed before (no re-assembly), so a later plan takes only what its path needs
 # (the first one on a map had decomposed all the rest: 20-30 ms on a Nav2 100by100 map).
 PLAN_GROWTHS = 8
+# The first later plan that needs new units decomposes all the rest at once when it has at
+# most this many vertices (about 10 ms, once per map: the depot's or the warehouse's rest),
+# so no plan after it grows; a larger rest (a Nav2 100by100 map's, 20-30 ms) is left to
+# grow by what each plan needs (never all at once later: one plan would pay for it).
+REST_VERTICES = 2500
 
 
 @dataclass(frozen=True, eq=False)
@@ -223,7 +228,8 @@ class LazyObstacleModel:
     decomposed once, on first use). Scenes of at most ``LAZY_UNITS`` units are decomposed
     whole at the first request; any other model grows as each plan needs new units (see
     :func:`plan_starts`), up to ``PLAN_GROWTHS`` times per plan, and is decomposed whole
-    when a plan needs more. Thread-safe.
+    when a plan needs more, or when the first later plan that needs new units finds a rest
+    of at most ``REST_VERTICES`` vertices. Thread-safe.
     """
 
     kind = 'polygon'
@@ -240,6 +246,7 @@ class LazyObstacleModel:
         self._keys = [keys[k] + (('tile', int(t)),) if big else keys[k]
                       for k, t, big in zip(owner.tolist(), tile.tolist(), tiled.tolist())]
         bounds = shapely.bounds(parts)
+        self._vertices = shapely.get_num_coordinates(parts)
         self._scale = float(np.abs(bounds).max()) if len(parts) else 0.0
         self._tree = None
         self._done = np.zeros(len(parts), dtype=bool)
@@ -247,11 +254,14 @@ class LazyObstacleModel:
         self._model_units = np.zeros(0, dtype=np.int64)   # the unit of each of its pieces
         self._full = None
         self._growths = 0       # in the current plan
+        self._plans = 0
+        self._grown_later = False   # a later plan needed new units
         self._lock = threading.Lock()
 
     def plan_starts(self) -> None:
         """Tell the model a plan begins: its growths (see near) count from zero again."""
         with self._lock:
+            self._plans += 1
             self._growths = 0
 
     @property
@@ -312,7 +322,11 @@ class LazyObstacleModel:
             units = np.unique(self._tree.query(shapely.box(lo[:, 0], lo[:, 1], hi[:, 0],
                                                            hi[:, 1]))[1])
             new = units[~self._done[units]]
-            if new.size and self._growths >= PLAN_GROWTHS:
+            rest = False
+            if new.size and self._plans > 1 and not self._grown_later:
+                self._grown_later = True
+                rest = int(self._vertices[~self._done].sum()) <= REST_VERTICES
+            if new.size and (rest or self._growths >= PLAN_GROWTHS):
                 self._decompose(np.flatnonzero(~self._done))
                 return self._full
             if new.size or self._model is None:
