@@ -282,3 +282,20 @@ def test_only_the_first_later_growth_may_take_the_rest_at_once(monkeypatch):
     plan_starts(lazy)
     _grow(lazy, 2)
     assert done < lazy.num_decomposed < lazy.num_units
+
+
+def test_the_units_near_a_path_are_the_same_from_boxes_and_from_the_tree(monkeypatch):
+    scene = field()
+    rng = np.random.default_rng(7)
+    paths = [np.cumsum(rng.uniform(-2.0, 3.0, (rng.integers(2, 9), 2)), axis=0) + 1.0
+             for _ in range(12)]
+    grown = {}
+    for pairs in (0, model_module.BOX_PAIRS):     # 0: the tree always
+        monkeypatch.setattr(model_module, 'BOX_PAIRS', pairs)
+        clear_caches()
+        lazy = build_obstacle_model(scene, PlannerConfig())
+        plan_starts(lazy)
+        grown[pairs] = [lazy.near(p, r).owner.copy() for p, r in zip(paths, (0.0, 0.4) * 6)]
+        assert lazy.num_decomposed < lazy.num_units
+    for a, b in zip(*grown.values()):
+        np.testing.assert_array_equal(a, b)

@@ -37,6 +37,9 @@ LAZY_UNITS = 8
 # those decomposed before (no re-assembly), so a later plan takes only what its path needs
 # (the first one on a map had decomposed all the rest: 20-30 ms on a Nav2 100by100 map).
 PLAN_GROWTHS = 8
+# Up to this many (segment, unit) pairs, the units near a path are found by comparing
+# boxes in numpy (making a shapely box per segment for the tree costs more there).
+BOX_PAIRS = 20000
 # The first later plan that needs new units decomposes all the rest at once when it has at
 # most this many vertices (about 10 ms, once per map: the depot's or the warehouse's rest),
 # so no plan after it grows; a larger rest (a Nav2 100by100 map's, 20-30 ms) is left to
@@ -246,6 +249,7 @@ class LazyObstacleModel:
         self._keys = [keys[k] + (('tile', int(t)),) if big else keys[k]
                       for k, t, big in zip(owner.tolist(), tile.tolist(), tiled.tolist())]
         bounds = shapely.bounds(parts)
+        self._bounds = bounds
         self._vertices = shapely.get_num_coordinates(parts)
         self._scale = float(np.abs(bounds).max()) if len(parts) else 0.0
         self._tree = None
@@ -296,6 +300,21 @@ class LazyObstacleModel:
         if self._done.all():
             self._full = self._model
 
+    def _undone_near(self, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+        """Return the units not decomposed yet whose boxes meet a box ``lo[i]``-``hi[i]``."""
+        undone = np.flatnonzero(~self._done)
+        if len(undone) * len(lo) <= BOX_PAIRS:
+            # What the tree's query answers (closed boxes meet), without making the boxes.
+            b = self._bounds[undone]
+            meet = ((b[None, :, 0] <= hi[:, None, 0]) & (b[None, :, 2] >= lo[:, None, 0])
+                    & (b[None, :, 1] <= hi[:, None, 1]) & (b[None, :, 3] >= lo[:, None, 1]))
+            return undone[meet.any(axis=0)]
+        if self._tree is None:
+            self._tree = shapely.STRtree(self._parts)
+        units = np.unique(self._tree.query(shapely.box(lo[:, 0], lo[:, 1], hi[:, 0],
+                                                       hi[:, 1]))[1])
+        return units[~self._done[units]]
+
     def near(self, path, reach: float) -> ObstacleModel:
         """
         Return a model holding at least every piece within ``reach`` of a segment of ``path``.
@@ -314,14 +333,10 @@ class LazyObstacleModel:
                     or not np.all(np.isfinite(path)):
                 self._decompose(np.flatnonzero(~self._done))
                 return self._full
-            if self._tree is None:
-                self._tree = shapely.STRtree(self._parts)
             a, b = (path[:-1], path[1:]) if len(path) > 1 else (path, path)
             lo = np.minimum(a, b) - reach
             hi = np.maximum(a, b) + reach
-            units = np.unique(self._tree.query(shapely.box(lo[:, 0], lo[:, 1], hi[:, 0],
-                                                           hi[:, 1]))[1])
-            new = units[~self._done[units]]
+            new = self._undone_near(lo, hi)
             rest = False
             if new.size and self._plans > 1 and not self._grown_later:
                 self._grown_later = True
