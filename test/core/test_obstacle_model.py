@@ -299,3 +299,23 @@ def test_the_units_near_a_path_are_the_same_from_boxes_and_from_the_tree(monkeyp
         assert lazy.num_decomposed < lazy.num_units
     for a, b in zip(*grown.values()):
         np.testing.assert_array_equal(a, b)
+
+
+def test_a_unit_whose_box_alone_is_in_reach_is_not_decomposed():
+    clear_caches()
+    # Field obstacles plus a wide L whose box holds the path's middle, its arms far away.
+    ell = make_obstacle(500, [(4.0, 10.0), (20.0, 10.0), (20.0, 10.4), (4.4, 10.4),
+                              (4.4, 21.0), (4.0, 21.0)])
+    scene = field()
+    scene = scene.replace(obstacles=scene.obstacles + (ell,))
+    lazy = build_obstacle_model(scene, PlannerConfig())
+    path = np.array([[8.0, 14.0], [12.0, 17.0], [16.0, 18.0]])
+    part = lazy.near(path, 0.5)
+    assert 500 not in part.owner.tolist()
+    hp = segment_halfplanes(path, lazy, 0.1, 0.4)
+    # Nearer its arm, it is.
+    assert 500 in lazy.near(np.array([[4.8, 14.0], [5.2, 15.0]]), 0.5).owner.tolist()
+    whole = lazy.full()
+    ref = segment_halfplanes(path, whole, 0.1, 0.4)
+    assert pieces_by_owner(part, hp.piece) == pieces_by_owner(whole, ref.piece)
+    np.testing.assert_array_equal(hp.offset, ref.offset)

@@ -40,6 +40,9 @@ PLAN_GROWTHS = 8
 # Up to this many (segment, unit) pairs, the units near a path are found by comparing
 # boxes in numpy (making a shapely box per segment for the tree costs more there).
 BOX_PAIRS = 20000
+# A unit counts as out of reach beyond the reach plus this much (relative to the scene's
+# coordinates): GEOS's distance and the half-planes' own may differ by rounding.
+FAR_SLACK = 1e-9
 # The first later plan that needs new units decomposes all the rest at once when it has at
 # most this many vertices (about 10 ms, once per map: the depot's or the warehouse's rest),
 # so no plan after it grows; a larger rest (a Nav2 100by100 map's, 20-30 ms) is left to
@@ -320,7 +323,9 @@ class LazyObstacleModel:
         Return a model holding at least every piece within ``reach`` of a segment of ``path``.
 
         ``path`` is (M, 2); a piece is within reach when its box is (the test of
-        :func:`cfs_planner.core.separation.candidate_pairs`, for which this is a superset).
+        :func:`cfs_planner.core.separation.candidate_pairs`) and the piece itself is (the
+        test the half-planes keep a pair by): a unit farther than ``reach`` from the path
+        is not decomposed for it.
         """
         if self._full is not None:
             return self._full
@@ -337,6 +342,13 @@ class LazyObstacleModel:
             lo = np.minimum(a, b) - reach
             hi = np.maximum(a, b) + reach
             new = self._undone_near(lo, hi)
+            if new.size:
+                # A unit farther from the path than the reach holds no piece that can get
+                # a half-plane (a piece is no nearer than its unit): not decomposed yet.
+                line = shapely.linestrings(path) if len(path) > 1 else shapely.points(path[0])
+                far = shapely.distance(self._parts[new], line) > reach + FAR_SLACK * (
+                    1.0 + self._scale)
+                new = new[~far]
             rest = False
             if new.size and self._plans > 1 and not self._grown_later:
                 self._grown_later = True
