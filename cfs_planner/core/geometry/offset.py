@@ -18,6 +18,17 @@ MITRE_LIMIT = 2.0
 # Cap on the quadrant segments of the round inflation.
 MAX_QUAD_SEGS = 8
 
+# A polygon whose convex corners are at least this share gentle (a mitre corner inside the
+# round one) gets mitre corners where they are (see _mitre_gentle_corners), if none of its
+# corners has a mitre ratio above MAX_MITRE_RATIO (a spike that long is all cut off).
+GENTLE_SHARE = 0.5
+# ... and at least this many of them (fewer save too little for the intersection's cost).
+GENTLE_CORNERS = 16
+MAX_MITRE_RATIO = 10.0
+# The mitre offset is this much (relative) farther out, so its edges never fall short of
+# the distance by rounding.
+MITRE_SLACK = 1e-9
+
 
 def inflate(polygons, distance: float, max_excess: float):
     """
@@ -46,7 +57,63 @@ def inflate(polygons, distance: float, max_excess: float):
         if bad.any():
             out[bad] = _round_inflate(polys[bad], distance, mitre_excess)
         return out
-    return _round_inflate(polys, distance, max_excess)
+    out = _round_inflate(polys, distance, max_excess)
+    _mitre_gentle_corners(polys, out, distance, max_excess)
+    return out
+
+
+def _corner_ratios(polys):
+    """Return every convex corner's mitre ratio and the position of its polygon."""
+    parts, part_owner = shapely.get_parts(shapely.orient_polygons(polys), return_index=True)
+    ring_geoms, ring_owner = shapely.get_rings(parts, return_index=True)
+    c, p, n, rid, _ = ring_neighbours(ring_geoms)
+    e1, e2 = c - p, n - c
+    turn = np.arctan2(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0],
+                      e1[:, 0] * e2[:, 0] + e1[:, 1] * e2[:, 1])
+    convex = turn > 0       # interior on the left: a left turn is a convex corner
+    ratio = 1.0 / np.maximum(np.cos(0.5 * turn[convex]), 1e-300)
+    return ratio, part_owner[ring_owner[rid[convex]]]
+
+
+def _mitre_gentle_corners(polys, out, distance: float, max_excess: float) -> None:
+    """
+    Give the polygons whose corners are mostly gentle mitre corners there, in ``out``.
+
+    A round join puts two vertices at every corner, however gently it turns (a Nav2 map's
+    round obstacles: 43 corners of about 8 degrees each); a mitre corner within
+    ``max_excess`` of the true arc is one vertex. The mitre offset (no corner bevelled)
+    and the round one both contain the true offset, so their intersection does too, and
+    it stays within the round one's excess: mitre corners where they are close, the round
+    chords elsewhere. Polygons where that fails (or GEOS gives no valid polygon) keep
+    their round offset.
+    """
+    many = np.flatnonzero(shapely.get_num_coordinates(polys) > GENTLE_CORNERS)
+    if len(many) == 0:
+        return
+    ratio, owner = _corner_ratios(polys[many])
+    if len(ratio) == 0:
+        return
+    k = len(many)
+    corners = np.bincount(owner, minlength=k)
+    # Gentle: the mitre point lies inside the round join's chord (ratio**2 < grow / d), so
+    # the intersection has one vertex there instead of two.
+    gentle = np.bincount(owner, weights=ratio * ratio < _round_grow(distance, max_excess)[1]
+                         / distance, minlength=k)
+    worst = np.zeros(k)
+    np.maximum.at(worst, owner, ratio)
+    use = (gentle >= np.maximum(GENTLE_SHARE * corners, GENTLE_CORNERS)) \
+        & (worst <= MAX_MITRE_RATIO)
+    if not use.any():
+        return
+    idx = many[use]
+    worst = worst[use]
+    mitred = shapely.buffer(polys[idx], distance * (1.0 + MITRE_SLACK), join_style='mitre',
+                            mitre_limit=float(worst.max()) * 1.05)
+    both = shapely.intersection(mitred, out[idx])
+    ok = shapely.is_valid(both) & ~shapely.is_empty(both) & np.all(
+        np.isfinite(shapely.bounds(both)), axis=1) & np.isin(
+        shapely.get_type_id(both), (3, 6))
+    out[idx[ok]] = both[ok]
 
 
 def _has_sharp_corner(polys, limit: float) -> np.ndarray:
@@ -71,11 +138,16 @@ def _round_inflate(polys, distance, max_excess):
     # GEOS splits a corner of angle A into round(A / quantum) chords (quantum = pi / 2q),
     # none when A < quantum / 2, so a chord spans at most 1.5 quanta: growing by
     # distance / cos(0.75 quantum) puts every chord outside the true arc.
+    q, grow = _round_grow(distance, max_excess)
+    return shapely.buffer(polys, grow, quad_segs=q)
+
+
+def _round_grow(distance: float, max_excess: float):
+    """Return the quadrant segments and the distance of the round inflation."""
     ratio = 1.0 / (1.0 + max_excess / distance)
     q = int(math.ceil(3.0 * math.pi / (8.0 * math.acos(ratio))))
     q = max(1, min(q, MAX_QUAD_SEGS))
-    grow = distance / math.cos(3.0 * math.pi / (8.0 * q))
-    return shapely.buffer(polys, grow, quad_segs=q)
+    return q, distance / math.cos(3.0 * math.pi / (8.0 * q))
 
 
 def mitre_offset(xy: np.ndarray, rings: np.ndarray, distance: float):

@@ -1,0 +1,57 @@
+"""The search's inflation: it contains the true offset, within its excess, with few vertices."""
+from cfs_planner.core.geometry import offset
+from cfs_planner.core.geometry.offset import inflate
+from hypothesis import given, settings, strategies as st
+import numpy as np
+import shapely
+
+
+def blob(n, wobble, seed, sharp=0):
+    """Return a round polygon of ``n`` corners (radius 2 +- ``wobble``), ``sharp`` spikes."""
+    rng = np.random.default_rng(seed)
+    t = np.sort(rng.uniform(0.0, 2.0 * np.pi, n))
+    r = 2.0 + rng.uniform(-wobble, wobble, n)
+    for k in range(sharp):
+        r[k * (n // max(sharp, 1))] = 3.0
+    return shapely.make_valid(shapely.Polygon(np.c_[r * np.cos(t), r * np.sin(t)]))
+
+
+def check(poly, distance, excess):
+    grown = inflate([poly], distance, excess)[0]
+    assert grown.is_valid and grown.geom_type in ('Polygon', 'MultiPolygon')
+    rings = shapely.get_rings(shapely.get_parts(grown))
+    edges = shapely.linestrings(np.vstack([
+        np.stack([c[:-1], c[1:]], axis=1)
+        for c in (shapely.get_coordinates(r) for r in rings)]))
+    # Every edge outside the true offset, and the true offset inside it ...
+    assert shapely.distance(edges, poly).min() >= distance * (1 - 1e-9)
+    assert grown.contains(poly)
+    # ... and no farther out than the excess allows.
+    assert shapely.buffer(poly, distance + excess + 1e-9, quad_segs=64).covers(grown)
+    return grown
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(8, 60), st.sampled_from([0.0, 0.02, 0.3]), st.integers(0, 10 ** 6),
+       st.integers(0, 3), st.sampled_from([0.05, 0.2, 0.25]), st.sampled_from([0.003, 0.01]))
+def test_inflation_holds_the_true_offset_within_the_excess(n, wobble, seed, sharp, distance,
+                                                           excess):
+    poly = blob(n, wobble, seed, sharp)
+    if poly.geom_type != 'Polygon' or poly.area < 1e-3:
+        return
+    check(poly, distance, excess)
+
+
+def test_a_round_obstacle_gets_one_vertex_per_gentle_corner(monkeypatch):
+    poly = blob(43, 0.0, 1)     # corners of about 8 degrees, as on a Nav2 map's obstacles
+    distance, excess = 0.203, 0.01
+    grown = check(poly, distance, excess)
+    assert shapely.get_num_coordinates(grown) <= 45
+    # The round joins alone put two vertices at each corner.
+    monkeypatch.setattr(offset, 'GENTLE_SHARE', 2.0)
+    rounded = check(poly, distance, excess)
+    assert shapely.get_num_coordinates(rounded) >= 2 * 43
+    # Sharp corners among them keep their round chords, and the rest still holds.
+    monkeypatch.undo()
+    spiky = blob(43, 0.0, 1, sharp=3)
+    assert shapely.get_num_coordinates(check(spiky, distance, excess)) < 2 * 43
