@@ -4,10 +4,10 @@ from cfs_planner.core.config import PlannerConfig
 from cfs_planner.core.feasible_set import point_halfplanes, segment_halfplanes
 from cfs_planner.core.geometry.decomposition import convex_decomposition
 from cfs_planner.core.geometry.polygon import signed_area
-from cfs_planner.core.obstacles import model as model_module
+from cfs_planner.core.obstacles import lazy as model_module
+from cfs_planner.core.obstacles.lazy import LazyObstacleModel, PLAN_GROWTHS
 from cfs_planner.core.obstacles.model import (build_obstacle_model, empty_model,
-                                              LazyObstacleModel, pieces_as_polygons,
-                                              PLAN_GROWTHS, plan_starts)
+                                              pieces_as_polygons, plan_starts)
 from cfs_planner.core.planner import plan
 from cfs_planner.core.result import Status
 from cfs_planner.core.scene import Bounds, make_obstacle, Scene
