@@ -57,8 +57,10 @@ def inflate(polygons, distance: float, max_excess: float):
         if bad.any():
             out[bad] = _round_inflate(polys[bad], distance, mitre_excess)
         return out
-    out = _round_inflate(polys, distance, max_excess)
-    _mitre_gentle_corners(polys, out, distance, max_excess)
+    out = np.empty(len(polys), dtype=object)
+    rest = ~_mitre_gentle_corners(polys, out, distance, max_excess)
+    if rest.any():
+        out[rest] = _round_inflate(polys[rest], distance, max_excess)
     return out
 
 
@@ -75,24 +77,26 @@ def _corner_ratios(polys):
     return ratio, part_owner[ring_owner[rid[convex]]]
 
 
-def _mitre_gentle_corners(polys, out, distance: float, max_excess: float) -> None:
+def _mitre_gentle_corners(polys, out, distance: float, max_excess: float) -> np.ndarray:
     """
-    Give the polygons whose corners are mostly gentle mitre corners there, in ``out``.
+    Put in ``out`` the offsets of the polygons whose corners are mostly gentle; tell which.
 
     A round join puts two vertices at every corner, however gently it turns (a Nav2 map's
     round obstacles: 43 corners of about 8 degrees each); a mitre corner within
-    ``max_excess`` of the true arc is one vertex. The mitre offset (no corner bevelled)
-    and the round one both contain the true offset, so their intersection does too, and
-    it stays within the round one's excess: mitre corners where they are close, the round
-    chords elsewhere. Polygons where that fails (or GEOS gives no valid polygon) keep
-    their round offset.
+    ``max_excess`` of the true arc is one vertex. A polygon all of whose corners are such
+    gets its mitre offset (no corner bevelled); one with sharper corners too gets the
+    intersection of its mitre and round offsets, which both contain the true offset, so
+    it does too, within the round one's excess: mitre corners where they are close, the
+    round chords elsewhere. The others (and any GEOS gives no finite polygon for) are
+    left to the round offset.
     """
+    done = np.zeros(len(polys), dtype=bool)
     many = np.flatnonzero(shapely.get_num_coordinates(polys) > GENTLE_CORNERS)
     if len(many) == 0:
-        return
+        return done
     ratio, owner = _corner_ratios(polys[many])
     if len(ratio) == 0:
-        return
+        return done
     k = len(many)
     corners = np.bincount(owner, minlength=k)
     # Gentle: the mitre point lies inside the round join's chord (ratio**2 < grow / d), so
@@ -104,16 +108,24 @@ def _mitre_gentle_corners(polys, out, distance: float, max_excess: float) -> Non
     use = (gentle >= np.maximum(GENTLE_SHARE * corners, GENTLE_CORNERS)) \
         & (worst <= MAX_MITRE_RATIO)
     if not use.any():
-        return
-    idx = many[use]
-    worst = worst[use]
-    mitred = shapely.buffer(polys[idx], distance * (1.0 + MITRE_SLACK), join_style='mitre',
-                            mitre_limit=float(worst.max()) * 1.05)
-    both = shapely.intersection(mitred, out[idx])
-    ok = shapely.is_valid(both) & ~shapely.is_empty(both) & np.all(
-        np.isfinite(shapely.bounds(both)), axis=1) & np.isin(
-        shapely.get_type_id(both), (3, 6))
-    out[idx[ok]] = both[ok]
+        return done
+    # Where every corner's mitre is within the excess, the mitre offset is the answer (one
+    # vertex a corner); elsewhere its intersection with the round one.
+    pure = distance * (worst[use] - 1.0) <= max_excess
+    for group, cut in ((many[use][pure], False), (many[use][~pure], True)):
+        if len(group) == 0:
+            continue
+        limit = float(worst[np.isin(many, group)].max()) * 1.05
+        grown = shapely.buffer(polys[group], distance * (1.0 + MITRE_SLACK), join_style='mitre',
+                               mitre_limit=limit)
+        if cut:
+            grown = shapely.intersection(grown, _round_inflate(polys[group], distance,
+                                                                max_excess))
+        ok = ~shapely.is_empty(grown) & np.all(np.isfinite(shapely.bounds(grown)), axis=1) \
+            & np.isin(shapely.get_type_id(grown), (3, 6))
+        out[group[ok]] = grown[ok]
+        done[group[ok]] = True
+    return done
 
 
 def _has_sharp_corner(polys, limit: float) -> np.ndarray:
