@@ -119,8 +119,8 @@ def _mitre_gentle_corners(polys, out, distance: float, max_excess: float) -> np.
         grown = shapely.buffer(polys[group], distance * (1.0 + MITRE_SLACK), join_style='mitre',
                                mitre_limit=limit)
         if cut:
-            grown = shapely.intersection(grown, _round_inflate(polys[group], distance,
-                                                                max_excess))
+            grown = shapely.intersection(
+                grown, _round_inflate(polys[group], distance, max_excess))
         ok = ~shapely.is_empty(grown) & np.all(np.isfinite(shapely.bounds(grown)), axis=1) \
             & np.isin(shapely.get_type_id(grown), (3, 6))
         out[group[ok]] = grown[ok]
