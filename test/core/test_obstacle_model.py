@@ -4,8 +4,9 @@ from cfs_planner.core.config import PlannerConfig
 from cfs_planner.core.feasible_set import point_halfplanes, segment_halfplanes
 from cfs_planner.core.geometry.decomposition import convex_decomposition
 from cfs_planner.core.geometry.polygon import signed_area
+from cfs_planner.core.obstacles import lazy as model_module
+from cfs_planner.core.obstacles.lazy import LazyObstacleModel, PLAN_GROWTHS
 from cfs_planner.core.obstacles.model import (build_obstacle_model, empty_model,
-                                              FIRST_PLAN_GROWTHS, LazyObstacleModel,
                                               pieces_as_polygons, plan_starts)
 from cfs_planner.core.planner import plan
 from cfs_planner.core.result import Status
@@ -153,7 +154,8 @@ def _grow(lazy, k):
     return lazy.near(np.array([[x, y], [x + 4.0, y + 0.5]]), 0.5)
 
 
-def test_lazy_model_grows_in_its_first_plan_and_decomposes_everything_in_the_next():
+def test_lazy_model_grows_in_every_plan_by_what_it_needs(monkeypatch):
+    monkeypatch.setattr(model_module, 'REST_VERTICES', 0)    # a large map's rest
     clear_caches()
     lazy = build_obstacle_model(field(), PlannerConfig())
     plan_starts(lazy)
@@ -167,17 +169,48 @@ def test_lazy_model_grows_in_its_first_plan_and_decomposes_everything_in_the_nex
     plan_starts(lazy)     # a later plan: what is decomposed serves as it is ...
     _grow(lazy, 1)
     assert lazy.num_decomposed == done
-    # ... and its first need of new pieces takes them all.
-    assert lazy.near(np.array([[24.0, 15.0], [24.5, 15.0]]), 0.2) is lazy.full()
+    # ... and its need of new pieces adds those only.
+    far = np.array([[24.0, 15.0], [24.5, 15.0]])
+    part = lazy.near(far, 0.2)
+    assert done < lazy.num_decomposed < lazy.num_units
+    assert len(lazy.near(far, 0.2).owner) == len(part.owner)   # nothing new the second time
+
+
+def test_a_grown_model_equals_the_model_assembled_at_once(monkeypatch):
+    monkeypatch.setattr(model_module, 'REST_VERTICES', 0)
+    clear_caches()
+    scene = field()
+    lazy = build_obstacle_model(scene, PlannerConfig())
+    for k in (5, 0, 9, 2, 7, 1):      # growths out of unit order
+        plan_starts(lazy)
+        _grow(lazy, k)
+    grown = lazy.near(np.array([[0.5, 0.5], [0.6, 0.5]]), 0.1)
+    assert lazy.num_decomposed < lazy.num_units
+    # The whole model, decomposed and assembled in one go from cold caches.
+    clear_caches()
+    whole = build_obstacle_model(scene, PlannerConfig()).full()
+    # Its rows of the grown model's obstacles (none is tiled), in the same order, and
+    # padded as assemble pads them.
+    mine = np.isin(whole.owner, grown.owner)
+    assert 0 < grown.num_pieces == np.count_nonzero(mine)
+    width = grown.vertices.shape[1]
+    assert width == grown.counts.max()
+    for name in ('counts', 'radii', 'owner', 'bbox'):
+        np.testing.assert_array_equal(getattr(grown, name), getattr(whole, name)[mine])
+    np.testing.assert_array_equal(grown.vertices, whole.vertices[mine][:, :width])
+    assert grown.scale == whole.scale
+    # The rest added to it, it is the whole model.
+    for name in ('vertices', 'counts', 'owner', 'bbox'):
+        np.testing.assert_array_equal(getattr(lazy.full(), name), getattr(whole, name))
 
 
 def test_lazy_model_growth_in_one_plan_is_bounded():
     clear_caches()
     lazy = build_obstacle_model(field(), PlannerConfig())
-    for k in range(FIRST_PLAN_GROWTHS):
+    for k in range(PLAN_GROWTHS):
         _grow(lazy, k)
     assert lazy.num_decomposed < lazy.num_units
-    assert _grow(lazy, FIRST_PLAN_GROWTHS) is lazy.full()
+    assert _grow(lazy, PLAN_GROWTHS) is lazy.full()
 
 
 def test_large_obstacles_are_decomposed_by_tiles_that_cover_them():
@@ -212,11 +245,77 @@ def test_a_plan_across_a_lazily_decomposed_field_is_free():
     assert lazy.num_decomposed < lazy.num_units
 
 
-def test_the_planner_counts_its_plans_on_a_lazy_model():
+def test_the_planner_counts_its_plans_on_a_lazy_model(monkeypatch):
     clear_caches()
     scene = field()
     first = plan(scene.replace(start=(0.5, 0.5), goal=(7.1, 5.0)))
     lazy = build_obstacle_model(scene, PlannerConfig())
     assert first.ok and 0 < lazy.num_decomposed < lazy.num_units      # near its path
-    later = plan(scene.replace(start=(25.5, 21.5), goal=(17.0, 16.0)))   # elsewhere
+    # A later plan elsewhere: the field's rest is small, so it is decomposed at once.
+    later = plan(scene.replace(start=(25.5, 21.5), goal=(17.0, 16.0)))
     assert later.ok and lazy.num_decomposed == lazy.num_units
+    # On a larger rest, the later plan takes what it needs only.
+    monkeypatch.setattr(model_module, 'REST_VERTICES', 0)
+    clear_caches()
+    plan(scene.replace(start=(0.5, 0.5), goal=(7.1, 5.0)))
+    lazy = build_obstacle_model(scene, PlannerConfig())
+    done = lazy.num_decomposed
+    later = plan(scene.replace(start=(25.5, 21.5), goal=(17.0, 16.0)))
+    assert later.ok and done < lazy.num_decomposed < lazy.num_units
+    assert_path_free(scene, later.path)
+
+
+def test_only_the_first_later_growth_may_take_the_rest_at_once(monkeypatch):
+    clear_caches()
+    lazy = build_obstacle_model(field(), PlannerConfig())
+    plan_starts(lazy)
+    _grow(lazy, 0)
+    # A threshold below the rest: the first later growth leaves it lazy ...
+    monkeypatch.setattr(model_module, 'REST_VERTICES', 0)
+    plan_starts(lazy)
+    _grow(lazy, 1)
+    done = lazy.num_decomposed
+    assert done < lazy.num_units
+    # ... and no later one takes it whole, however small the rest has become (one plan
+    # would pay for all of it).
+    monkeypatch.setattr(model_module, 'REST_VERTICES', 10 ** 9)
+    plan_starts(lazy)
+    _grow(lazy, 2)
+    assert done < lazy.num_decomposed < lazy.num_units
+
+
+def test_the_units_near_a_path_are_the_same_from_boxes_and_from_the_tree(monkeypatch):
+    scene = field()
+    rng = np.random.default_rng(7)
+    paths = [np.cumsum(rng.uniform(-2.0, 3.0, (rng.integers(2, 9), 2)), axis=0) + 1.0
+             for _ in range(12)]
+    grown = {}
+    for pairs in (0, model_module.BOX_PAIRS):     # 0: the tree always
+        monkeypatch.setattr(model_module, 'BOX_PAIRS', pairs)
+        clear_caches()
+        lazy = build_obstacle_model(scene, PlannerConfig())
+        plan_starts(lazy)
+        grown[pairs] = [lazy.near(p, r).owner.copy() for p, r in zip(paths, (0.0, 0.4) * 6)]
+        assert lazy.num_decomposed < lazy.num_units
+    for a, b in zip(*grown.values()):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_a_unit_whose_box_alone_is_in_reach_is_not_decomposed():
+    clear_caches()
+    # Field obstacles plus a wide L whose box holds the path's middle, its arms far away.
+    ell = make_obstacle(500, [(4.0, 10.0), (20.0, 10.0), (20.0, 10.4), (4.4, 10.4),
+                              (4.4, 21.0), (4.0, 21.0)])
+    scene = field()
+    scene = scene.replace(obstacles=scene.obstacles + (ell,))
+    lazy = build_obstacle_model(scene, PlannerConfig())
+    path = np.array([[8.0, 14.0], [12.0, 17.0], [16.0, 18.0]])
+    part = lazy.near(path, 0.5)
+    assert 500 not in part.owner.tolist()
+    hp = segment_halfplanes(path, lazy, 0.1, 0.4)
+    # Nearer its arm, it is.
+    assert 500 in lazy.near(np.array([[4.8, 14.0], [5.2, 15.0]]), 0.5).owner.tolist()
+    whole = lazy.full()
+    ref = segment_halfplanes(path, whole, 0.1, 0.4)
+    assert pieces_by_owner(part, hp.piece) == pieces_by_owner(whole, ref.piece)
+    np.testing.assert_array_equal(hp.offset, ref.offset)
