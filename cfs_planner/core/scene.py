@@ -106,6 +106,54 @@ def _area_noise(poly: Polygon) -> float:
     return 1e-12 * max(max_x - min_x, max_y - min_y, 1e-300) ** 2
 
 
+def _distinct(pts: list) -> list:
+    """Return the points without repeated consecutive ones and without the closing point."""
+    distinct = []
+    for p in pts:
+        if not distinct or p != distinct[-1]:
+            distinct.append(p)
+    if len(distinct) > 1 and distinct[0] == distinct[-1]:
+        distinct.pop()
+    return distinct
+
+
+def try_make_obstacles(items) -> list:
+    """
+    Return :func:`make_obstacle` of many ``(id, points)`` at once, or None for some.
+
+    ``points`` are lists of ``(float, float)``. Each result is the Obstacle that
+    :func:`make_obstacle` returns for the item (without ``repair``), or None where it would
+    raise or repair: the caller asks it then, for its message. One vectorised validity and
+    area test of all the polygons instead of several GEOS calls per obstacle (half of a
+    small scene file's reading).
+    """
+    out = [None] * len(items)
+    keep, rings = [], []
+    for k, (oid, points) in enumerate(items):
+        if type(oid) is not int:
+            continue
+        distinct = _distinct(points)
+        if len(distinct) >= 3 and len(set(distinct)) >= 3:
+            keep.append(k)
+            rings.append(distinct)
+    if not keep:
+        return out
+    sizes = [len(r) for r in rings]
+    xy = np.array([p for r in rings for p in r], dtype=float).reshape(-1, 2)
+    if not (np.all(np.isfinite(xy)) and np.all(np.abs(xy) <= MAX_COORDINATE)):
+        return out
+    polys = shapely.polygons(shapely.linearrings(xy, indices=np.repeat(np.arange(len(rings)),
+                                                                       sizes)))
+    lo, hi = shapely.bounds(polys).reshape(-1, 2, 2).transpose(1, 0, 2)
+    noise = 1e-12 * np.maximum(np.max(hi - lo, axis=1), 1e-300) ** 2   # as _area_noise
+    area = shapely.area(polys)
+    ok = (shapely.area(shapely.convex_hull(polys)) > noise) & shapely.is_valid(polys) \
+        & (area > noise) & np.isfinite(area)
+    for k, poly in zip(np.asarray(keep)[ok].tolist(), shapely.normalize(polys[ok])):
+        out[k] = Obstacle(items[k][0], poly, False)
+    return out
+
+
 def make_obstacle(obstacle_id, points: Iterable, repair: bool = False) -> Obstacle:
     """
     Validate raw vertices (either orientation, closed or open ring) into an Obstacle.
@@ -124,12 +172,7 @@ def make_obstacle(obstacle_id, points: Iterable, repair: bool = False) -> Obstac
     except TypeError:
         raise SceneError(f'{name}: points must be a list of [x, y] pairs') from None
     pts = [_finite_point(p, f'{name} vertex {i}') for i, p in enumerate(raw)]
-    distinct = []
-    for p in pts:  # drop repeated consecutive points and the closing point
-        if not distinct or p != distinct[-1]:
-            distinct.append(p)
-    if len(distinct) > 1 and distinct[0] == distinct[-1]:
-        distinct.pop()
+    distinct = _distinct(pts)
     if len(set(distinct)) < 3:
         raise SceneError(f'{name}: needs at least 3 distinct vertices, got {len(set(distinct))}')
     poly = Polygon(distinct)

@@ -38,13 +38,15 @@ import re
 from typing import Any, Mapping, Optional, Tuple
 
 from cfs_planner.core.maps.layer import MapCache, MapLayer
-from cfs_planner.core.scene import Bounds, make_obstacle, Obstacle, Point, Scene, SceneError
+from cfs_planner.core.scene import Bounds, make_obstacle, Obstacle, Point, Scene, SceneError, \
+    try_make_obstacles
 from cfs_planner.core.yaml_file import load_yaml_text, one_line, read_yaml
 
 TOP_KEYS = ('frame_id', 'map', 'allow_unknown', 'bounds', 'start', 'goal', 'robot_radius',
             'name', 'obstacles')
 BOUNDS_KEYS = ('min', 'max')
 OBSTACLE_KEYS = ('id', 'points')
+_PLAIN = (int, float)   # number types read without further checks (bool is not one)
 
 
 @dataclass(frozen=True)
@@ -161,7 +163,8 @@ class _Reader:
         except SceneError as err:  # huge coordinates
             raise self.error('bounds', str(err).replace('bounds ', '', 1)) from None
 
-    def obstacle(self, value, index: int, repair: bool) -> Obstacle:
+    def obstacle_input(self, value, index: int):
+        """Return ``(id, points)`` of an obstacle entry, its fields checked."""
         where = f'obstacles[{index}]'
         data = self.mapping(value, where, OBSTACLE_KEYS)
         oid = data.get('id', index + 1)
@@ -178,7 +181,21 @@ class _Reader:
         if not isinstance(raw, list):
             raise self.error(f'{where}.points', f'expected a list of [x, y], got '
                                                 f'{_type_name(raw)} {_short(raw)}')
-        points = [self.point(p, f'{where}.points[{k}]') for k, p in enumerate(raw)]
+        points = []
+        for k, p in enumerate(raw):
+            # Two plain numbers as the common case, without the field names made for errors.
+            if type(p) is list and len(p) == 2 and type(p[0]) in _PLAIN \
+                    and type(p[1]) in _PLAIN:
+                x, y = float(p[0]), float(p[1])
+                if math.isfinite(x) and math.isfinite(y):
+                    points.append((x, y))
+                    continue
+            points.append(self.point(p, f'{where}.points[{k}]'))
+        return oid, points
+
+    def polygon(self, oid, points, index: int, repair: bool) -> Obstacle:
+        """Return the Obstacle of checked fields (:func:`make_obstacle`, errors named)."""
+        where = f'obstacles[{index}]'
         try:
             return make_obstacle(oid, points, repair=repair)
         except SceneError as err:
@@ -251,15 +268,28 @@ class _Reader:
         if not isinstance(raw, list):
             raise self.error('obstacles', f'expected a list of {{id, points}}, got '
                                           f'{_type_name(raw)} {_short(raw)}')
+        # Every entry's fields first (stopping at the first bad one), then their polygons
+        # tested at once; errors still come in the order of the entries.
+        entries, problem = [], None
+        for index, item in enumerate(raw):
+            try:
+                entries.append(self.obstacle_input(item, index))
+            except SceneError as err:
+                problem = err
+                break
+        quick = try_make_obstacles(entries) if not repair else [None] * len(entries)
         obstacles = []
         first_index = {}
-        for index, item in enumerate(raw):
-            ob = self.obstacle(item, index, repair)
+        for index, (entry, ob) in enumerate(zip(entries, quick)):
+            if ob is None:
+                ob = self.polygon(*entry, index, repair)
             if ob.id in first_index:
                 raise self.error(f'obstacles[{index}].id',
                                  f'id {ob.id} is already used by obstacles[{first_index[ob.id]}]')
             first_index[ob.id] = index
             obstacles.append(ob)
+        if problem is not None:
+            raise problem
         map_obstacles = ()
         if layer is not None:
             first = max([ob.id for ob in obstacles if ob.id >= 0], default=0) + 1

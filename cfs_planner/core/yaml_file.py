@@ -42,6 +42,24 @@ class SafeLoader(_BASE):
                 seen[key] = True
         return super().construct_mapping(node, deep=deep)
 
+    def resolve(self, kind, value, implicit):
+        """Return the tag of a node; a scalar's, a function of its text, once per text."""
+        # PyYAML runs a list of regular expressions per scalar (a scene file is mostly
+        # numbers, the same few again and again); with no path resolvers a scalar's tag
+        # depends on its text and implicit flags alone.
+        if kind is not yaml.ScalarNode or self.yaml_path_resolvers or len(value) > 32:
+            return super().resolve(kind, value, implicit)
+        key = (value, implicit)
+        tag = _SCALAR_TAGS.get(key)
+        if tag is None:
+            if len(_SCALAR_TAGS) >= 4096:
+                _SCALAR_TAGS.clear()
+            tag = _SCALAR_TAGS[key] = super().resolve(kind, value, implicit)
+        return tag
+
+
+_SCALAR_TAGS = {}   # (text, implicit) -> tag, for SafeLoader.resolve
+
 
 # YAML 1.1 (PyYAML) reads 1e3 or 1E-3 as strings; accept them as the numbers users mean.
 SafeLoader.add_implicit_resolver(

@@ -1,7 +1,8 @@
 """Scene and obstacle validation: every bad input is refused with a message that says why."""
 import math
 
-from cfs_planner.core.scene import Bounds, make_obstacle, Scene, SceneError
+from cfs_planner.core.scene import Bounds, make_obstacle, Scene, SceneError, try_make_obstacles
+import numpy as np
 import pytest
 import shapely
 
@@ -192,3 +193,31 @@ def test_a_repaired_ring_whose_parts_are_slivers_has_zero_area():
 def test_an_obstacle_id_that_is_not_an_integer_is_refused(oid):
     with pytest.raises(SceneError, match='^obstacle id must be an integer, got '):
         make_obstacle(oid, SQUARE)
+
+
+def test_obstacles_made_at_once_are_those_made_one_by_one():
+    # Random rings, many of them self-crossing, some with repeated or collinear points:
+    # each is the same Obstacle as make_obstacle's, or None where make_obstacle refuses it.
+    rng = np.random.default_rng(3)
+    items = []
+    for k in range(300):
+        ring = np.round(rng.uniform(0, 4, (int(rng.integers(3, 8)), 2)), 1).tolist()
+        if k % 5 == 0:
+            ring = ring + ring[:1]                      # closed
+        if k % 7 == 0:
+            ring.insert(1, list(ring[1]))               # a repeated point
+        if k % 11 == 0:
+            ring = [[0, 0], [1, 1], [2, 2], [3, 3]]     # collinear
+        items.append((k, [tuple(float(v) for v in p) for p in ring]))
+    made = try_make_obstacles(items)
+    refused = 0
+    for (oid, points), quick in zip(items, made):
+        try:
+            one = make_obstacle(oid, points)
+        except SceneError:
+            assert quick is None
+            refused += 1
+            continue
+        assert quick is not None and quick == one
+        assert quick.polygon.wkb == one.polygon.wkb
+    assert 30 < refused < 270

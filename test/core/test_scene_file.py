@@ -400,3 +400,23 @@ def test_shipped_map_scenes_load_with_start_and_goal_clear_of_the_exact_cells(pa
         dx = np.maximum(np.maximum(ox + cols * res - x, x - (ox + (cols + 1) * res)), 0)
         dy = np.maximum(np.maximum(oy + rows * res - y, y - (oy + (rows + 1) * res)), 0)
         assert np.hypot(dx, dy).min() > scene.robot_radius, (x, y)
+
+
+@pytest.mark.parametrize('changes, field', [
+    ((_set(['obstacles', 1, 'points'], [[5, 1], [6, 2], [5, 2], [6, 1]]),
+      _set(['obstacles', 2, 'id'], 'two')), r'obstacles\[1\]\.points \(id 2\)'),
+    ((_set(['obstacles', 2, 'id'], 1), _set(['obstacles', 3, 'points'], [[5, 1], [6, 2]])),
+     r'obstacles\[2\]\.id'),
+    ((_set(['obstacles', 1, 'points', 0], 'x'), _set(['obstacles', 0, 'points'],
+                                                     [[5, 1], [6, 2], [7, 3]])),
+     r'obstacles\[0\]\.points \(id 1\)'),
+])
+def test_the_first_bad_obstacle_in_the_file_is_named(tmp_path, changes, field):
+    # The polygons are tested all at once, but the message names the first entry in error.
+    data = seed_dict()
+    for change in changes:
+        change(data)
+    path = tmp_path / 'bad.yaml'
+    path.write_text(yaml.safe_dump(data))
+    with pytest.raises(SceneError, match=f'^{re.escape(str(path))}: {field}: '):
+        load_scene(path)

@@ -67,3 +67,21 @@ def test_errors_are_kept(text, problem):
 def test_empty_document_is_none():
     assert yaml_file.load_yaml_text('# only a comment\n') is None
     assert yaml_file.load_yaml_text('') is None
+
+
+SCALARS = ['1', '1.5', '1e3', '-2E-3', '0x10', '012', 'yes', 'Off', 'null', '~', '', 'x',
+           '2001-12-14', '.inf', '-.nan', '<<', '=', '190:20:30', '1_000', '+12', 'a' * 40]
+
+
+@pytest.mark.parametrize('implicit', [(True, False), (False, True), (False, False)])
+def test_scalar_tags_are_pyyamls_from_the_first_text_to_the_repeat(implicit):
+    # The tags are remembered per text: asked twice, each is what PyYAML's resolver gives.
+    loader = yaml_file.SafeLoader('')
+    try:
+        for _ in range(2):
+            for text in SCALARS:
+                expected = yaml.resolver.BaseResolver.resolve(
+                    loader, yaml.ScalarNode, text, implicit)
+                assert loader.resolve(yaml.ScalarNode, text, implicit) == expected, text
+    finally:
+        loader.dispose()
