@@ -211,3 +211,25 @@ def test_a_roadmap_built_from_another_does_not_keep_it_alive():
     assert gone() is None
     assert np.array_equal(added.tangent_candidates(0),             # still usable alone
                           np.flatnonzero(added.directions.matrix()[0]))
+
+
+@pytest.mark.parametrize('seed', range(8))
+@pytest.mark.parametrize('radius', [0.0, 0.25])
+def test_a_few_obstacles_free_space_by_one_overlay_is_the_one_made_hole_by_hole(
+        seed, radius, monkeypatch):
+    # Up to DIRECT_OBSTACLES obstacles (some overlapping, some across the bounds): the free
+    # space cut by one overlay and grown by one buffer is the region box_minus_union_tol
+    # makes, with the same graph nodes.
+    rng = np.random.default_rng(30 + seed)
+    obstacles = boxes(rng, roadmap.DIRECT_OBSTACLES - 1 - seed % 3) + (
+        make_obstacle(99, [(-1, 4), (3, 4), (3, 5), (-1, 5)]),)
+    scene = Scene(Bounds(0, 0, 20, 10), (0.5, 0.5), (19.5, 9.5), obstacles,
+                  robot_radius=radius)
+    inflation = radius + search_margin(CFG)
+    direct = roadmap.Roadmap(scene, inflation, search_margin(CFG))
+    monkeypatch.setattr(roadmap, 'DIRECT_OBSTACLES', 0)
+    by_holes = roadmap.Roadmap(scene, inflation, search_margin(CFG))
+    assert direct.free.equals(by_holes.free) and direct.free_tol.equals(by_holes.free_tol)
+    assert shapely.normalize(direct.free).wkb == shapely.normalize(by_holes.free).wkb
+    assert sorted(map(tuple, direct.nodes.tolist())) == sorted(map(tuple, by_holes.nodes.tolist()))
+    assert len(direct.nodes) > 8

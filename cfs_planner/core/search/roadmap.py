@@ -29,6 +29,10 @@ MAX_ADDED = 8
 # Batches of at least this many lines from one node first go through the sure blocked test
 # (:mod:`cfs_planner.core.search.occlusion`); smaller ones go to GEOS directly.
 OCCLUSION_LINES = 32
+# Free spaces of at most this many obstacles are made by one overlay and one buffer (their
+# definition): below this box_minus_union_tol's bookkeeping (isolated obstacles made holes
+# one by one, for fields of many) costs more than it saves.
+DIRECT_OBSTACLES = 6
 
 
 class Roadmap:
@@ -59,7 +63,12 @@ class Roadmap:
             box = shapely.box(lo_x, lo_y, hi_x, hi_y)
             box_tol = shapely.box(lo_x - eps, lo_y - eps, hi_x + eps, hi_y + eps)
             polys = [ob.polygon for ob in scene.obstacles]
-            if polys:
+            if 0 < len(polys) <= DIRECT_OBSTACLES:
+                # The definition itself: one overlay and one buffer.
+                self.free = box.difference(shapely.union_all(
+                    inflate(polys, inflation, max_excess)))
+                self.free_tol = self.free.buffer(eps, join_style='mitre')
+            elif polys:
                 # Free space grown by a float tolerance: visibility is tested against it,
                 # so segments between nodes (vertices of ``free``) never meet its boundary
                 # (robust, and in GEOS much faster than boundary contact).
