@@ -1,4 +1,4 @@
-"""The all-pairs table of a small roadmap: the same optimum as the A*, from its second search."""
+"""The all-pairs table of a small roadmap, and its whole-graph search: the A*'s optimum."""
 import os
 
 from cfs_planner.core.cache import clear_caches
@@ -212,3 +212,34 @@ def test_the_inherited_graph_equals_the_graph_tested_anew(seed):
     a = np.array([at[tuple(rm.nodes[u].tolist())] for u in i])
     b = np.array([at[tuple(rm.nodes[v].tolist())] for v in j])
     assert scratch.node_pairs_visible(a, b).all()
+
+
+@pytest.mark.parametrize('seed', range(6))
+@pytest.mark.parametrize('radius', [0.0, 0.3])
+def test_a_small_roadmaps_first_search_over_its_whole_graph_finds_the_a_stars_length(
+        seed, radius, monkeypatch):
+    # A roadmap of a few boxes is searched over its whole graph from its first search on
+    # (GraphSearch over every tangent pair): as long as the A*'s path, and free. Ends drawn
+    # anywhere free, many within the search margin of a box (exact legs, exit points).
+    rng = np.random.default_rng(90 + seed)
+    scene = Scene(Bounds(0, 0, 20, 10), (0.5, 0.5), (19.5, 9.5),
+                  tuple(_random_boxes(rng, 5, 16, 3)), radius)
+    monkeypatch.setattr(all_pairs, 'WHOLE_GRAPH_NODES', 10 ** 6)   # the rounded corners too
+    used = []
+    real = all_pairs.GraphSearch.search
+    monkeypatch.setattr(all_pairs.GraphSearch, 'search',
+                        lambda *a: used.append(1) or real(*a))
+    for start, goal in pairs_of(scene, rng, 8):
+        s = scene.replace(start=start, goal=goal)
+        clear_caches()
+        found = search(s)
+        assert search_roadmap(s).table is None
+        clear_caches()
+        by_a_star = a_star_only(s, monkeypatch)
+        assert (found is None) == (by_a_star is None)
+        if found is not None:
+            assert length(found) == pytest.approx(length(by_a_star), rel=1e-9, abs=1e-9)
+            np.testing.assert_allclose(found[0], start)
+            np.testing.assert_allclose(found[-1], goal)
+            assert_path_free(s, found)
+    assert used

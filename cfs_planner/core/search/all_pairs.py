@@ -28,6 +28,10 @@ MAX_NODES = 600
 # that a dropped box replaces after a plan or two.
 MIN_SEARCHES = 1
 NODES_PER_SEARCH = 50
+# Roadmaps of at most this many nodes are searched over their whole graph from their first
+# search on (every tangent pair tested in one batch, one Dijkstra: GraphSearch): on a few
+# dozen nodes that costs less than the A*'s batch of tests per expanded node.
+WHOLE_GRAPH_NODES = 40
 
 
 class NodeTable:
@@ -154,9 +158,9 @@ class GraphSearch:
     from the start's legs to the goal's, over the same graph as :class:`NodeTable`.
     """
 
-    def __init__(self, rm):
+    def __init__(self, rm, edges=None):
         self.rm = rm
-        i, j, length = inherited_edges(rm)
+        i, j, length = inherited_edges(rm) if edges is None else edges
         n = len(rm.nodes)
         # Both ways, as scipy's directed Dijkstra reads them (its undirected mode pays for
         # the symmetric copy on every call), in compressed rows made here (scipy's own
@@ -258,10 +262,13 @@ def table_for(rm):
         rm.searches += 1
         due = rm.searches > max(MIN_SEARCHES, len(rm.nodes) // NODES_PER_SEARCH)
     if not due:
-        if rm.inherited is None or rm.inherited.edges is None:
-            return None
         if rm.graph_search is None:
-            rm.graph_search = GraphSearch(rm)
+            if rm.inherited is not None and rm.inherited.edges is not None:
+                rm.graph_search = GraphSearch(rm)
+            elif len(rm.nodes) <= WHOLE_GRAPH_NODES:
+                rm.graph_search = GraphSearch(rm, visible_edges(rm))
+            else:
+                return None
         return rm.graph_search
     table = NodeTable(rm)
     rm.table = table
