@@ -5,6 +5,7 @@ from cfs_planner.core.config import PlannerConfig
 from cfs_planner.core.geometry import region
 from cfs_planner.core.scene import Bounds, make_obstacle, Scene
 from cfs_planner.core.search import roadmap
+from cfs_planner.core.search.endpoints import direct_clear, DirectLines, ends
 from cfs_planner.core.search.margins import search_margin
 import numpy as np
 import pytest
@@ -233,3 +234,34 @@ def test_a_few_obstacles_free_space_by_one_overlay_is_the_one_made_hole_by_hole(
     assert shapely.normalize(direct.free).wkb == shapely.normalize(by_holes.free).wkb
     assert sorted(map(tuple, direct.nodes.tolist())) == sorted(map(tuple, by_holes.nodes.tolist()))
     assert len(direct.nodes) > 8
+
+
+@pytest.mark.parametrize('seed', range(6))
+@pytest.mark.parametrize('radius', [0.0, 0.25])
+def test_direct_lines_answer_as_each_line_tested_alone(seed, radius):
+    # Starts and goals anywhere free, many within the search margin of a box (exact lines,
+    # exit points): DirectLines tests them in batches, with the answers of direct_clear.
+    rng = np.random.default_rng(60 + seed)
+    scene = Scene(Bounds(0, 0, 20, 10), (0.5, 0.5), (19.5, 9.5), boxes(rng, 10),
+                  robot_radius=radius)
+    checker = CollisionChecker(scene)
+    rm = search_roadmap(scene)
+    margin = search_margin(CFG)
+    points = [(0.0, 0.0), (20.0, 10.0)]
+    for ob in scene.obstacles[:6]:
+        x0, y0, x1, y1 = ob.polygon.bounds
+        points.append((x0 - radius - margin / 3, 0.5 * (y0 + y1)))   # within the margin
+    points += [tuple(rng.uniform((0, 0), (20, 10))) for _ in range(12)]
+    points = [p for p in points if checker.point_is_free(p)]
+    kinds, clear = set(), 0
+    for a, b in zip(points[::2], points[1::2]):
+        sources = ends(rm, np.array(a), checker, margin, memo=False)
+        targets = ends(rm, np.array(b), checker, margin, memo=True)
+        lines = DirectLines(sources, targets, checker)
+        for s in range(len(sources)):
+            for t in range(len(targets)):
+                expected = direct_clear(sources[s], targets[t], checker)
+                assert lines.clear(s, t) == expected
+                clear += expected
+                kinds.add((len(sources), len(targets)))
+    assert clear and (2, 2) in kinds

@@ -13,7 +13,6 @@ them, the straight lines between the ends where clear; so the answer is the same
 """
 import math
 
-from cfs_planner.core.search.endpoints import direct_clear
 from cfs_planner.core.search.tangency import tangent_at
 import numpy as np
 import scipy.sparse as sp
@@ -53,12 +52,13 @@ class NodeTable:
             out.append(int(self.previous[a, out[-1]]))
         return out[::-1]
 
-    def search(self, sources, targets, checker):
+    def search(self, sources, targets, direct):
         """
         Return ``(path, cost)`` of the shortest way from any source to any target, or None.
 
         ``sources`` / ``targets`` are the :class:`~cfs_planner.core.search.endpoints.End`
-        options of the start and the goal, as A* gets them.
+        options of the start and the goal, as A* gets them, ``direct`` their
+        :class:`~cfs_planner.core.search.endpoints.DirectLines`.
         """
         rm = self.rm
         nodes = rm.nodes
@@ -75,9 +75,9 @@ class NodeTable:
                 if cost < best_cost:
                     best_cost, best = cost, (s, t, int(si[k // ti.size]), int(ti[k % ti.size]))
         # The straight lines between the ends, shortest first, where they beat the nodes.
-        direct = _direct(sources, targets, best_cost, checker)
-        if direct is not None:
-            return direct
+        found = _direct(sources, targets, best_cost, direct)
+        if found is not None:
+            return found
         if best is None:
             return None
         s, t, a, b = best
@@ -171,7 +171,7 @@ class GraphSearch:
         self.data = np.r_[length, length][order]
         self.indptr = np.r_[0, np.cumsum(np.bincount(rows, minlength=n))].astype(np.int32)
 
-    def search(self, sources, targets, checker):
+    def search(self, sources, targets, direct):
         """Return ``(path, cost)`` as :meth:`NodeTable.search` does, or None."""
         rm = self.rm
         nodes = rm.nodes
@@ -196,9 +196,9 @@ class GraphSearch:
                 while previous[way[-1]] != n:
                     way.append(int(previous[way[-1]]))
                 way.reverse()
-        direct = _direct(sources, targets, best_cost, checker)
-        if direct is not None:
-            return direct
+        found = _direct(sources, targets, best_cost, direct)
+        if found is not None:
+            return found
         if way is None:
             return None
         s, t = int(start_end[way[0]]), int(goal_end[way[-1]])
@@ -219,19 +219,20 @@ def _best_legs(rm, ends, n):
     return cost, which
 
 
-def _direct(sources, targets, best_cost, checker):
+def _direct(sources, targets, best_cost, direct):
     """
     Return the shortest clear straight line between two ends cheaper than ``best_cost``.
 
     The line between the first of each (the start and the goal themselves) is not tested:
-    the caller (:func:`~cfs_planner.core.search.astar.astar`) found it blocked.
+    the caller (:func:`~cfs_planner.core.search.astar.astar`) found it blocked. ``direct``
+    is the search's :class:`~cfs_planner.core.search.endpoints.DirectLines`.
     """
-    direct = sorted((src.cost + tgt.cost + float(np.hypot(*(src.point - tgt.point))), s, t)
-                    for s, src in enumerate(sources) for t, tgt in enumerate(targets))
-    for cost, s, t in direct:
+    lines = sorted((src.cost + tgt.cost + float(np.hypot(*(src.point - tgt.point))), s, t)
+                   for s, src in enumerate(sources) for t, tgt in enumerate(targets))
+    for cost, s, t in lines:
         if cost >= best_cost:
             break
-        if (s or t) and direct_clear(sources[s], targets[t], checker):
+        if (s or t) and direct.clear(s, t):
             chain = sources[s].chain + targets[t].chain[::-1]
             return np.asarray(chain, dtype=float), cost
     return None

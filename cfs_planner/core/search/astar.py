@@ -10,7 +10,7 @@ from typing import Optional
 
 from cfs_planner.core.collision import CollisionChecker
 from cfs_planner.core.search.all_pairs import table_for
-from cfs_planner.core.search.endpoints import direct_clear, ends
+from cfs_planner.core.search.endpoints import DirectLines, ends
 from cfs_planner.core.search.margins import MIN_SEARCH_MARGIN, search_margin, ZERO_WIDTH_FACTOR
 from cfs_planner.core.search.roadmap import Roadmap, roadmap_for
 from cfs_planner.core.search.tangency import PairTest, tangent_at
@@ -146,7 +146,8 @@ def astar(rm: Roadmap, start, goal, checker, margin):
     nodes = rm.nodes
     sources = ends(rm, start, checker, margin, memo=False)
     targets = ends(rm, goal, checker, margin, memo=True)
-    if direct_clear(sources[0], targets[0], checker):
+    direct = DirectLines(sources, targets, checker)
+    if direct.clear(0, 0):
         return np.vstack([start, goal])
     if sources[0].legs.inside and targets[0].legs.inside:
         # Both in the search free space (so no exit points): a path needs them in one part.
@@ -156,10 +157,10 @@ def astar(rm: Roadmap, start, goal, checker, margin):
     table = table_for(rm)
     if table is not None:
         # A small roadmap searched before: every node pair's shortest way is known.
-        found = table.search(sources, targets, checker)
+        found = table.search(sources, targets, direct)
         return None if found is None else found[0]
     if len(nodes) <= ELLIPSE_MIN_NODES:
-        found = _search(rm, sources, targets, goal, checker, None)
+        found = _search(rm, sources, targets, goal, direct, None)
         return None if found is None else found[0]
     direct = float(np.hypot(*(goal - start)))
     ellipse = np.hypot(nodes[:, 0] - start[0], nodes[:, 1] - start[1]) \
@@ -176,11 +177,11 @@ def astar(rm: Roadmap, start, goal, checker, margin):
             # Every node, in the order of reach: it cannot fail, and its tangent tests
             # reach no further than a round's that succeeds.
             index = np.argsort(ellipse, kind='stable')
-            found = _search(rm, sources, targets, goal, checker,
+            found = _search(rm, sources, targets, goal, direct,
                             View(rm, index, ellipse[index]))
             return None if found is None else found[0]
         if np.count_nonzero(inside) >= ELLIPSE_FULL * len(nodes):
-            found = _search(rm, sources, targets, goal, checker, None)
+            found = _search(rm, sources, targets, goal, direct, None)
             return None if found is None else found[0]
         index = np.flatnonzero(inside)
         if len(index) >= NARROW_NODES:
@@ -188,7 +189,7 @@ def astar(rm: Roadmap, start, goal, checker, margin):
             view = View(rm, index, ellipse[index])
         else:
             view = View(rm, index)
-        found = _search(rm, sources, targets, goal, checker, view)
+        found = _search(rm, sources, targets, goal, direct, view)
         if found is not None and found[1] <= ub:
             return found[0]
         slack *= ELLIPSE_GROWTH
@@ -197,7 +198,7 @@ def astar(rm: Roadmap, start, goal, checker, margin):
             slack = min(slack, found[1] - direct)
 
 
-def _search(rm: Roadmap, sources, targets, goal, checker, view: Optional[View]):
+def _search(rm: Roadmap, sources, targets, goal, direct, view: Optional[View]):
     """
     Run A* over the graph nodes (those of ``view`` only, when given), edges checked lazily.
 
@@ -211,7 +212,8 @@ def _search(rm: Roadmap, sources, targets, goal, checker, view: Optional[View]):
     :class:`Legs`). A start or goal
     inside the search margin of an obstacle is joined both directly (exact legs) and
     through its exit point (see :func:`exit_point`): the search has several sources and
-    targets and returns the shortest way through any of them. Returns ``(path, cost)``
+    targets and returns the shortest way through any of them (the straight lines between
+    them tested by ``direct``, their :class:`DirectLines`). Returns ``(path, cost)``
     or None.
     """
     nodes, rel_a, rel_b = rm.nodes, rm.rel_a, rm.rel_b
@@ -350,7 +352,7 @@ def _search(rm: Roadmap, sources, targets, goal, checker, view: Optional[View]):
             continue
         f, u, kind, gu, s, t = heapq.heappop(heap)
         if kind == _DIRECT:
-            if direct_clear(sources[s], targets[t], checker):
+            if direct.clear(s, t):
                 return chain_of(s, t, []), f
             continue
         if kind == _TO_GOAL:

@@ -188,6 +188,43 @@ def ends(rm, point, checker, margin, memo):
     return out
 
 
+class DirectLines:
+    """
+    The straight lines between the start's and the goal's ends, checked when first asked.
+
+    A line is tested as :func:`direct_clear` tests it; the first one asked takes with it
+    every line not yet known that is tested the same way (in the search free space, or
+    exactly with the same extra), in one vectorised call: a plan asks for most of them (the
+    lines between the ends and their exit points are shorter than any way round), and a call
+    per line cost more than the lines.
+    """
+
+    def __init__(self, sources, targets, checker):
+        self.sources, self.targets, self.checker = sources, targets, checker
+        self.known = {}
+
+    def _kind(self, s: int, t: int):
+        a, b = self.sources[s].legs, self.targets[t].legs
+        return None if a.inside and b.inside else min(a.extra, b.extra)
+
+    def clear(self, s: int, t: int) -> bool:
+        """Tell whether the line from source ``s`` to target ``t`` is clear."""
+        found = self.known.get((s, t))
+        if found is not None:
+            return found
+        kind = self._kind(s, t)
+        group = [(i, j) for i in range(len(self.sources)) for j in range(len(self.targets))
+                 if (i, j) not in self.known and self._kind(i, j) == kind]
+        a = np.array([self.sources[i].point for i, _ in group], dtype=float)
+        b = np.array([self.targets[j].point for _, j in group], dtype=float)
+        if kind is None:
+            ok = self.sources[s].legs.rm.segments_visible(a, b)
+        else:
+            ok = self.checker.segments_clear(a, b, kind)
+        self.known.update(zip(group, (bool(v) for v in ok)))
+        return self.known[(s, t)]
+
+
 def direct_clear(a: End, b: End, checker) -> bool:
     """Tell whether the line between two end points is clear (exactly where needed)."""
     if a.legs.inside and b.legs.inside:
