@@ -243,3 +243,20 @@ def test_a_small_roadmaps_first_search_over_its_whole_graph_finds_the_a_stars_le
             np.testing.assert_allclose(found[-1], goal)
             assert_path_free(s, found)
     assert used
+
+
+def test_replans_to_one_goal_reuse_its_legs_and_find_the_a_stars_length(monkeypatch):
+    # A robot's replans keep the goal: its clear legs are remembered in the roadmap (for
+    # the goal and its exit point), and each new start still gets the A*'s length.
+    scene = load_scene(os.path.join(SCENES, 'seed.yaml'))
+    rng = np.random.default_rng(11)
+    clear_caches()
+    starts = free_points(scene, rng, 8)
+    for k, start in enumerate(starts):
+        s = scene.replace(start=start)
+        found = search(s)
+        if k >= 2:
+            assert len(search_roadmap(s).reach_memo) == 2     # the goal and its exit point
+        by_a_star = a_star_only(s, monkeypatch)
+        assert length(found) == pytest.approx(length(by_a_star), rel=1e-9, abs=1e-9)
+        assert_path_free(s, found)

@@ -69,7 +69,7 @@ class NodeTable:
             for t, (ti, td) in enumerate(tgt_legs):
                 if not (si.size and ti.size):
                     continue
-                total = sd[:, None] + self.distance[np.ix_(si, ti)] + td[None, :]
+                total = sd[:, None] + self.distance[si][:, ti] + td[None, :]
                 k = int(np.argmin(total))
                 cost = float(total.flat[k]) + sources[s].cost + targets[t].cost
                 if cost < best_cost:
@@ -239,12 +239,26 @@ def _direct(sources, targets, best_cost, direct):
 
 
 def _legs(rm, end):
-    """Return the nodes an end reaches by a clear leg tangent at the node, and the lengths."""
+    """
+    Return the nodes an end reaches by a clear leg tangent at the node, and the lengths.
+
+    Remembered for an end whose legs are (the goal's: a replan keeps it), as they are.
+    """
+    key = end.legs.memo_key
+    found = None if key is None else rm.reach_memo.get(key)
+    if found is not None:
+        return found
     nodes = rm.nodes
     cand = np.flatnonzero(tangent_at(rm.rel_a, rm.rel_b, end.point - nodes, rm.size_a,
                                      rm.size_b))
     free = end.legs.free_among(cand)
-    return free, np.hypot(nodes[free, 0] - end.point[0], nodes[free, 1] - end.point[1])
+    found = free, np.hypot(nodes[free, 0] - end.point[0], nodes[free, 1] - end.point[1])
+    if key is not None:
+        with rm.lock:
+            rm.reach_memo[key] = found
+            while len(rm.reach_memo) > 8:
+                rm.reach_memo.pop(next(iter(rm.reach_memo)))
+    return found
 
 
 def table_for(rm):

@@ -41,6 +41,7 @@ class Legs:
         self.checker = checker
         n = len(rm.nodes)
         key = (float(point[0]), float(point[1]), self.extra)
+        self.memo_key = key if memo else None   # for what is derived from the legs
         status = rm.leg_memo.get(key) if memo else None
         if status is None:
             status = np.zeros(n, dtype=np.int8)  # 0 unknown, 1 free, 2 blocked

@@ -153,6 +153,7 @@ class Roadmap:
 
     def _finish(self):
         """Prepare the free space for the visibility tests and find the graph nodes."""
+        self.empty = bool(self.free.is_empty)
         shapely.prepare(self.free_tol)
         # Its boundary, prepared: a segment that starts inside and never meets it stays
         # inside (GEOS answers that through a segment index and stops at the first hit,
@@ -194,6 +195,7 @@ class Roadmap:
         self.pairs = PairTest(k)
         self.seen = set()  # nodes expanded in a bounded search (tested over part only)
         self.leg_memo = {}  # (x, y, clearance) -> leg status per node, for the goal
+        self.reach_memo = {}  # the same key -> the goal's clear tangent legs (all_pairs)
         self.end_memo = {}  # (x, y, margin) -> the goal's place and exit point (endpoints)
         self.searches = 0  # searches so far, and their all-pairs table (search.all_pairs)
         self.table = None
@@ -301,9 +303,16 @@ class Roadmap:
         """Tell for each segment a[i] -> b[i] whether it stays in free space."""
         a = np.asarray(a, dtype=float).reshape(-1, 2)
         b = np.asarray(b, dtype=float).reshape(-1, 2)
-        if len(a) == 0 or self.free.is_empty:
+        if len(a) == 0 or self.empty:
             return np.zeros(len(a), dtype=bool)
-        same = np.all(a == b, axis=1)
+        same = (a[:, 0] == b[:, 0]) & (a[:, 1] == b[:, 1])
+        if not same.any() and (a[:, 0] == a[0, 0]).all() and (a[:, 1] == a[0, 1]).all():
+            # Legs from one point (a start or goal, its exit point): test it once, and
+            # the lines only when it is covered (the same answers as below, for less).
+            if not self.covers_point(a[0]):
+                return np.zeros(len(a), dtype=bool)
+            return ~shapely.intersects(self.edge, shapely.linestrings(
+                np.concatenate((a, b), axis=1).reshape(-1, 2, 2)))
         out = np.empty(len(a), dtype=bool)
         if same.any():
             out[same] = shapely.covers(self.free_tol, shapely.points(a[same]))
