@@ -11,6 +11,8 @@ from cfs_planner.core.search.margins import search_margin
 import numpy as np
 from path_oracle import assert_path_free
 import pytest
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import dijkstra
 from search_helpers import length, search, search_roadmap
 SCENES = os.path.join(os.path.dirname(__file__), '..', '..', 'config', 'scenes')
 
@@ -260,3 +262,33 @@ def test_replans_to_one_goal_reuse_its_legs_and_find_the_a_stars_length(monkeypa
         by_a_star = a_star_only(s, monkeypatch)
         assert length(found) == pytest.approx(length(by_a_star), rel=1e-9, abs=1e-9)
         assert_path_free(s, found)
+
+
+@pytest.mark.parametrize('seed', range(5))
+def test_the_small_graphs_dijkstra_gives_scipys_distances(seed):
+    # Random graphs of random weights (no ties): the same distances, bit for bit, as
+    # scipy's Dijkstra from a start joined to some nodes, and ways of those lengths.
+    rng = np.random.default_rng(seed)
+    n = 40
+    key = np.unique([a * n + b for a, b in rng.integers(0, n, (150, 2)) if a < b])
+    i, j = key // n, key % n                       # one edge per pair, as the roadmap's
+    w = rng.uniform(0.1, 3.0, key.size)
+    first = np.unique(rng.integers(0, n, 5))
+    first_length = rng.uniform(0.1, 2.0, first.size)
+    rows = [[] for _ in range(n)]
+    for a, b, c in zip(i.tolist(), j.tolist(), w.tolist()):
+        rows[a].append((b, c))
+        rows[b].append((a, c))
+    distance, previous = all_pairs._dijkstra(rows, first.tolist(), first_length.tolist(), n)
+    graph = csr_matrix((np.r_[w, w, first_length], (np.r_[i, j, np.full(first.size, n)],
+                                                    np.r_[j, i, first])), shape=(n + 1, n + 1))
+    expected = dijkstra(graph, directed=True, indices=n)[:n]
+    assert np.array_equal(distance, expected)
+    weight = {(a, b): c for a, b, c in zip(np.r_[i, j], np.r_[j, i], np.r_[w, w])}
+    for v in np.flatnonzero(np.isfinite(distance)).tolist():
+        total, u = 0.0, v
+        while previous[u] != n:
+            total += weight[(previous[u], u)]
+            u = previous[u]
+        total += first_length[first.tolist().index(u)]
+        assert total == pytest.approx(distance[v], rel=1e-12)

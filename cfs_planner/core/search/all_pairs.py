@@ -11,6 +11,7 @@ one A* searches (:mod:`cfs_planner.core.search.astar`): edges between nodes tang
 ends, legs checked as the search's :class:`~cfs_planner.core.search.endpoints.Legs` check
 them, the straight lines between the ends where clear; so the answer is the same optimum.
 """
+import heapq
 import math
 
 from cfs_planner.core.search.tangency import tangent_at
@@ -31,6 +32,9 @@ NODES_PER_SEARCH = 50
 # search on (every tangent pair tested in one batch, one Dijkstra: GraphSearch): on a few
 # dozen nodes that costs less than the A*'s batch of tests per expanded node.
 WHOLE_GRAPH_NODES = 40
+# Graphs of at most this many nodes are searched by a Dijkstra in Python (scipy's set-up
+# costs more than the search there).
+SMALL_GRAPH_NODES = 64
 
 
 class NodeTable:
@@ -170,6 +174,12 @@ class GraphSearch:
         self.indices = cols[order].astype(np.int32)
         self.data = np.r_[length, length][order]
         self.indptr = np.r_[0, np.cumsum(np.bincount(rows, minlength=n))].astype(np.int32)
+        self.rows = None
+        if n <= SMALL_GRAPH_NODES:
+            # Each node's (neighbour, length) pairs, for the search in Python.
+            at, to, weight = self.indptr.tolist(), self.indices.tolist(), self.data.tolist()
+            self.rows = [list(zip(to[at[u]:at[u + 1]], weight[at[u]:at[u + 1]]))
+                         for u in range(n)]
 
     def search(self, sources, targets, direct):
         """Return ``(path, cost)`` as :meth:`NodeTable.search` does, or None."""
@@ -180,7 +190,17 @@ class GraphSearch:
         goal_at, goal_end = _best_legs(rm, targets, n)
         a = np.flatnonzero(np.isfinite(start_at))
         best_cost, way = math.inf, None
-        if a.size and np.isfinite(goal_at).any():
+        if a.size and np.isfinite(goal_at).any() and self.rows is not None:
+            distance, previous = _dijkstra(self.rows, a.tolist(),
+                                           np.maximum(start_at[a], _tiny(nodes)).tolist(), n)
+            total = distance + goal_at
+            b = int(np.argmin(total))
+            if math.isfinite(total[b]):
+                best_cost, way = float(total[b]), [b]
+                while previous[way[-1]] != n:
+                    way.append(previous[way[-1]])
+                way.reverse()
+        elif a.size and np.isfinite(goal_at).any():
             # Node n is the start: one more row, its legs (plus the ends' costs).
             graph = sp.csr_matrix(
                 (np.r_[self.data, np.maximum(start_at[a], _tiny(nodes))],
@@ -204,6 +224,36 @@ class GraphSearch:
         s, t = int(start_end[way[0]]), int(goal_end[way[-1]])
         chain = sources[s].chain + [nodes[k] for k in way] + targets[t].chain[::-1]
         return np.asarray(chain, dtype=float), best_cost
+
+
+def _dijkstra(rows, first, first_length, n):
+    """
+    Return the distances (n,) from a start joined to nodes ``first`` and each one's parent.
+
+    Dijkstra over ``rows`` (each node's (neighbour, length) pairs), the start being node
+    ``n``: as scipy's, each distance the sum along the way in the same order, for a graph
+    too small to pay for scipy's set-up (the sparse matrix, its checks).
+    """
+    distance = [math.inf] * n
+    previous = [-1] * n
+    heap = []
+    for v, d in zip(first, first_length):
+        if d < distance[v]:
+            distance[v], previous[v] = d, n
+            heap.append((d, v))
+    heapq.heapify(heap)
+    done = [False] * n
+    while heap:
+        d, u = heapq.heappop(heap)
+        if done[u]:
+            continue
+        done[u] = True
+        for v, w in rows[u]:
+            dv = d + w
+            if dv < distance[v]:
+                distance[v], previous[v] = dv, u
+                heapq.heappush(heap, (dv, v))
+    return np.asarray(distance), previous
 
 
 def _best_legs(rm, ends, n):
