@@ -7,6 +7,7 @@ from cfs_planner.core.collision import CollisionChecker
 from cfs_planner.core.config import PlannerConfig
 from cfs_planner.core.geometry.offset import inflate
 from cfs_planner.core.geometry.region import box_minus_union
+from cfs_planner.core.init import resample
 from cfs_planner.core.init.global_path import global_init
 from cfs_planner.core.init.resample import reduce_corners, resample_keep_corners
 from cfs_planner.core.init.straight import inflated_pieces, straight_init
@@ -522,3 +523,26 @@ def test_free_space_holes_only_for_polygons_strictly_inside_the_box(box):
     assert fast.is_valid
     assert fast.symmetric_difference(slow).area < 1e-12
     assert shapely.get_num_interior_rings(fast) == shapely.get_num_interior_rings(slow)
+
+
+@pytest.mark.parametrize('seed', range(4))
+def test_resampling_a_short_polyline_in_python_gives_the_numpy_forms_points(seed, monkeypatch):
+    # Random short polylines with repeated, collinear, nearly collinear and turning-back
+    # vertices: the Python cleaning of a few points gives the same array, bit for bit.
+    rng = np.random.default_rng(seed)
+    for trial in range(500):
+        m = int(rng.integers(2, 12))
+        if trial % 3 == 0:
+            pts = np.round(rng.uniform(0, 4, (m, 2)))
+            pts = np.repeat(pts, rng.integers(1, 3, m), axis=0)
+        elif trial % 3 == 1:
+            a, b = rng.uniform(-5, 5, (2, 2))
+            pts = a + np.sort(rng.uniform(0, 1, m))[:, None] * (b - a)
+            pts[rng.integers(0, m)] += rng.normal(0, 1e-13, 2)
+        else:
+            pts = rng.uniform(-5, 5, (m, 2))
+        n, exact = int(rng.integers(0, 60)), bool(trial % 2)
+        small = resample_keep_corners(pts, n, exact)
+        monkeypatch.setattr(resample, 'PYTHON_MAX_POINTS', 0)
+        assert np.array_equal(small, resample_keep_corners(pts, n, exact))
+        monkeypatch.undo()

@@ -6,8 +6,11 @@ corners the way needs. :func:`resample_keep_corners` spreads points over its leg
 :func:`reduce_corners` drops the flattest corners while the shortcut is collision-free.
 """
 from cfs_planner.core.collision import CollisionChecker
-from cfs_planner.core.geometry.polygon import corner_angles, drop_straight
+from cfs_planner.core.geometry.polygon import corner_angles, drop_straight, turn
 import numpy as np
+
+# Polylines of at most this many points are cleaned in Python (see _clean_small).
+PYTHON_MAX_POINTS = 32
 
 
 def resample_keep_corners(polyline, n: int, exact: bool = False) -> np.ndarray:
@@ -29,13 +32,18 @@ def resample_keep_corners(polyline, n: int, exact: bool = False) -> np.ndarray:
         raise ValueError('polyline: needs at least one point')
     if n < 0:
         raise ValueError(f'n: must be >= 0, got {n}')
-    keep = np.ones(len(pts), dtype=bool)
-    keep[1:] = np.any(pts[1:] != pts[:-1], axis=1)
-    pts = pts[keep]
+    if len(pts) <= PYTHON_MAX_POINTS:
+        pts = _clean_small(pts)
+    else:
+        keep = np.ones(len(pts), dtype=bool)
+        keep[1:] = np.any(pts[1:] != pts[:-1], axis=1)
+        pts = pts[keep]
+        if len(pts) > 1:
+            # Collinear vertices (the evenly spread points of a previous path) are no
+            # corners.
+            pts = drop_straight(pts)
     if len(pts) == 1:
         return np.repeat(pts, n + 2, axis=0)
-    # Collinear vertices (the evenly spread points of a previous path) are no corners.
-    pts = drop_straight(pts)
     if exact and len(pts) - 2 > n:
         turn = corner_angles(pts)
         keep = np.ones(len(pts), dtype=bool)
@@ -57,6 +65,28 @@ def resample_keep_corners(polyline, n: int, exact: bool = False) -> np.ndarray:
     j = np.arange(leg.size) - np.repeat(np.cumsum(per_leg) - per_leg, per_leg)
     t = (j / per_leg[leg])[:, None]
     return np.vstack([pts[leg] + t * (pts[leg + 1] - pts[leg]), pts[-1:]])
+
+
+def _clean_small(pts: np.ndarray) -> np.ndarray:
+    """
+    Return ``pts`` without repeated and straight vertices, in Python floats.
+
+    The steps of the numpy form (repeated vertices merged, then :func:`drop_straight`)
+    with the same floating-point operations, for a polyline of a few points (the search's
+    have a handful: numpy's per-call overhead was most of the resampling).
+    """
+    rows = pts.tolist()
+    kept = rows[:1] + [p for q, p in zip(rows, rows[1:]) if p != q]
+    if len(kept) < 3:
+        return np.asarray(kept, dtype=float).reshape(-1, 2)
+    out = kept[:1]
+    for o, a, b in zip(kept, kept[1:], kept[2:]):
+        # Straight: collinear (turn) and not turning back (the edges' dot product > 0).
+        if turn(o, a, b) != 0 or (a[0] - o[0]) * (b[0] - a[0]) + (a[1] - o[1]) * (
+                b[1] - a[1]) <= 0:
+            out.append(a)
+    out.append(kept[-1])
+    return np.asarray(out, dtype=float)
 
 
 def reduce_corners(polyline, n: int, checker: CollisionChecker) -> np.ndarray:
