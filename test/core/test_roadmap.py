@@ -5,7 +5,7 @@ from cfs_planner.core.config import PlannerConfig
 from cfs_planner.core.geometry import region
 from cfs_planner.core.scene import Bounds, make_obstacle, Scene
 from cfs_planner.core.search import roadmap
-from cfs_planner.core.search.endpoints import direct_clear, DirectLines, ends
+from cfs_planner.core.search.endpoints import batch_legs, direct_clear, DirectLines, ends
 from cfs_planner.core.search.margins import search_margin
 import numpy as np
 import pytest
@@ -265,3 +265,41 @@ def test_direct_lines_answer_as_each_line_tested_alone(seed, radius):
                 clear += expected
                 kinds.add((len(sources), len(targets)))
     assert clear and (2, 2) in kinds
+
+
+@pytest.mark.parametrize('seed', range(6))
+@pytest.mark.parametrize('radius', [0.0, 0.25])
+def test_legs_tested_together_answer_as_each_ends_own(seed, radius):
+    # The legs of a start and a goal and of their exit points (some within the search
+    # margin: exact legs), tested in one call per kind: each status as the end's own
+    # free_among finds it, each straight line as direct_clear.
+    rng = np.random.default_rng(80 + seed)
+    scene = Scene(Bounds(0, 0, 20, 10), (0.5, 0.5), (19.5, 9.5), boxes(rng, 10),
+                  robot_radius=radius)
+    checker = CollisionChecker(scene)
+    rm = search_roadmap(scene)
+    margin = search_margin(CFG)
+    points = [(0.0, 0.0), (20.0, 10.0)]
+    for ob in scene.obstacles[:6]:
+        x0, y0, x1, y1 = ob.polygon.bounds
+        points.append((x1 + radius + margin / 3, 0.5 * (y0 + y1)))   # within the margin
+    points += [tuple(rng.uniform((0, 0), (20, 10))) for _ in range(8)]
+    points = [np.array(p) for p in points if checker.point_is_free(p)]
+    every = np.arange(len(rm.nodes))
+    tested = 0
+    for a, b in zip(points[::2], points[1::2]):
+        together = ends(rm, a, checker, margin, memo=False), ends(rm, b, checker, margin,
+                                                                  memo=False)
+        alone = ends(rm, a, checker, margin, memo=False), ends(rm, b, checker, margin,
+                                                               memo=False)
+        lines = DirectLines(*together, checker)
+        both = together[0] + together[1]
+        batch_legs(rm, both, [every] * len(both), lines)
+        for mine, own in zip(together[0] + together[1], alone[0] + alone[1]):
+            assert np.all(mine.legs.status > 0)
+            np.testing.assert_array_equal(mine.legs.free_among(every),
+                                          own.legs.free_among(every))
+            tested += 1
+        for (s, t), clear in lines.known.items():
+            assert clear == direct_clear(together[0][s], together[1][t], checker)
+    assert tested > 8

@@ -14,6 +14,7 @@ them, the straight lines between the ends where clear; so the answer is the same
 import heapq
 import math
 
+from cfs_planner.core.search.endpoints import batch_legs
 from cfs_planner.core.search.tangency import tangent_at
 import numpy as np
 import scipy.sparse as sp
@@ -67,8 +68,7 @@ class NodeTable:
         rm = self.rm
         nodes = rm.nodes
         best_cost, best = math.inf, None
-        src_legs = [_legs(rm, e) for e in sources]
-        tgt_legs = [_legs(rm, e) for e in targets]
+        src_legs, tgt_legs = _all_legs(rm, sources, targets, direct)
         for s, (si, sd) in enumerate(src_legs):
             for t, (ti, td) in enumerate(tgt_legs):
                 if not (si.size and ti.size):
@@ -186,8 +186,9 @@ class GraphSearch:
         rm = self.rm
         nodes = rm.nodes
         n = len(nodes)
-        start_at, start_end = _best_legs(rm, sources, n)
-        goal_at, goal_end = _best_legs(rm, targets, n)
+        src_legs, tgt_legs = _all_legs(rm, sources, targets, direct)
+        start_at, start_end = _best_legs(sources, src_legs, n)
+        goal_at, goal_end = _best_legs(targets, tgt_legs, n)
         a = np.flatnonzero(np.isfinite(start_at))
         best_cost, way = math.inf, None
         if a.size and np.isfinite(goal_at).any() and self.rows is not None:
@@ -256,12 +257,11 @@ def _dijkstra(rows, first, first_length, n):
     return np.asarray(distance), previous
 
 
-def _best_legs(rm, ends, n):
+def _best_legs(ends, legs, n):
     """Return per node the cheapest way from any of ``ends`` by a clear leg, and which end."""
     cost = np.full(n, np.inf)
     which = np.zeros(n, dtype=np.int64)
-    for k, end in enumerate(ends):
-        at, length = _legs(rm, end)
+    for k, (end, (at, length)) in enumerate(zip(ends, legs)):
         length = length + end.cost
         better = length < cost[at]
         cost[at[better]] = length[better]
@@ -288,27 +288,34 @@ def _direct(sources, targets, best_cost, direct):
     return None
 
 
-def _legs(rm, end):
+def _all_legs(rm, sources, targets, direct):
     """
-    Return the nodes an end reaches by a clear leg tangent at the node, and the lengths.
+    Return each end's nodes reached by a clear leg tangent at the node, and the lengths.
 
-    Remembered for an end whose legs are (the goal's: a replan keeps it), as they are.
+    For the sources, then the targets. The legs not known yet are tested together
+    (:func:`~cfs_planner.core.search.endpoints.batch_legs`, with the straight lines between
+    ends in the search free space); an end whose legs are remembered (the goal's: a replan
+    keeps it) keeps its answer in the roadmap too.
     """
-    key = end.legs.memo_key
-    found = None if key is None else rm.reach_memo.get(key)
-    if found is not None:
-        return found
+    ends_ = list(sources) + list(targets)
+    found = [None if e.legs.memo_key is None else rm.reach_memo.get(e.legs.memo_key)
+             for e in ends_]
+    todo = [k for k, f in enumerate(found) if f is None]
     nodes = rm.nodes
-    cand = np.flatnonzero(tangent_at(rm.rel_a, rm.rel_b, end.point - nodes, rm.size_a,
-                                     rm.size_b))
-    free = end.legs.free_among(cand)
-    found = free, np.hypot(nodes[free, 0] - end.point[0], nodes[free, 1] - end.point[1])
-    if key is not None:
-        with rm.lock:
-            rm.reach_memo[key] = found
-            while len(rm.reach_memo) > 8:
-                rm.reach_memo.pop(next(iter(rm.reach_memo)))
-    return found
+    cands = [np.flatnonzero(tangent_at(rm.rel_a, rm.rel_b, ends_[k].point - nodes, rm.size_a,
+                                       rm.size_b)) for k in todo]
+    batch_legs(rm, [ends_[k] for k in todo], cands, direct)
+    for k, cand in zip(todo, cands):
+        end = ends_[k]
+        free = end.legs.free_among(cand)
+        found[k] = free, np.hypot(nodes[free, 0] - end.point[0], nodes[free, 1] - end.point[1])
+        key = end.legs.memo_key
+        if key is not None:
+            with rm.lock:
+                rm.reach_memo[key] = found[k]
+                while len(rm.reach_memo) > 8:
+                    rm.reach_memo.pop(next(iter(rm.reach_memo)))
+    return found[:len(sources)], found[len(sources):]
 
 
 def table_for(rm):

@@ -226,6 +226,58 @@ class DirectLines:
         return self.known[(s, t)]
 
 
+def batch_legs(rm, ends_, candidates, direct: DirectLines) -> None:
+    """
+    Test the unknown legs of several ends to their ``candidates`` (nodes) at once.
+
+    One call for every line in the search free space (the legs of the ends inside it and
+    the straight lines between such ends not yet known to ``direct``) and one exact call
+    per extra for the legs of the others, instead of a call per end and per line: their
+    answers as :meth:`Legs.free_among` and :meth:`DirectLines.clear` get them (a leg of zero
+    length is left to those).
+    """
+    inside_a, inside_b, inside_to = [], [], []
+    exact = {}
+    for end, cand in zip(ends_, candidates):
+        legs = end.legs
+        todo = cand[legs.status[cand] == 0]
+        ends_at = rm.nodes[todo]
+        todo = todo[(ends_at[:, 0] != legs.point[0]) | (ends_at[:, 1] != legs.point[1])]
+        if not todo.size:
+            continue
+        if legs.inside:
+            inside_a.append(np.broadcast_to(legs.point, (todo.size, 2)))
+            inside_b.append(rm.nodes[todo])
+            inside_to.append((legs, todo))
+        else:
+            exact.setdefault(legs.extra, []).append((legs, todo))
+    lines = [(s, t) for s in range(len(direct.sources)) for t in range(len(direct.targets))
+             if (s, t) not in direct.known and direct._kind(s, t) is None
+             and np.any(direct.sources[s].point != direct.targets[t].point)]
+    if inside_to and lines:
+        inside_a.append(np.array([direct.sources[s].point for s, _ in lines], dtype=float))
+        inside_b.append(np.array([direct.targets[t].point for _, t in lines], dtype=float))
+    if inside_to:
+        a, b = np.concatenate(inside_a), np.concatenate(inside_b)
+        # The first end of each line is covered (an end inside, or a node): meeting the
+        # boundary of the grown free space is all to test, as segments_visible does.
+        ok = ~shapely.intersects(rm.edge, shapely.linestrings(
+            np.concatenate((a, b), axis=1).reshape(-1, 2, 2)))
+        at = 0
+        for legs, todo in inside_to:
+            legs.status[todo] = np.where(ok[at:at + todo.size], 1, 2)
+            at += todo.size
+        direct.known.update(zip(lines, (bool(v) for v in ok[at:])))
+    for extra, group in exact.items():
+        a = np.concatenate([np.broadcast_to(legs.point, (todo.size, 2)) for legs, todo in group])
+        b = np.concatenate([rm.nodes[todo] for _, todo in group])
+        ok = direct.checker.segments_clear(a, b, extra)
+        at = 0
+        for legs, todo in group:
+            legs.status[todo] = np.where(ok[at:at + todo.size], 1, 2)
+            at += todo.size
+
+
 def direct_clear(a: End, b: End, checker) -> bool:
     """Tell whether the line between two end points is clear (exactly where needed)."""
     if a.legs.inside and b.legs.inside:
