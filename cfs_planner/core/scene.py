@@ -94,6 +94,17 @@ class Obstacle:
         if self.polygon.is_empty or not self.polygon.is_valid or self.polygon.area <= 0:
             raise SceneError(f'obstacle {self.id}: polygon must be valid with positive area')
 
+    @classmethod
+    def of_valid(cls, oid: int, polygon: Geometry) -> 'Obstacle':
+        """Return an Obstacle of a polygon already found valid, non-empty, of positive area."""
+        # The checks of __post_init__ again would cost more than the rest of reading a
+        # small scene file's obstacles (see try_make_obstacles).
+        ob = object.__new__(cls)
+        object.__setattr__(ob, 'id', oid)
+        object.__setattr__(ob, 'polygon', polygon)
+        object.__setattr__(ob, 'repaired', False)
+        return ob
+
     def rings(self):
         """Return the exterior rings as (k, 2) arrays without the closing point."""
         parts = self.polygon.geoms if isinstance(self.polygon, MultiPolygon) else [self.polygon]
@@ -138,19 +149,20 @@ def try_make_obstacles(items) -> list:
             rings.append(distinct)
     if not keep:
         return out
-    sizes = [len(r) for r in rings]
     xy = np.array([p for r in rings for p in r], dtype=float).reshape(-1, 2)
-    if not (np.all(np.isfinite(xy)) and np.all(np.abs(xy) <= MAX_COORDINATE)):
+    if not np.abs(xy).max() <= MAX_COORDINATE:      # also False for NaN
         return out
-    polys = shapely.polygons(shapely.linearrings(xy, indices=np.repeat(np.arange(len(rings)),
-                                                                       sizes)))
-    lo, hi = shapely.bounds(polys).reshape(-1, 2, 2).transpose(1, 0, 2)
-    noise = 1e-12 * np.maximum(np.max(hi - lo, axis=1), 1e-300) ** 2   # as _area_noise
+    owner = np.repeat(np.arange(len(rings)), [len(r) for r in rings])
+    polys = shapely.polygons(shapely.linearrings(xy, indices=owner))
+    b = shapely.bounds(polys)
+    noise = 1e-12 * np.maximum(np.maximum(b[:, 2] - b[:, 0], b[:, 3] - b[:, 1]),
+                               1e-300) ** 2      # as _area_noise
     area = shapely.area(polys)
     ok = (shapely.area(shapely.convex_hull(polys)) > noise) & shapely.is_valid(polys) \
-        & (area > noise) & np.isfinite(area)
-    for k, poly in zip(np.asarray(keep)[ok].tolist(), shapely.normalize(polys[ok])):
-        out[k] = Obstacle(items[k][0], poly, False)
+        & (area > noise) & (area < math.inf)
+    for k, poly in zip([keep[i] for i in np.flatnonzero(ok).tolist()],
+                       shapely.normalize(polys[ok]).tolist()):
+        out[k] = Obstacle.of_valid(items[k][0], poly)   # valid, area > noise >= 0
     return out
 
 
