@@ -101,7 +101,17 @@ def _plain(node, loader, depth=0):
     if depth > 50:
         raise _Unusual
     if tag == _SEQ:
-        return [_plain(item, loader, depth + 1) for item in node.value]
+        out = []
+        for item in node.value:
+            # Plain numbers here, without a call each (most of a scene file).
+            kind = item.tag
+            if kind == _INT and _PLAIN_INT.match(item.value):
+                out.append(int(item.value))
+            elif kind == _FLOAT and _PLAIN_FLOAT.match(item.value):
+                out.append(float(item.value))
+            else:
+                out.append(_plain(item, loader, depth + 1))
+        return out
     if tag == _MAP:
         out = {}
         for key_node, value_node in node.value:
