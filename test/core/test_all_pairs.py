@@ -292,3 +292,39 @@ def test_the_small_graphs_dijkstra_gives_scipys_distances(seed):
             u = previous[u]
         total += first_length[first.tolist().index(u)]
         assert total == pytest.approx(distance[v], rel=1e-12)
+
+
+@pytest.mark.parametrize('seed', range(4))
+@pytest.mark.parametrize('ellipse', ['rounds', 'narrow'])
+def test_the_ellipse_rounds_join_ends_within_the_margin_as_the_whole_search(
+        seed, ellipse, monkeypatch):
+    # Ends within the search margin of a box (exact legs, exit points, the straight lines
+    # between them waiting in the heap): the A* over growing ellipses (or, narrowed, over
+    # every node in the order of reach) finds the length of the search over every node.
+    rng = np.random.default_rng(40 + seed)
+    scene = Scene(Bounds(0, 0, 20, 10), (0.5, 0.5), (19.5, 9.5),
+                  tuple(_random_boxes(rng, 10, 16, 3)), 0.0)
+    gap = search_margin(PlannerConfig()) / 2
+    checker = CollisionChecker(scene)
+    beside = [(float(np.min(b.polygon.exterior.xy[0])) - gap,
+               float(np.mean(b.polygon.exterior.xy[1][:4]))) for b in scene.obstacles]
+    beside = [p for p in beside if checker.point_is_free(p)]
+    monkeypatch.setattr(astar, 'table_for', lambda rm: None)
+    tried = 0
+    for start, goal in zip(beside, beside[::-1]):
+        s = scene.replace(start=start, goal=goal)
+        clear_caches()
+        whole = search(s)
+        monkeypatch.setattr(astar, 'ELLIPSE_MIN_NODES', 0)
+        monkeypatch.setattr(astar, 'ELLIPSE_FULL', 2.0)
+        if ellipse == 'narrow':
+            monkeypatch.setattr(astar, 'NARROW_NODES', 1)
+        clear_caches()
+        rounds = search(s)
+        monkeypatch.setattr(astar, 'ELLIPSE_MIN_NODES', 10 ** 6)
+        assert (whole is None) == (rounds is None)
+        if whole is not None:
+            assert length(rounds) == pytest.approx(length(whole), rel=1e-9, abs=1e-9)
+            assert_path_free(s, rounds)
+            tried += 1
+    assert tried

@@ -146,8 +146,8 @@ def astar(rm: Roadmap, start, goal, checker, margin):
     nodes = rm.nodes
     sources = ends(rm, start, checker, margin, memo=False)
     targets = ends(rm, goal, checker, margin, memo=True)
-    direct = DirectLines(sources, targets, checker)
-    if direct.clear(0, 0):
+    lines = DirectLines(sources, targets, checker)
+    if lines.clear(0, 0):
         return np.vstack([start, goal])
     if sources[0].legs.inside and targets[0].legs.inside:
         # Both in the search free space (so no exit points): a path needs them in one part.
@@ -157,10 +157,10 @@ def astar(rm: Roadmap, start, goal, checker, margin):
     table = table_for(rm)
     if table is not None:
         # A small roadmap searched before: every node pair's shortest way is known.
-        found = table.search(sources, targets, direct)
+        found = table.search(sources, targets, lines)
         return None if found is None else found[0]
     if len(nodes) <= ELLIPSE_MIN_NODES:
-        found = _search(rm, sources, targets, goal, direct, None)
+        found = _search(rm, sources, targets, goal, lines, None)
         return None if found is None else found[0]
     direct = float(np.hypot(*(goal - start)))
     ellipse = np.hypot(nodes[:, 0] - start[0], nodes[:, 1] - start[1]) \
@@ -177,11 +177,11 @@ def astar(rm: Roadmap, start, goal, checker, margin):
             # Every node, in the order of reach: it cannot fail, and its tangent tests
             # reach no further than a round's that succeeds.
             index = np.argsort(ellipse, kind='stable')
-            found = _search(rm, sources, targets, goal, direct,
+            found = _search(rm, sources, targets, goal, lines,
                             View(rm, index, ellipse[index]))
             return None if found is None else found[0]
         if np.count_nonzero(inside) >= ELLIPSE_FULL * len(nodes):
-            found = _search(rm, sources, targets, goal, direct, None)
+            found = _search(rm, sources, targets, goal, lines, None)
             return None if found is None else found[0]
         index = np.flatnonzero(inside)
         if len(index) >= NARROW_NODES:
@@ -189,7 +189,7 @@ def astar(rm: Roadmap, start, goal, checker, margin):
             view = View(rm, index, ellipse[index])
         else:
             view = View(rm, index)
-        found = _search(rm, sources, targets, goal, direct, view)
+        found = _search(rm, sources, targets, goal, lines, view)
         if found is not None and found[1] <= ub:
             return found[0]
         slack *= ELLIPSE_GROWTH
