@@ -302,8 +302,7 @@ def _all_legs(rm, sources, targets, direct):
              for e in ends_]
     todo = [k for k, f in enumerate(found) if f is None]
     nodes = rm.nodes
-    cands = [np.flatnonzero(tangent_at(rm.rel_a, rm.rel_b, ends_[k].point - nodes, rm.size_a,
-                                       rm.size_b)) for k in todo]
+    cands = [_tangent(rm, ends_[k]) for k in todo]
     batch_legs(rm, [ends_[k] for k in todo], cands, direct)
     for k, cand in zip(todo, cands):
         end = ends_[k]
@@ -318,13 +317,50 @@ def _all_legs(rm, sources, targets, direct):
     return found[:len(sources)], found[len(sources):]
 
 
+def _tangent(rm, end):
+    """Return the nodes whose line from the end is tangent there (kept on the end)."""
+    if end.tangent is None:
+        end.tangent = np.flatnonzero(tangent_at(rm.rel_a, rm.rel_b, end.point - rm.nodes,
+                                                rm.size_a, rm.size_b))
+    return end.tangent
+
+
+def exact_first(rm, sources, targets, direct) -> None:
+    """
+    Test the exact legs and straight lines of a search that goes through the whole graph.
+
+    When the roadmap's next search is one of :func:`table_for`'s (no side effect here),
+    the ends' legs that are checked exactly go in one call with the exact straight lines,
+    the line from the start to the goal among them (the search asks for that one first).
+    """
+    if not _searched_whole(rm):
+        return
+    ends_ = [e for e in list(sources) + list(targets)
+             if e.legs.memo_key is None or e.legs.memo_key not in rm.reach_memo]
+    batch_legs(rm, ends_, [_tangent(rm, e) for e in ends_], direct, exact_only=True)
+
+
+def _searched_whole(rm) -> bool:
+    """Tell whether :func:`table_for` gives the roadmap's next search something."""
+    if rm.table is not None:
+        return True
+    n = len(rm.nodes)
+    if not 0 < n <= MAX_NODES:
+        return False
+    return (rm.graph_search is not None or rm.searches + 1 > max(MIN_SEARCHES,
+                                                                 n // NODES_PER_SEARCH)
+            or (rm.inherited is not None and rm.inherited.edges is not None)
+            or n <= WHOLE_GRAPH_NODES)
+
+
 def table_for(rm):
     """
     Return the roadmap's table (built once it has been searched often enough), or None.
 
     Before its table is due, a roadmap built from a base with one (see
     :meth:`~cfs_planner.core.search.roadmap.Roadmap.with_added`) gets a
-    :class:`GraphSearch` instead: the same answers from the same graph.
+    :class:`GraphSearch` instead: the same answers from the same graph; so does a roadmap
+    of at most ``WHOLE_GRAPH_NODES`` nodes, over every tangent pair.
     """
     if rm.table is not None:
         return rm.table

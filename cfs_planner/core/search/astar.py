@@ -9,7 +9,7 @@ import math
 from typing import Optional
 
 from cfs_planner.core.collision import CollisionChecker
-from cfs_planner.core.search.all_pairs import table_for
+from cfs_planner.core.search.all_pairs import exact_first, table_for
 from cfs_planner.core.search.endpoints import DirectLines, ends
 from cfs_planner.core.search.margins import MIN_SEARCH_MARGIN, search_margin, ZERO_WIDTH_FACTOR
 from cfs_planner.core.search.roadmap import Roadmap, roadmap_for
@@ -147,6 +147,7 @@ def astar(rm: Roadmap, start, goal, checker, margin):
     sources = ends(rm, start, checker, margin, memo=False)
     targets = ends(rm, goal, checker, margin, memo=True)
     lines = DirectLines(sources, targets, checker)
+    exact_first(rm, sources, targets, lines)
     if lines.clear(0, 0):
         return np.vstack([start, goal])
     if sources[0].legs.inside and targets[0].legs.inside:

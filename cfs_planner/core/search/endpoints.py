@@ -149,6 +149,7 @@ class End:
         self.point = legs.point
         self.chain = chain
         self.cost = cost
+        self.tangent = None   # the nodes whose line from ``point`` is tangent, when asked
 
 
 def _place(rm, point, checker, margin):
@@ -226,15 +227,16 @@ class DirectLines:
         return self.known[(s, t)]
 
 
-def batch_legs(rm, ends_, candidates, direct: DirectLines) -> None:
+def batch_legs(rm, ends_, candidates, direct: DirectLines, exact_only: bool = False) -> None:
     """
     Test the unknown legs of several ends to their ``candidates`` (nodes) at once.
 
     One call for every line in the search free space (the legs of the ends inside it and
     the straight lines between such ends not yet known to ``direct``) and one exact call
-    per extra for the legs of the others, instead of a call per end and per line: their
-    answers as :meth:`Legs.free_among` and :meth:`DirectLines.clear` get them (a leg of zero
-    length is left to those).
+    per extra for the legs of the others and the other straight lines, instead of a call
+    per end and per line: their answers as :meth:`Legs.free_among` and
+    :meth:`DirectLines.clear` get them (a leg of zero length is left to those). With
+    ``exact_only`` the exact calls alone.
     """
     inside_a, inside_b, inside_to = [], [], []
     exact = {}
@@ -243,7 +245,7 @@ def batch_legs(rm, ends_, candidates, direct: DirectLines) -> None:
         todo = cand[legs.status[cand] == 0]
         ends_at = rm.nodes[todo]
         todo = todo[(ends_at[:, 0] != legs.point[0]) | (ends_at[:, 1] != legs.point[1])]
-        if not todo.size:
+        if not todo.size or (exact_only and legs.inside):
             continue
         if legs.inside:
             inside_a.append(np.broadcast_to(legs.point, (todo.size, 2)))
@@ -251,9 +253,16 @@ def batch_legs(rm, ends_, candidates, direct: DirectLines) -> None:
             inside_to.append((legs, todo))
         else:
             exact.setdefault(legs.extra, []).append((legs, todo))
-    lines = [(s, t) for s in range(len(direct.sources)) for t in range(len(direct.targets))
-             if (s, t) not in direct.known and direct._kind(s, t) is None
-             and np.any(direct.sources[s].point != direct.targets[t].point)]
+    lines, exact_lines = [], {}
+    for s in range(len(direct.sources)):
+        for t in range(len(direct.targets)):
+            if (s, t) not in direct.known and np.any(
+                    direct.sources[s].point != direct.targets[t].point):
+                kind = direct._kind(s, t)
+                if kind is None:
+                    lines.append((s, t))
+                elif kind in exact:
+                    exact_lines.setdefault(kind, []).append((s, t))
     if inside_to and lines:
         inside_a.append(np.array([direct.sources[s].point for s, _ in lines], dtype=float))
         inside_b.append(np.array([direct.targets[t].point for _, t in lines], dtype=float))
@@ -269,13 +278,19 @@ def batch_legs(rm, ends_, candidates, direct: DirectLines) -> None:
             at += todo.size
         direct.known.update(zip(lines, (bool(v) for v in ok[at:])))
     for extra, group in exact.items():
-        a = np.concatenate([np.broadcast_to(legs.point, (todo.size, 2)) for legs, todo in group])
-        b = np.concatenate([rm.nodes[todo] for _, todo in group])
+        pairs = exact_lines.get(extra, [])
+        froms = [direct.sources[s].point for s, _ in pairs]
+        tos = [direct.targets[t].point for _, t in pairs]
+        a = np.concatenate([np.broadcast_to(legs.point, (todo.size, 2)) for legs, todo in group]
+                           + [np.array(froms, dtype=float).reshape(-1, 2)])
+        b = np.concatenate([rm.nodes[todo] for _, todo in group]
+                           + [np.array(tos, dtype=float).reshape(-1, 2)])
         ok = direct.checker.segments_clear(a, b, extra)
         at = 0
         for legs, todo in group:
             legs.status[todo] = np.where(ok[at:at + todo.size], 1, 2)
             at += todo.size
+        direct.known.update(zip(pairs, (bool(v) for v in ok[at:])))
 
 
 def direct_clear(a: End, b: End, checker) -> bool:
