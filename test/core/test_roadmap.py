@@ -1,10 +1,12 @@
 """The search's roadmap: one built by adding obstacles to a cached one answers like a new one."""
+import math
+
 from cfs_planner.core.cache import clear_caches
 from cfs_planner.core.collision import CollisionChecker
 from cfs_planner.core.config import PlannerConfig
 from cfs_planner.core.geometry import region
 from cfs_planner.core.scene import Bounds, make_obstacle, Scene
-from cfs_planner.core.search import roadmap
+from cfs_planner.core.search import all_pairs, roadmap
 from cfs_planner.core.search.endpoints import batch_legs, direct_clear, DirectLines, ends
 from cfs_planner.core.search.margins import search_margin
 import numpy as np
@@ -303,3 +305,36 @@ def test_legs_tested_together_answer_as_each_ends_own(seed, radius):
         for (s, t), clear in lines.known.items():
             assert clear == direct_clear(together[0][s], together[1][t], checker)
     assert tested > 8
+
+
+@pytest.mark.parametrize('degrees', [0.5, 2.0, 30.0])
+def test_an_exit_leg_checked_later_gives_the_exit_point_found_at_once(degrees):
+    # Starts within the margin of a wedge's sides and near its tip (where the nearest free
+    # point can lie behind the tip, its leg blocked): the exit point whose leg the search
+    # checks with its other lines (ends with defer, then exact_first) is the one ends finds
+    # checking it at once.
+    slope = math.tan(math.radians(degrees))
+    top = make_obstacle(1, [[1, 3], [4, 3 + 3 * slope], [4, 5], [1, 5]])
+    bottom = make_obstacle(2, [[1, 3], [1, 1], [4, 1], [4, 3 - 3 * slope]])
+    margin = search_margin(CFG)
+    blocked = 0
+    for start in [(1.01, 3.0), (1.001, 3.0), (2.5, 3 + 1.5 * slope - margin / 3),
+                  (0.999, 3.0), (3.0, 1 - margin / 2)]:
+        scene = Scene(Bounds(0, 0, 10, 6), start, (9, 3.5), (top, bottom))
+        checker = CollisionChecker(scene)
+        if not checker.point_is_free(start):
+            continue
+        clear_caches()
+        rm = search_roadmap(scene)
+        at_once = ends(rm, np.array(start), checker, margin, memo=False)
+        later = ends(rm, np.array(start), checker, margin, memo=False, defer=True)
+        goal = ends(rm, np.array((9.0, 3.5)), checker, margin, memo=True, defer=True)
+        ok = all_pairs.exact_first(rm, later, goal, DirectLines(later, goal, checker))
+        if not ok:
+            blocked += 1
+            later = ends(rm, np.array(start), checker, margin, memo=False)
+        assert len(later) == len(at_once)
+        for a, b in zip(later, at_once):
+            np.testing.assert_array_equal(a.point, b.point)
+            assert a.unchecked is None
+    assert blocked

@@ -14,7 +14,7 @@ them, the straight lines between the ends where clear; so the answer is the same
 import heapq
 import math
 
-from cfs_planner.core.search.endpoints import batch_legs
+from cfs_planner.core.search.endpoints import batch_legs, confirm
 from cfs_planner.core.search.tangency import tangent_at
 import numpy as np
 import scipy.sparse as sp
@@ -325,22 +325,26 @@ def _tangent(rm, end):
     return end.tangent
 
 
-def exact_first(rm, sources, targets, direct) -> None:
+def exact_first(rm, sources, targets, direct) -> bool:
     """
     Test the exact legs and straight lines of a search that goes through the whole graph.
 
-    When the roadmap's next search is one of :func:`table_for`'s (no side effect here),
-    the ends' legs that are checked exactly go in one call with the exact straight lines,
-    the line from the start to the goal among them (the search asks for that one first).
+    For a search :func:`searched_whole` foresees: the ends' legs that are checked exactly
+    go in one call with the exact straight lines, the line from the start to the goal among
+    them (the search asks for that one first), and with the legs to the exit points that
+    :func:`~cfs_planner.core.search.endpoints.ends` left unchecked. Returns False when one
+    of those is blocked (see :func:`~cfs_planner.core.search.endpoints.confirm`).
     """
-    if not _searched_whole(rm):
-        return
-    ends_ = [e for e in list(sources) + list(targets)
+    every = list(sources) + list(targets)
+    ends_ = [e for e in every
              if e.legs.memo_key is None or e.legs.memo_key not in rm.reach_memo]
-    batch_legs(rm, ends_, [_tangent(rm, e) for e in ends_], direct, exact_only=True)
+    exits = [e for e in every if e.unchecked is not None]
+    clear = batch_legs(rm, ends_, [_tangent(rm, e) for e in ends_], direct, exact_only=True,
+                       exits=exits)
+    return confirm(rm, exits, clear)
 
 
-def _searched_whole(rm) -> bool:
+def searched_whole(rm) -> bool:
     """Tell whether :func:`table_for` gives the roadmap's next search something."""
     if rm.table is not None:
         return True

@@ -9,7 +9,7 @@ import math
 from typing import Optional
 
 from cfs_planner.core.collision import CollisionChecker
-from cfs_planner.core.search.all_pairs import exact_first, table_for
+from cfs_planner.core.search.all_pairs import exact_first, searched_whole, table_for
 from cfs_planner.core.search.endpoints import DirectLines, ends
 from cfs_planner.core.search.margins import MIN_SEARCH_MARGIN, search_margin, ZERO_WIDTH_FACTOR
 from cfs_planner.core.search.roadmap import Roadmap, roadmap_for
@@ -144,10 +144,18 @@ def astar(rm: Roadmap, start, goal, checker, margin):
     bound the search has reached. See :func:`_search` for the search itself.
     """
     nodes = rm.nodes
-    sources = ends(rm, start, checker, margin, memo=False)
-    targets = ends(rm, goal, checker, margin, memo=True)
+    # A search through the table or the whole graph checks the legs to the exit points
+    # with its other exact lines (exact_first), else they are checked here.
+    whole = searched_whole(rm)
+    sources = ends(rm, start, checker, margin, memo=False, defer=whole)
+    targets = ends(rm, goal, checker, margin, memo=True, defer=whole)
     lines = DirectLines(sources, targets, checker)
-    exact_first(rm, sources, targets, lines)
+    if whole and not exact_first(rm, sources, targets, lines):
+        # A leg to a nearest exit point is blocked: the exit points the full way.
+        sources = ends(rm, start, checker, margin, memo=False)
+        targets = ends(rm, goal, checker, margin, memo=True)
+        lines = DirectLines(sources, targets, checker)
+        exact_first(rm, sources, targets, lines)
     if lines.clear(0, 0):
         return np.vstack([start, goal])
     if sources[0].legs.inside and targets[0].legs.inside:

@@ -87,6 +87,15 @@ class Legs:
         return bool(ok[0])
 
 
+def nearest_exit(rm: Roadmap, point):
+    """Return the nearest point of the search free space when it is covered, else None."""
+    if rm.empty:
+        return None
+    q = np.asarray(shapely.get_coordinates(shapely.shortest_line(
+        shapely.Point(float(point[0]), float(point[1])), rm.free))[-1], dtype=float)
+    return q if np.all(np.isfinite(q)) and rm.covers_point(q) else None
+
+
 def exit_point(rm: Roadmap, point, checker: CollisionChecker, extra: float):
     """
     Return a point of the search free space that ``point`` reaches by a clear leg, or None.
@@ -150,6 +159,7 @@ class End:
         self.chain = chain
         self.cost = cost
         self.tangent = None   # the nodes whose line from ``point`` is tangent, when asked
+        self.unchecked = None   # (memo key, place, extra) while the leg to it waits (ends)
 
 
 def _place(rm, point, checker, margin):
@@ -163,31 +173,66 @@ def _place(rm, point, checker, margin):
 END_MEMO = 8
 
 
-def ends(rm, point, checker, margin, memo):
+def ends(rm, point, checker, margin, memo, defer: bool = False):
     """
     Return the :class:`End` options of a start or goal (its exit point as well).
 
     With ``memo`` (the goal) the point's place and exit point are remembered in the roadmap,
     which belongs to one obstacle set and inflation, as are its legs (see :class:`Legs`).
+    With ``defer`` the leg to the nearest exit point is not checked here: that End is
+    marked ``unchecked`` for the caller to check with other lines (see
+    :func:`batch_legs`) and to :func:`confirm`; when it is blocked, :func:`ends` again
+    without ``defer`` finds the exit point the full way.
     """
     key = (float(point[0]), float(point[1]), float(margin))
     known = rm.end_memo.get(key) if memo else None
+    unchecked = False
     if known is None:
         place = _place(rm, point, checker, margin)
-        q = None if place[0] else exit_point(rm, point, checker, place[1])
+        q = None
+        if not place[0]:
+            q = nearest_exit(rm, point) if defer else None
+            unchecked = q is not None
+            if q is None:
+                q = exit_point(rm, point, checker, place[1])
         exit_place = None if q is None else _place(rm, q, checker, margin)
         known = (place, q, exit_place)
-        if memo:
-            with rm.lock:
-                rm.end_memo[key] = known
-                while len(rm.end_memo) > END_MEMO:
-                    rm.end_memo.pop(next(iter(rm.end_memo)))
+        if memo and not unchecked:
+            _remember(rm, key, known)
     place, q, exit_place = known
     out = [End(Legs(rm, point, checker, margin, memo=memo, place=place), [point], 0.0)]
     if q is not None:
         out.append(End(Legs(rm, q, checker, margin, memo=memo, place=exit_place), [point, q],
                        float(np.hypot(*(q - point)))))
+        if unchecked:
+            out[1].unchecked = (key if memo else None, known, place[1])
     return out
+
+
+def _remember(rm, key, known) -> None:
+    """Remember a goal's place and exit point in its roadmap (the last END_MEMO)."""
+    with rm.lock:
+        rm.end_memo[key] = known
+        while len(rm.end_memo) > END_MEMO:
+            rm.end_memo.pop(next(iter(rm.end_memo)))
+
+
+def confirm(rm, ends_, clear) -> bool:
+    """
+    Settle the ``unchecked`` exit legs of ``ends_`` (``clear``: their answers, in order).
+
+    Returns False when one is blocked (the caller makes the ends again, without deferring);
+    else the goal's exit point is remembered as :func:`ends` would have.
+    """
+    if not all(clear):
+        return False
+    for end in ends_:
+        if end.unchecked is not None:
+            key, known, _ = end.unchecked
+            end.unchecked = None
+            if key is not None:
+                _remember(rm, key, known)
+    return True
 
 
 class DirectLines:
@@ -227,7 +272,8 @@ class DirectLines:
         return self.known[(s, t)]
 
 
-def batch_legs(rm, ends_, candidates, direct: DirectLines, exact_only: bool = False) -> None:
+def batch_legs(rm, ends_, candidates, direct: DirectLines, exact_only: bool = False,
+               exits=()) -> list:
     """
     Test the unknown legs of several ends to their ``candidates`` (nodes) at once.
 
@@ -236,7 +282,9 @@ def batch_legs(rm, ends_, candidates, direct: DirectLines, exact_only: bool = Fa
     per extra for the legs of the others and the other straight lines, instead of a call
     per end and per line: their answers as :meth:`Legs.free_among` and
     :meth:`DirectLines.clear` get them (a leg of zero length is left to those). With
-    ``exact_only`` the exact calls alone.
+    ``exact_only`` the exact calls alone. ``exits``: Ends whose leg from the real start or
+    goal is ``unchecked`` (see :func:`ends`), checked in the same exact calls; returns
+    whether each is clear.
     """
     inside_a, inside_b, inside_to = [], [], []
     exact = {}
@@ -253,6 +301,11 @@ def batch_legs(rm, ends_, candidates, direct: DirectLines, exact_only: bool = Fa
             inside_to.append((legs, todo))
         else:
             exact.setdefault(legs.extra, []).append((legs, todo))
+    waiting = {}
+    for k, end in enumerate(exits):
+        waiting.setdefault(end.unchecked[2], []).append(k)
+        exact.setdefault(end.unchecked[2], [])
+    clear = [False] * len(exits)
     lines, exact_lines = [], {}
     for s in range(len(direct.sources)):
         for t in range(len(direct.targets)):
@@ -279,8 +332,9 @@ def batch_legs(rm, ends_, candidates, direct: DirectLines, exact_only: bool = Fa
         direct.known.update(zip(lines, (bool(v) for v in ok[at:])))
     for extra, group in exact.items():
         pairs = exact_lines.get(extra, [])
-        froms = [direct.sources[s].point for s, _ in pairs]
-        tos = [direct.targets[t].point for _, t in pairs]
+        mine = waiting.get(extra, [])
+        froms = [direct.sources[s].point for s, _ in pairs] + [exits[k].chain[0] for k in mine]
+        tos = [direct.targets[t].point for _, t in pairs] + [exits[k].point for k in mine]
         a = np.concatenate([np.broadcast_to(legs.point, (todo.size, 2)) for legs, todo in group]
                            + [np.array(froms, dtype=float).reshape(-1, 2)])
         b = np.concatenate([rm.nodes[todo] for _, todo in group]
@@ -290,7 +344,10 @@ def batch_legs(rm, ends_, candidates, direct: DirectLines, exact_only: bool = Fa
         for legs, todo in group:
             legs.status[todo] = np.where(ok[at:at + todo.size], 1, 2)
             at += todo.size
-        direct.known.update(zip(pairs, (bool(v) for v in ok[at:])))
+        direct.known.update(zip(pairs, (bool(v) for v in ok[at:at + len(pairs)])))
+        for k, v in zip(mine, ok[at + len(pairs):]):
+            clear[k] = bool(v)
+    return clear
 
 
 def direct_clear(a: End, b: End, checker) -> bool:
