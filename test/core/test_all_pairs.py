@@ -235,7 +235,13 @@ def test_a_small_roadmaps_first_search_over_its_whole_graph_finds_the_a_stars_le
         s = scene.replace(start=start, goal=goal)
         clear_caches()
         found = search(s)
-        assert search_roadmap(s).table is None
+        rm = search_roadmap(s)
+        assert rm.table is None
+        if rm.graph_search is not None:
+            # Its pairs were tested with the legs: the roadmap holds what GEOS says of each.
+            i, j = all_pairs.tangent_pairs(rm)
+            np.testing.assert_array_equal(rm.vis[i, j] == 1, rm.node_pairs_visible(i, j))
+            assert (rm.vis[i, j] != 0).all()
         clear_caches()
         by_a_star = a_star_only(s, monkeypatch)
         assert (found is None) == (by_a_star is None)

@@ -97,13 +97,17 @@ def visible_edges(rm):
     Edges are the node pairs tangent at both ends, either way round, that are visible;
     the pairs not tested yet are tested now (and stored in the roadmap).
     """
+    return _tested(rm, *tangent_pairs(rm))
+
+
+def tangent_pairs(rm):
+    """Return ``(i, j)`` of the node pairs tangent at both ends, either way round (i < j)."""
     compatible = rm.pair_table()
     if compatible is None:
         compatible = rm.directions.matrix()
     # Either way round: a pair tangent at both ends by one float evaluation is an edge.
     i, j = np.nonzero(compatible | compatible.T)
-    i, j = i[i < j], j[i < j]             # (np.triu costs more than this, on a bool table)
-    return _tested(rm, i, j)
+    return i[i < j], j[i < j]             # (np.triu costs more than this, on a bool table)
 
 
 def inherited_edges(rm):
@@ -162,10 +166,20 @@ class GraphSearch:
     from the start's legs to the goal's, over the same graph as :class:`NodeTable`.
     """
 
-    def __init__(self, rm, edges=None):
+    def __init__(self, rm, pairs=None):
+        """
+        Take the inherited graph, or the node ``pairs`` ``(i, j)`` (tangent at both ends).
+
+        The pairs not known yet are tested by the first search, with its legs.
+        """
         self.rm = rm
-        i, j, length = inherited_edges(rm) if edges is None else edges
-        n = len(rm.nodes)
+        self.pending = pairs
+        if pairs is None:
+            self._graph(*inherited_edges(rm))
+
+    def _graph(self, i, j, length):
+        """Store the edges ``i[k]`` - ``j[k]`` of ``length[k]``, both ways."""
+        n = len(self.rm.nodes)
         # Both ways, as scipy's directed Dijkstra reads them (its undirected mode pays for
         # the symmetric copy on every call), in compressed rows made here (scipy's own
         # conversion costs more than the rest of the set-up).
@@ -186,7 +200,10 @@ class GraphSearch:
         rm = self.rm
         nodes = rm.nodes
         n = len(nodes)
-        src_legs, tgt_legs = _all_legs(rm, sources, targets, direct)
+        pairs, self.pending = self.pending, None
+        src_legs, tgt_legs = _all_legs(rm, sources, targets, direct, pairs)
+        if pairs is not None:
+            self._graph(*_tested(rm, *pairs))      # known now
         start_at, start_end = _best_legs(sources, src_legs, n)
         goal_at, goal_end = _best_legs(targets, tgt_legs, n)
         a = np.flatnonzero(np.isfinite(start_at))
@@ -288,14 +305,14 @@ def _direct(sources, targets, best_cost, direct):
     return None
 
 
-def _all_legs(rm, sources, targets, direct):
+def _all_legs(rm, sources, targets, direct, pairs=None):
     """
     Return each end's nodes reached by a clear leg tangent at the node, and the lengths.
 
     For the sources, then the targets. The legs not known yet are tested together
     (:func:`~cfs_planner.core.search.endpoints.batch_legs`, with the straight lines between
-    ends in the search free space); an end whose legs are remembered (the goal's: a replan
-    keeps it) keeps its answer in the roadmap too.
+    ends in the search free space, and the node ``pairs`` not known yet); an end whose legs
+    are remembered (the goal's: a replan keeps it) keeps its answer in the roadmap too.
     """
     ends_ = list(sources) + list(targets)
     found = [None if e.legs.memo_key is None else rm.reach_memo.get(e.legs.memo_key)
@@ -303,7 +320,7 @@ def _all_legs(rm, sources, targets, direct):
     todo = [k for k, f in enumerate(found) if f is None]
     nodes = rm.nodes
     cands = [_tangent(rm, ends_[k]) for k in todo]
-    batch_legs(rm, [ends_[k] for k in todo], cands, direct)
+    batch_legs(rm, [ends_[k] for k in todo], cands, direct, pairs=pairs)
     for k, cand in zip(todo, cands):
         end = ends_[k]
         free = end.legs.free_among(cand)
@@ -378,7 +395,7 @@ def table_for(rm):
             if rm.inherited is not None and rm.inherited.edges is not None:
                 rm.graph_search = GraphSearch(rm)
             elif len(rm.nodes) <= WHOLE_GRAPH_NODES:
-                rm.graph_search = GraphSearch(rm, visible_edges(rm))
+                rm.graph_search = GraphSearch(rm, tangent_pairs(rm))
             else:
                 return None
         return rm.graph_search

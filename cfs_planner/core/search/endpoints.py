@@ -273,7 +273,7 @@ class DirectLines:
 
 
 def batch_legs(rm, ends_, candidates, direct: DirectLines, exact_only: bool = False,
-               exits=()) -> list:
+               exits=(), pairs=None) -> list:
     """
     Test the unknown legs of several ends to their ``candidates`` (nodes) at once.
 
@@ -284,7 +284,9 @@ def batch_legs(rm, ends_, candidates, direct: DirectLines, exact_only: bool = Fa
     :meth:`DirectLines.clear` get them (a leg of zero length is left to those). With
     ``exact_only`` the exact calls alone. ``exits``: Ends whose leg from the real start or
     goal is ``unchecked`` (see :func:`ends`), checked in the same exact calls; returns
-    whether each is clear.
+    whether each is clear. ``pairs`` ``(i, j)``: node pairs whose lines not known yet go in
+    the call in the search free space (stored in the roadmap; the test of
+    Roadmap.node_pairs_visible).
     """
     inside_a, inside_b, inside_to = [], [], []
     exact = {}
@@ -316,10 +318,19 @@ def batch_legs(rm, ends_, candidates, direct: DirectLines, exact_only: bool = Fa
                     lines.append((s, t))
                 elif kind in exact:
                     exact_lines.setdefault(kind, []).append((s, t))
-    if inside_to and lines:
+    unknown = None
+    if pairs is not None and not exact_only:
+        with rm.lock:
+            unknown = np.flatnonzero(rm.vis[pairs[0], pairs[1]] == 0)
+        if unknown.size:
+            inside_a.append(rm.nodes[pairs[0][unknown]])
+            inside_b.append(rm.nodes[pairs[1][unknown]])
+        else:
+            unknown = None
+    if (inside_to or unknown is not None) and lines:
         inside_a.append(np.array([direct.sources[s].point for s, _ in lines], dtype=float))
         inside_b.append(np.array([direct.targets[t].point for _, t in lines], dtype=float))
-    if inside_to:
+    if inside_to or unknown is not None:
         a, b = np.concatenate(inside_a), np.concatenate(inside_b)
         # The first end of each line is covered (an end inside, or a node): meeting the
         # boundary of the grown free space is all to test, as segments_visible does.
@@ -329,6 +340,11 @@ def batch_legs(rm, ends_, candidates, direct: DirectLines, exact_only: bool = Fa
         for legs, todo in inside_to:
             legs.status[todo] = np.where(ok[at:at + todo.size], 1, 2)
             at += todo.size
+        if unknown is not None:
+            values = np.where(ok[at:at + unknown.size], 1, 2)
+            with rm.lock:
+                rm.record_edges(pairs[0][unknown], pairs[1][unknown], values)
+            at += unknown.size
         direct.known.update(zip(lines, (bool(v) for v in ok[at:])))
     for extra, group in exact.items():
         pairs = exact_lines.get(extra, [])
