@@ -288,31 +288,32 @@ def batch_legs(rm, ends_, candidates, direct: DirectLines, exact_only: bool = Fa
     the call in the search free space (stored in the roadmap; the test of
     Roadmap.node_pairs_visible).
     """
-    inside_a, inside_b, inside_to = [], [], []
-    exact = {}
+    nodes = rm.nodes
+    inside, exact = [], {}      # (legs, nodes, their points), per kind
     for end, cand in zip(ends_, candidates):
         legs = end.legs
-        todo = cand[legs.status[cand] == 0]
-        ends_at = rm.nodes[todo]
-        todo = todo[(ends_at[:, 0] != legs.point[0]) | (ends_at[:, 1] != legs.point[1])]
-        if not todo.size or (exact_only and legs.inside):
+        if exact_only and legs.inside:
             continue
-        if legs.inside:
-            inside_a.append(np.broadcast_to(legs.point, (todo.size, 2)))
-            inside_b.append(rm.nodes[todo])
-            inside_to.append((legs, todo))
-        else:
-            exact.setdefault(legs.extra, []).append((legs, todo))
+        todo = cand[legs.status[cand] == 0]
+        if not todo.size:
+            continue
+        at = nodes[todo]
+        moved = (at[:, 0] != legs.point[0]) | (at[:, 1] != legs.point[1])
+        if not moved.all():
+            todo, at = todo[moved], at[moved]
+            if not todo.size:
+                continue
+        (inside if legs.inside else exact.setdefault(legs.extra, [])).append(
+            (legs, todo, at))
     waiting = {}
     for k, end in enumerate(exits):
         waiting.setdefault(end.unchecked[2], []).append(k)
         exact.setdefault(end.unchecked[2], [])
-    clear = [False] * len(exits)
     lines, exact_lines = [], {}
-    for s in range(len(direct.sources)):
-        for t in range(len(direct.targets)):
-            if (s, t) not in direct.known and np.any(
-                    direct.sources[s].point != direct.targets[t].point):
+    for s, src in enumerate(direct.sources):
+        for t, tgt in enumerate(direct.targets):
+            p, q = src.point, tgt.point
+            if (s, t) not in direct.known and (p[0] != q[0] or p[1] != q[1]):
                 kind = direct._kind(s, t)
                 if kind is None:
                     lines.append((s, t))
@@ -322,48 +323,58 @@ def batch_legs(rm, ends_, candidates, direct: DirectLines, exact_only: bool = Fa
     if pairs is not None and not exact_only:
         with rm.lock:
             unknown = np.flatnonzero(rm.vis[pairs[0], pairs[1]] == 0)
-        if unknown.size:
-            inside_a.append(rm.nodes[pairs[0][unknown]])
-            inside_b.append(rm.nodes[pairs[1][unknown]])
-        else:
+        if not unknown.size:
             unknown = None
-    if (inside_to or unknown is not None) and lines:
-        inside_a.append(np.array([direct.sources[s].point for s, _ in lines], dtype=float))
-        inside_b.append(np.array([direct.targets[t].point for _, t in lines], dtype=float))
-    if inside_to or unknown is not None:
-        a, b = np.concatenate(inside_a), np.concatenate(inside_b)
+    if inside or unknown is not None:
         # The first end of each line is covered (an end inside, or a node): meeting the
         # boundary of the grown free space is all to test, as segments_visible does.
+        spans = [(legs.point, at) for legs, _, at in inside]
+        if unknown is not None:
+            spans.append((nodes[pairs[0][unknown]], nodes[pairs[1][unknown]]))
+        spans += [(direct.sources[s].point, direct.targets[t].point) for s, t in lines]
+        a, b = _stacked(spans)
         ok = ~shapely.intersects(rm.edge, shapely.linestrings(
             np.concatenate((a, b), axis=1).reshape(-1, 2, 2)))
-        at = 0
-        for legs, todo in inside_to:
-            legs.status[todo] = np.where(ok[at:at + todo.size], 1, 2)
-            at += todo.size
+        k = 0
+        for legs, todo, _ in inside:
+            legs.status[todo] = np.where(ok[k:k + todo.size], 1, 2)
+            k += todo.size
         if unknown is not None:
-            values = np.where(ok[at:at + unknown.size], 1, 2)
             with rm.lock:
-                rm.record_edges(pairs[0][unknown], pairs[1][unknown], values)
-            at += unknown.size
-        direct.known.update(zip(lines, (bool(v) for v in ok[at:])))
+                rm.record_edges(pairs[0][unknown], pairs[1][unknown],
+                                np.where(ok[k:k + unknown.size], 1, 2))
+            k += unknown.size
+        direct.known.update(zip(lines, ok[k:].tolist()))
+    clear = [False] * len(exits)
     for extra, group in exact.items():
-        pairs = exact_lines.get(extra, [])
+        these = exact_lines.get(extra, [])
         mine = waiting.get(extra, [])
-        froms = [direct.sources[s].point for s, _ in pairs] + [exits[k].chain[0] for k in mine]
-        tos = [direct.targets[t].point for _, t in pairs] + [exits[k].point for k in mine]
-        a = np.concatenate([np.broadcast_to(legs.point, (todo.size, 2)) for legs, todo in group]
-                           + [np.array(froms, dtype=float).reshape(-1, 2)])
-        b = np.concatenate([rm.nodes[todo] for _, todo in group]
-                           + [np.array(tos, dtype=float).reshape(-1, 2)])
+        spans = [(legs.point, at) for legs, _, at in group]
+        spans += [(direct.sources[s].point, direct.targets[t].point) for s, t in these]
+        spans += [(exits[k].chain[0], exits[k].point) for k in mine]
+        a, b = _stacked(spans)
         ok = direct.checker.segments_clear(a, b, extra)
-        at = 0
-        for legs, todo in group:
-            legs.status[todo] = np.where(ok[at:at + todo.size], 1, 2)
-            at += todo.size
-        direct.known.update(zip(pairs, (bool(v) for v in ok[at:at + len(pairs)])))
-        for k, v in zip(mine, ok[at + len(pairs):]):
-            clear[k] = bool(v)
+        k = 0
+        for legs, todo, _ in group:
+            legs.status[todo] = np.where(ok[k:k + todo.size], 1, 2)
+            k += todo.size
+        direct.known.update(zip(these, ok[k:k + len(these)].tolist()))
+        for j, v in zip(mine, ok[k + len(these):].tolist()):
+            clear[j] = v
     return clear
+
+
+def _stacked(spans):
+    """Return the ends ``(a, b)`` of lines given as runs ``(a, b)`` (``a`` may be one point)."""
+    size = sum(len(b) if np.ndim(b) == 2 else 1 for _, b in spans)
+    a, b = np.empty((size, 2)), np.empty((size, 2))
+    k = 0
+    for first, second in spans:
+        n = len(second) if np.ndim(second) == 2 else 1
+        a[k:k + n] = first
+        b[k:k + n] = second
+        k += n
+    return a, b
 
 
 def direct_clear(a: End, b: End, checker) -> bool:
