@@ -61,7 +61,6 @@ class Roadmap:
             self.free = self.free_tol = shapely.Polygon()
         else:
             box = shapely.box(lo_x, lo_y, hi_x, hi_y)
-            box_tol = shapely.box(lo_x - eps, lo_y - eps, hi_x + eps, hi_y + eps)
             polys = [ob.polygon for ob in scene.obstacles]
             if 0 < len(polys) <= DIRECT_OBSTACLES:
                 # The definition itself: one overlay and one buffer.
@@ -75,7 +74,8 @@ class Roadmap:
                 self.free, self.free_tol = box_minus_union_tol(
                     box, inflate(polys, inflation, max_excess), eps)
             else:
-                self.free, self.free_tol = box, box_tol
+                self.free = box
+                self.free_tol = shapely.box(lo_x - eps, lo_y - eps, hi_x + eps, hi_y + eps)
         self._finish()
 
     @classmethod
