@@ -319,7 +319,7 @@ def _all_legs(rm, sources, targets, direct, pairs=None):
              for e in ends_]
     todo = [k for k, f in enumerate(found) if f is None]
     nodes = rm.nodes
-    cands = [_tangent(rm, ends_[k]) for k in todo]
+    cands = _tangents(rm, [ends_[k] for k in todo])
     batch_legs(rm, [ends_[k] for k in todo], cands, direct, pairs=pairs)
     for k, cand in zip(todo, cands):
         end = ends_[k]
@@ -334,12 +334,15 @@ def _all_legs(rm, sources, targets, direct, pairs=None):
     return found[:len(sources)], found[len(sources):]
 
 
-def _tangent(rm, end):
-    """Return the nodes whose line from the end is tangent there (kept on the end)."""
-    if end.tangent is None:
-        end.tangent = np.flatnonzero(tangent_at(rm.rel_a, rm.rel_b, end.point - rm.nodes,
-                                                rm.size_a, rm.size_b))
-    return end.tangent
+def _tangents(rm, ends_) -> list:
+    """Return per end the nodes whose line from it is tangent there (kept on the end)."""
+    todo = [e for e in ends_ if e.tangent is None]
+    if todo:
+        # One broadcast test for all the ends: element by element the same operations.
+        d = np.array([e.point for e in todo], dtype=float)[:, None, :] - rm.nodes[None, :, :]
+        for e, row in zip(todo, tangent_at(rm.rel_a, rm.rel_b, d, rm.size_a, rm.size_b)):
+            e.tangent = np.flatnonzero(row)
+    return [e.tangent for e in ends_]
 
 
 def exact_first(rm, sources, targets, direct) -> bool:
@@ -356,8 +359,7 @@ def exact_first(rm, sources, targets, direct) -> bool:
     ends_ = [e for e in every
              if e.legs.memo_key is None or e.legs.memo_key not in rm.reach_memo]
     exits = [e for e in every if e.unchecked is not None]
-    clear = batch_legs(rm, ends_, [_tangent(rm, e) for e in ends_], direct, exact_only=True,
-                       exits=exits)
+    clear = batch_legs(rm, ends_, _tangents(rm, ends_), direct, exact_only=True, exits=exits)
     return confirm(rm, exits, clear)
 
 
