@@ -94,6 +94,17 @@ class Obstacle:
         if self.polygon.is_empty or not self.polygon.is_valid or self.polygon.area <= 0:
             raise SceneError(f'obstacle {self.id}: polygon must be valid with positive area')
 
+    @classmethod
+    def of_valid(cls, oid: int, polygon: Geometry) -> 'Obstacle':
+        """Return an Obstacle of a polygon already found valid, non-empty, of positive area."""
+        # The checks of __post_init__ again would cost more than the rest of reading a
+        # small scene file's obstacles (see try_make_obstacles).
+        ob = object.__new__(cls)
+        object.__setattr__(ob, 'id', oid)
+        object.__setattr__(ob, 'polygon', polygon)
+        object.__setattr__(ob, 'repaired', False)
+        return ob
+
     def rings(self):
         """Return the exterior rings as (k, 2) arrays without the closing point."""
         parts = self.polygon.geoms if isinstance(self.polygon, MultiPolygon) else [self.polygon]
@@ -104,6 +115,55 @@ def _area_noise(poly: Polygon) -> float:
     # An area this small next to the polygon's extent is rounding noise of collinear points.
     min_x, min_y, max_x, max_y = poly.bounds
     return 1e-12 * max(max_x - min_x, max_y - min_y, 1e-300) ** 2
+
+
+def _distinct(pts: list) -> list:
+    """Return the points without repeated consecutive ones and without the closing point."""
+    distinct = []
+    for p in pts:
+        if not distinct or p != distinct[-1]:
+            distinct.append(p)
+    if len(distinct) > 1 and distinct[0] == distinct[-1]:
+        distinct.pop()
+    return distinct
+
+
+def try_make_obstacles(items) -> list:
+    """
+    Return :func:`make_obstacle` of many ``(id, points)`` at once, or None for some.
+
+    ``points`` are lists of ``(float, float)``. Each result is the Obstacle that
+    :func:`make_obstacle` returns for the item (without ``repair``), or None where it would
+    raise or repair: the caller asks it then, for its message. One vectorised validity and
+    area test of all the polygons instead of several GEOS calls per obstacle (half of a
+    small scene file's reading).
+    """
+    out = [None] * len(items)
+    keep, rings = [], []
+    for k, (oid, points) in enumerate(items):
+        if type(oid) is not int:
+            continue
+        distinct = _distinct(points)
+        if len(distinct) >= 3 and len(set(distinct)) >= 3:
+            keep.append(k)
+            rings.append(distinct)
+    if not keep:
+        return out
+    xy = np.array([p for r in rings for p in r], dtype=float).reshape(-1, 2)
+    if not np.abs(xy).max() <= MAX_COORDINATE:      # also False for NaN
+        return out
+    owner = np.repeat(np.arange(len(rings)), [len(r) for r in rings])
+    polys = shapely.polygons(shapely.linearrings(xy, indices=owner))
+    b = shapely.bounds(polys)
+    noise = 1e-12 * np.maximum(np.maximum(b[:, 2] - b[:, 0], b[:, 3] - b[:, 1]),
+                               1e-300) ** 2      # as _area_noise
+    area = shapely.area(polys)
+    ok = (shapely.area(shapely.convex_hull(polys)) > noise) & shapely.is_valid(polys) \
+        & (area > noise) & (area < math.inf)
+    for k, poly in zip([keep[i] for i in np.flatnonzero(ok).tolist()],
+                       shapely.normalize(polys[ok]).tolist()):
+        out[k] = Obstacle.of_valid(items[k][0], poly)   # valid, area > noise >= 0
+    return out
 
 
 def make_obstacle(obstacle_id, points: Iterable, repair: bool = False) -> Obstacle:
@@ -124,12 +184,7 @@ def make_obstacle(obstacle_id, points: Iterable, repair: bool = False) -> Obstac
     except TypeError:
         raise SceneError(f'{name}: points must be a list of [x, y] pairs') from None
     pts = [_finite_point(p, f'{name} vertex {i}') for i, p in enumerate(raw)]
-    distinct = []
-    for p in pts:  # drop repeated consecutive points and the closing point
-        if not distinct or p != distinct[-1]:
-            distinct.append(p)
-    if len(distinct) > 1 and distinct[0] == distinct[-1]:
-        distinct.pop()
+    distinct = _distinct(pts)
     if len(set(distinct)) < 3:
         raise SceneError(f'{name}: needs at least 3 distinct vertices, got {len(set(distinct))}')
     poly = Polygon(distinct)

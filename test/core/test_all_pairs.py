@@ -1,4 +1,4 @@
-"""The all-pairs table of a small roadmap: the same optimum as the A*, from its second search."""
+"""The all-pairs table of a small roadmap, and its whole-graph search: the A*'s optimum."""
 import os
 
 from cfs_planner.core.cache import clear_caches
@@ -11,6 +11,8 @@ from cfs_planner.core.search.margins import search_margin
 import numpy as np
 from path_oracle import assert_path_free
 import pytest
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import dijkstra
 from search_helpers import length, search, search_roadmap
 SCENES = os.path.join(os.path.dirname(__file__), '..', '..', 'config', 'scenes')
 
@@ -212,3 +214,123 @@ def test_the_inherited_graph_equals_the_graph_tested_anew(seed):
     a = np.array([at[tuple(rm.nodes[u].tolist())] for u in i])
     b = np.array([at[tuple(rm.nodes[v].tolist())] for v in j])
     assert scratch.node_pairs_visible(a, b).all()
+
+
+@pytest.mark.parametrize('seed', range(6))
+@pytest.mark.parametrize('radius', [0.0, 0.3])
+def test_a_small_roadmaps_first_search_over_its_whole_graph_finds_the_a_stars_length(
+        seed, radius, monkeypatch):
+    # A roadmap of a few boxes is searched over its whole graph from its first search on
+    # (GraphSearch over every tangent pair): as long as the A*'s path, and free. Ends drawn
+    # anywhere free, many within the search margin of a box (exact legs, exit points).
+    rng = np.random.default_rng(90 + seed)
+    scene = Scene(Bounds(0, 0, 20, 10), (0.5, 0.5), (19.5, 9.5),
+                  tuple(_random_boxes(rng, 5, 16, 3)), radius)
+    monkeypatch.setattr(all_pairs, 'WHOLE_GRAPH_NODES', 10 ** 6)   # the rounded corners too
+    used = []
+    real = all_pairs.GraphSearch.search
+    monkeypatch.setattr(all_pairs.GraphSearch, 'search',
+                        lambda *a: used.append(1) or real(*a))
+    for start, goal in pairs_of(scene, rng, 8):
+        s = scene.replace(start=start, goal=goal)
+        clear_caches()
+        found = search(s)
+        rm = search_roadmap(s)
+        assert rm.table is None
+        if rm.graph_search is not None:
+            # Its pairs were tested with the legs: the roadmap holds what GEOS says of each.
+            i, j = all_pairs.tangent_pairs(rm)
+            np.testing.assert_array_equal(rm.vis[i, j] == 1, rm.node_pairs_visible(i, j))
+            assert (rm.vis[i, j] != 0).all()
+        clear_caches()
+        by_a_star = a_star_only(s, monkeypatch)
+        assert (found is None) == (by_a_star is None)
+        if found is not None:
+            assert length(found) == pytest.approx(length(by_a_star), rel=1e-9, abs=1e-9)
+            np.testing.assert_allclose(found[0], start)
+            np.testing.assert_allclose(found[-1], goal)
+            assert_path_free(s, found)
+    assert used
+
+
+def test_replans_to_one_goal_reuse_its_legs_and_find_the_a_stars_length(monkeypatch):
+    # A robot's replans keep the goal: its clear legs are remembered in the roadmap (for
+    # the goal and its exit point), and each new start still gets the A*'s length.
+    scene = load_scene(os.path.join(SCENES, 'seed.yaml'))
+    rng = np.random.default_rng(11)
+    clear_caches()
+    starts = free_points(scene, rng, 8)
+    for k, start in enumerate(starts):
+        s = scene.replace(start=start)
+        found = search(s)
+        if k >= 2:
+            assert len(search_roadmap(s).reach_memo) == 2     # the goal and its exit point
+        by_a_star = a_star_only(s, monkeypatch)
+        assert length(found) == pytest.approx(length(by_a_star), rel=1e-9, abs=1e-9)
+        assert_path_free(s, found)
+
+
+@pytest.mark.parametrize('seed', range(5))
+def test_the_small_graphs_dijkstra_gives_scipys_distances(seed):
+    # Random graphs of random weights (no ties): the same distances, bit for bit, as
+    # scipy's Dijkstra from a start joined to some nodes, and ways of those lengths.
+    rng = np.random.default_rng(seed)
+    n = 40
+    key = np.unique([a * n + b for a, b in rng.integers(0, n, (150, 2)) if a < b])
+    i, j = key // n, key % n                       # one edge per pair, as the roadmap's
+    w = rng.uniform(0.1, 3.0, key.size)
+    first = np.unique(rng.integers(0, n, 5))
+    first_length = rng.uniform(0.1, 2.0, first.size)
+    rows = [[] for _ in range(n)]
+    for a, b, c in zip(i.tolist(), j.tolist(), w.tolist()):
+        rows[a].append((b, c))
+        rows[b].append((a, c))
+    distance, previous = all_pairs._dijkstra(rows, first.tolist(), first_length.tolist(), n)
+    graph = csr_matrix((np.r_[w, w, first_length], (np.r_[i, j, np.full(first.size, n)],
+                                                    np.r_[j, i, first])), shape=(n + 1, n + 1))
+    expected = dijkstra(graph, directed=True, indices=n)[:n]
+    assert np.array_equal(distance, expected)
+    weight = {(a, b): c for a, b, c in zip(np.r_[i, j], np.r_[j, i], np.r_[w, w])}
+    for v in np.flatnonzero(np.isfinite(distance)).tolist():
+        total, u = 0.0, v
+        while previous[u] != n:
+            total += weight[(previous[u], u)]
+            u = previous[u]
+        total += first_length[first.tolist().index(u)]
+        assert total == pytest.approx(distance[v], rel=1e-12)
+
+
+@pytest.mark.parametrize('seed', range(4))
+@pytest.mark.parametrize('ellipse', ['rounds', 'narrow'])
+def test_the_ellipse_rounds_join_ends_within_the_margin_as_the_whole_search(
+        seed, ellipse, monkeypatch):
+    # Ends within the search margin of a box (exact legs, exit points, the straight lines
+    # between them waiting in the heap): the A* over growing ellipses (or, narrowed, over
+    # every node in the order of reach) finds the length of the search over every node.
+    rng = np.random.default_rng(40 + seed)
+    scene = Scene(Bounds(0, 0, 20, 10), (0.5, 0.5), (19.5, 9.5),
+                  tuple(_random_boxes(rng, 10, 16, 3)), 0.0)
+    gap = search_margin(PlannerConfig()) / 2
+    checker = CollisionChecker(scene)
+    beside = [(float(np.min(b.polygon.exterior.xy[0])) - gap,
+               float(np.mean(b.polygon.exterior.xy[1][:4]))) for b in scene.obstacles]
+    beside = [p for p in beside if checker.point_is_free(p)]
+    monkeypatch.setattr(astar, 'table_for', lambda rm: None)
+    tried = 0
+    for start, goal in zip(beside, beside[::-1]):
+        s = scene.replace(start=start, goal=goal)
+        clear_caches()
+        whole = search(s)
+        monkeypatch.setattr(astar, 'ELLIPSE_MIN_NODES', 0)
+        monkeypatch.setattr(astar, 'ELLIPSE_FULL', 2.0)
+        if ellipse == 'narrow':
+            monkeypatch.setattr(astar, 'NARROW_NODES', 1)
+        clear_caches()
+        rounds = search(s)
+        monkeypatch.setattr(astar, 'ELLIPSE_MIN_NODES', 10 ** 6)
+        assert (whole is None) == (rounds is None)
+        if whole is not None:
+            assert length(rounds) == pytest.approx(length(whole), rel=1e-9, abs=1e-9)
+            assert_path_free(s, rounds)
+            tried += 1
+    assert tried

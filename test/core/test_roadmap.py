@@ -1,10 +1,13 @@
 """The search's roadmap: one built by adding obstacles to a cached one answers like a new one."""
+import math
+
 from cfs_planner.core.cache import clear_caches
 from cfs_planner.core.collision import CollisionChecker
 from cfs_planner.core.config import PlannerConfig
 from cfs_planner.core.geometry import region
 from cfs_planner.core.scene import Bounds, make_obstacle, Scene
-from cfs_planner.core.search import roadmap
+from cfs_planner.core.search import all_pairs, roadmap
+from cfs_planner.core.search.endpoints import batch_legs, direct_clear, DirectLines, ends
 from cfs_planner.core.search.margins import search_margin
 import numpy as np
 import pytest
@@ -211,3 +214,127 @@ def test_a_roadmap_built_from_another_does_not_keep_it_alive():
     assert gone() is None
     assert np.array_equal(added.tangent_candidates(0),             # still usable alone
                           np.flatnonzero(added.directions.matrix()[0]))
+
+
+@pytest.mark.parametrize('seed', range(8))
+@pytest.mark.parametrize('radius', [0.0, 0.25])
+def test_a_few_obstacles_free_space_by_one_overlay_is_the_one_made_hole_by_hole(
+        seed, radius, monkeypatch):
+    # Up to DIRECT_OBSTACLES obstacles (some overlapping, some across the bounds): the free
+    # space cut by one overlay and grown by one buffer is the region box_minus_union_tol
+    # makes, with the same graph nodes.
+    rng = np.random.default_rng(30 + seed)
+    obstacles = boxes(rng, roadmap.DIRECT_OBSTACLES - 1 - seed % 3) + (
+        make_obstacle(99, [(-1, 4), (3, 4), (3, 5), (-1, 5)]),)
+    scene = Scene(Bounds(0, 0, 20, 10), (0.5, 0.5), (19.5, 9.5), obstacles,
+                  robot_radius=radius)
+    inflation = radius + search_margin(CFG)
+    direct = roadmap.Roadmap(scene, inflation, search_margin(CFG))
+    monkeypatch.setattr(roadmap, 'DIRECT_OBSTACLES', 0)
+    by_holes = roadmap.Roadmap(scene, inflation, search_margin(CFG))
+    assert direct.free.equals(by_holes.free) and direct.free_tol.equals(by_holes.free_tol)
+    assert shapely.normalize(direct.free).wkb == shapely.normalize(by_holes.free).wkb
+    assert sorted(map(tuple, direct.nodes.tolist())) == sorted(map(tuple, by_holes.nodes.tolist()))
+    assert len(direct.nodes) > 8
+
+
+@pytest.mark.parametrize('seed', range(6))
+@pytest.mark.parametrize('radius', [0.0, 0.25])
+def test_direct_lines_answer_as_each_line_tested_alone(seed, radius):
+    # Starts and goals anywhere free, many within the search margin of a box (exact lines,
+    # exit points): DirectLines tests them in batches, with the answers of direct_clear.
+    rng = np.random.default_rng(60 + seed)
+    scene = Scene(Bounds(0, 0, 20, 10), (0.5, 0.5), (19.5, 9.5), boxes(rng, 10),
+                  robot_radius=radius)
+    checker = CollisionChecker(scene)
+    rm = search_roadmap(scene)
+    margin = search_margin(CFG)
+    points = [(0.0, 0.0), (20.0, 10.0)]
+    for ob in scene.obstacles[:6]:
+        x0, y0, x1, y1 = ob.polygon.bounds
+        points.append((x0 - radius - margin / 3, 0.5 * (y0 + y1)))   # within the margin
+    points += [tuple(rng.uniform((0, 0), (20, 10))) for _ in range(12)]
+    points = [p for p in points if checker.point_is_free(p)]
+    kinds, clear = set(), 0
+    for a, b in zip(points[::2], points[1::2]):
+        sources = ends(rm, np.array(a), checker, margin, memo=False)
+        targets = ends(rm, np.array(b), checker, margin, memo=True)
+        lines = DirectLines(sources, targets, checker)
+        for s in range(len(sources)):
+            for t in range(len(targets)):
+                expected = direct_clear(sources[s], targets[t], checker)
+                assert lines.clear(s, t) == expected
+                clear += expected
+                kinds.add((len(sources), len(targets)))
+    assert clear and (2, 2) in kinds
+
+
+@pytest.mark.parametrize('seed', range(6))
+@pytest.mark.parametrize('radius', [0.0, 0.25])
+def test_legs_tested_together_answer_as_each_ends_own(seed, radius):
+    # The legs of a start and a goal and of their exit points (some within the search
+    # margin: exact legs), tested in one call per kind: each status as the end's own
+    # free_among finds it, each straight line as direct_clear.
+    rng = np.random.default_rng(80 + seed)
+    scene = Scene(Bounds(0, 0, 20, 10), (0.5, 0.5), (19.5, 9.5), boxes(rng, 10),
+                  robot_radius=radius)
+    checker = CollisionChecker(scene)
+    rm = search_roadmap(scene)
+    margin = search_margin(CFG)
+    points = [(0.0, 0.0), (20.0, 10.0)]
+    for ob in scene.obstacles[:6]:
+        x0, y0, x1, y1 = ob.polygon.bounds
+        points.append((x1 + radius + margin / 3, 0.5 * (y0 + y1)))   # within the margin
+    points += [tuple(rng.uniform((0, 0), (20, 10))) for _ in range(8)]
+    points = [np.array(p) for p in points if checker.point_is_free(p)]
+    every = np.arange(len(rm.nodes))
+    tested = 0
+    for a, b in zip(points[::2], points[1::2]):
+        together = ends(rm, a, checker, margin, memo=False), ends(rm, b, checker, margin,
+                                                                  memo=False)
+        alone = ends(rm, a, checker, margin, memo=False), ends(rm, b, checker, margin,
+                                                               memo=False)
+        lines = DirectLines(*together, checker)
+        both = together[0] + together[1]
+        batch_legs(rm, both, [every] * len(both), lines)
+        for mine, own in zip(together[0] + together[1], alone[0] + alone[1]):
+            assert np.all(mine.legs.status > 0)
+            np.testing.assert_array_equal(mine.legs.free_among(every),
+                                          own.legs.free_among(every))
+            tested += 1
+        for (s, t), clear in lines.known.items():
+            assert clear == direct_clear(together[0][s], together[1][t], checker)
+    assert tested > 8
+
+
+@pytest.mark.parametrize('degrees', [0.5, 2.0, 30.0])
+def test_an_exit_leg_checked_later_gives_the_exit_point_found_at_once(degrees):
+    # Starts within the margin of a wedge's sides and near its tip (where the nearest free
+    # point can lie behind the tip, its leg blocked): the exit point whose leg the search
+    # checks with its other lines (ends with defer, then exact_first) is the one ends finds
+    # checking it at once.
+    slope = math.tan(math.radians(degrees))
+    top = make_obstacle(1, [[1, 3], [4, 3 + 3 * slope], [4, 5], [1, 5]])
+    bottom = make_obstacle(2, [[1, 3], [1, 1], [4, 1], [4, 3 - 3 * slope]])
+    margin = search_margin(CFG)
+    blocked = 0
+    for start in [(1.01, 3.0), (1.001, 3.0), (2.5, 3 + 1.5 * slope - margin / 3),
+                  (0.999, 3.0), (3.0, 1 - margin / 2)]:
+        scene = Scene(Bounds(0, 0, 10, 6), start, (9, 3.5), (top, bottom))
+        checker = CollisionChecker(scene)
+        if not checker.point_is_free(start):
+            continue
+        clear_caches()
+        rm = search_roadmap(scene)
+        at_once = ends(rm, np.array(start), checker, margin, memo=False)
+        later = ends(rm, np.array(start), checker, margin, memo=False, defer=True)
+        goal = ends(rm, np.array((9.0, 3.5)), checker, margin, memo=True, defer=True)
+        ok = all_pairs.exact_first(rm, later, goal, DirectLines(later, goal, checker))
+        if not ok:
+            blocked += 1
+            later = ends(rm, np.array(start), checker, margin, memo=False)
+        assert len(later) == len(at_once)
+        for a, b in zip(later, at_once):
+            np.testing.assert_array_equal(a.point, b.point)
+            assert a.unchecked is None
+    assert blocked

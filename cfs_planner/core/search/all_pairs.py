@@ -11,9 +11,10 @@ one A* searches (:mod:`cfs_planner.core.search.astar`): edges between nodes tang
 ends, legs checked as the search's :class:`~cfs_planner.core.search.endpoints.Legs` check
 them, the straight lines between the ends where clear; so the answer is the same optimum.
 """
+import heapq
 import math
 
-from cfs_planner.core.search.endpoints import direct_clear
+from cfs_planner.core.search.endpoints import batch_legs, confirm
 from cfs_planner.core.search.tangency import tangent_at
 import numpy as np
 import scipy.sparse as sp
@@ -28,6 +29,13 @@ MAX_NODES = 600
 # that a dropped box replaces after a plan or two.
 MIN_SEARCHES = 1
 NODES_PER_SEARCH = 50
+# Roadmaps of at most this many nodes are searched over their whole graph from their first
+# search on (every tangent pair tested in one batch, one Dijkstra: GraphSearch): on a few
+# dozen nodes that costs less than the A*'s batch of tests per expanded node.
+WHOLE_GRAPH_NODES = 40
+# Graphs of at most this many nodes are searched by a Dijkstra in Python (scipy's set-up
+# costs more than the search there).
+SMALL_GRAPH_NODES = 64
 
 
 class NodeTable:
@@ -49,31 +57,31 @@ class NodeTable:
             out.append(int(self.previous[a, out[-1]]))
         return out[::-1]
 
-    def search(self, sources, targets, checker):
+    def search(self, sources, targets, direct):
         """
         Return ``(path, cost)`` of the shortest way from any source to any target, or None.
 
         ``sources`` / ``targets`` are the :class:`~cfs_planner.core.search.endpoints.End`
-        options of the start and the goal, as A* gets them.
+        options of the start and the goal, as A* gets them, ``direct`` their
+        :class:`~cfs_planner.core.search.endpoints.DirectLines`.
         """
         rm = self.rm
         nodes = rm.nodes
         best_cost, best = math.inf, None
-        src_legs = [_legs(rm, e) for e in sources]
-        tgt_legs = [_legs(rm, e) for e in targets]
+        src_legs, tgt_legs = _all_legs(rm, sources, targets, direct)
         for s, (si, sd) in enumerate(src_legs):
             for t, (ti, td) in enumerate(tgt_legs):
                 if not (si.size and ti.size):
                     continue
-                total = sd[:, None] + self.distance[np.ix_(si, ti)] + td[None, :]
+                total = sd[:, None] + self.distance[si][:, ti] + td[None, :]
                 k = int(np.argmin(total))
                 cost = float(total.flat[k]) + sources[s].cost + targets[t].cost
                 if cost < best_cost:
                     best_cost, best = cost, (s, t, int(si[k // ti.size]), int(ti[k % ti.size]))
         # The straight lines between the ends, shortest first, where they beat the nodes.
-        direct = _direct(sources, targets, best_cost, checker)
-        if direct is not None:
-            return direct
+        found = _direct(sources, targets, best_cost, direct)
+        if found is not None:
+            return found
         if best is None:
             return None
         s, t, a, b = best
@@ -89,13 +97,17 @@ def visible_edges(rm):
     Edges are the node pairs tangent at both ends, either way round, that are visible;
     the pairs not tested yet are tested now (and stored in the roadmap).
     """
+    return _tested(rm, *tangent_pairs(rm))
+
+
+def tangent_pairs(rm):
+    """Return ``(i, j)`` of the node pairs tangent at both ends, either way round (i < j)."""
     compatible = rm.pair_table()
     if compatible is None:
         compatible = rm.directions.matrix()
     # Either way round: a pair tangent at both ends by one float evaluation is an edge.
     i, j = np.nonzero(compatible | compatible.T)
-    i, j = i[i < j], j[i < j]             # (np.triu costs more than this, on a bool table)
-    return _tested(rm, i, j)
+    return i[i < j], j[i < j]             # (np.triu costs more than this, on a bool table)
 
 
 def inherited_edges(rm):
@@ -154,10 +166,20 @@ class GraphSearch:
     from the start's legs to the goal's, over the same graph as :class:`NodeTable`.
     """
 
-    def __init__(self, rm):
+    def __init__(self, rm, pairs=None):
+        """
+        Take the inherited graph, or the node ``pairs`` ``(i, j)`` (tangent at both ends).
+
+        The pairs not known yet are tested by the first search, with its legs.
+        """
         self.rm = rm
-        i, j, length = inherited_edges(rm)
-        n = len(rm.nodes)
+        self.pending = pairs
+        if pairs is None:
+            self._graph(*inherited_edges(rm))
+
+    def _graph(self, i, j, length):
+        """Store the edges ``i[k]`` - ``j[k]`` of ``length[k]``, both ways."""
+        n = len(self.rm.nodes)
         # Both ways, as scipy's directed Dijkstra reads them (its undirected mode pays for
         # the symmetric copy on every call), in compressed rows made here (scipy's own
         # conversion costs more than the rest of the set-up).
@@ -166,17 +188,37 @@ class GraphSearch:
         self.indices = cols[order].astype(np.int32)
         self.data = np.r_[length, length][order]
         self.indptr = np.r_[0, np.cumsum(np.bincount(rows, minlength=n))].astype(np.int32)
+        self.rows = None
+        if n <= SMALL_GRAPH_NODES:
+            # Each node's (neighbour, length) pairs, for the search in Python.
+            at, to, weight = self.indptr.tolist(), self.indices.tolist(), self.data.tolist()
+            self.rows = [list(zip(to[at[u]:at[u + 1]], weight[at[u]:at[u + 1]]))
+                         for u in range(n)]
 
-    def search(self, sources, targets, checker):
+    def search(self, sources, targets, direct):
         """Return ``(path, cost)`` as :meth:`NodeTable.search` does, or None."""
         rm = self.rm
         nodes = rm.nodes
         n = len(nodes)
-        start_at, start_end = _best_legs(rm, sources, n)
-        goal_at, goal_end = _best_legs(rm, targets, n)
+        pairs, self.pending = self.pending, None
+        src_legs, tgt_legs = _all_legs(rm, sources, targets, direct, pairs)
+        if pairs is not None:
+            self._graph(*_tested(rm, *pairs))      # known now
+        start_at, start_end = _best_legs(sources, src_legs, n)
+        goal_at, goal_end = _best_legs(targets, tgt_legs, n)
         a = np.flatnonzero(np.isfinite(start_at))
         best_cost, way = math.inf, None
-        if a.size and np.isfinite(goal_at).any():
+        if a.size and np.isfinite(goal_at).any() and self.rows is not None:
+            distance, previous = _dijkstra(self.rows, a.tolist(),
+                                           np.maximum(start_at[a], _tiny(nodes)).tolist(), n)
+            total = distance + goal_at
+            b = int(np.argmin(total))
+            if math.isfinite(total[b]):
+                best_cost, way = float(total[b]), [b]
+                while previous[way[-1]] != n:
+                    way.append(previous[way[-1]])
+                way.reverse()
+        elif a.size and np.isfinite(goal_at).any():
             # Node n is the start: one more row, its legs (plus the ends' costs).
             graph = sp.csr_matrix(
                 (np.r_[self.data, np.maximum(start_at[a], _tiny(nodes))],
@@ -192,9 +234,9 @@ class GraphSearch:
                 while previous[way[-1]] != n:
                     way.append(int(previous[way[-1]]))
                 way.reverse()
-        direct = _direct(sources, targets, best_cost, checker)
-        if direct is not None:
-            return direct
+        found = _direct(sources, targets, best_cost, direct)
+        if found is not None:
+            return found
         if way is None:
             return None
         s, t = int(start_end[way[0]]), int(goal_end[way[-1]])
@@ -202,12 +244,41 @@ class GraphSearch:
         return np.asarray(chain, dtype=float), best_cost
 
 
-def _best_legs(rm, ends, n):
+def _dijkstra(rows, first, first_length, n):
+    """
+    Return the distances (n,) from a start joined to nodes ``first`` and each one's parent.
+
+    Dijkstra over ``rows`` (each node's (neighbour, length) pairs), the start being node
+    ``n``: as scipy's, each distance the sum along the way in the same order, for a graph
+    too small to pay for scipy's set-up (the sparse matrix, its checks).
+    """
+    distance = [math.inf] * n
+    previous = [-1] * n
+    heap = []
+    for v, d in zip(first, first_length):
+        if d < distance[v]:
+            distance[v], previous[v] = d, n
+            heap.append((d, v))
+    heapq.heapify(heap)
+    done = [False] * n
+    while heap:
+        d, u = heapq.heappop(heap)
+        if done[u]:
+            continue
+        done[u] = True
+        for v, w in rows[u]:
+            dv = d + w
+            if dv < distance[v]:
+                distance[v], previous[v] = dv, u
+                heapq.heappush(heap, (dv, v))
+    return np.asarray(distance), previous
+
+
+def _best_legs(ends, legs, n):
     """Return per node the cheapest way from any of ``ends`` by a clear leg, and which end."""
     cost = np.full(n, np.inf)
     which = np.zeros(n, dtype=np.int64)
-    for k, end in enumerate(ends):
-        at, length = _legs(rm, end)
+    for k, (end, (at, length)) in enumerate(zip(ends, legs)):
         length = length + end.cost
         better = length < cost[at]
         cost[at[better]] = length[better]
@@ -215,31 +286,94 @@ def _best_legs(rm, ends, n):
     return cost, which
 
 
-def _direct(sources, targets, best_cost, checker):
+def _direct(sources, targets, best_cost, direct):
     """
     Return the shortest clear straight line between two ends cheaper than ``best_cost``.
 
     The line between the first of each (the start and the goal themselves) is not tested:
-    the caller (:func:`~cfs_planner.core.search.astar.astar`) found it blocked.
+    the caller (:func:`~cfs_planner.core.search.astar.astar`) found it blocked. ``direct``
+    is the search's :class:`~cfs_planner.core.search.endpoints.DirectLines`.
     """
-    direct = sorted((src.cost + tgt.cost + float(np.hypot(*(src.point - tgt.point))), s, t)
-                    for s, src in enumerate(sources) for t, tgt in enumerate(targets))
-    for cost, s, t in direct:
+    lines = sorted((src.cost + tgt.cost + float(np.hypot(*(src.point - tgt.point))), s, t)
+                   for s, src in enumerate(sources) for t, tgt in enumerate(targets))
+    for cost, s, t in lines:
         if cost >= best_cost:
             break
-        if (s or t) and direct_clear(sources[s], targets[t], checker):
+        if (s or t) and direct.clear(s, t):
             chain = sources[s].chain + targets[t].chain[::-1]
             return np.asarray(chain, dtype=float), cost
     return None
 
 
-def _legs(rm, end):
-    """Return the nodes an end reaches by a clear leg tangent at the node, and the lengths."""
+def _all_legs(rm, sources, targets, direct, pairs=None):
+    """
+    Return each end's nodes reached by a clear leg tangent at the node, and the lengths.
+
+    For the sources, then the targets. The legs not known yet are tested together
+    (:func:`~cfs_planner.core.search.endpoints.batch_legs`, with the straight lines between
+    ends in the search free space, and the node ``pairs`` not known yet); an end whose legs
+    are remembered (the goal's: a replan keeps it) keeps its answer in the roadmap too.
+    """
+    ends_ = list(sources) + list(targets)
+    found = [None if e.legs.memo_key is None else rm.reach_memo.get(e.legs.memo_key)
+             for e in ends_]
+    todo = [k for k, f in enumerate(found) if f is None]
     nodes = rm.nodes
-    cand = np.flatnonzero(tangent_at(rm.rel_a, rm.rel_b, end.point - nodes, rm.size_a,
-                                     rm.size_b))
-    free = end.legs.free_among(cand)
-    return free, np.hypot(nodes[free, 0] - end.point[0], nodes[free, 1] - end.point[1])
+    cands = _tangents(rm, [ends_[k] for k in todo])
+    batch_legs(rm, [ends_[k] for k in todo], cands, direct, pairs=pairs)
+    for k, cand in zip(todo, cands):
+        end = ends_[k]
+        free = end.legs.free_among(cand)
+        found[k] = free, np.hypot(nodes[free, 0] - end.point[0], nodes[free, 1] - end.point[1])
+        key = end.legs.memo_key
+        if key is not None:
+            with rm.lock:
+                rm.reach_memo[key] = found[k]
+                while len(rm.reach_memo) > 8:
+                    rm.reach_memo.pop(next(iter(rm.reach_memo)))
+    return found[:len(sources)], found[len(sources):]
+
+
+def _tangents(rm, ends_) -> list:
+    """Return per end the nodes whose line from it is tangent there (kept on the end)."""
+    todo = [e for e in ends_ if e.tangent is None]
+    if todo:
+        # One broadcast test for all the ends: element by element the same operations.
+        d = np.array([e.point for e in todo], dtype=float)[:, None, :] - rm.nodes[None, :, :]
+        for e, row in zip(todo, tangent_at(rm.rel_a, rm.rel_b, d, rm.size_a, rm.size_b)):
+            e.tangent = np.flatnonzero(row)
+    return [e.tangent for e in ends_]
+
+
+def exact_first(rm, sources, targets, direct) -> bool:
+    """
+    Test the exact legs and straight lines of a search that goes through the whole graph.
+
+    For a search :func:`searched_whole` foresees: the ends' legs that are checked exactly
+    go in one call with the exact straight lines, the line from the start to the goal among
+    them (the search asks for that one first), and with the legs to the exit points that
+    :func:`~cfs_planner.core.search.endpoints.ends` left unchecked. Returns False when one
+    of those is blocked (see :func:`~cfs_planner.core.search.endpoints.confirm`).
+    """
+    every = list(sources) + list(targets)
+    ends_ = [e for e in every
+             if e.legs.memo_key is None or e.legs.memo_key not in rm.reach_memo]
+    exits = [e for e in every if e.unchecked is not None]
+    clear = batch_legs(rm, ends_, _tangents(rm, ends_), direct, exact_only=True, exits=exits)
+    return confirm(rm, exits, clear)
+
+
+def searched_whole(rm) -> bool:
+    """Tell whether :func:`table_for` gives the roadmap's next search something."""
+    if rm.table is not None:
+        return True
+    n = len(rm.nodes)
+    if not 0 < n <= MAX_NODES:
+        return False
+    return (rm.graph_search is not None or rm.searches + 1 > max(MIN_SEARCHES,
+                                                                 n // NODES_PER_SEARCH)
+            or (rm.inherited is not None and rm.inherited.edges is not None)
+            or n <= WHOLE_GRAPH_NODES)
 
 
 def table_for(rm):
@@ -248,7 +382,8 @@ def table_for(rm):
 
     Before its table is due, a roadmap built from a base with one (see
     :meth:`~cfs_planner.core.search.roadmap.Roadmap.with_added`) gets a
-    :class:`GraphSearch` instead: the same answers from the same graph.
+    :class:`GraphSearch` instead: the same answers from the same graph; so does a roadmap
+    of at most ``WHOLE_GRAPH_NODES`` nodes, over every tangent pair.
     """
     if rm.table is not None:
         return rm.table
@@ -258,10 +393,13 @@ def table_for(rm):
         rm.searches += 1
         due = rm.searches > max(MIN_SEARCHES, len(rm.nodes) // NODES_PER_SEARCH)
     if not due:
-        if rm.inherited is None or rm.inherited.edges is None:
-            return None
         if rm.graph_search is None:
-            rm.graph_search = GraphSearch(rm)
+            if rm.inherited is not None and rm.inherited.edges is not None:
+                rm.graph_search = GraphSearch(rm)
+            elif len(rm.nodes) <= WHOLE_GRAPH_NODES:
+                rm.graph_search = GraphSearch(rm, tangent_pairs(rm))
+            else:
+                return None
         return rm.graph_search
     table = NodeTable(rm)
     rm.table = table

@@ -41,6 +41,7 @@ class Legs:
         self.checker = checker
         n = len(rm.nodes)
         key = (float(point[0]), float(point[1]), self.extra)
+        self.memo_key = key if memo else None   # for what is derived from the legs
         status = rm.leg_memo.get(key) if memo else None
         if status is None:
             status = np.zeros(n, dtype=np.int8)  # 0 unknown, 1 free, 2 blocked
@@ -84,6 +85,15 @@ class Legs:
         ok = self.segments(self.rm.nodes[batch])
         self.status[batch] = np.where(ok, 1, 2)
         return bool(ok[0])
+
+
+def nearest_exit(rm: Roadmap, point):
+    """Return the nearest point of the search free space when it is covered, else None."""
+    if rm.empty:
+        return None
+    q = np.asarray(shapely.get_coordinates(shapely.shortest_line(
+        shapely.Point(float(point[0]), float(point[1])), rm.free))[-1], dtype=float)
+    return q if np.all(np.isfinite(q)) and rm.covers_point(q) else None
 
 
 def exit_point(rm: Roadmap, point, checker: CollisionChecker, extra: float):
@@ -148,6 +158,8 @@ class End:
         self.point = legs.point
         self.chain = chain
         self.cost = cost
+        self.tangent = None   # the nodes whose line from ``point`` is tangent, when asked
+        self.unchecked = None   # (memo key, place, extra) while the leg to it waits (ends)
 
 
 def _place(rm, point, checker, margin):
@@ -161,31 +173,208 @@ def _place(rm, point, checker, margin):
 END_MEMO = 8
 
 
-def ends(rm, point, checker, margin, memo):
+def ends(rm, point, checker, margin, memo, defer: bool = False):
     """
     Return the :class:`End` options of a start or goal (its exit point as well).
 
     With ``memo`` (the goal) the point's place and exit point are remembered in the roadmap,
     which belongs to one obstacle set and inflation, as are its legs (see :class:`Legs`).
+    With ``defer`` the leg to the nearest exit point is not checked here: that End is
+    marked ``unchecked`` for the caller to check with other lines (see
+    :func:`batch_legs`) and to :func:`confirm`; when it is blocked, :func:`ends` again
+    without ``defer`` finds the exit point the full way.
     """
     key = (float(point[0]), float(point[1]), float(margin))
     known = rm.end_memo.get(key) if memo else None
+    unchecked = False
     if known is None:
         place = _place(rm, point, checker, margin)
-        q = None if place[0] else exit_point(rm, point, checker, place[1])
+        q = None
+        if not place[0]:
+            q = nearest_exit(rm, point) if defer else None
+            unchecked = q is not None
+            if q is None:
+                q = exit_point(rm, point, checker, place[1])
         exit_place = None if q is None else _place(rm, q, checker, margin)
         known = (place, q, exit_place)
-        if memo:
-            with rm.lock:
-                rm.end_memo[key] = known
-                while len(rm.end_memo) > END_MEMO:
-                    rm.end_memo.pop(next(iter(rm.end_memo)))
+        if memo and not unchecked:
+            _remember(rm, key, known)
     place, q, exit_place = known
     out = [End(Legs(rm, point, checker, margin, memo=memo, place=place), [point], 0.0)]
     if q is not None:
         out.append(End(Legs(rm, q, checker, margin, memo=memo, place=exit_place), [point, q],
                        float(np.hypot(*(q - point)))))
+        if unchecked:
+            out[1].unchecked = (key if memo else None, known, place[1])
     return out
+
+
+def _remember(rm, key, known) -> None:
+    """Remember a goal's place and exit point in its roadmap (the last END_MEMO)."""
+    with rm.lock:
+        rm.end_memo[key] = known
+        while len(rm.end_memo) > END_MEMO:
+            rm.end_memo.pop(next(iter(rm.end_memo)))
+
+
+def confirm(rm, ends_, clear) -> bool:
+    """
+    Settle the ``unchecked`` exit legs of ``ends_`` (``clear``: their answers, in order).
+
+    Returns False when one is blocked (the caller makes the ends again, without deferring);
+    else the goal's exit point is remembered as :func:`ends` would have.
+    """
+    if not all(clear):
+        return False
+    for end in ends_:
+        if end.unchecked is not None:
+            key, known, _ = end.unchecked
+            end.unchecked = None
+            if key is not None:
+                _remember(rm, key, known)
+    return True
+
+
+class DirectLines:
+    """
+    The straight lines between the start's and the goal's ends, checked when first asked.
+
+    A line is tested as :func:`direct_clear` tests it; the first one asked takes with it
+    every line not yet known that is tested the same way (in the search free space, or
+    exactly with the same extra), in one vectorised call: a plan asks for most of them (the
+    lines between the ends and their exit points are shorter than any way round), and a call
+    per line cost more than the lines.
+    """
+
+    def __init__(self, sources, targets, checker):
+        self.sources, self.targets, self.checker = sources, targets, checker
+        self.known = {}
+
+    def _kind(self, s: int, t: int):
+        a, b = self.sources[s].legs, self.targets[t].legs
+        return None if a.inside and b.inside else min(a.extra, b.extra)
+
+    def clear(self, s: int, t: int) -> bool:
+        """Tell whether the line from source ``s`` to target ``t`` is clear."""
+        found = self.known.get((s, t))
+        if found is not None:
+            return found
+        kind = self._kind(s, t)
+        group = [(i, j) for i in range(len(self.sources)) for j in range(len(self.targets))
+                 if (i, j) not in self.known and self._kind(i, j) == kind]
+        a = np.array([self.sources[i].point for i, _ in group], dtype=float)
+        b = np.array([self.targets[j].point for _, j in group], dtype=float)
+        if kind is None:
+            ok = self.sources[s].legs.rm.segments_visible(a, b)
+        else:
+            ok = self.checker.segments_clear(a, b, kind)
+        self.known.update(zip(group, (bool(v) for v in ok)))
+        return self.known[(s, t)]
+
+
+def batch_legs(rm, ends_, candidates, direct: DirectLines, exact_only: bool = False,
+               exits=(), pairs=None) -> list:
+    """
+    Test the unknown legs of several ends to their ``candidates`` (nodes) at once.
+
+    One call for every line in the search free space (the legs of the ends inside it and
+    the straight lines between such ends not yet known to ``direct``) and one exact call
+    per extra for the legs of the others and the other straight lines, instead of a call
+    per end and per line: their answers as :meth:`Legs.free_among` and
+    :meth:`DirectLines.clear` get them (a leg of zero length is left to those). With
+    ``exact_only`` the exact calls alone. ``exits``: Ends whose leg from the real start or
+    goal is ``unchecked`` (see :func:`ends`), checked in the same exact calls; returns
+    whether each is clear. ``pairs`` ``(i, j)``: node pairs whose lines not known yet go in
+    the call in the search free space (stored in the roadmap; the test of
+    Roadmap.node_pairs_visible).
+    """
+    nodes = rm.nodes
+    inside, exact = [], {}      # (legs, nodes, their points), per kind
+    for end, cand in zip(ends_, candidates):
+        legs = end.legs
+        if exact_only and legs.inside:
+            continue
+        todo = cand[legs.status[cand] == 0]
+        if not todo.size:
+            continue
+        at = nodes[todo]
+        moved = (at[:, 0] != legs.point[0]) | (at[:, 1] != legs.point[1])
+        if not moved.all():
+            todo, at = todo[moved], at[moved]
+            if not todo.size:
+                continue
+        (inside if legs.inside else exact.setdefault(legs.extra, [])).append(
+            (legs, todo, at))
+    waiting = {}
+    for k, end in enumerate(exits):
+        waiting.setdefault(end.unchecked[2], []).append(k)
+        exact.setdefault(end.unchecked[2], [])
+    lines, exact_lines = [], {}
+    for s, src in enumerate(direct.sources):
+        for t, tgt in enumerate(direct.targets):
+            p, q = src.point, tgt.point
+            if (s, t) not in direct.known and (p[0] != q[0] or p[1] != q[1]):
+                kind = direct._kind(s, t)
+                if kind is None:
+                    lines.append((s, t))
+                elif kind in exact:
+                    exact_lines.setdefault(kind, []).append((s, t))
+    unknown = None
+    if pairs is not None and not exact_only:
+        with rm.lock:
+            unknown = np.flatnonzero(rm.vis[pairs[0], pairs[1]] == 0)
+        if not unknown.size:
+            unknown = None
+    if inside or unknown is not None:
+        # The first end of each line is covered (an end inside, or a node): meeting the
+        # boundary of the grown free space is all to test, as segments_visible does.
+        spans = [(legs.point, at) for legs, _, at in inside]
+        if unknown is not None:
+            spans.append((nodes[pairs[0][unknown]], nodes[pairs[1][unknown]]))
+        spans += [(direct.sources[s].point, direct.targets[t].point) for s, t in lines]
+        a, b = _stacked(spans)
+        ok = ~shapely.intersects(rm.edge, shapely.linestrings(
+            np.concatenate((a, b), axis=1).reshape(-1, 2, 2)))
+        k = 0
+        for legs, todo, _ in inside:
+            legs.status[todo] = np.where(ok[k:k + todo.size], 1, 2)
+            k += todo.size
+        if unknown is not None:
+            with rm.lock:
+                rm.record_edges(pairs[0][unknown], pairs[1][unknown],
+                                np.where(ok[k:k + unknown.size], 1, 2))
+            k += unknown.size
+        direct.known.update(zip(lines, ok[k:].tolist()))
+    clear = [False] * len(exits)
+    for extra, group in exact.items():
+        these = exact_lines.get(extra, [])
+        mine = waiting.get(extra, [])
+        spans = [(legs.point, at) for legs, _, at in group]
+        spans += [(direct.sources[s].point, direct.targets[t].point) for s, t in these]
+        spans += [(exits[k].chain[0], exits[k].point) for k in mine]
+        a, b = _stacked(spans)
+        ok = direct.checker.segments_clear(a, b, extra)
+        k = 0
+        for legs, todo, _ in group:
+            legs.status[todo] = np.where(ok[k:k + todo.size], 1, 2)
+            k += todo.size
+        direct.known.update(zip(these, ok[k:k + len(these)].tolist()))
+        for j, v in zip(mine, ok[k + len(these):].tolist()):
+            clear[j] = v
+    return clear
+
+
+def _stacked(spans):
+    """Return the ends ``(a, b)`` of lines given as runs ``(a, b)`` (``a`` may be one point)."""
+    size = sum(len(b) if np.ndim(b) == 2 else 1 for _, b in spans)
+    a, b = np.empty((size, 2)), np.empty((size, 2))
+    k = 0
+    for first, second in spans:
+        n = len(second) if np.ndim(second) == 2 else 1
+        a[k:k + n] = first
+        b[k:k + n] = second
+        k += n
+    return a, b
 
 
 def direct_clear(a: End, b: End, checker) -> bool:
