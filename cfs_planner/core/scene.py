@@ -158,8 +158,12 @@ def try_make_obstacles(items) -> list:
     noise = 1e-12 * np.maximum(np.maximum(b[:, 2] - b[:, 0], b[:, 3] - b[:, 1]),
                                1e-300) ** 2      # as _area_noise
     area = shapely.area(polys)
-    ok = (shapely.area(shapely.convex_hull(polys)) > noise) & shapely.is_valid(polys) \
-        & (area > noise) & (area < math.inf)
+    ok = shapely.is_valid(polys) & (area > noise) & (area < math.inf)
+    # A valid polygon lies in its convex hull: the hull's area (make_obstacle's test) is
+    # above the noise where the polygon's is well above; it is computed for the rest only.
+    near = ok & (area <= 2.0 * noise)
+    if near.any():
+        ok[near] = shapely.area(shapely.convex_hull(polys[near])) > noise[near]
     for k, poly in zip([keep[i] for i in np.flatnonzero(ok).tolist()],
                        shapely.normalize(polys[ok]).tolist()):
         out[k] = Obstacle.of_valid(items[k][0], poly)   # valid, area > noise >= 0

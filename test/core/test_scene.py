@@ -221,3 +221,24 @@ def test_obstacles_made_at_once_are_those_made_one_by_one():
         assert quick is not None and quick == one
         assert quick.polygon.wkb == one.polygon.wkb
     assert 30 < refused < 270
+
+
+def test_slivers_near_the_area_noise_are_judged_at_once_as_one_by_one():
+    # Thin triangles and quadrilaterals whose areas run from below to above the noise
+    # (1e-12 * extent**2): the quick test computes the hull's area only near it.
+    items = []
+    for k, height in enumerate(np.geomspace(2e-13, 1e-10, 40)):
+        items.append((k, [(0.0, 0.0), (1.0, 0.0), (0.5, float(height))]))
+        items.append((100 + k, [(0.0, 0.0), (1.0, 0.0), (1.0, float(height)),
+                                (0.0, float(height) / 3)]))
+    made = try_make_obstacles(items)
+    refused = 0
+    for (oid, points), quick in zip(items, made):
+        try:
+            one = make_obstacle(oid, points)
+        except SceneError:
+            assert quick is None
+            refused += 1
+            continue
+        assert quick is not None and quick.polygon.wkb == one.polygon.wkb
+    assert 10 < refused < 70
