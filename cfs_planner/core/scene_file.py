@@ -29,7 +29,7 @@ static map); :func:`load_scene` requires start and goal and returns a validated
 are usually typos), and so are duplicate keys.
 No ROS here.
 """
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 import difflib
 import json
 import math
@@ -111,10 +111,18 @@ def _short(value) -> str:
 class _Reader:
     """Checks one parsed document, naming fields relative to the file."""
 
-    def __init__(self, source: str, folder: str = '.', maps: Optional[MapCache] = None):
+    def __init__(self, source: str, folder: Optional[str] = '.',
+                 maps: Optional[MapCache] = None):
         self.source = source
-        self.folder = folder
+        self._folder = folder   # None: the folder of ``source`` (found when a map needs it)
         self.maps = maps
+
+    @property
+    def folder(self) -> str:
+        """Return the folder a ``map:`` path is relative to."""
+        if self._folder is None:
+            self._folder = os.path.dirname(os.path.abspath(self.source))
+        return self._folder
 
     def error(self, where: str, problem: str) -> SceneError:
         return SceneError(one_line(f'{self.source}: {where}: {problem}' if where
@@ -262,6 +270,8 @@ class _Reader:
                                       f'{_short(value)}')
         frame = data.get('frame_id')
         name = data.get('name')
+        if name is None:
+            name = _stem(self.source)
         raw = data.get('obstacles')
         if raw is None:
             raw = []
@@ -314,12 +324,7 @@ def scene_file_from_dict(data: Any, source: str = '<scene>', repair: bool = Fals
 
     A ``map:`` path is relative to ``folder`` (default: the folder of ``source``).
     """
-    if folder is None:
-        folder = os.path.dirname(os.path.abspath(str(source)))
-    scene_file = _Reader(str(source), folder, maps).document(data, repair)
-    if scene_file.name is None:
-        scene_file = replace(scene_file, name=_stem(source))
-    return scene_file
+    return _Reader(str(source), folder, maps).document(data, repair)
 
 
 def scene_from_dict(data: Any, source: str = '<scene>', repair: bool = False,
