@@ -48,12 +48,13 @@ def inflate(polygons, distance: float, max_excess: float):
         # offset, so polygons with such corners (or odd geometry) take the round way.
         sharp = _has_sharp_corner(polys, MITRE_LIMIT * 0.98)
         out = np.empty(len(polys), dtype=object)
-        if (~sharp).any():
-            out[~sharp] = shapely.buffer(polys[~sharp], distance, join_style='mitre',
-                                         mitre_limit=MITRE_LIMIT)
         bad = sharp.copy()
-        bad[~sharp] = ~np.all(np.isfinite(shapely.bounds(out[~sharp])), axis=1) \
-            | shapely.is_empty(out[~sharp])
+        if not sharp.all():
+            mitred = shapely.buffer(polys[~sharp], distance, join_style='mitre',
+                                    mitre_limit=MITRE_LIMIT)
+            out[~sharp] = mitred
+            # An empty result has NaN bounds: one test for both.
+            bad[~sharp] = ~np.all(np.isfinite(shapely.bounds(mitred)), axis=1)
         if bad.any():
             out[bad] = _round_inflate(polys[bad], distance, mitre_excess)
         return out

@@ -66,7 +66,7 @@ class Roadmap:
                 # The definition itself: one overlay and one buffer.
                 self.free = box.difference(shapely.union_all(
                     inflate(polys, inflation, max_excess)))
-                self.free_tol = self.free.buffer(eps, join_style='mitre')
+                self.free_tol = shapely.buffer(self.free, eps, join_style='mitre')
             elif polys:
                 # Free space grown by a float tolerance: visibility is tested against it,
                 # so segments between nodes (vertices of ``free``) never meet its boundary
