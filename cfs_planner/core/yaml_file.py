@@ -152,12 +152,16 @@ def read_yaml(path, expected: str) -> Any:
     """
     source = str(path)
     try:
-        with open(path, 'r', encoding='utf-8') as handle:
-            text = handle.read()
+        # Bytes, decoded at once (a text-mode file's layers cost more than reading a small
+        # scene file); its newlines translated as text mode does.
+        with open(path, 'rb', buffering=0) as handle:
+            text = handle.readall().decode('utf-8')
     except OSError as err:
         raise SceneError(f'{source}: cannot read the file ({err.strerror or err})') from None
     except UnicodeDecodeError as err:
         raise SceneError(f'{source}: not a text file (not UTF-8 at byte {err.start})') from None
+    if '\r' in text:
+        text = text.replace('\r\n', '\n').replace('\r', '\n')
     try:
         data = load_yaml_text(text)
     except yaml.YAMLError as err:

@@ -4,6 +4,7 @@ import math
 import os
 
 from cfs_planner.core import yaml_file
+from cfs_planner.core.scene import SceneError
 import pytest
 import yaml
 
@@ -85,3 +86,21 @@ def test_scalar_tags_are_pyyamls_from_the_first_text_to_the_repeat(implicit):
                 assert loader.resolve(yaml.ScalarNode, text, implicit) == expected, text
     finally:
         loader.dispose()
+
+
+@pytest.mark.parametrize('newline', [b'\r\n', b'\r'])
+def test_a_file_with_other_newlines_reads_as_in_text_mode(tmp_path, newline):
+    body = b'# a comment\na: [1, 2]\nb: |\n  two\n  lines\nc: {x: 1.5}\n'
+    path = tmp_path / 'other.yaml'
+    path.write_bytes(body.replace(b'\n', newline))
+    with open(path, encoding='utf-8') as handle:     # text mode: universal newlines
+        expected = yaml_file.load_yaml_text(handle.read())
+    assert expected == {'a': [1, 2], 'b': 'two\nlines\n', 'c': {'x': 1.5}}
+    assert yaml_file.read_yaml(path, 'a mapping') == expected
+
+
+def test_a_file_not_in_utf8_is_refused_at_its_byte(tmp_path):
+    path = tmp_path / 'latin.yaml'
+    path.write_bytes(b'a: 1\nb: caf\xe9\n')
+    with pytest.raises(SceneError, match=r'latin.yaml: not a text file \(not UTF-8 at byte 11\)'):
+        yaml_file.read_yaml(path, 'a mapping')
