@@ -67,15 +67,14 @@ def inflate(polygons, distance: float, max_excess: float):
 
 def _corner_ratios(polys):
     """Return every convex corner's mitre ratio and the position of its polygon."""
-    parts, part_owner = shapely.get_parts(shapely.orient_polygons(polys), return_index=True)
-    ring_geoms, ring_owner = shapely.get_rings(parts, return_index=True)
+    ring_geoms, ring_owner = _oriented_rings(polys)
     c, p, n, rid, _ = ring_neighbours(ring_geoms)
     e1, e2 = c - p, n - c
     turn = np.arctan2(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0],
                       e1[:, 0] * e2[:, 0] + e1[:, 1] * e2[:, 1])
     convex = turn > 0       # interior on the left: a left turn is a convex corner
     ratio = 1.0 / np.maximum(np.cos(0.5 * turn[convex]), 1e-300)
-    return ratio, part_owner[ring_owner[rid[convex]]]
+    return ratio, ring_owner[rid[convex]]
 
 
 def _mitre_gentle_corners(polys, out, distance: float, max_excess: float) -> np.ndarray:
@@ -129,10 +128,19 @@ def _mitre_gentle_corners(polys, out, distance: float, max_excess: float) -> np.
     return done
 
 
+def _oriented_rings(polys):
+    """Return the rings of the polygons oriented (exterior CCW) and the polygon of each."""
+    oriented = shapely.orient_polygons(polys)
+    if np.all(shapely.get_type_id(oriented) == 3):    # Polygons: each its only part
+        return shapely.get_rings(oriented, return_index=True)
+    parts, part_owner = shapely.get_parts(oriented, return_index=True)
+    ring_geoms, ring_owner = shapely.get_rings(parts, return_index=True)
+    return ring_geoms, part_owner[ring_owner]
+
+
 def _has_sharp_corner(polys, limit: float) -> np.ndarray:
     """Tell for each polygon whether a convex corner has a mitre ratio above ``limit``."""
-    parts, part_owner = shapely.get_parts(shapely.orient_polygons(polys), return_index=True)
-    ring_geoms, ring_owner = shapely.get_rings(parts, return_index=True)
+    ring_geoms, ring_owner = _oriented_rings(polys)
     out = np.zeros(len(polys), dtype=bool)
     c, p, n, rid, _ = ring_neighbours(ring_geoms)
     if len(c) == 0:
@@ -143,7 +151,7 @@ def _has_sharp_corner(polys, limit: float) -> np.ndarray:
     # Interior on the left: a left turn is a convex corner; its mitre ratio is
     # 1 / cos(turn / 2).
     sharp_vertex = np.cos(0.5 * np.clip(turn, 0.0, math.pi)) < 1.0 / limit
-    out[part_owner[ring_owner[rid[sharp_vertex]]]] = True
+    out[ring_owner[rid[sharp_vertex]]] = True
     return out
 
 

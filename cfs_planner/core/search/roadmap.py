@@ -175,7 +175,9 @@ class Roadmap:
             self.rel_a = self.rel_b = self.nodes
         else:
             oriented = shapely.orient_polygons(self.free)  # exterior CCW, holes CW
-            rings = shapely.get_rings(shapely.get_parts(oriented))
+            # One polygon (the usual free space) is its only part.
+            rings = shapely.get_rings(oriented if isinstance(oriented, shapely.Polygon)
+                                      else shapely.get_parts(oriented))
             c, p, n, _, size = ring_neighbours(rings)
             reflex = (turn_signs(p, c, n) < 0) & (size >= 3)  # right turn, free on the left
             self.nodes, self.prev, self.next = c[reflex], p[reflex], n[reflex]
