@@ -546,3 +546,16 @@ def test_resampling_a_short_polyline_in_python_gives_the_numpy_forms_points(seed
         monkeypatch.setattr(resample, 'PYTHON_MAX_POINTS', 0)
         assert np.array_equal(small, resample_keep_corners(pts, n, exact))
         monkeypatch.undo()
+
+
+def test_the_small_spread_places_the_points_as_the_numpy_spread_does():
+    # Random legs (lengths over many scales) and point counts: the same legs and the same
+    # floats, bit for bit.
+    rng = np.random.default_rng(5)
+    for _ in range(2000):
+        legs = rng.uniform(0.1, 1.0, int(rng.integers(1, 12))) * 10.0 ** rng.integers(-6, 6)
+        extra = int(rng.integers(0, 90))
+        leg_a, t_a = resample._spread(legs, extra)
+        leg_b, t_b = resample._spread_small(legs, extra)
+        assert np.array_equal(leg_a, leg_b)
+        assert t_a.shape == t_b.shape and t_a.tobytes() == t_b.tobytes()

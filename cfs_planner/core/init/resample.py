@@ -5,6 +5,8 @@ The CFS loop works on N interior points; the search returns a polyline with howe
 corners the way needs. :func:`resample_keep_corners` spreads points over its legs;
 :func:`reduce_corners` drops the flattest corners while the shortcut is collision-free.
 """
+import math
+
 from cfs_planner.core.collision import CollisionChecker
 from cfs_planner.core.geometry.polygon import corner_angles, drop_straight, turn
 import numpy as np
@@ -52,6 +54,15 @@ def resample_keep_corners(polyline, n: int, exact: bool = False) -> np.ndarray:
     legs = np.hypot(*np.diff(pts, axis=0).T)
     corners = len(pts) - 2
     extra = max(n - corners, 0)
+    if len(legs) <= PYTHON_MAX_POINTS:
+        leg, t = _spread_small(legs, extra)
+    else:
+        leg, t = _spread(legs, extra)
+    return np.vstack([pts[leg] + t * (pts[leg + 1] - pts[leg]), pts[-1:]])
+
+
+def _spread(legs: np.ndarray, extra: int):
+    """Return each point's leg and its place ``t`` (a column) along it, in numpy."""
     # Largest-remainder allocation of the extra points over the legs.
     share = legs / legs.sum() * extra
     alloc = np.floor(share).astype(int)
@@ -63,8 +74,31 @@ def resample_keep_corners(polyline, n: int, exact: bool = False) -> np.ndarray:
     per_leg = alloc + 1
     leg = np.repeat(np.arange(len(legs)), per_leg)
     j = np.arange(leg.size) - np.repeat(np.cumsum(per_leg) - per_leg, per_leg)
-    t = (j / per_leg[leg])[:, None]
-    return np.vstack([pts[leg] + t * (pts[leg + 1] - pts[leg]), pts[-1:]])
+    return leg, (j / per_leg[leg])[:, None]
+
+
+def _spread_small(legs: np.ndarray, extra: int):
+    """
+    Do :func:`_spread` for a few legs in Python floats (numpy's per-call cost dominates).
+
+    The same floating-point operations: the total is numpy's sum, each share, floor and
+    remainder the same division, product and difference, the order the same stable sort.
+    """
+    total = float(legs.sum())
+    if not 0.0 < total < math.inf:
+        return _spread(legs, extra)
+    share = [length / total * extra for length in legs.tolist()]
+    alloc = [math.floor(s) for s in share]
+    rest = extra - sum(alloc)
+    if rest > 0:
+        order = sorted(range(len(share)), key=lambda k: -(share[k] - alloc[k]))
+        for k in order[:rest]:
+            alloc[k] += 1
+    leg, t = [], []
+    for k, a in enumerate(alloc):
+        leg += [k] * (a + 1)
+        t += [j / (a + 1) for j in range(a + 1)]
+    return np.array(leg, dtype=np.intp), np.array(t, dtype=float)[:, None]
 
 
 def _clean_small(pts: np.ndarray) -> np.ndarray:
