@@ -144,6 +144,7 @@ _wkb_memo = bounded_cache('wkb keys', WKB_MEMO_SIZE)
 # keys of one scene's obstacles several times (model, roadmap, tiles).
 WKB_LISTS = 16
 _wkb_lists = bounded_cache('wkb key lists', WKB_LISTS)
+_wkb_recent = bounded_cache('recent wkb key lists', 4)
 
 
 def wkb_keys(geometries) -> List[bytes]:
@@ -160,8 +161,23 @@ def wkb_keys(geometries) -> List[bytes]:
     # The entry holds the geometries, so equal ids mean the same objects.
     if hit is not None:
         return list(hit[1])
-    out = _wkb_keys(geoms)
-    _wkb_lists.put(ids, (tuple(geoms), tuple(out)))
+    # A list that begins with one answered before (a map's obstacles and a dropped box)
+    # takes that one's keys and serialises only the rest.
+    # (The recent lists by a small key: iterating the memo would hash its long keys.)
+    known = 0
+    out = None
+    for key, (other, _, keys) in _wkb_recent.items():
+        size = len(other)
+        if known < size < len(ids) and ids[:size] == other:
+            known, out, base = size, list(keys), key
+    if out is None:
+        out = _wkb_keys(geoms)
+    else:
+        out += _wkb_keys(geoms[known:])
+        _wkb_recent.get(base)       # a base in use stays recent
+    entry = (tuple(geoms), tuple(out))
+    _wkb_lists.put(ids, entry)
+    _wkb_recent.put(id(entry), (ids,) + entry)
     return out
 
 

@@ -30,20 +30,46 @@ _shrunk_cache = bounded_cache('shrunk obstacles', SHRUNK_CACHE_SIZE)
 # The obstacles' arrays, tiles and tree per obstacle tuple (a map's later plans share one:
 # its 200 obstacles took 50 us to gather and index for every plan).
 _indexed = bounded_cache('indexed obstacles', 8)
+# The recent entries by a small key, for the obstacle tuples that extend one of them.
+_index_bases = bounded_cache('indexed obstacle bases', 4)
 
 
 def _indexed_obstacles(obstacles: tuple):
-    """Return ``(ids, polygons, parts, owner, tree)`` of ``obstacles`` (cached per tuple)."""
+    """
+    Return ``(ids, polygons, parts, owner, tree)`` of ``obstacles`` (cached per tuple).
+
+    A tuple that extends a recent one (a dropped box on a map) takes that one's arrays and
+    tiles and tiles only the added obstacles (the tree over all parts costs microseconds).
+    """
     # Keyed by the tuple's id; the entry holds the tuple, so the id is not reused meanwhile.
     hit = _indexed.get(id(obstacles))
     if hit is not None and hit[0] is obstacles:
         return hit[1]
-    ids = [ob.id for ob in obstacles]
-    polygons = object_array(ob.polygon for ob in obstacles)
-    # Queries run on tiles of the large polygons (see tiled_parts); _query maps them back.
-    parts, owner = tiled_parts(polygons)
-    entry = (ids, polygons, parts, owner, shapely.STRtree(parts))
+    ob_ids = tuple(map(id, obstacles))
+    base = None
+    for key, (other, entry) in _index_bases.items():
+        size = len(other)
+        if 0 < size < len(ob_ids) and (base is None or size > len(base[1])) \
+                and ob_ids[:size] == other:
+            base = (key, other, entry)
+    if base is None:
+        ids = [ob.id for ob in obstacles]
+        polygons = object_array(ob.polygon for ob in obstacles)
+        # Queries run on tiles of the large polygons (see tiled_parts); _query maps them back.
+        parts, owner = tiled_parts(polygons)
+        entry = (ids, polygons, parts, owner, shapely.STRtree(parts))
+    else:
+        _index_bases.get(base[0])          # a base in use stays recent
+        b_ids, b_polygons, b_parts, b_owner, _ = base[2]
+        added = obstacles[len(base[1]):]
+        polygons = object_array(ob.polygon for ob in added)
+        new_parts, new_owner = tiled_parts(polygons)
+        parts = np.concatenate([b_parts, new_parts])
+        entry = (b_ids + [ob.id for ob in added], np.concatenate([b_polygons, polygons]),
+                 parts, np.concatenate([b_owner, new_owner + len(b_polygons)]),
+                 shapely.STRtree(parts))
     _indexed.put(id(obstacles), (obstacles, entry))
+    _index_bases.put(id(entry), (ob_ids, entry))
     return entry
 
 

@@ -71,19 +71,20 @@ class PieceArrays:
     touching tolerance).
     """
 
-    def __init__(self, verts: np.ndarray, counts: np.ndarray, bbox=None, scale=None):
+    def __init__(self, verts: np.ndarray, counts: np.ndarray, bbox=None, scale=None,
+                 known=None):
         verts = np.asarray(verts, dtype=float)
-        vx, vy = verts[:, :, 0], verts[:, :, 1]
-        ex = np.roll(vx, -1, axis=1) - vx
-        ey = np.roll(vy, -1, axis=1) - vy
-        ee = ex * ex + ey * ey
-        ok = ee > MIN_SQUARE
-        safe = np.where(ok, ee, 1.0)
-        inv_ee = np.where(ok, 1.0 / safe, 0.0)
-        inv_len = np.where(ok, 1.0 / np.sqrt(safe), 0.0)
-        no_axis = np.where(ok, 0.0, -np.inf)
-        self.data = np.ascontiguousarray(
-            np.stack([vx, vy, ex, ey, inv_ee, inv_len, no_axis], axis=1))
+        if known is None:
+            self.data = _piece_data(verts)
+        else:
+            # ``known = (data, source)``: row p is row source[p] of data when that is >= 0
+            # (every row is computed on its own: the same numbers).
+            old, source = known
+            self.data = np.empty((verts.shape[0], 7, verts.shape[1]))
+            kept = source >= 0
+            self.data[kept] = old[source[kept]]
+            if not kept.all():
+                self.data[~kept] = _piece_data(verts[~kept])
         self.polygon = np.asarray(counts) >= 3
         if scale is None:
             scale = float(np.abs(verts).max()) if verts.size else 0.0
@@ -93,6 +94,20 @@ class PieceArrays:
         if bbox is not None and len(bbox) > TREE_PIECES:
             self.tree = shapely.STRtree(shapely.box(bbox[:, 0], bbox[:, 1], bbox[:, 2],
                                                     bbox[:, 3]))
+
+
+def _piece_data(verts: np.ndarray) -> np.ndarray:
+    """Return the ``data`` rows of :class:`PieceArrays` for (P, V, 2) ``verts``."""
+    vx, vy = verts[:, :, 0], verts[:, :, 1]
+    ex = np.roll(vx, -1, axis=1) - vx
+    ey = np.roll(vy, -1, axis=1) - vy
+    ee = ex * ex + ey * ey
+    ok = ee > MIN_SQUARE
+    safe = np.where(ok, ee, 1.0)
+    inv_ee = np.where(ok, 1.0 / safe, 0.0)
+    inv_len = np.where(ok, 1.0 / np.sqrt(safe), 0.0)
+    no_axis = np.where(ok, 0.0, -np.inf)
+    return np.ascontiguousarray(np.stack([vx, vy, ex, ey, inv_ee, inv_len, no_axis], axis=1))
 
 
 # Keyed by id(model); the entry holds the model, so the id is not reused while cached.
@@ -109,6 +124,21 @@ def piece_arrays(model) -> PieceArrays:
                          getattr(model, 'scale', None))
     _piece_cache.put(key, (model, arrays))
     return arrays
+
+
+def merged_piece_arrays(model, a, source) -> None:
+    """
+    Cache the arrays of ``model``, whose row p is ``a``'s row ``source[p]`` or new (-1).
+
+    A grown model keeps the rows of the one it grew from: only the new pieces' rows are
+    computed (when ``a``'s arrays are cached and as wide as ``model``'s).
+    """
+    hit = _piece_cache.get(id(a))
+    if hit is None or hit[0] is not a or hit[1].data.shape[2] != model.vertices.shape[1]:
+        return
+    arrays = PieceArrays(model.vertices, model.counts, model.bbox,
+                         getattr(model, 'scale', None), known=(hit[1].data, source))
+    _piece_cache.put(id(model), (model, arrays))
 
 
 def pair_geometry(a: np.ndarray, b: np.ndarray, verts: np.ndarray, counts: np.ndarray):

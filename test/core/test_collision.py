@@ -400,6 +400,35 @@ def test_checkers_of_one_obstacle_tuple_share_its_index_and_a_new_tuple_gets_its
     assert first.path_is_free([[5, 6.5], [8, 6.5]])    # the first scene has no box
 
 
+@pytest.mark.parametrize('radius', [0.0, 0.2])
+def test_a_checker_built_on_a_recent_tuple_answers_as_one_built_from_scratch(radius):
+    from cfs_planner.core.cache import clear_caches
+    from cfs_planner.core.scene import Obstacle
+    rng = np.random.default_rng(3)
+    sc = scene(radius=radius)
+    obstacles = sc.obstacles
+    CollisionChecker(sc)
+    grown = []
+    for k in range(3):    # a box, then another on top: each tuple extends the one before
+        x, y = rng.uniform(1, 8, 2)
+        obstacles = obstacles + (Obstacle(20 + k, shapely.box(x, y, x + 0.8, y + 0.5)),)
+        grown.append(Scene(sc.bounds, sc.start, sc.goal, obstacles, robot_radius=radius))
+    derived = [CollisionChecker(s) for s in grown]
+    clear_caches()
+    scratch = [CollisionChecker(s) for s in grown]
+    a = rng.uniform(0.5, 9.5, (300, 2))
+    b = a + rng.normal(0, 1.5, (300, 2))
+    for one, two in zip(derived, scratch):
+        assert one.ids == two.ids
+        np.testing.assert_array_equal(one.segments_clear(a, b, extra=0.05),
+                                      two.segments_clear(a, b, extra=0.05))
+        for k in range(0, 300, 7):
+            assert one.segments_clear(a[k], b[k])[0] == two.segments_clear(a[k], b[k])[0]
+            assert one.point_collision(a[k]) == two.point_collision(a[k])
+            path = [a[k], b[k], a[k + 1]]
+            assert one.first_collision(path) == two.first_collision(path)
+
+
 def test_a_path_of_one_repeated_point_and_a_long_one_blocked_at_its_end():
     checker = CollisionChecker(scene(radius=0.1))
     still = [[1.0, 1.0]] * 14 + [[1.0, 1.5]]                   # 13 zero-length segments

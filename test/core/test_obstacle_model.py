@@ -204,6 +204,38 @@ def test_a_grown_model_equals_the_model_assembled_at_once(monkeypatch):
         np.testing.assert_array_equal(getattr(lazy.full(), name), getattr(whole, name))
 
 
+@pytest.mark.parametrize('grown_first', [False, True])
+def test_a_model_of_added_obstacles_built_on_a_recent_one_is_the_model_made_whole(
+        monkeypatch, grown_first):
+    from cfs_planner.core.separation import piece_arrays
+    monkeypatch.setattr(model_module, 'REST_VERTICES', 0)
+    clear_caches()
+    base_scene = field()
+    base = build_obstacle_model(base_scene, PlannerConfig())
+    if grown_first:        # the map's model partly decomposed, its arrays in use
+        piece_arrays(_grow(base, 3))
+    # A box dropped on the map (and its id the map's own plus one), then another.
+    boxes = [make_obstacle(200, [(6.0, 2.2), (6.4, 2.2), (6.4, 2.6), (6.0, 2.6)]),
+             make_obstacle(201, [(24.0, 14.0), (24.4, 14.0), (24.4, 15.5), (24.0, 15.5)])]
+    scenes = [Scene(base_scene.bounds, base_scene.start, base_scene.goal,
+                    base_scene.obstacles + tuple(boxes[:k + 1])) for k in range(2)]
+    models = [build_obstacle_model(s, PlannerConfig()) for s in scenes]
+    assert models[0].num_units == base.num_units + 1 == models[1].num_units - 1
+    assert grown_first or base.num_decomposed == 0
+    paths = [np.array([[0.5, 0.5], [6.2, 2.0], [12.0, 3.0], [25.5, 3.5]]),
+             np.array([[20.0, 14.8], [26.0, 14.8]])]
+    got = [[segment_halfplanes(p, m, 0.1, 0.4) for p in paths] for m in models]
+    clear_caches()
+    for s, mine in zip(scenes, got):
+        whole = build_obstacle_model(s, PlannerConfig()).full()
+        for k, (path, hp) in enumerate(zip(paths, mine)):
+            ref = segment_halfplanes(path, whole, 0.1, 0.4)
+            assert k or 200 in whole.owner[ref.piece]        # the first box is in reach
+            for name in ('segment', 'normal', 'offset', 'distance', 'penetrating'):
+                np.testing.assert_array_equal(getattr(hp, name), getattr(ref, name))
+    assert np.isin(201, models[1].near(paths[1], 0.5).owner)
+
+
 def test_lazy_model_growth_in_one_plan_is_bounded():
     clear_caches()
     lazy = build_obstacle_model(field(), PlannerConfig())

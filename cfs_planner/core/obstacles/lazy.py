@@ -13,6 +13,7 @@ from typing import List, Tuple
 from cfs_planner.core.geometry.polygon import object_array
 from cfs_planner.core.geometry.region import tiled_parts
 from cfs_planner.core.obstacles.model import assemble, cached_pieces, ObstacleModel, readonly
+from cfs_planner.core.separation import merged_piece_arrays
 import numpy as np
 import shapely
 
@@ -68,7 +69,23 @@ def merge_models(a: ObstacleModel, a_keys: np.ndarray, b: ObstacleModel,
     model = ObstacleModel(a.kind, rows(_widen(a.vertices, width), _widen(b.vertices, width)),
                           rows(a.counts, b.counts), rows(a.radii, b.radii),
                           rows(a.owner, b.owner), rows(a.bbox, b.bbox), a.scale)
+    # a's rows keep their arrays of the feasible sets (computed row by row).
+    merged_piece_arrays(model, a, np.where(order < a.num_pieces, order, -1))
     return model, keys[order]
+
+
+def _units(obstacles, keys):
+    """Return the units (obstacles and tiles) of ``obstacles``: parts, ids and cache keys."""
+    parts, owner = tiled_parts(object_array(ob.polygon for ob in obstacles))
+    ids = [obstacles[k].id for k in owner.tolist()]
+    tile = np.zeros(len(owner), dtype=np.int64)
+    if len(owner) > 1:   # position of each tile among its obstacle's tiles
+        first = np.flatnonzero(np.r_[True, owner[1:] != owner[:-1]])
+        tile = np.arange(len(owner)) - np.repeat(first, np.diff(np.r_[first, len(owner)]))
+    tiled = np.bincount(owner, minlength=len(obstacles))[owner] > 1
+    unit_keys = [keys[k] + (('tile', int(t)),) if big else keys[k]
+                 for k, t, big in zip(owner.tolist(), tile.tolist(), tiled.tolist())]
+    return parts, ids, unit_keys
 
 
 class LazyObstacleModel:
@@ -93,22 +110,13 @@ class LazyObstacleModel:
     kind = 'polygon'
 
     def __init__(self, obstacles, keys):
-        parts, owner = tiled_parts(object_array(ob.polygon for ob in obstacles))
-        self._parts = parts
-        self._ids = [obstacles[k].id for k in owner.tolist()]
-        tile = np.zeros(len(owner), dtype=np.int64)
-        if len(owner) > 1:   # position of each tile among its obstacle's tiles
-            first = np.flatnonzero(np.r_[True, owner[1:] != owner[:-1]])
-            tile = np.arange(len(owner)) - np.repeat(first, np.diff(np.r_[first, len(owner)]))
-        tiled = np.bincount(owner, minlength=len(obstacles))[owner] > 1
-        self._keys = [keys[k] + (('tile', int(t)),) if big else keys[k]
-                      for k, t, big in zip(owner.tolist(), tile.tolist(), tiled.tolist())]
-        bounds = shapely.bounds(parts)
-        self._bounds = bounds
-        self._vertices = shapely.get_num_coordinates(parts)
-        self._scale = float(np.abs(bounds).max()) if len(parts) else 0.0
+        self._parts, self._ids, self._keys = _units(obstacles, keys)
+        self._num_obstacles = len(obstacles)
+        self._bounds = shapely.bounds(self._parts)
+        self._vertices = shapely.get_num_coordinates(self._parts)
+        self._scale = float(np.abs(self._bounds).max()) if len(self._parts) else 0.0
         self._tree = None
-        self._done = np.zeros(len(parts), dtype=bool)
+        self._done = np.zeros(len(self._parts), dtype=bool)
         self._model = None
         self._model_units = np.zeros(0, dtype=np.int64)   # the unit of each of its pieces
         self._full = None
@@ -116,6 +124,40 @@ class LazyObstacleModel:
         self._plans = 0
         self._grown_later = False   # a later plan needed new units
         self._lock = threading.Lock()
+
+    @classmethod
+    def with_added(cls, base: 'LazyObstacleModel', obstacles, keys) -> 'LazyObstacleModel':
+        """
+        Return the model of ``obstacles``: ``base``'s obstacles followed by a few more.
+
+        A map's replan after a dropped box: the base's units and what it has decomposed
+        are taken as they are (the new units come after them, as in a model made whole),
+        so only the new obstacles are tiled and decomposed when a path comes near them.
+        """
+        extra = obstacles[base._num_obstacles:]
+        parts, ids, unit_keys = _units(extra, keys[base._num_obstacles:])
+        model = cls.__new__(cls)
+        model._parts = np.concatenate([base._parts, parts])
+        model._ids = base._ids + ids
+        model._keys = base._keys + unit_keys
+        model._num_obstacles = len(obstacles)
+        bounds = shapely.bounds(parts)
+        model._bounds = np.concatenate([base._bounds, bounds])
+        model._vertices = np.concatenate([base._vertices, shapely.get_num_coordinates(parts)])
+        model._scale = max(base._scale, float(np.abs(bounds).max()) if len(parts) else 0.0)
+        model._tree = None
+        with base._lock:
+            model._done = np.concatenate([base._done, np.zeros(len(parts), dtype=bool)])
+            model._model = base._model
+            model._model_units = base._model_units
+            model._grown_later = base._grown_later
+        if model._model is not None and model._model.scale != model._scale:
+            model._model = replace(model._model, scale=model._scale)
+        model._full = None
+        model._growths = 0
+        model._plans = 0
+        model._lock = threading.Lock()
+        return model
 
     def plan_starts(self) -> None:
         """Tell the model a plan begins: its growths (see near) count from zero again."""

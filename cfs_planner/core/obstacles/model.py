@@ -24,6 +24,8 @@ KINDS = ('polygon', 'circle')
 # to decompose, an unchanged one costs a dictionary look-up.
 PIECE_CACHE_SIZE = 4096
 MODEL_CACHE_SIZE = 64
+# A polygon model of a cached one's obstacles plus at most this many more is built on it.
+MAX_ADDED = 8
 
 
 @dataclass(frozen=True, eq=False)
@@ -97,6 +99,8 @@ def empty_model(kind: str = 'polygon') -> ObstacleModel:
 
 _pieces_cache = bounded_cache('obstacle pieces', PIECE_CACHE_SIZE)
 _model_cache = bounded_cache('obstacle models', MODEL_CACHE_SIZE)
+# The recent polygon models that a model of a few more obstacles may build on.
+_bases = bounded_cache('obstacle model bases', 8)
 
 
 def obstacle_pieces(geometry, kind: str, circle_max_edge: float
@@ -151,7 +155,11 @@ def build_obstacle_model(scene, config):
         return model
     if kind == 'polygon':
         from cfs_planner.core.obstacles.lazy import LazyObstacleModel   # it builds on this
-        model = LazyObstacleModel(obstacles, keys)
+        base = _base_model(model_key)
+        model = (LazyObstacleModel(obstacles, keys) if base is None
+                 else LazyObstacleModel.with_added(base, obstacles, keys))
+        # By the model's id (iterating the model cache would hash its long keys again).
+        _bases.put(id(model), (model_key, model))
     else:
         pieces: List[np.ndarray] = []
         radii: List[float] = []
@@ -164,6 +172,27 @@ def build_obstacle_model(scene, config):
         model = assemble(kind, pieces, radii, owners)
     _model_cache.put(model_key, model)
     return model
+
+
+def _base_model(model_key):
+    """
+    Return a recent polygon model whose obstacles begin this one's, a few short (or None).
+
+    A dropped box comes after the map's obstacles (the node keeps the static ones first):
+    the replan's model builds on the map's own (the longest such).
+    """
+    kind, edge, entries = model_key
+    best = None
+    for _, (key, model) in reversed(_bases.items()):
+        other = key[2]
+        if key[:2] == (kind, edge) and 0 < len(entries) - len(other) <= MAX_ADDED \
+                and (best is None or len(other) > len(best[0][2])) \
+                and entries[:len(other)] == other:
+            best = (key, model)
+    if best is None:
+        return None
+    _bases.get(id(best[1]))      # a base in use stays recent
+    return best[1]
 
 
 def plan_starts(model) -> None:
