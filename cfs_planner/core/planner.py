@@ -35,7 +35,6 @@ from cfs_planner.core.config import PlannerConfig
 from cfs_planner.core.feasible_set import point_halfplanes, segment_halfplanes
 from cfs_planner.core.init.global_path import global_init
 from cfs_planner.core.init.straight import straight_init
-from cfs_planner.core.objective import path_objective
 from cfs_planner.core.obstacles.model import build_obstacle_model, plan_starts
 from cfs_planner.core.path_density import densify
 from cfs_planner.core.qp import POOL
@@ -327,9 +326,16 @@ class _Loop:
     def _cost(self, path) -> float:
         """Return the objective the loop descends on (without the reference term)."""
         a, c = self.config.weight_length, self.config.weight_smoothness
-        if not self.weighted:
-            return path_objective(path, path, a, 0.0, c)
-        return a * self.spacing * path_length(path) + path_objective(path, path, 0.0, 0.0, c)
+        # path_objective's terms without the zero ones (the same numbers).
+        d = path[1:] - path[:-1]
+        if self.weighted:
+            value = a * self.spacing * float(np.hypot(d[:, 0], d[:, 1]).sum())
+        else:
+            value = a * float(np.sum(d * d))
+        if c > 0 and path.shape[0] >= 3:
+            d2 = path[2:] - 2.0 * path[1:-1] + path[:-2]
+            value += c * float(np.sum(d2 * d2))
+        return value
 
     def run(self) -> PlanResult:
         """Iterate to a result (a pooled QP is taken for the run and given back)."""

@@ -23,7 +23,7 @@ the soft one has a slack per point, the hard one (every step from a collision-fr
 reference) does without. Set-up problems are pooled for later plans
 (:mod:`cfs_planner.core.qp_pool`).
 """
-from dataclasses import dataclass
+from typing import Optional
 
 from cfs_planner.core.objective import banded_form, hessian_values, quadratic_bands, \
     upper_hessian
@@ -59,7 +59,6 @@ _DEFAULT_SETTINGS = {
 }
 
 
-@dataclass
 class QPSolution:
     """
     One solve: the interior points (N, 2), OSQP's status text and whether it is usable.
@@ -68,19 +67,44 @@ class QPSolution:
     slack was free (the reference violated its half-planes); ``usable`` additionally
     accepts a finite but inaccurate answer (iteration limit, solved inaccurate) of such a
     soft problem, good enough as the next reference of an infeasible start (it is never
-    returned without the exact check).
+    returned without the exact check). ``objective`` is the path objective at ``x`` (NaN
+    unless ok); given None with the ``terms`` it comes from (bands, b, start, goal, ref),
+    it is computed when first asked (the loop never asks).
     """
 
-    x: np.ndarray
-    status: str
-    ok: bool
-    objective: float
-    iterations: int
-    soft: bool = False
-    usable: bool = False
+    def __init__(self, x: np.ndarray, status: str, ok: bool, objective: Optional[float],
+                 iterations: int, soft: bool = False, usable: bool = False,
+                 terms: Optional[tuple] = None):
+        self.x = x
+        self.status = status
+        self.ok = ok
+        self._objective = objective
+        self.iterations = iterations
+        self.soft = soft
+        self.usable = bool(usable or ok)
+        self._terms = terms
 
-    def __post_init__(self):
-        self.usable = bool(self.usable or self.ok)
+    @property
+    def objective(self) -> float:
+        """Return the path objective at ``x`` (NaN unless ok)."""
+        if self._objective is None:
+            if self.ok and self._terms is not None:
+                bands, b, start, goal, ref = self._terms
+                self._objective = _objective(bands, b, start, goal, self.x, ref)
+            else:
+                self._objective = float('nan')
+        return self._objective
+
+    def __repr__(self) -> str:
+        return (f'QPSolution(status={self.status!r}, ok={self.ok}, '
+                f'iterations={self.iterations}, soft={self.soft}, usable={self.usable})')
+
+
+def _objective(bands, b, start, goal, x, ref) -> float:
+    """Return the path objective at interior points ``x`` (N, 2) for ``ref`` (N, 2)."""
+    z = np.vstack([start[None, :], x, goal[None, :]])
+    # z' Q z holds b * |x|^2; the reference term adds b * (|ref|^2 - 2 ref . x).
+    return banded_form(bands, z) + b * float(np.vdot(ref, ref - 2.0 * x))
 
 
 class PathQP:
@@ -180,6 +204,20 @@ class PathQP:
     def _end_terms(self):
         """Compute the linear term and the constant that the fixed start and goal give."""
         bands, n = self._bands, self.n
+        q_sg = bands[n + 1, 0] if n + 1 <= 2 else 0.0
+        if n >= 4:
+            # Each end reaches its two neighbours only (the general case below, row by row:
+            # the same numbers, without its arrays of zeros).
+            start, goal = self.start, self.goal
+            fixed = np.zeros((n, 2))
+            fixed[0] = 2.0 * (bands[1, 0] * start)
+            fixed[1] = 2.0 * (bands[2, 0] * start)
+            fixed[n - 2] = 2.0 * (bands[2, n - 1] * goal)
+            fixed[n - 1] = 2.0 * (bands[1, n] * goal)
+            self._fixed_q = fixed
+            self._const = float(bands[0, 0] * start @ start + bands[0, n + 1] * goal @ goal
+                                + 2.0 * q_sg * start @ goal)
+            return
         # Q[i, 0] for interior i = 1, 2 and Q[i, N + 1] for i = N, N - 1.
         q_xs = np.zeros(n)
         q_xg = np.zeros(n)
@@ -188,7 +226,6 @@ class PathQP:
                 q_xs[o - 1] += bands[o, 0]
                 q_xg[n - o] += bands[o, n + 1 - o]
         self._fixed_q = 2.0 * (q_xs[:, None] * self.start + q_xg[:, None] * self.goal)
-        q_sg = bands[n + 1, 0] if n + 1 <= 2 else 0.0
         self._const = float(bands[0, 0] * self.start @ self.start
                             + bands[0, n + 1] * self.goal @ self.goal
                             + 2.0 * q_sg * self.start @ self.goal)
@@ -259,9 +296,7 @@ class PathQP:
         """Return the path objective at interior points ``x`` (N, 2) for ``ref`` (N, 2)."""
         x = np.asarray(x, dtype=float).reshape(self.n, 2)
         ref = np.asarray(ref, dtype=float).reshape(self.n, 2)
-        z = np.vstack([self.start[None, :], x, self.goal[None, :]])
-        # z' Q z holds b * |x|^2; the reference term adds b * (|ref|^2 - 2 ref . x).
-        return banded_form(self._bands, z) + self.b * float(np.vdot(ref, ref - 2.0 * x))
+        return _objective(self._bands, self.b, self.start, self.goal, x, ref)
 
     def solve(self, ref: np.ndarray, halfplanes, delta, soft_above: float = 0.0) -> QPSolution:
         """
@@ -391,10 +426,8 @@ class PathQP:
         else:
             x = np.full((n, 2), np.nan)
             self._last = None
-        obj = float('nan')
-        if ok:
-            obj = self.objective(x, ref)
-        return QPSolution(x, status, ok, obj, int(res.info.iter), is_soft, usable)
+        return QPSolution(x, status, ok, None, int(res.info.iter), is_soft, usable,
+                          (self._bands, self.b, self.start, self.goal, ref))
 
 
 POOL = QPPool()
