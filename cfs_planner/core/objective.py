@@ -78,12 +78,17 @@ def hessian_values(bands: np.ndarray) -> np.ndarray:
     return 2.0 * bands[band, point + 1]
 
 
+def hessian_arrays(bands: np.ndarray):
+    """Return ``(data, indices, indptr)`` of :func:`upper_hessian` (the pattern read-only)."""
+    indptr, indices, _, _ = _hessian_pattern(bands.shape[1] - 2)
+    return hessian_values(bands), indices, indptr
+
+
 def upper_hessian(bands: np.ndarray) -> sp.csc_matrix:
     """Return OSQP's P (upper triangle, CSC) of the interior points, interleaved coordinates."""
     n = bands.shape[1] - 2
-    indptr, indices, _, _ = _hessian_pattern(n)
-    return sp.csc_matrix((hessian_values(bands), indices.copy(), indptr.copy()),
-                         shape=(2 * n, 2 * n))
+    data, indices, indptr = hessian_arrays(bands)
+    return sp.csc_matrix((data, indices.copy(), indptr.copy()), shape=(2 * n, 2 * n))
 
 
 def banded_form(bands: np.ndarray, z: np.ndarray) -> float:

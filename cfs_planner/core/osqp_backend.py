@@ -8,8 +8,48 @@ for anything they do not know. Re-check them when osqp is bumped.
 """
 import numpy as np
 import osqp
+import scipy.sparse as sp
 
 OSQP_INFTY = float(osqp.constant('OSQP_INFTY'))
+
+
+class Csc:
+    """
+    A CSC matrix as the arrays OSQP's extension reads (``data``, ``indices``, ``indptr``).
+
+    Making a scipy matrix checks and converts its arrays (tens of microseconds each, a
+    plan's set-up made four); the extension reads these attributes of any object.
+    Indices are kept as int32 (OSQP's integer); :meth:`tocsc` gives the scipy matrix.
+    """
+
+    __slots__ = ('data', 'indices', 'indptr', 'shape', 'nnz')
+
+    def __init__(self, data, indices, indptr, shape):
+        self.data = data
+        self.indices = np.asarray(indices, dtype=np.int32)
+        self.indptr = np.asarray(indptr, dtype=np.int32)
+        self.shape = (int(shape[0]), int(shape[1]))
+        self.nnz = int(self.indptr[-1])
+
+    def tocsc(self) -> sp.csc_matrix:
+        """Return the matrix as a scipy CSC matrix (the same arrays)."""
+        return sp.csc_matrix((self.data, self.indices, self.indptr), shape=self.shape)
+
+
+def _scipy(matrix):
+    return matrix.tocsc() if isinstance(matrix, Csc) else matrix
+
+
+def _ext_csc(ext, matrix, dtype):
+    """Return the extension's CSC of a :class:`Csc` or scipy matrix."""
+    if isinstance(matrix, Csc):
+        if dtype == np.float64:
+            try:
+                return ext.CSC(matrix)
+            except TypeError:      # an extension that wants other arrays: through scipy
+                pass
+        matrix = matrix.tocsc()
+    return ext.CSC(matrix.astype(dtype, copy=False))
 
 
 def update(solver, q, lower, upper, ax, px=None):
@@ -38,6 +78,8 @@ def setup(P, q, A, lower, upper, settings) -> osqp.OSQP:
     """
     Return an OSQP solver set up for ``P`` (upper triangle), ``q``, ``A``, ``l``, ``u``.
 
+    ``P`` and ``A`` are scipy CSC matrices or :class:`Csc`.
+
     ``OSQP()`` picks its algebra by trying to import the CUDA and MKL backends on every
     construction, and ``setup`` checks and converts matrices this module already builds in
     OSQP's form (CSC, sorted indices, P upper triangular); together several times the cost
@@ -51,7 +93,7 @@ def setup(P, q, A, lower, upper, settings) -> osqp.OSQP:
     direct = (ext is not None and hasattr(ext, 'OSQPSolver') and hasattr(ext, 'CSC')
               and hasattr(solver, 'raises_error') and all(k in known for k in settings))
     if not direct:
-        solver.setup(P, q, A, lower, upper, **settings)
+        solver.setup(_scipy(P), q, _scipy(A), lower, upper, **settings)
         return solver
     dtype = getattr(solver, '_dtype', np.float64)
     m, n = A.shape
@@ -62,8 +104,8 @@ def setup(P, q, A, lower, upper, settings) -> osqp.OSQP:
         setattr(options, key, value)
     solver.settings = options
     solver._solver = solver.raises_error(
-        ext.OSQPSolver, ext.CSC(P.astype(dtype, copy=False)), q.astype(dtype, copy=False),
-        ext.CSC(A.astype(dtype, copy=False)),
+        ext.OSQPSolver, _ext_csc(ext, P, dtype), q.astype(dtype, copy=False),
+        _ext_csc(ext, A, dtype),
         np.maximum(lower, -OSQP_INFTY).astype(dtype, copy=False),
         np.minimum(upper, OSQP_INFTY).astype(dtype, copy=False), m, n, options)
     return solver

@@ -25,14 +25,13 @@ reference) does without. Set-up problems are pooled for later plans
 """
 from typing import Optional
 
-from cfs_planner.core.objective import banded_form, hessian_values, quadratic_bands, \
-    upper_hessian
-from cfs_planner.core.osqp_backend import setup, update
+from cfs_planner.core.objective import banded_form, hessian_arrays, hessian_values, \
+    quadratic_bands
+from cfs_planner.core.osqp_backend import Csc, setup, update
 from cfs_planner.core.qp_pool import QPPool
 from cfs_planner.core.qp_rows import rows_for
 import numpy as np
 import osqp
-import scipy.sparse as sp
 
 # The problem is set up again, smaller, when it has this many times more half-plane rows
 # than needed (inactive rows still cost in every factorisation).
@@ -146,15 +145,15 @@ class PathQP:
             self.settings.update(settings)
         bands = quadratic_bands(self.n, self.a, self.b, self.c)
         self._bands = bands
-        hessian = upper_hessian(bands)
+        h_data, h_indices, h_indptr = hessian_arrays(bands)
         # The slacks have a diagonal quadratic term (it keeps ADMM well conditioned).
         cols = 3 * self.n
-        end = hessian.indptr[-1]
-        indptr = np.concatenate([hessian.indptr, end + np.arange(1, self.n + 1)])
-        indices = np.concatenate([hessian.indices, np.arange(2 * self.n, cols)])
-        data = np.concatenate([hessian.data, np.full(self.n, self.penalty_quadratic)])
-        self.P = sp.csc_matrix((data, indices, indptr), shape=(cols, cols))
-        self._hessian_size = hessian.indptr[-1]
+        end = int(h_indptr[-1])
+        indptr = np.concatenate([h_indptr, end + np.arange(1, self.n + 1)])
+        indices = np.concatenate([h_indices, np.arange(2 * self.n, cols)])
+        data = np.concatenate([h_data, np.full(self.n, self.penalty_quadratic)])
+        self.P = Csc(data, indices, indptr, (cols, cols))
+        self._hessian_size = end
         self._weights = None
         self._solvers = {False: None, True: None}    # by softness, set up when first needed
         self._stale_p = set()                         # solvers that have not got P's values
@@ -268,9 +267,9 @@ class PathQP:
         if soft:
             P = self.P
         else:
-            P = sp.csc_matrix((self.P.data[:size + 1], self.P.indices[:size + 1],
-                               self.P.indptr[:2 * n + 2]), shape=(2 * n + 1, 2 * n + 1))
-        solver = setup(P, q, self._rows.matrix(self._data, soft), row_lo, row_hi,
+            P = Csc(self.P.data[:size + 1], self.P.indices[:size + 1],
+                    self.P.indptr[:2 * n + 2], (2 * n + 1, 2 * n + 1))
+        solver = setup(P, q, self._rows.arrays(self._data, soft), row_lo, row_hi,
                        self.settings)
         self._solvers[soft] = solver
         self._stale_p.discard(soft)

@@ -13,6 +13,7 @@ one set of arrays serves both.
 """
 from dataclasses import dataclass
 
+from cfs_planner.core.osqp_backend import Csc
 import numpy as np
 import scipy.sparse as sp
 
@@ -51,6 +52,15 @@ class Rows:
         end = self.hard_entries
         return sp.csc_matrix((data[:end], self.indices[:end], self.indptr[:2 * n + 2]),
                              shape=(self.hard_rows, 2 * n + 1))
+
+    def arrays(self, data: np.ndarray, soft: bool) -> Csc:
+        """Return :meth:`matrix` as the arrays OSQP reads (no scipy matrix made)."""
+        n = self.n
+        if soft:
+            return Csc(data, self.indices, self.indptr, (self.rows, 3 * n))
+        end = self.hard_entries
+        return Csc(data[:end], self.indices[:end], self.indptr[:2 * n + 2],
+                   (self.hard_rows, 2 * n + 1))
 
 
 def rows_for(n: int, capacity) -> Rows:
