@@ -38,8 +38,10 @@ def _indexed_obstacles(obstacles: tuple):
     """
     Return ``(ids, polygons, parts, owner, tree)`` of ``obstacles`` (cached per tuple).
 
-    A tuple that extends a recent one (a dropped box on a map) takes that one's arrays and
-    tiles and tiles only the added obstacles (the tree over all parts costs microseconds).
+    A new tuple of a recent one's obstacles (the node gathers its layers for every plan)
+    takes its entry; one that extends a recent one (a dropped box on a map) takes that
+    one's arrays and tiles and tiles only the added obstacles (the tree over all parts
+    costs microseconds).
     """
     # Keyed by the tuple's id; the entry holds the tuple, so the id is not reused meanwhile.
     hit = _indexed.get(id(obstacles))
@@ -49,9 +51,15 @@ def _indexed_obstacles(obstacles: tuple):
     base = None
     for key, (other, entry) in _index_bases.items():
         size = len(other)
-        if 0 < size < len(ob_ids) and (base is None or size > len(base[1])) \
+        if 0 < size <= len(ob_ids) and (base is None or size > len(base[1])) \
                 and ob_ids[:size] == other:
             base = (key, other, entry)
+    if base is not None and len(base[1]) == len(ob_ids):
+        # The same obstacles in a new tuple (the node gathers its layers for every plan).
+        _index_bases.get(base[0])
+        entry = base[2]
+        _indexed.put(id(obstacles), (obstacles, entry))
+        return entry
     if base is None:
         ids = [ob.id for ob in obstacles]
         polygons = object_array(ob.polygon for ob in obstacles)
