@@ -392,7 +392,9 @@ def test_checkers_of_one_obstacle_tuple_share_its_index_and_a_new_tuple_gets_its
     sc = scene(radius=0.2)
     first, second = CollisionChecker(sc), CollisionChecker(sc)
     assert first.tree is second.tree                    # one map, many plans: indexed once
-    again = Scene(sc.bounds, sc.start, sc.goal, tuple(list(sc.obstacles)), robot_radius=0.2)
+    gathered = tuple(ob for ob in sc.obstacles)          # a new tuple, as the node makes
+    assert gathered is not sc.obstacles
+    again = Scene(sc.bounds, sc.start, sc.goal, gathered, robot_radius=0.2)
     assert CollisionChecker(again).tree is first.tree   # the same obstacles, a new tuple
     box = Obstacle(9, shapely.box(6, 6, 7, 7))
     more = Scene(sc.bounds, sc.start, sc.goal, sc.obstacles + (box,), robot_radius=0.2)
