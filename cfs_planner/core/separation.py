@@ -39,7 +39,9 @@ def candidate_pairs(path: np.ndarray, bbox: np.ndarray, reach, tree=None) -> tup
     b = path[1:]
     lo = np.minimum(a, b)
     hi = np.maximum(a, b)
-    r = np.broadcast_to(np.asarray(reach, dtype=float), (a.shape[0],))
+    r = reach if isinstance(reach, np.ndarray) and reach.shape == (a.shape[0],) \
+        and reach.dtype == float else np.broadcast_to(np.asarray(reach, dtype=float),
+                                                      (a.shape[0],))
     if tree is not None and np.all(np.isfinite(r)):
         seg, piece = tree.query(shapely.box(lo[:, 0] - r, lo[:, 1] - r, hi[:, 0] + r,
                                             hi[:, 1] + r), predicate='intersects')

@@ -204,11 +204,13 @@ def test_a_grown_model_equals_the_model_assembled_at_once(monkeypatch):
         np.testing.assert_array_equal(getattr(lazy.full(), name), getattr(whole, name))
 
 
-@pytest.mark.parametrize('grown_first', [False, True])
+@pytest.mark.parametrize('grown_first, large', [(False, False), (True, False), (True, True)])
 def test_a_model_of_added_obstacles_built_on_a_recent_one_is_the_model_made_whole(
-        monkeypatch, grown_first):
+        monkeypatch, grown_first, large):
     from cfs_planner.core.separation import piece_arrays
     monkeypatch.setattr(model_module, 'REST_VERTICES', 0)
+    if large:     # the base's pieces too many to take (their tree): decomposed again
+        monkeypatch.setattr(model_module, 'TREE_PIECES', 0)
     clear_caches()
     base_scene = field()
     base = build_obstacle_model(base_scene, PlannerConfig())

@@ -13,7 +13,7 @@ from typing import List, Tuple
 from cfs_planner.core.geometry.polygon import object_array
 from cfs_planner.core.geometry.region import tiled_parts
 from cfs_planner.core.obstacles.model import assemble, cached_pieces, ObstacleModel, readonly
-from cfs_planner.core.separation import merged_piece_arrays
+from cfs_planner.core.separation import merged_piece_arrays, TREE_PIECES
 import numpy as np
 import shapely
 
@@ -130,9 +130,10 @@ class LazyObstacleModel:
         """
         Return the model of ``obstacles``: ``base``'s obstacles followed by a few more.
 
-        A map's replan after a dropped box: the base's units and what it has decomposed
-        are taken as they are (the new units come after them, as in a model made whole),
-        so only the new obstacles are tiled and decomposed when a path comes near them.
+        A map's replan after a dropped box: the base's units and (up to ``TREE_PIECES``
+        pieces) what it has decomposed are taken as they are (the new units come after
+        them, as in a model made whole), so only the new obstacles are tiled, and
+        decomposed when a path comes near them.
         """
         extra = obstacles[base._num_obstacles:]
         parts, ids, unit_keys = _units(extra, keys[base._num_obstacles:])
@@ -147,9 +148,18 @@ class LazyObstacleModel:
         model._scale = max(base._scale, float(np.abs(bounds).max()) if len(parts) else 0.0)
         model._tree = None
         with base._lock:
-            model._done = np.concatenate([base._done, np.zeros(len(parts), dtype=bool)])
-            model._model = base._model
-            model._model_units = base._model_units
+            kept = base._model is not None and base._model.num_pieces <= TREE_PIECES
+            if kept:
+                model._done = np.concatenate([base._done, np.zeros(len(parts), dtype=bool)])
+                model._model = base._model
+                model._model_units = base._model_units
+            else:
+                # A model of more pieces than that finds its pairs through a tree over its
+                # boxes, which a merge would build again (more than decomposing what the
+                # path needs from the cached pieces, as a new model does).
+                model._done = np.zeros(len(model._parts), dtype=bool)
+                model._model = None
+                model._model_units = np.zeros(0, dtype=np.int64)
             model._grown_later = base._grown_later
         if model._model is not None and model._model.scale != model._scale:
             model._model = replace(model._model, scale=model._scale)
