@@ -49,7 +49,7 @@ def _indexed_obstacles(obstacles: tuple):
         return hit[1]
     ob_ids = tuple(map(id, obstacles))
     base = None
-    for key, (other, entry) in _index_bases.items():
+    for key, (other, _, entry) in _index_bases.items():
         size = len(other)
         if 0 < size <= len(ob_ids) and (base is None or size > len(base[1])) \
                 and ob_ids[:size] == other:
@@ -77,7 +77,8 @@ def _indexed_obstacles(obstacles: tuple):
                  parts, np.concatenate([b_owner, new_owner + len(b_polygons)]),
                  shapely.STRtree(parts))
     _indexed.put(id(obstacles), (obstacles, entry))
-    _index_bases.put(id(entry), (ob_ids, entry))
+    # The entry holds the obstacles, so their ids are not reused while it is kept.
+    _index_bases.put(id(entry), (ob_ids, obstacles, entry))
     return entry
 
 
