@@ -269,7 +269,9 @@ class CollisionChecker:
             p, q = a[0], b[0]
             if not (math.isfinite(p[0] + p[1] + q[0] + q[1])):
                 return np.zeros(1, dtype=bool)
-            geom = shapely.Point(p) if (p == q).all() else shapely.LineString((p, q))
+            # (linestrings makes the same line in half the time of LineString.)
+            geom = shapely.Point(p) if (p == q).all() else shapely.linestrings(
+                np.concatenate((a, b)))
             if d > 0:
                 hits = self.tree.query(geom, predicate='dwithin', distance=d)
             else:
