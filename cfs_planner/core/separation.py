@@ -76,17 +76,16 @@ class PieceArrays:
     def __init__(self, verts: np.ndarray, counts: np.ndarray, bbox=None, scale=None,
                  known=None):
         verts = np.asarray(verts, dtype=float)
-        if known is None:
+        if known is None or not len(known[0]):
             self.data = _piece_data(verts)
         else:
             # ``known = (data, source)``: row p is row source[p] of data when that is >= 0
             # (every row is computed on its own: the same numbers).
             old, source = known
-            self.data = np.empty((verts.shape[0], 7, verts.shape[1]))
-            kept = source >= 0
-            self.data[kept] = old[source[kept]]
-            if not kept.all():
-                self.data[~kept] = _piece_data(verts[~kept])
+            self.data = old[np.maximum(source, 0)]
+            new = np.flatnonzero(source < 0)
+            if new.size:
+                self.data[new] = _piece_data(verts[new])
         self.polygon = np.asarray(counts) >= 3
         if scale is None:
             scale = float(np.abs(verts).max()) if verts.size else 0.0
