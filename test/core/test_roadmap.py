@@ -194,6 +194,31 @@ def test_a_replans_roadmap_equals_one_built_from_scratch(seed, local, monkeypatc
         assert added.covers_point(p) and scratch.covers_point(p)
 
 
+@pytest.mark.parametrize('seed', range(4))
+def test_a_replans_lines_meet_the_boundary_of_its_grown_free_space_made_whole(seed):
+    # A roadmap built by adding obstacles tests lines against the base's boundary and the
+    # cut (the grown free space is not made): the answers of the region itself, made.
+    rng = np.random.default_rng(300 + seed)
+    base = map_like_base(rng)
+    clear_caches()
+    search(base)
+    old = search_roadmap(base)
+    added = search_roadmap(base.replace(obstacles=base.obstacles + boxes(rng, 3, first_id=100)))
+    assert added.cut is not None and added._free_tol is None      # not made yet
+    k = len(added.nodes)
+    u, v = np.triu_indices(k, 1)
+    lines = shapely.linestrings(np.stack([added.nodes[u], added.nodes[v]], axis=1))
+    composite = added.meets_boundary(lines)
+    whole = shapely.intersects(shapely.boundary(added.free_tol), lines)
+    assert composite.any() and not composite.all()
+    assert np.array_equal(composite, whole)
+    # Points: the nodes, and points on a grid, covered alike.
+    xs, ys = np.meshgrid(np.linspace(0.05, 19.95, 40), np.linspace(0.05, 9.95, 20))
+    pts = np.r_[added.nodes, np.c_[xs.ravel(), ys.ravel()]]
+    assert np.array_equal(added._covers(pts), shapely.covers(added.free_tol, shapely.points(pts)))
+    assert old.cut is None
+
+
 def test_a_roadmap_built_from_another_does_not_keep_it_alive():
     # Obstacle messages on a map build each roadmap from the one before: holding the base
     # would keep the whole chain (each with its k x k visibility table) past the cache.

@@ -333,7 +333,7 @@ def batch_legs(rm, ends_, candidates, direct: DirectLines, exact_only: bool = Fa
             spans.append((nodes[pairs[0][unknown]], nodes[pairs[1][unknown]]))
         spans += [(direct.sources[s].point, direct.targets[t].point) for s, t in lines]
         a, b = _stacked(spans)
-        ok = ~shapely.intersects(rm.edge, shapely.linestrings(
+        ok = ~rm.meets_boundary(shapely.linestrings(
             np.concatenate((a, b), axis=1).reshape(-1, 2, 2)))
         k = 0
         for legs, todo, _ in inside:
