@@ -123,8 +123,8 @@ def inherited_edges(rm):
     i, j = inh.new_of[bi], inh.new_of[bj]
     keep = (i >= 0) & (j >= 0)
     i, j = i[keep], j[keep]
-    rows, cols = inh.blocks()
-    r, x = np.nonzero(rows | cols.T)
+    rows, _ = inh.blocks()     # the columns are the rows transposed
+    r, x = np.nonzero(rows)
     f = inh.fresh[r]
     # Pairs of two fresh nodes come twice (once from each); kept-kept pairs never here.
     a, b = np.minimum(f, x), np.maximum(f, x)

@@ -103,7 +103,11 @@ def compatible_rows(dirs: NodeDirections, rows: np.ndarray) -> np.ndarray:
     dy = y[None, :] - y[i]
     ca = dx * ay[i] - dy * ax[i]
     cb = dx * by[i] - dy * bx[i]
-    out = ca * cb >= -dirs.noise
-    out &= ~not_tangent(dx, dy, ca, cb, ax[None, :], ay[None, :], bx[None, :], by[None, :])
-    out[np.arange(len(rows)), rows] = False
+    # As the matrix: the cheap test at the row's node, the full test on what passes it.
+    pre = ca * cb >= -dirs.noise
+    pre[np.arange(len(rows)), rows] = False
+    r, j = np.nonzero(pre)
+    bad = not_tangent(dx[r, j], dy[r, j], ca[r, j], cb[r, j], ax[j], ay[j], bx[j], by[j])
+    out = np.zeros(pre.shape, dtype=bool)
+    out[r[~bad], j[~bad]] = True
     return out
