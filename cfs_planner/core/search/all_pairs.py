@@ -130,7 +130,8 @@ def inherited_edges(rm):
     a, b = np.minimum(f, x), np.maximum(f, x)
     key = np.unique(a * len(rm.nodes) + b)
     a, b = key // len(rm.nodes), key % len(rm.nodes)
-    return _tested(rm, np.r_[np.minimum(i, j), a], np.r_[np.maximum(i, j), b])
+    return _tested(rm, np.concatenate((np.minimum(i, j), a)),
+                   np.concatenate((np.maximum(i, j), b)))
 
 
 def _tested(rm, i, j):
@@ -183,11 +184,12 @@ class GraphSearch:
         # Both ways, as scipy's directed Dijkstra reads them (its undirected mode pays for
         # the symmetric copy on every call), in compressed rows made here (scipy's own
         # conversion costs more than the rest of the set-up).
-        rows, cols = np.r_[i, j], np.r_[j, i]
+        rows, cols = np.concatenate((i, j)), np.concatenate((j, i))
         order = np.argsort(rows, kind='stable')
         self.indices = cols[order].astype(np.int32)
-        self.data = np.r_[length, length][order]
-        self.indptr = np.r_[0, np.cumsum(np.bincount(rows, minlength=n))].astype(np.int32)
+        self.data = np.concatenate((length, length))[order]
+        self.indptr = np.zeros(n + 1, dtype=np.int32)
+        np.cumsum(np.bincount(rows, minlength=n), out=self.indptr[1:])
         self.rows = None
         if n <= SMALL_GRAPH_NODES:
             # Each node's (neighbour, length) pairs, for the search in Python.
@@ -221,9 +223,9 @@ class GraphSearch:
         elif a.size and np.isfinite(goal_at).any():
             # Node n is the start: one more row, its legs (plus the ends' costs).
             graph = sp.csr_matrix(
-                (np.r_[self.data, np.maximum(start_at[a], _tiny(nodes))],
-                 np.r_[self.indices, a.astype(np.int32)],
-                 np.r_[self.indptr, np.int32(self.indptr[-1] + a.size)]),
+                (np.concatenate((self.data, np.maximum(start_at[a], _tiny(nodes)))),
+                 np.concatenate((self.indices, a.astype(np.int32))),
+                 np.append(self.indptr, np.int32(self.indptr[-1] + a.size))),
                 shape=(n + 1, n + 1))
             distance, previous = dijkstra(graph, directed=True, indices=n,
                                           return_predecessors=True)

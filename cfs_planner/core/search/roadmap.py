@@ -240,7 +240,8 @@ class Roadmap:
         self.size_a = np.hypot(self.rel_a[:, 0], self.rel_a[:, 1])
         self.size_b = np.hypot(self.rel_b[:, 0], self.rel_b[:, 1])
         # Unit neighbour directions for the fused tangent test (the search's hot loop).
-        self.directions = NodeDirections.of_nodes(self.nodes, self.rel_a, self.rel_b)
+        self.directions = NodeDirections.of_nodes(self.nodes, self.rel_a, self.rel_b,
+                                                  self.size_a, self.size_b)
         k = len(self.nodes)
         self.vis = EdgeTable(k)  # 0 unknown, 1 visible, 2 blocked
         # Nodes whose row of ``vis`` was filled (every known edge has an end here), so the
@@ -351,7 +352,7 @@ class Roadmap:
 
     def component_of(self, p):
         """Return the index of the free-space part that covers ``p``, or None."""
-        if self._parts is None and len(shapely.get_parts(self.free)) == 1:
+        if self._parts is None and shapely.get_num_geometries(self.free) == 1:
             # One part of free space makes one part grown (growing can only join parts).
             return 0 if self.covers_point(p) else None
         parts = self.parts

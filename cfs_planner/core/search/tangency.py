@@ -66,6 +66,15 @@ def not_tangent(dx, dy, ca, cb, ax, ay, bx, by) -> np.ndarray:
     return bad
 
 
+def _unit_columns(v, size=None):
+    """Return the x and y columns of :func:`unit` of ``v`` (``size``: its row lengths)."""
+    if size is None:
+        v = unit(v)
+    else:
+        v = np.asarray(v, dtype=float).reshape(-1, 2) / np.where(size > 0, size, 1.0)[:, None]
+    return np.ascontiguousarray(v[:, 0]), np.ascontiguousarray(v[:, 1])
+
+
 class NodeDirections:
     """
     Graph nodes with their unit ring-neighbour directions, one contiguous array each.
@@ -82,11 +91,17 @@ class NodeDirections:
         self.noise = noise
 
     @classmethod
-    def of_nodes(cls, nodes, rel_a, rel_b) -> 'NodeDirections':
-        """Build them from node coordinates and their neighbours relative to them."""
-        x, y = (np.ascontiguousarray(v) for v in np.asarray(nodes, dtype=float).T)
-        ax, ay = (np.ascontiguousarray(v) for v in unit(rel_a).T)
-        bx, by = (np.ascontiguousarray(v) for v in unit(rel_b).T)
+    def of_nodes(cls, nodes, rel_a, rel_b, size_a=None, size_b=None) -> 'NodeDirections':
+        """
+        Build them from node coordinates and their neighbours relative to them.
+
+        ``size_a`` / ``size_b``: the neighbours' distances when known (as :func:`unit`
+        computes them, so the same directions).
+        """
+        nodes = np.asarray(nodes, dtype=float)
+        x, y = np.ascontiguousarray(nodes[:, 0]), np.ascontiguousarray(nodes[:, 1])
+        ax, ay = _unit_columns(rel_a, size_a)
+        bx, by = _unit_columns(rel_b, size_b)
         span = float(np.ptp(nodes, axis=0).max()) if len(nodes) else 0.0
         return cls(x, y, ax, ay, bx, by, TANGENT_TOLERANCE * 2.0 * (2.0 * span) ** 2)
 
