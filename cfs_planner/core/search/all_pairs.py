@@ -13,6 +13,7 @@ them, the straight lines between the ends where clear; so the answer is the same
 """
 import heapq
 import math
+import threading
 
 from cfs_planner.core.search.endpoints import batch_legs, confirm
 from cfs_planner.core.search.tangency import tangent_at
@@ -118,6 +119,11 @@ def inherited_edges(rm):
     added obstacle blocks them (the roadmap tested them again: see Roadmap.with_added);
     its other pairs were tested blocked. So only the pairs with a fresh node are new.
     """
+    return _tested(rm, *inherited_pairs(rm))
+
+
+def inherited_pairs(rm):
+    """Return ``(i, j)``: the pairs :func:`inherited_edges` tests (the unknown) and keeps."""
     inh = rm.inherited
     bi, bj = inh.edges
     i, j = inh.new_of[bi], inh.new_of[bj]
@@ -130,8 +136,7 @@ def inherited_edges(rm):
     a, b = np.minimum(f, x), np.maximum(f, x)
     key = np.unique(a * len(rm.nodes) + b)
     a, b = key // len(rm.nodes), key % len(rm.nodes)
-    return _tested(rm, np.concatenate((np.minimum(i, j), a)),
-                   np.concatenate((np.maximum(i, j), b)))
+    return np.concatenate((np.minimum(i, j), a)), np.concatenate((np.maximum(i, j), b))
 
 
 def _tested(rm, i, j):
@@ -163,20 +168,20 @@ class GraphSearch:
 
     A roadmap made by adding an obstacle to one with a table (a replan after an obstacle
     message) inherits every edge the base tested, so its graph is known but for the new
-    obstacle's nodes: those are tested once, and each search is one Dijkstra (scipy, in C)
-    from the start's legs to the goal's, over the same graph as :class:`NodeTable`.
+    obstacle's nodes: those are tested once (by the first search, with its legs), and each
+    search is one Dijkstra (scipy, in C) from the start's legs to the goal's, over the same
+    graph as :class:`NodeTable`.
     """
 
     def __init__(self, rm, pairs=None):
         """
-        Take the inherited graph, or the node ``pairs`` ``(i, j)`` (tangent at both ends).
+        Take the node ``pairs`` ``(i, j)`` (tangent at both ends), or the inherited ones.
 
         The pairs not known yet are tested by the first search, with its legs.
         """
         self.rm = rm
-        self.pending = pairs
-        if pairs is None:
-            self._graph(*inherited_edges(rm))
+        self.pending = inherited_pairs(rm) if pairs is None else pairs
+        self._setup = threading.Lock()   # the first search makes the graph; others wait
 
     def _graph(self, i, j, length):
         """Store the edges ``i[k]`` - ``j[k]`` of ``length[k]``, both ways."""
@@ -202,10 +207,11 @@ class GraphSearch:
         rm = self.rm
         nodes = rm.nodes
         n = len(nodes)
-        pairs, self.pending = self.pending, None
-        src_legs, tgt_legs = _all_legs(rm, sources, targets, direct, pairs)
-        if pairs is not None:
-            self._graph(*_tested(rm, *pairs))      # known now
+        with self._setup:
+            pairs, self.pending = self.pending, None
+            src_legs, tgt_legs = _all_legs(rm, sources, targets, direct, pairs)
+            if pairs is not None:
+                self._graph(*_tested(rm, *pairs))      # known now
         start_at, start_end = _best_legs(sources, src_legs, n)
         goal_at, goal_end = _best_legs(targets, tgt_legs, n)
         a = np.flatnonzero(np.isfinite(start_at))
