@@ -219,6 +219,24 @@ def test_a_replans_lines_meet_the_boundary_of_its_grown_free_space_made_whole(se
     assert old.cut is None
 
 
+def test_node_directions_from_known_lengths_are_the_unit_vectors():
+    # The roadmap passes the neighbours' lengths it computed: the same directions, bit for
+    # bit, as unit() makes (zero vectors stay zero), contiguous for the fused test.
+    from cfs_planner.core.search.tangency import NodeDirections, unit
+    rng = np.random.default_rng(7)
+    nodes = rng.random((40, 2)) * 10
+    a = rng.normal(size=(40, 2)) * 10.0 ** rng.integers(-9, 3, size=(40, 1))
+    b = rng.normal(size=(40, 2))
+    a[3] = 0.0
+    made = NodeDirections.of_nodes(nodes, a, b, np.hypot(a[:, 0], a[:, 1]),
+                                   np.hypot(b[:, 0], b[:, 1]))
+    ua, ub = unit(a), unit(b)
+    for got, want in ((made.ax, ua[:, 0]), (made.ay, ua[:, 1]), (made.bx, ub[:, 0]),
+                      (made.by, ub[:, 1])):
+        assert np.array_equal(got, want) and got.flags.c_contiguous
+    assert made.ax[3] == 0.0 and made.ay[3] == 0.0
+
+
 def test_a_roadmap_built_from_another_does_not_keep_it_alive():
     # Obstacle messages on a map build each roadmap from the one before: holding the base
     # would keep the whole chain (each with its k x k visibility table) past the cache.

@@ -70,9 +70,11 @@ def _unit_columns(v, size=None):
     """Return the x and y columns of :func:`unit` of ``v`` (``size``: its row lengths)."""
     if size is None:
         v = unit(v)
-    else:
-        v = np.asarray(v, dtype=float).reshape(-1, 2) / np.where(size > 0, size, 1.0)[:, None]
-    return np.ascontiguousarray(v[:, 0]), np.ascontiguousarray(v[:, 1])
+        return np.ascontiguousarray(v[:, 0]), np.ascontiguousarray(v[:, 1])
+    # Each column divided on its own: the same divisions, contiguous results.
+    v = np.asarray(v, dtype=float).reshape(-1, 2)
+    size = np.where(size > 0, size, 1.0)
+    return v[:, 0] / size, v[:, 1] / size
 
 
 class NodeDirections:
