@@ -122,21 +122,21 @@ class Roadmap:
         u, v, values = base.known_edges()
         if not u.size:
             return
-        keep = (new_of[u] >= 0) & (new_of[v] >= 0)
-        u, v, values = new_of[u[keep]], new_of[v[keep]], values[keep].copy()
+        lo_x, hi_x, lo_y, hi_y = base.known_boxes(u, v)
+        nu, nv = new_of[u], new_of[v]
+        keep = (nu >= 0) & (nv >= 0)
         # A visible edge may cross the new obstacles only where its bounding box meets
-        # theirs; only those are tested again (exactly).
+        # theirs; only those are tested again (exactly). A kept node is where it was.
         x0, y0, x1, y1 = shapely.bounds(grown)
-        a, b = self.nodes[u], self.nodes[v]
-        near = ((values == 1) & (np.minimum(a[:, 0], b[:, 0]) <= x1)
-                & (np.maximum(a[:, 0], b[:, 0]) >= x0) & (np.minimum(a[:, 1], b[:, 1]) <= y1)
-                & (np.maximum(a[:, 1], b[:, 1]) >= y0))
+        near = keep & (values == 1) & (lo_x <= x1) & (hi_x >= x0) & (lo_y <= y1) & (hi_y >= y0)
         if near.any():
             at = np.flatnonzero(near)
-            lines = shapely.linestrings(np.stack([a[at], b[at]], axis=1))
+            nodes = base.nodes
+            lines = shapely.linestrings(np.stack([nodes[u[at]], nodes[v[at]]], axis=1))
             shapely.prepare(grown)
+            values = values.copy()
             values[at[shapely.intersects(grown, lines)]] = 2
-        self.record_edges(u, v, values)
+        self.record_edges(nu[keep], nv[keep], values[keep])
 
     def record_edges(self, u, v, values) -> None:
         """
@@ -150,6 +150,20 @@ class Roadmap:
         values = np.asarray(values, dtype=np.int8).reshape(-1)
         self.vis.record(u, v, values)
         self._edge_log.append((u, v, values))
+
+    def known_boxes(self, u, v):
+        """
+        Return the bounding boxes (min x, max x, min y, max y) of edges ``u``, ``v``.
+
+        Those of :meth:`known_edges` (kept while no edge is added: the list only grows).
+        """
+        boxes = self._edge_boxes
+        if boxes is None or len(boxes[0]) != len(u):
+            a, b = self.nodes[u], self.nodes[v]
+            boxes = (np.minimum(a[:, 0], b[:, 0]), np.maximum(a[:, 0], b[:, 0]),
+                     np.minimum(a[:, 1], b[:, 1]), np.maximum(a[:, 1], b[:, 1]))
+            self._edge_boxes = boxes
+        return boxes
 
     def known_edges(self):
         """Return ``(u, v, values)`` of every edge stored (see :meth:`record_edges`)."""
@@ -247,6 +261,7 @@ class Roadmap:
         # Nodes whose row of ``vis`` was filled (every known edge has an end here), so the
         # known edges are found without reading all k * k entries.
         self._edge_log = []  # (u, v, values) chunks of the stored edges, see record_edges
+        self._edge_boxes = None  # their bounding boxes, see known_boxes
         self.cand = {}  # node -> nodes tangent-compatible with it
         self.inherited = None  # what with_added keeps of the base (search.inherit)
         self.pairs = PairTest(k)
