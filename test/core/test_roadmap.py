@@ -204,7 +204,7 @@ def test_a_replans_lines_meet_the_boundary_of_its_grown_free_space_made_whole(se
     search(base)
     old = search_roadmap(base)
     added = search_roadmap(base.replace(obstacles=base.obstacles + boxes(rng, 3, first_id=100)))
-    assert added.cut is not None and added._free_tol is None      # not made yet
+    assert added.grown.cut is not None and added.grown._region is None   # not made yet
     k = len(added.nodes)
     u, v = np.triu_indices(k, 1)
     lines = shapely.linestrings(np.stack([added.nodes[u], added.nodes[v]], axis=1))
@@ -215,8 +215,9 @@ def test_a_replans_lines_meet_the_boundary_of_its_grown_free_space_made_whole(se
     # Points: the nodes, and points on a grid, covered alike.
     xs, ys = np.meshgrid(np.linspace(0.05, 19.95, 40), np.linspace(0.05, 9.95, 20))
     pts = np.r_[added.nodes, np.c_[xs.ravel(), ys.ravel()]]
-    assert np.array_equal(added._covers(pts), shapely.covers(added.free_tol, shapely.points(pts)))
-    assert old.cut is None
+    assert np.array_equal(added.grown.covers(shapely.points(pts)),
+                          shapely.covers(added.free_tol, shapely.points(pts)))
+    assert old.grown.cut is None
 
 
 def test_node_directions_from_known_lengths_are_the_unit_vectors():

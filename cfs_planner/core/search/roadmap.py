@@ -15,6 +15,7 @@ from cfs_planner.core.geometry.offset import inflate
 from cfs_planner.core.geometry.polygon import ring_neighbours, turn_signs
 from cfs_planner.core.geometry.region import box_minus_union_tol, minus_local
 from cfs_planner.core.search.edges import EdgeTable
+from cfs_planner.core.search.grown import GrownFree
 from cfs_planner.core.search.inherit import Inheritance
 from cfs_planner.core.search.occlusion import Occluders
 from cfs_planner.core.search.tangency import NodeDirections, PairTest
@@ -58,7 +59,7 @@ class Roadmap:
         eps = 1e-9 * scale
         self.eps = eps
         if lo_x > hi_x or lo_y > hi_y:
-            self.free = self._free_tol = shapely.Polygon()
+            self.free = tol = shapely.Polygon()
         else:
             box = shapely.box(lo_x, lo_y, hi_x, hi_y)
             polys = [ob.polygon for ob in scene.obstacles]
@@ -66,18 +67,18 @@ class Roadmap:
                 # The definition itself: one overlay and one buffer.
                 self.free = box.difference(shapely.union_all(
                     inflate(polys, inflation, max_excess)))
-                self._free_tol = self.free.buffer(eps, join_style='mitre')
+                tol = self.free.buffer(eps, join_style='mitre')
             elif polys:
                 # Free space grown by a float tolerance: visibility is tested against it,
                 # so segments between nodes (vertices of ``free``) never meet its boundary
                 # (robust, and in GEOS much faster than boundary contact).
-                self.free, self._free_tol = box_minus_union_tol(
+                self.free, tol = box_minus_union_tol(
                     box, inflate(polys, inflation, max_excess), eps)
             else:
                 self.free = box
-                self._free_tol = shapely.box(lo_x - eps, lo_y - eps, hi_x + eps, hi_y + eps)
+                tol = shapely.box(lo_x - eps, lo_y - eps, hi_x + eps, hi_y + eps)
         self._finish()
-        self._own_boundary()
+        self.grown = GrownFree(tol)   # the free space grown by eps, see free_tol
 
     @classmethod
     def with_added(cls, base: 'Roadmap', polygons) -> 'Roadmap':
@@ -88,10 +89,10 @@ class Roadmap:
         local boolean operation instead of growing and uniting every obstacle again
         (:func:`~cfs_planner.core.geometry.region.minus_local`). The grown free space is
         not cut at all: its lines are tested against the base's boundary and the new
-        obstacles shrunk by the tolerance (:meth:`meets_boundary`), and it is made only
-        when asked for (:attr:`free_tol`). The edges already found blocked stay blocked,
-        and those found visible are tested again against the new obstacles only; the
-        unchanged nodes keep what the base knew of their pairs
+        obstacles shrunk by the tolerance (:mod:`cfs_planner.core.search.grown`), and it
+        is made only when asked for (:attr:`free_tol`). The edges already found blocked
+        stay blocked, and those found visible are tested again against the new obstacles
+        only; the unchanged nodes keep what the base knew of their pairs
         (:mod:`cfs_planner.core.search.inherit`).
         """
         rm = cls.__new__(cls)
@@ -99,18 +100,13 @@ class Roadmap:
         grown = inflate(polygons, base.inflation, base.max_excess)
         grown = grown[0] if len(grown) == 1 else shapely.union_all(grown)
         if base.free.is_empty or grown.is_empty:
-            rm.free, rm._free_tol = base.free, base.free_tol
-            rm._finish()
-            rm._own_boundary()
+            rm.free, rm.grown = base.free, base.grown
         else:
             rm.free = minus_local(base.free, grown)
             # The grown free space loses the new obstacles shrunk by the same tolerance.
-            shrunk = shapely.buffer(grown, -rm.eps, join_style='mitre')
-            rm._free_tol = rm._parts = None
-            rm._root_tol, rm.edge = base._root_tol, base.edge
-            rm.cut = shrunk if base.cut is None else shapely.union_all([base.cut, shrunk])
-            shapely.prepare(rm.cut)
-            rm._finish()
+            rm.grown = GrownFree.cut_from(
+                base.grown, shapely.buffer(grown, -rm.eps, join_style='mitre'))
+        rm._finish()
         if len(rm.nodes) and len(base.nodes):
             new_of = _index_of(base.nodes, rm.nodes)    # base node -> same place here, or -1
             rm._inherit_visibility(base, grown, new_of)
@@ -183,60 +179,24 @@ class Roadmap:
         self._covered = {}
         self.lock = threading.Lock()
 
-    def _own_boundary(self):
-        """Prepare the grown free space for the visibility tests (no cut: see with_added)."""
-        shapely.prepare(self._free_tol)
-        # Its boundary, prepared: a segment that starts inside and never meets it stays
-        # inside (GEOS answers that through a segment index and stops at the first hit,
-        # several times faster than ``covers`` of a line with a free space of many holes).
-        self.edge = shapely.boundary(self._free_tol)
-        shapely.prepare(self.edge)
-        self._root_tol = self._free_tol
-        self.cut = None   # the added obstacles shrunk by the tolerance (see with_added)
-        self._parts = shapely.get_parts(self._free_tol)
-        if len(self._parts) > 1:
-            shapely.prepare(self._parts)
-
     @property
     def free_tol(self):
-        """
-        Return the free space grown by the float tolerance (made on first use after a cut).
+        """Return the free space grown by the float tolerance (see :attr:`grown`)."""
+        return self.grown.region
 
-        For a roadmap made by :meth:`with_added`: the base's grown free space less
-        :attr:`cut`, the region :meth:`meets_boundary` and :meth:`covers_point` test.
-        """
-        if self._free_tol is None:
-            tol = minus_local(self._root_tol, self.cut)
-            shapely.prepare(tol)
-            self._free_tol = tol
-        return self._free_tol
+    @property
+    def edge(self):
+        """Return the prepared boundary lines are tested against (see :attr:`grown`)."""
+        return self.grown.edge
 
     @property
     def parts(self):
         """Return the parts of :attr:`free_tol` (prepared when more than one)."""
-        if self._parts is None:
-            parts = shapely.get_parts(self.free_tol)
-            if len(parts) > 1:
-                shapely.prepare(parts)
-            self._parts = parts
-        return self._parts
+        return self.grown.parts
 
     def meets_boundary(self, lines) -> np.ndarray:
-        """
-        Tell for each line whether it meets the boundary of :attr:`free_tol`.
-
-        For lines whose first end it covers: after a cut, a line that meets neither the
-        base's boundary nor the cut stays inside the base's region and out of the cut, so
-        inside the region less the cut, and one that meets either leaves that region or
-        touches its boundary; the same answers without making the region.
-        """
-        if self.cut is None:
-            return shapely.intersects(self.edge, lines)
-        # The cut first (a few polygons): the lines it stops skip the larger boundary.
-        hit = shapely.intersects(self.cut, lines)
-        rest = np.flatnonzero(~hit)
-        hit[rest] = shapely.intersects(self.edge, lines[rest])
-        return hit
+        """Tell for each line (its first end covered) whether it meets the boundary."""
+        return self.grown.meets(lines)
 
     def _nodes(self):
         """Reflex vertices of free space, with their ring neighbours for the tangent test."""
@@ -328,9 +288,7 @@ class Roadmap:
         hit = self._covered.get(key)
         if hit is None:
             # A start or goal is asked about once per batch of its legs.
-            point = shapely.Point(*key)
-            hit = bool(self._root_tol.covers(point)) and (
-                self.cut is None or not self.cut.contains_properly(point))
+            hit = self.grown.covers_point(shapely.Point(*key))
             if len(self._covered) >= 16:
                 self._covered.clear()
             self._covered[key] = hit
@@ -367,7 +325,7 @@ class Roadmap:
 
     def component_of(self, p):
         """Return the index of the free-space part that covers ``p``, or None."""
-        if self._parts is None and shapely.get_num_geometries(self.free) == 1:
+        if not self.grown.parts_known() and shapely.get_num_geometries(self.free) == 1:
             # One part of free space makes one part grown (growing can only join parts).
             return 0 if self.covers_point(p) else None
         parts = self.parts
@@ -375,14 +333,6 @@ class Roadmap:
             return 0 if self.covers_point(p) else None
         hit = np.flatnonzero(shapely.covers(parts, shapely.Point(float(p[0]), float(p[1]))))
         return int(hit[0]) if hit.size else None
-
-    def _covers(self, points) -> np.ndarray:
-        """Tell for each point whether :attr:`free_tol` covers it (as covers_point)."""
-        pts = shapely.points(points)
-        out = shapely.covers(self._root_tol, pts)
-        if self.cut is not None:
-            out &= ~shapely.contains_properly(self.cut, pts)
-        return out
 
     def segments_visible(self, a, b) -> np.ndarray:
         """Tell for each segment a[i] -> b[i] whether it stays in free space."""
@@ -400,13 +350,13 @@ class Roadmap:
                 np.concatenate((a, b), axis=1).reshape(-1, 2, 2)))
         out = np.empty(len(a), dtype=bool)
         if same.any():
-            out[same] = self._covers(a[same])
+            out[same] = self.grown.covers(shapely.points(a[same]))
         if (~same).any():
             lines = shapely.linestrings(np.stack([a[~same], b[~same]], axis=1))
             if np.all(a == a[0]):   # legs from one point (a start or goal): test it once
                 inside = self.covers_point(a[0])
             else:
-                inside = self._covers(a[~same])
+                inside = self.grown.covers(shapely.points(a[~same]))
             out[~same] = ~self.meets_boundary(lines) & inside
         return out
 
