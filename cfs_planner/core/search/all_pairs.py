@@ -13,6 +13,7 @@ them, the straight lines between the ends where clear; so the answer is the same
 """
 import heapq
 import math
+import threading
 
 from cfs_planner.core.search.endpoints import batch_legs, confirm
 from cfs_planner.core.search.tangency import tangent_at
@@ -118,19 +119,24 @@ def inherited_edges(rm):
     added obstacle blocks them (the roadmap tested them again: see Roadmap.with_added);
     its other pairs were tested blocked. So only the pairs with a fresh node are new.
     """
+    return _tested(rm, *inherited_pairs(rm))
+
+
+def inherited_pairs(rm):
+    """Return ``(i, j)``: the pairs :func:`inherited_edges` tests (the unknown) and keeps."""
     inh = rm.inherited
     bi, bj = inh.edges
     i, j = inh.new_of[bi], inh.new_of[bj]
     keep = (i >= 0) & (j >= 0)
     i, j = i[keep], j[keep]
-    rows, cols = inh.blocks()
-    r, x = np.nonzero(rows | cols.T)
+    rows, _ = inh.blocks()     # the columns are the rows transposed
+    r, x = np.nonzero(rows)
     f = inh.fresh[r]
     # Pairs of two fresh nodes come twice (once from each); kept-kept pairs never here.
     a, b = np.minimum(f, x), np.maximum(f, x)
     key = np.unique(a * len(rm.nodes) + b)
     a, b = key // len(rm.nodes), key % len(rm.nodes)
-    return _tested(rm, np.r_[np.minimum(i, j), a], np.r_[np.maximum(i, j), b])
+    return np.concatenate((np.minimum(i, j), a)), np.concatenate((np.maximum(i, j), b))
 
 
 def _tested(rm, i, j):
@@ -162,20 +168,20 @@ class GraphSearch:
 
     A roadmap made by adding an obstacle to one with a table (a replan after an obstacle
     message) inherits every edge the base tested, so its graph is known but for the new
-    obstacle's nodes: those are tested once, and each search is one Dijkstra (scipy, in C)
-    from the start's legs to the goal's, over the same graph as :class:`NodeTable`.
+    obstacle's nodes: those are tested once (by the first search, with its legs), and each
+    search is one Dijkstra (scipy, in C) from the start's legs to the goal's, over the same
+    graph as :class:`NodeTable`.
     """
 
     def __init__(self, rm, pairs=None):
         """
-        Take the inherited graph, or the node ``pairs`` ``(i, j)`` (tangent at both ends).
+        Take the node ``pairs`` ``(i, j)`` (tangent at both ends), or the inherited ones.
 
         The pairs not known yet are tested by the first search, with its legs.
         """
         self.rm = rm
-        self.pending = pairs
-        if pairs is None:
-            self._graph(*inherited_edges(rm))
+        self.pending = inherited_pairs(rm) if pairs is None else pairs
+        self._setup = threading.Lock()   # the first search makes the graph; others wait
 
     def _graph(self, i, j, length):
         """Store the edges ``i[k]`` - ``j[k]`` of ``length[k]``, both ways."""
@@ -183,11 +189,12 @@ class GraphSearch:
         # Both ways, as scipy's directed Dijkstra reads them (its undirected mode pays for
         # the symmetric copy on every call), in compressed rows made here (scipy's own
         # conversion costs more than the rest of the set-up).
-        rows, cols = np.r_[i, j], np.r_[j, i]
+        rows, cols = np.concatenate((i, j)), np.concatenate((j, i))
         order = np.argsort(rows, kind='stable')
         self.indices = cols[order].astype(np.int32)
-        self.data = np.r_[length, length][order]
-        self.indptr = np.r_[0, np.cumsum(np.bincount(rows, minlength=n))].astype(np.int32)
+        self.data = np.concatenate((length, length))[order]
+        self.indptr = np.zeros(n + 1, dtype=np.int32)
+        np.cumsum(np.bincount(rows, minlength=n), out=self.indptr[1:])
         self.rows = None
         if n <= SMALL_GRAPH_NODES:
             # Each node's (neighbour, length) pairs, for the search in Python.
@@ -200,10 +207,11 @@ class GraphSearch:
         rm = self.rm
         nodes = rm.nodes
         n = len(nodes)
-        pairs, self.pending = self.pending, None
-        src_legs, tgt_legs = _all_legs(rm, sources, targets, direct, pairs)
-        if pairs is not None:
-            self._graph(*_tested(rm, *pairs))      # known now
+        with self._setup:
+            pairs, self.pending = self.pending, None
+            src_legs, tgt_legs = _all_legs(rm, sources, targets, direct, pairs)
+            if pairs is not None:
+                self._graph(*_tested(rm, *pairs))      # known now
         start_at, start_end = _best_legs(sources, src_legs, n)
         goal_at, goal_end = _best_legs(targets, tgt_legs, n)
         a = np.flatnonzero(np.isfinite(start_at))
@@ -221,9 +229,9 @@ class GraphSearch:
         elif a.size and np.isfinite(goal_at).any():
             # Node n is the start: one more row, its legs (plus the ends' costs).
             graph = sp.csr_matrix(
-                (np.r_[self.data, np.maximum(start_at[a], _tiny(nodes))],
-                 np.r_[self.indices, a.astype(np.int32)],
-                 np.r_[self.indptr, np.int32(self.indptr[-1] + a.size)]),
+                (np.concatenate((self.data, np.maximum(start_at[a], _tiny(nodes)))),
+                 np.concatenate((self.indices, a.astype(np.int32))),
+                 np.append(self.indptr, np.int32(self.indptr[-1] + a.size))),
                 shape=(n + 1, n + 1))
             distance, previous = dijkstra(graph, directed=True, indices=n,
                                           return_predecessors=True)

@@ -15,6 +15,7 @@ from cfs_planner.core.geometry.offset import inflate
 from cfs_planner.core.geometry.polygon import ring_neighbours, turn_signs
 from cfs_planner.core.geometry.region import box_minus_union_tol, minus_local
 from cfs_planner.core.search.edges import EdgeTable
+from cfs_planner.core.search.grown import GrownFree
 from cfs_planner.core.search.inherit import Inheritance
 from cfs_planner.core.search.occlusion import Occluders
 from cfs_planner.core.search.tangency import NodeDirections, PairTest
@@ -58,7 +59,7 @@ class Roadmap:
         eps = 1e-9 * scale
         self.eps = eps
         if lo_x > hi_x or lo_y > hi_y:
-            self.free = self.free_tol = shapely.Polygon()
+            self.free = tol = shapely.Polygon()
         else:
             box = shapely.box(lo_x, lo_y, hi_x, hi_y)
             polys = [ob.polygon for ob in scene.obstacles]
@@ -66,17 +67,18 @@ class Roadmap:
                 # The definition itself: one overlay and one buffer.
                 self.free = box.difference(shapely.union_all(
                     inflate(polys, inflation, max_excess)))
-                self.free_tol = shapely.buffer(self.free, eps, join_style='mitre')
+                tol = shapely.buffer(self.free, eps, join_style='mitre')
             elif polys:
                 # Free space grown by a float tolerance: visibility is tested against it,
                 # so segments between nodes (vertices of ``free``) never meet its boundary
                 # (robust, and in GEOS much faster than boundary contact).
-                self.free, self.free_tol = box_minus_union_tol(
+                self.free, tol = box_minus_union_tol(
                     box, inflate(polys, inflation, max_excess), eps)
             else:
                 self.free = box
-                self.free_tol = shapely.box(lo_x - eps, lo_y - eps, hi_x + eps, hi_y + eps)
+                tol = shapely.box(lo_x - eps, lo_y - eps, hi_x + eps, hi_y + eps)
         self._finish()
+        self.grown = GrownFree(tol)   # the free space grown by eps, see free_tol
 
     @classmethod
     def with_added(cls, base: 'Roadmap', polygons) -> 'Roadmap':
@@ -85,21 +87,25 @@ class Roadmap:
 
         Adding an obstacle to a map only cuts its grown shape out of the free space: a
         local boolean operation instead of growing and uniting every obstacle again
-        (:func:`~cfs_planner.core.geometry.region.minus_local`). The edges already found
-        blocked stay blocked, and those found visible are tested again against the new
-        obstacles only; the unchanged nodes keep what the base knew of their pairs
+        (:func:`~cfs_planner.core.geometry.region.minus_local`). The grown free space is
+        not cut at all: its lines are tested against the base's boundary and the new
+        obstacles shrunk by the tolerance (:mod:`cfs_planner.core.search.grown`), and it
+        is made only when asked for (:attr:`free_tol`). The edges already found blocked
+        stay blocked, and those found visible are tested again against the new obstacles
+        only; the unchanged nodes keep what the base knew of their pairs
         (:mod:`cfs_planner.core.search.inherit`).
         """
         rm = cls.__new__(cls)
         rm.inflation, rm.max_excess, rm.eps = base.inflation, base.max_excess, base.eps
-        grown = shapely.union_all(inflate(polygons, base.inflation, base.max_excess))
+        grown = inflate(polygons, base.inflation, base.max_excess)
+        grown = grown[0] if len(grown) == 1 else shapely.union_all(grown)
         if base.free.is_empty or grown.is_empty:
-            rm.free, rm.free_tol = base.free, base.free_tol
+            rm.free, rm.grown = base.free, base.grown
         else:
             rm.free = minus_local(base.free, grown)
             # The grown free space loses the new obstacles shrunk by the same tolerance.
-            rm.free_tol = minus_local(
-                base.free_tol, shapely.buffer(grown, -rm.eps, join_style='mitre'))
+            rm.grown = GrownFree.cut_from(
+                base.grown, shapely.buffer(grown, -rm.eps, join_style='mitre'))
         rm._finish()
         if len(rm.nodes) and len(base.nodes):
             new_of = _index_of(base.nodes, rm.nodes)    # base node -> same place here, or -1
@@ -112,21 +118,21 @@ class Roadmap:
         u, v, values = base.known_edges()
         if not u.size:
             return
-        keep = (new_of[u] >= 0) & (new_of[v] >= 0)
-        u, v, values = new_of[u[keep]], new_of[v[keep]], values[keep].copy()
+        lo_x, hi_x, lo_y, hi_y = base.known_boxes(u, v)
+        nu, nv = new_of[u], new_of[v]
+        keep = (nu >= 0) & (nv >= 0)
         # A visible edge may cross the new obstacles only where its bounding box meets
-        # theirs; only those are tested again (exactly).
+        # theirs; only those are tested again (exactly). A kept node is where it was.
         x0, y0, x1, y1 = shapely.bounds(grown)
-        a, b = self.nodes[u], self.nodes[v]
-        near = ((values == 1) & (np.minimum(a[:, 0], b[:, 0]) <= x1)
-                & (np.maximum(a[:, 0], b[:, 0]) >= x0) & (np.minimum(a[:, 1], b[:, 1]) <= y1)
-                & (np.maximum(a[:, 1], b[:, 1]) >= y0))
+        near = keep & (values == 1) & (lo_x <= x1) & (hi_x >= x0) & (lo_y <= y1) & (hi_y >= y0)
         if near.any():
             at = np.flatnonzero(near)
-            lines = shapely.linestrings(np.stack([a[at], b[at]], axis=1))
+            nodes = base.nodes
+            lines = shapely.linestrings(np.stack([nodes[u[at]], nodes[v[at]]], axis=1))
             shapely.prepare(grown)
+            values = values.copy()
             values[at[shapely.intersects(grown, lines)]] = 2
-        self.record_edges(u, v, values)
+        self.record_edges(nu[keep], nv[keep], values[keep])
 
     def record_edges(self, u, v, values) -> None:
         """
@@ -141,6 +147,20 @@ class Roadmap:
         self.vis.record(u, v, values)
         self._edge_log.append((u, v, values))
 
+    def known_boxes(self, u, v):
+        """
+        Return the bounding boxes (min x, max x, min y, max y) of edges ``u``, ``v``.
+
+        Those of :meth:`known_edges` (kept while no edge is added: the list only grows).
+        """
+        boxes = self._edge_boxes
+        if boxes is None or len(boxes[0]) != len(u):
+            a, b = self.nodes[u], self.nodes[v]
+            boxes = (np.minimum(a[:, 0], b[:, 0]), np.maximum(a[:, 0], b[:, 0]),
+                     np.minimum(a[:, 1], b[:, 1]), np.maximum(a[:, 1], b[:, 1]))
+            self._edge_boxes = boxes
+        return boxes
+
     def known_edges(self):
         """Return ``(u, v, values)`` of every edge stored (see :meth:`record_edges`)."""
         with self.lock:
@@ -152,21 +172,31 @@ class Roadmap:
             return self._edge_log[0]
 
     def _finish(self):
-        """Prepare the free space for the visibility tests and find the graph nodes."""
+        """Find the graph nodes and set up what the searches keep."""
         self.empty = bool(self.free.is_empty)
-        shapely.prepare(self.free_tol)
-        # Its boundary, prepared: a segment that starts inside and never meets it stays
-        # inside (GEOS answers that through a segment index and stops at the first hit,
-        # several times faster than ``covers`` of a line with a free space of many holes).
-        self.edge = shapely.boundary(self.free_tol)
-        shapely.prepare(self.edge)
-        self.parts = shapely.get_parts(self.free_tol)
-        if len(self.parts) > 1:
-            shapely.prepare(self.parts)
         self._nodes()
         self._occluders = None
         self._covered = {}
         self.lock = threading.Lock()
+
+    @property
+    def free_tol(self):
+        """Return the free space grown by the float tolerance (see :attr:`grown`)."""
+        return self.grown.region
+
+    @property
+    def edge(self):
+        """Return the prepared boundary lines are tested against (see :attr:`grown`)."""
+        return self.grown.edge
+
+    @property
+    def parts(self):
+        """Return the parts of :attr:`free_tol` (prepared when more than one)."""
+        return self.grown.parts
+
+    def meets_boundary(self, lines) -> np.ndarray:
+        """Tell for each line (its first end covered) whether it meets the boundary."""
+        return self.grown.meets(lines)
 
     def _nodes(self):
         """Reflex vertices of free space, with their ring neighbours for the tangent test."""
@@ -186,12 +216,14 @@ class Roadmap:
         self.size_a = np.hypot(self.rel_a[:, 0], self.rel_a[:, 1])
         self.size_b = np.hypot(self.rel_b[:, 0], self.rel_b[:, 1])
         # Unit neighbour directions for the fused tangent test (the search's hot loop).
-        self.directions = NodeDirections.of_nodes(self.nodes, self.rel_a, self.rel_b)
+        self.directions = NodeDirections.of_nodes(self.nodes, self.rel_a, self.rel_b,
+                                                  self.size_a, self.size_b)
         k = len(self.nodes)
         self.vis = EdgeTable(k)  # 0 unknown, 1 visible, 2 blocked
         # Nodes whose row of ``vis`` was filled (every known edge has an end here), so the
         # known edges are found without reading all k * k entries.
         self._edge_log = []  # (u, v, values) chunks of the stored edges, see record_edges
+        self._edge_boxes = None  # their bounding boxes, see known_boxes
         self.cand = {}  # node -> nodes tangent-compatible with it
         self.inherited = None  # what with_added keeps of the base (search.inherit)
         self.pairs = PairTest(k)
@@ -258,7 +290,7 @@ class Roadmap:
         hit = self._covered.get(key)
         if hit is None:
             # A start or goal is asked about once per batch of its legs.
-            hit = bool(self.free_tol.covers(shapely.Point(*key)))
+            hit = self.grown.covers_point(shapely.Point(*key))
             if len(self._covered) >= 16:
                 self._covered.clear()
             self._covered[key] = hit
@@ -291,10 +323,13 @@ class Roadmap:
         """Tell for each pair of nodes ``a[i]``, ``b[i]`` whether the segment is visible."""
         lines = np.stack([self.nodes[a], self.nodes[b]], axis=1)
         # Nodes lie inside the grown free space: meeting its boundary is all to test.
-        return ~shapely.intersects(self.edge, shapely.linestrings(lines))
+        return ~self.meets_boundary(shapely.linestrings(lines))
 
     def component_of(self, p):
         """Return the index of the free-space part that covers ``p``, or None."""
+        if not self.grown.parts_known() and shapely.get_num_geometries(self.free) == 1:
+            # One part of free space makes one part grown (growing can only join parts).
+            return 0 if self.covers_point(p) else None
         parts = self.parts
         if len(parts) == 1:
             return 0 if self.covers_point(p) else None
@@ -313,18 +348,18 @@ class Roadmap:
             # the lines only when it is covered (the same answers as below, for less).
             if not self.covers_point(a[0]):
                 return np.zeros(len(a), dtype=bool)
-            return ~shapely.intersects(self.edge, shapely.linestrings(
+            return ~self.meets_boundary(shapely.linestrings(
                 np.concatenate((a, b), axis=1).reshape(-1, 2, 2)))
         out = np.empty(len(a), dtype=bool)
         if same.any():
-            out[same] = shapely.covers(self.free_tol, shapely.points(a[same]))
+            out[same] = self.grown.covers(shapely.points(a[same]))
         if (~same).any():
             lines = shapely.linestrings(np.stack([a[~same], b[~same]], axis=1))
             if np.all(a == a[0]):   # legs from one point (a start or goal): test it once
                 inside = self.covers_point(a[0])
             else:
-                inside = shapely.covers(self.free_tol, shapely.points(a[~same]))
-            out[~same] = ~shapely.intersects(self.edge, lines) & inside
+                inside = self.grown.covers(shapely.points(a[~same]))
+            out[~same] = ~self.meets_boundary(lines) & inside
         return out
 
 
