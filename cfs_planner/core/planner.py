@@ -2,77 +2,48 @@
 The CFS loop: initial path, convex feasible sets, one QP per iteration, exact final check.
 
 :func:`plan` is the one entry point of the planning core (the node, the command line, the
-benchmark and the tests all call it). Each iteration builds, from the reference path, one
-half-plane per (segment, nearby piece) with both endpoints of the segment constrained to it
-(:mod:`cfs_planner.core.feasible_set`), and a trust region that bounds how far every point may
-move; pieces out of reach of the trust region cannot be hit and are left out. Each QP
-weights the segments' squared lengths by the reference's mean spacing over their own
-length (``objective='length'``, iteratively reweighted least squares), so the loop
-shortens the path rather than evening out its spacing; ``'squared'`` keeps the seed's
-unweighted sum. The QP
-(:mod:`cfs_planner.core.qp`) returns the next reference. From a collision-free reference (the
-global initialisation, a warm start) every QP solution is free of every piece by
-construction; from an infeasible one (the straight line) the points that violate their
-half-planes get a penalised slack until they are out; from the straight line the loop
-first runs the seed's own point-wise sets (feasible from points out of the pieces) and keeps
-their answer when it passes the exact check. The loop stops when the cost stops
-decreasing or the points stop moving (and the path passes the exact check), or at the
-iteration limit or the time budget; the first step from the search's path is judged at ten
-times the tolerance (it mostly takes back the search's own extra clearance). The best
-iterate that passes the exact shapely check
+benchmark and the tests all call it); this module picks the initial path and the status,
+and :class:`cfs_planner.core.cfs_loop.CfsLoop` runs the iteration. Each iteration builds,
+from the reference path, one half-plane per (segment, nearby piece) with both endpoints of
+the segment constrained to it (:mod:`cfs_planner.core.feasible_set`), and a trust region
+that bounds how far every point may move; pieces out of reach of the trust region cannot be
+hit and are left out. Each QP weights the segments' squared lengths by the reference's mean
+spacing over their own length (``objective='length'``, iteratively reweighted least
+squares), so the loop shortens the path rather than evening out its spacing; ``'squared'``
+keeps the seed's unweighted sum. The QP (:mod:`cfs_planner.core.qp`) returns the next
+reference. From a collision-free reference (the global initialisation, a warm start) every
+QP solution is free of every piece by construction; from an infeasible one (the straight
+line) the points that violate their half-planes get a penalised slack until they are out;
+from the straight line the loop first runs the seed's own point-wise sets (feasible from
+points out of the pieces) and keeps their answer when it passes the exact check. The loop
+stops when the cost stops decreasing or the points stop moving (and the path passes the
+exact check), or at the iteration limit or the time budget; the first step from the
+search's path is judged at ten times the tolerance (it mostly takes back the search's own
+extra clearance). The best iterate that passes the exact shapely check
 (:class:`cfs_planner.core.collision.CollisionChecker`) is returned; a path that fails it is
 never returned as OK. A free straight line (radius plus safety margin from every obstacle)
 is the plan at once, without the loop: it is what the first QP would return
 (:meth:`Planner._straight_line`).
 """
-from dataclasses import replace
 import time
 from typing import Optional
 
 from cfs_planner.core.cache import clear_caches  # noqa: F401 (part of the core's entry API)
+from cfs_planner.core.cfs_loop import CfsLoop
 from cfs_planner.core.collision import CollisionChecker
 from cfs_planner.core.config import PlannerConfig
-from cfs_planner.core.feasible_set import point_halfplanes, segment_halfplanes
 from cfs_planner.core.init.global_path import global_init
 from cfs_planner.core.init.straight import straight_init
 from cfs_planner.core.obstacles.model import build_obstacle_model, plan_starts
 from cfs_planner.core.path_density import densify
-from cfs_planner.core.qp import POOL
 from cfs_planner.core.result import PlanResult, Status
 from cfs_planner.core.search.disconnection import provably_disconnected
 from cfs_planner.core.search.margins import search_margin
 from cfs_planner.core.warm_start import path_length, warm_start_path
 import numpy as np
 
-# Trust region half-width (per axis, per iteration) in waypoint spacings of the initial path.
-# The global search's path (and a still-free previous plan) is already within a few
-# millimetres of the shortest one: with the length objective the loop converges in one or
-# two steps that move every point far less than this, and a small region keeps few pieces
-# in reach (on a warehouse map 5x fewer QP rows than 1.5 spacings, same lengths).
-TRUST_SPACINGS = 0.25
-# The straight initialisation starts far from a solution: a wider trust region.
-TRUST_SPACINGS_STRAIGHT = 3.0
-# A point that must move farther than the trust region to reach its half-planes gets a wider
-# one, up to this many times the normal one (a wider one brings more pieces into reach and
-# makes the QP larger; the slack covers what is left).
-MAX_TRUST_FACTOR = 2.0
 # Iterations of the straight-line attempt made when the global search finds no path.
 FALLBACK_ITERATIONS = 30
-# A point whose reference misses a half-plane by more than this many waypoint spacings gets
-# a slack (an infeasible start); smaller misses are corrected exactly.
-SOFT_SPACINGS = 0.1
-# Points "stop moving" below this fraction of the scene size per iteration.
-MOVE_TOLERANCE = 1e-7
-# Relative slack of the reach test beyond the trust region (QP tolerance).
-REACH_SLACK = 1e-6
-# A segment shorter than this share of the mean spacing is weighted as if this long.
-MIN_WEIGHTED_SPACING = 0.05
-# The first step from the global search's path is judged at this many times the tolerance:
-# it mostly takes back the search's own extra clearance and the excess of its polygonal
-# round corners (0.1-0.5 % of the length on the maps), not progress still to come. On
-# tb3_sandbox and smoothers_world the second step it saved shortened paths by at most
-# 0.04 %, and cost a quarter of the plan.
-FIRST_STEP_TOLERANCE_FACTOR = 10.0
 
 
 def _failure(status: Status, reason: str, t0: float, **extra) -> PlanResult:
@@ -194,252 +165,10 @@ class Planner:
         init = np.asarray(init, dtype=float).copy()
         init[0] = scene.start
         init[-1] = scene.goal
-        loop = _Loop(scene, self.config, model, checker, init, how, deadline, self.qp_settings)
+        loop = CfsLoop(scene, self.config, model, checker, init, how, deadline, self.qp_settings)
         if max_iterations is not None:
             loop.max_iterations = max_iterations
         return self._finished(loop.run(), t0)
-
-
-class _Loop:
-    """One run of the CFS iteration (state kept together for readability)."""
-
-    def __init__(self, scene, config, model, checker, init, how, deadline, qp_settings):
-        self.scene = scene
-        self.config = config
-        self.model = model
-        self.checker = checker
-        self.init = init
-        self.how = how
-        self.deadline = deadline
-        r = float(scene.robot_radius)
-        self.radius = r
-        self.inflation = r + float(config.safety_margin)
-        b = scene.bounds
-        self.lower = np.array([b.min_x, b.min_y]) + self.inflation
-        self.upper = np.array([b.max_x, b.max_y]) - self.inflation
-        # A start or goal closer than the margin to the bounds: let the points use that room.
-        self.lower = np.minimum(self.lower, np.minimum(init[0], init[-1]))
-        self.upper = np.maximum(self.upper, np.maximum(init[0], init[-1]))
-        self.box = (self.lower, self.upper)
-        self.scale = max(b.max_x - b.min_x, b.max_y - b.min_y)
-        n = init.shape[0] - 2
-        self.n = n
-        spacing = max(path_length(init) / (n + 1), 1e-3 * self.scale)
-        self.spacing = spacing
-        # The length weights need a reference that is already out of the pieces (the
-        # search's path, a warm start); from the straight line the seed's squared lengths
-        # lead the way out, and the weights take over once a step needed no slack.
-        self.length_objective = config.objective == 'length'
-        self.weighted = self.length_objective and how != 'straight line'
-        factor = TRUST_SPACINGS_STRAIGHT if how == 'straight line' else TRUST_SPACINGS
-        self.delta = factor * spacing
-        self.qp_settings = qp_settings
-        self.max_iterations = config.max_iterations
-        # Points that miss their half-planes by less than this stay hard (a slack would
-        # keep them a slack's width short of the half-plane for ever).
-        self.soft_above = max(0.5 * float(config.safety_margin), SOFT_SPACINGS * spacing)
-        # Half-planes missed by less than this are not re-aimed (QP tolerance).
-        self.violated_above = 0.5 * float(config.safety_margin)
-        # From the straight line, the seed's point-wise sets first (always feasible from
-        # points out of the pieces: a monotone descent to a path of free points); then
-        # the segment sets from there, which only have to fix the corners it cuts.
-        self.pointwise = how == 'straight line'
-        self.first_tolerance = float(config.tolerance)
-        if how == 'global search' and self.weighted:
-            self.first_tolerance *= FIRST_STEP_TOLERANCE_FACTOR
-
-    def _reach(self, lo, hi, ref):
-        """Per segment: how far the next segment may be from the reference segment."""
-        move = np.maximum(np.abs(lo - ref[1:-1]), np.abs(hi - ref[1:-1]))
-        radius = np.sqrt(np.sum(move * move, axis=1))
-        radius = np.concatenate([[0.0], radius, [0.0]])
-        reach = np.maximum(radius[:-1], radius[1:])
-        return reach * (1.0 + REACH_SLACK) + REACH_SLACK * self.scale
-
-    def _relax_ends(self, hp, ref):
-        """
-        Relax the half-planes of the first and last segment to what the start/goal allow.
-
-        A start (or goal) closer than the safety margin to a piece cannot satisfy the full
-        offset; its neighbour then only has to be as far along the normal as the fixed
-        end itself (never closer than the radius): both ends on the safe side keep the
-        segment free, and the QP stays feasible in a narrow corner.
-        """
-        if not len(hp):
-            return hp
-        last = ref.shape[0] - 2
-        ends = (hp.segment == 0) | (hp.segment == last)
-        if not ends.any():
-            return hp
-        fixed = np.where(hp.segment == 0, 0, ref.shape[0] - 1)
-        along = np.einsum('kd,kd->k', hp.normal, ref[fixed])
-        margin = self.inflation - self.radius
-        relax = ends & (along < hp.offset) & (along >= hp.offset - margin)
-        if not relax.any():
-            return hp
-        offset = np.where(relax, along, hp.offset)
-        return replace(hp, offset=offset)
-
-    def _halfplanes(self, qp, ref, delta):
-        """Half-planes of ``ref`` for a trust region ``delta`` (per point), sound reach."""
-        if self.pointwise:
-            lo, hi = qp.move_limits(ref[1:-1], delta)
-            move = np.maximum(np.abs(lo - ref[1:-1]), np.abs(hi - ref[1:-1]))
-            reach = np.sqrt(np.sum(move * move, axis=1)) * (1.0 + REACH_SLACK) \
-                + REACH_SLACK * self.scale
-            return point_halfplanes(ref, self.model, self.inflation, reach, self.box,
-                                    self.violated_above), delta
-        lo, hi = qp.move_limits(ref[1:-1], delta)
-        hp = self._relax_ends(segment_halfplanes(ref, self.model, self.inflation,
-                                                 self._reach(lo, hi, ref), self.box,
-                                                 self.violated_above), ref)
-        viol = hp.violation(ref) if len(hp) else np.zeros(0)
-        if np.any(viol > 0):
-            # Points that must move farther than the trust region to satisfy their
-            # half-planes get a wider one, and the half-planes are rebuilt for that reach.
-            need = np.zeros(self.n + 2)
-            np.maximum.at(need, hp.segment, viol)
-            np.maximum.at(need, hp.segment + 1, viol)
-            need = np.minimum(1.2 * need[1:-1], MAX_TRUST_FACTOR * delta)
-            if np.any(need > delta):
-                delta = np.maximum(delta, need)
-                lo, hi = qp.move_limits(ref[1:-1], delta)
-                hp = self._relax_ends(segment_halfplanes(
-                    ref, self.model, self.inflation, self._reach(lo, hi, ref), self.box,
-                    self.violated_above), ref)
-        return hp, delta
-
-    def _weights(self, ref):
-        """
-        Length weights of the segments of ``ref`` (None: the seed's squared lengths).
-
-        Each segment's squared length is weighted by the mean spacing over its own length
-        in the reference (iteratively reweighted least squares): where the path stops
-        moving, the QP's length term has the gradient of the path length itself, so the
-        loop shortens the path instead of evening out its spacing.
-        """
-        if not self.weighted:
-            return None
-        size = np.hypot(*np.diff(ref, axis=0).T)
-        return self.spacing / np.maximum(size, MIN_WEIGHTED_SPACING * self.spacing)
-
-    def _cost(self, path) -> float:
-        """Return the objective the loop descends on (without the reference term)."""
-        a, c = self.config.weight_length, self.config.weight_smoothness
-        # path_objective's terms without the zero ones (the same numbers).
-        d = path[1:] - path[:-1]
-        if self.weighted:
-            value = a * self.spacing * float(np.hypot(d[:, 0], d[:, 1]).sum())
-        else:
-            value = a * float(np.sum(d * d))
-        if c > 0 and path.shape[0] >= 3:
-            d2 = path[2:] - 2.0 * path[1:-1] + path[:-2]
-            value += c * float(np.sum(d2 * d2))
-        return value
-
-    def run(self) -> PlanResult:
-        """Iterate to a result (a pooled QP is taken for the run and given back)."""
-        config = self.config
-        qp = POOL.acquire(self.init[0], self.init[-1], self.n, config.weight_length,
-                          config.weight_reference, config.weight_smoothness, self.lower,
-                          self.upper, settings=self.qp_settings)
-        try:
-            return self._iterate(qp)
-        finally:
-            POOL.release(qp, settings=self.qp_settings)
-
-    def _iterate(self, qp) -> PlanResult:
-        config = self.config
-        start, goal = self.init[0], self.init[-1]
-        n = self.n
-        ref = self.init.copy()
-        costs = []
-        candidates = [(self._cost(ref), 0, ref)]  # (cost, iteration, path)
-        base = np.full(n, self.delta)
-        prev_cost = candidates[0][0]
-        iterations = 0
-        while True:
-            if iterations >= self.max_iterations:
-                return self._finish(candidates, iterations, costs,
-                                    f'the iteration limit ({self.max_iterations}) was reached')
-            if self.deadline is not None and time.perf_counter() > self.deadline:
-                return self._finish(candidates, iterations, costs,
-                                    f'the time budget ({config.time_budget:g} s) ran out')
-            hp, delta = self._halfplanes(qp, ref, base)
-            qp.set_length_weights(self._weights(ref))
-            sol = qp.solve(ref[1:-1], hp, delta, soft_above=self.soft_above)
-            if not sol.usable and sol.status.startswith('primal infeasible'):
-                # Hard half-planes that conflict (small misses kept exact, a piece's
-                # normal pointing out of the bounds): soften every miss from now on
-                # (detecting infeasibility costs OSQP many iterations, so do not try
-                # again), and this time every point, so only the boxes are hard and the
-                # problem is feasible whatever the half-planes.
-                self.soft_above = 0.0
-                sol = qp.solve(ref[1:-1], hp, delta, soft_above=-np.inf)
-            iterations += 1
-            if not sol.usable or not np.all(np.isfinite(sol.x)):
-                return PlanResult(
-                    status=Status.SOLVER_FAILED, iterations=iterations, costs=costs,
-                    reason=f'The QP solver failed at iteration {iterations} '
-                           f'(OSQP status: {sol.status}).', initial_path=self.init)
-            new = np.vstack([start[None, :], sol.x, goal[None, :]])
-            if self.length_objective and not self.weighted and not sol.soft \
-                    and not self.pointwise:
-                # Out of the pieces: from here on the loop shortens the path, and its
-                # costs are counted the new way (the last one again, for the stop rule).
-                self.weighted = True
-                prev_cost = self._cost(ref)
-            cost = self._cost(new)
-            costs.append(cost)
-            moved = float(np.max(np.abs(new - ref)))
-            ref = new
-            candidates.append((cost, iterations, ref))
-            tolerance = self.first_tolerance if iterations == 1 else config.tolerance
-            flat = abs(prev_cost - cost) <= tolerance * abs(prev_cost)
-            still = moved <= MOVE_TOLERANCE * self.scale
-            if (flat or still) and self.pointwise:
-                # The seed's answer: kept when its segments pass the exact check too
-                # (the pieces over-approximate the obstacles), else the segment sets
-                # take it from here.
-                if self.checker.path_is_free(ref):
-                    why = ('the cost stopped decreasing' if flat
-                           else 'the points stopped moving')
-                    return self._ok(ref, iterations, iterations, costs,
-                                    why + ' (point-wise sets, as in the seed)',
-                                    converged=True)
-                self.pointwise = False
-                prev_cost = cost
-                continue
-            if (flat or still) and self.checker.path_is_free(ref):
-                why = 'the cost stopped decreasing' if flat else 'the points stopped moving'
-                return self._ok(ref, iterations, iterations, costs, why, converged=True)
-            prev_cost = cost
-
-    def _ok(self, path, it, iterations, costs, why, converged) -> PlanResult:
-        reason = f'Planned from the {self.how} in {iterations} iterations: {why}.'
-        if it != iterations:
-            reason += f' Returned iteration {it}, the best collision-free one.'
-        return PlanResult(status=Status.OK, path=path.copy(), length=path_length(path),
-                          iterations=iterations, costs=costs, reason=reason,
-                          converged=converged, initial_path=self.init)
-
-    def _finish(self, candidates, iterations, costs, why) -> PlanResult:
-        """Return the best iterate that passes the exact check, after a limit stopped the loop."""
-        first_problem = None
-        last = candidates[-1]
-        # Costs counted the same way for all (the loop may have switched to the lengths).
-        order = [last] + sorted(candidates[:-1], key=lambda e: (self._cost(e[2]), -e[1]))
-        for cost, it, path in order:
-            problem = self.checker.first_collision(path)
-            if problem is None:
-                return self._ok(path, it, iterations, costs, why, converged=False)
-            if first_problem is None:
-                first_problem = problem
-        reason = (f'No collision-free path after {iterations} iterations from the '
-                  f'{self.how}: {why}; the last iterate fails the exact check: '
-                  f'{first_problem}.')
-        return PlanResult(status=Status.NOT_CONVERGED, iterations=iterations, costs=costs,
-                          reason=reason, converged=False, initial_path=self.init)
 
 
 def plan(scene, config: Optional[PlannerConfig] = None, warm_start=None) -> PlanResult:

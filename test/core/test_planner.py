@@ -3,6 +3,7 @@ import math
 import pathlib
 
 from cfs_planner.core import planner, qp
+from cfs_planner.core.cfs_loop import CfsLoop
 from cfs_planner.core.collision import CollisionChecker
 from cfs_planner.core.config import PlannerConfig
 from cfs_planner.core.obstacles.model import build_obstacle_model
@@ -251,7 +252,7 @@ def test_first_segment_half_planes_are_relaxed_to_what_the_start_allows():
     checker = planner.CollisionChecker(scene)
     model = planner.build_obstacle_model(scene, config)
     init, _ = p._initial_path(scene, model, checker, None)
-    loop = planner._Loop(scene, config, model, checker, init, 'global search', None, None)
+    loop = CfsLoop(scene, config, model, checker, init, 'global search', None, None)
     qp_ = qp.PathQP(init[0], init[-1], 10, 1.0, 0.01, 0.0, loop.lower, loop.upper)
     hp, _ = loop._halfplanes(qp_, init, np.full(10, loop.delta))
     first = hp.segment == 0
