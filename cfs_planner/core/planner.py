@@ -33,7 +33,7 @@ from cfs_planner.core.cfs_loop import CfsLoop
 from cfs_planner.core.collision import CollisionChecker
 from cfs_planner.core.config import PlannerConfig
 from cfs_planner.core.init.global_path import global_init
-from cfs_planner.core.init.straight import straight_init
+from cfs_planner.core.init.straight import evenly_spaced, straight_init
 from cfs_planner.core.obstacles.model import build_obstacle_model, plan_starts
 from cfs_planner.core.path_density import densify
 from cfs_planner.core.result import PlanResult, Status
@@ -144,9 +144,7 @@ class Planner:
                 return None
         if not checker.segments_clear(start, goal, extra=float(config.safety_margin))[0]:
             return None
-        n = config.num_waypoints
-        t = (np.arange(1, n + 1) / (n + 1))[:, None]
-        path = np.vstack([start, start + t * (goal - start), goal])
+        path = evenly_spaced(start, goal, config.num_waypoints)
         return PlanResult(
             status=Status.OK, path=path, length=path_length(path), iterations=0,
             reason='Planned as the straight line: it keeps the robot radius plus the '

@@ -58,6 +58,15 @@ def inflated_pieces(model, extra: float, max_excess: Optional[float] = None):
     return polys
 
 
+def evenly_spaced(start, goal, num_waypoints: int) -> np.ndarray:
+    """Return the segment start -> goal with ``num_waypoints`` evenly spaced interior points."""
+    start = np.asarray(start, dtype=float)
+    goal = np.asarray(goal, dtype=float)
+    n = int(num_waypoints)
+    t = (np.arange(1, n + 1) / (n + 1))[:, None]
+    return np.vstack([start, start + t * (goal - start), goal])
+
+
 def straight_init(scene, num_waypoints: int, config=None, model=None) -> np.ndarray:
     """
     Return the seed's initial path: the straight line, with blocked points moved vertically.
@@ -70,11 +79,8 @@ def straight_init(scene, num_waypoints: int, config=None, model=None) -> np.ndar
     height stays where it is (the CFS loop recovers from an infeasible reference). The
     result has ``num_waypoints + 2`` rows.
     """
-    start = np.asarray(scene.start, dtype=float)
-    goal = np.asarray(scene.goal, dtype=float)
     n = int(num_waypoints)
-    t = (np.arange(1, n + 1) / (n + 1))[:, None]
-    path = np.vstack([start, start + t * (goal - start), goal])
+    path = evenly_spaced(scene.start, scene.goal, n)
     if model is None:
         model = build_obstacle_model(scene, config if config is not None else PlannerConfig())
     if model.num_pieces == 0 or n == 0:
