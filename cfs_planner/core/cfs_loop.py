@@ -11,6 +11,7 @@ from dataclasses import replace
 import time
 
 from cfs_planner.core.feasible_set import point_halfplanes, segment_halfplanes
+from cfs_planner.core.objective import path_objective
 from cfs_planner.core.qp import POOL
 from cfs_planner.core.result import PlanResult, Status
 from cfs_planner.core.warm_start import path_length
@@ -171,16 +172,9 @@ class CfsLoop:
     def _cost(self, path) -> float:
         """Return the objective the loop descends on (without the reference term)."""
         a, c = self.config.weight_length, self.config.weight_smoothness
-        # path_objective's terms without the zero ones (the same numbers).
-        d = path[1:] - path[:-1]
-        if self.weighted:
-            value = a * self.spacing * float(np.hypot(d[:, 0], d[:, 1]).sum())
-        else:
-            value = a * float(np.sum(d * d))
-        if c > 0 and path.shape[0] >= 3:
-            d2 = path[2:] - 2.0 * path[1:-1] + path[:-2]
-            value += c * float(np.sum(d2 * d2))
-        return value
+        if not self.weighted:
+            return path_objective(path, path, a, 0.0, c)
+        return a * self.spacing * path_length(path) + path_objective(path, path, 0.0, 0.0, c)
 
     def run(self) -> PlanResult:
         """Iterate to a result (a pooled QP is taken for the run and given back)."""

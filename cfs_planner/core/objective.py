@@ -102,11 +102,19 @@ def banded_form(bands: np.ndarray, z: np.ndarray) -> float:
 
 
 def path_objective(path: np.ndarray, ref: np.ndarray, a: float, b: float, c: float) -> float:
-    """Return the objective of a whole path (M, 2) against a reference of the same shape."""
+    """
+    Return the objective of a whole path (M, 2) against a reference of the same shape.
+
+    A term whose weight is zero is not computed (the CFS loop's own cost has no reference
+    term, and with the length weights no squared lengths either).
+    """
     path = np.asarray(path, dtype=float)
-    d1 = np.diff(path, axis=0)
-    value = a * float(np.sum(d1 * d1))
-    value += b * float(np.sum((path[1:-1] - ref[1:-1]) ** 2))
+    value = 0.0
+    if a:
+        d1 = path[1:] - path[:-1]
+        value += a * float(np.sum(d1 * d1))
+    if b:
+        value += b * float(np.sum((path[1:-1] - ref[1:-1]) ** 2))
     if c > 0 and path.shape[0] >= 3:
         d2 = path[2:] - 2.0 * path[1:-1] + path[:-2]
         value += c * float(np.sum(d2 * d2))
