@@ -10,7 +10,7 @@ bytes mean an equal obstacle.
 """
 from collections import OrderedDict
 import threading
-from typing import Callable, Hashable, List, Sequence
+from typing import Callable, Hashable, List, Optional, Sequence
 
 from cfs_planner.core.geometry.polygon import object_array
 import shapely
@@ -124,6 +124,46 @@ def registered() -> List[BoundedCache]:
         return list(_registry)
 
 
+class RecentBases:
+    """
+    Recent values by the sequence each was made for, found by a sequence they begin.
+
+    A map's obstacles and then the same obstacles and a dropped box: what was made for the
+    first serves the second, which then adds only its own. :meth:`longest_prefix` finds the
+    longest recent sequence that begins a new one. A bounded cache underneath, so
+    :func:`clear_caches` forgets them too.
+    """
+
+    def __init__(self, name: str, size: int):
+        self._cache = bounded_cache(name, size)
+
+    def put(self, sequence: tuple, value) -> None:
+        """Remember ``value`` for ``sequence`` (the most recent base from now on)."""
+        # By the entry's id: iterating a cache keyed by the long sequences would hash them.
+        entry = (sequence, value)
+        self._cache.put(id(entry), entry)
+
+    def longest_prefix(self, sequence: tuple, least_added: int = 1,
+                       most_added: Optional[int] = None):
+        """
+        Return ``(length, value)`` of the longest recent sequence that begins ``sequence``.
+
+        Only those ``least_added`` to ``most_added`` items shorter (and not empty) count;
+        among equally long ones the most recent. The one found stays recent. None: none.
+        """
+        best = None
+        for key, (other, value) in reversed(self._cache.items()):
+            size = len(other)
+            added = len(sequence) - size
+            if size and added >= least_added and (most_added is None or added <= most_added) \
+                    and (best is None or size > best[1]) and sequence[:size] == other:
+                best = (key, size, value)
+        if best is None:
+            return None
+        self._cache.get(best[0])      # a base in use stays recent
+        return best[1], best[2]
+
+
 def clear_caches() -> None:
     """
     Forget everything cached per obstacle set, so the next plan is a first plan.
@@ -144,7 +184,7 @@ _wkb_memo = bounded_cache('wkb keys', WKB_MEMO_SIZE)
 # keys of one scene's obstacles several times (model, roadmap, tiles).
 WKB_LISTS = 16
 _wkb_lists = bounded_cache('wkb key lists', WKB_LISTS)
-_wkb_recent = bounded_cache('recent wkb key lists', 4)
+_wkb_recent = RecentBases('recent wkb key lists', 4)
 
 
 def wkb_keys(geometries) -> List[bytes]:
@@ -163,21 +203,15 @@ def wkb_keys(geometries) -> List[bytes]:
         return list(hit[1])
     # A list that begins with one answered before (a map's obstacles and a dropped box)
     # takes that one's keys and serialises only the rest.
-    # (The recent lists by a small key: iterating the memo would hash its long keys.)
-    known = 0
-    out = None
-    for key, (other, _, keys) in _wkb_recent.items():
-        size = len(other)
-        if known < size < len(ids) and ids[:size] == other:
-            known, out, base = size, list(keys), key
-    if out is None:
+    base = _wkb_recent.longest_prefix(ids)
+    if base is None:
         out = _wkb_keys(geoms)
     else:
-        out += _wkb_keys(geoms[known:])
-        _wkb_recent.get(base)       # a base in use stays recent
+        known, (_, keys) = base
+        out = list(keys) + _wkb_keys(geoms[known:])
     entry = (tuple(geoms), tuple(out))
     _wkb_lists.put(ids, entry)
-    _wkb_recent.put(id(entry), (ids,) + entry)
+    _wkb_recent.put(ids, entry)      # the entry holds the geometries: their ids stay theirs
     return out
 
 

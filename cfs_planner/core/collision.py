@@ -10,7 +10,7 @@ for float noise: nothing that the check accepts penetrates by more than that.
 import math
 from typing import Optional
 
-from cfs_planner.core.cache import bounded_cache, wkb_keys
+from cfs_planner.core.cache import bounded_cache, RecentBases, wkb_keys
 from cfs_planner.core.geometry.polygon import object_array
 from cfs_planner.core.geometry.region import tiled_parts
 import numpy as np
@@ -31,7 +31,7 @@ _shrunk_cache = bounded_cache('shrunk obstacles', SHRUNK_CACHE_SIZE)
 # its 200 obstacles took 50 us to gather and index for every plan).
 _indexed = bounded_cache('indexed obstacles', 8)
 # The recent entries by a small key, for the obstacle tuples that extend one of them.
-_index_bases = bounded_cache('indexed obstacle bases', 4)
+_index_bases = RecentBases('indexed obstacle bases', 4)
 
 
 def _indexed_obstacles(obstacles: tuple):
@@ -48,16 +48,10 @@ def _indexed_obstacles(obstacles: tuple):
     if hit is not None and hit[0] is obstacles:
         return hit[1]
     ob_ids = tuple(map(id, obstacles))
-    base = None
-    for key, (other, _, entry) in _index_bases.items():
-        size = len(other)
-        if 0 < size <= len(ob_ids) and (base is None or size > len(base[1])) \
-                and ob_ids[:size] == other:
-            base = (key, other, entry)
-    if base is not None and len(base[1]) == len(ob_ids):
+    base = _index_bases.longest_prefix(ob_ids, least_added=0)
+    if base is not None and base[0] == len(ob_ids):
         # The same obstacles in a new tuple (the node gathers its layers for every plan).
-        _index_bases.get(base[0])
-        entry = base[2]
+        entry = base[1][1]
         _indexed.put(id(obstacles), (obstacles, entry))
         return entry
     if base is None:
@@ -67,9 +61,8 @@ def _indexed_obstacles(obstacles: tuple):
         parts, owner = tiled_parts(polygons)
         entry = (ids, polygons, parts, owner, shapely.STRtree(parts))
     else:
-        _index_bases.get(base[0])          # a base in use stays recent
-        b_ids, b_polygons, b_parts, b_owner, _ = base[2]
-        added = obstacles[len(base[1]):]
+        known, (_, (b_ids, b_polygons, b_parts, b_owner, _)) = base
+        added = obstacles[known:]
         polygons = object_array(ob.polygon for ob in added)
         new_parts, new_owner = tiled_parts(polygons)
         parts = np.concatenate([b_parts, new_parts])
@@ -77,8 +70,8 @@ def _indexed_obstacles(obstacles: tuple):
                  parts, np.concatenate([b_owner, new_owner + len(b_polygons)]),
                  shapely.STRtree(parts))
     _indexed.put(id(obstacles), (obstacles, entry))
-    # The entry holds the obstacles, so their ids are not reused while it is kept.
-    _index_bases.put(id(entry), (ob_ids, obstacles, entry))
+    # The base holds the obstacles, so their ids are not reused while it is kept.
+    _index_bases.put(ob_ids, (obstacles, entry))
     return entry
 
 

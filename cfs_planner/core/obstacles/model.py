@@ -12,7 +12,7 @@ many obstacles the polygon pieces are built lazily, only near the paths the loop
 from dataclasses import dataclass
 from typing import List, Optional, Sequence, Tuple
 
-from cfs_planner.core.cache import bounded_cache, wkb_keys
+from cfs_planner.core.cache import bounded_cache, RecentBases, wkb_keys
 from cfs_planner.core.geometry.decomposition import convex_decomposition
 import numpy as np
 import shapely
@@ -100,7 +100,7 @@ def empty_model(kind: str = 'polygon') -> ObstacleModel:
 _pieces_cache = bounded_cache('obstacle pieces', PIECE_CACHE_SIZE)
 _model_cache = bounded_cache('obstacle models', MODEL_CACHE_SIZE)
 # The recent polygon models that a model of a few more obstacles may build on.
-_bases = bounded_cache('obstacle model bases', 8)
+_bases = RecentBases('obstacle model bases', 8)
 
 
 def obstacle_pieces(geometry, kind: str, circle_max_edge: float
@@ -158,8 +158,7 @@ def build_obstacle_model(scene, config):
         base = _base_model(model_key)
         model = (LazyObstacleModel(obstacles, keys) if base is None
                  else LazyObstacleModel.with_added(base, obstacles, keys))
-        # By the model's id (iterating the model cache would hash its long keys again).
-        _bases.put(id(model), (model_key, model))
+        _bases.put(model_key[2], model)
     else:
         pieces: List[np.ndarray] = []
         radii: List[float] = []
@@ -181,18 +180,9 @@ def _base_model(model_key):
     A dropped box comes after the map's obstacles (the node keeps the static ones first):
     the replan's model builds on the map's own (the longest such).
     """
-    kind, edge, entries = model_key
-    best = None
-    for _, (key, model) in reversed(_bases.items()):
-        other = key[2]
-        if key[:2] == (kind, edge) and 0 < len(entries) - len(other) <= MAX_ADDED \
-                and (best is None or len(other) > len(best[0][2])) \
-                and entries[:len(other)] == other:
-            best = (key, model)
-    if best is None:
-        return None
-    _bases.get(id(best[1]))      # a base in use stays recent
-    return best[1]
+    # Only polygon models are bases (their edge is 0): the obstacles' (id, key) pairs tell.
+    base = _bases.longest_prefix(model_key[2], least_added=1, most_added=MAX_ADDED)
+    return None if base is None else base[1]
 
 
 def plan_starts(model) -> None:
