@@ -10,6 +10,7 @@ No ROS here.
 import re
 from typing import Any
 
+from cfs_planner.core.cache import bounded_cache
 from cfs_planner.core.scene import SceneError
 import yaml
 
@@ -52,13 +53,14 @@ class SafeLoader(_BASE):
         key = (value, implicit)
         tag = _SCALAR_TAGS.get(key)
         if tag is None:
-            if len(_SCALAR_TAGS) >= 4096:
-                _SCALAR_TAGS.clear()
-            tag = _SCALAR_TAGS[key] = super().resolve(kind, value, implicit)
+            tag = super().resolve(kind, value, implicit)
+            _SCALAR_TAGS.put(key, tag)
         return tag
 
 
-_SCALAR_TAGS = {}   # (text, implicit) -> tag, for SafeLoader.resolve
+# (text, implicit) -> tag, for SafeLoader.resolve; forgotten by clear_caches like the rest,
+# so a cold plan reads its scene file as a new process would.
+_SCALAR_TAGS = bounded_cache('yaml scalar tags', 4096)
 
 
 # YAML 1.1 (PyYAML) reads 1e3 or 1E-3 as strings; accept them as the numbers users mean.
