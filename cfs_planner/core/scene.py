@@ -111,10 +111,15 @@ class Obstacle:
         return [np.asarray(p.exterior.coords)[:-1] for p in parts]
 
 
-def _area_noise(poly: Polygon) -> float:
-    # An area this small next to the polygon's extent is rounding noise of collinear points.
-    min_x, min_y, max_x, max_y = poly.bounds
-    return 1e-12 * max(max_x - min_x, max_y - min_y, 1e-300) ** 2
+def _area_noise(bounds):
+    """
+    Return the area noise of polygons with these bounds (4,) or (K, 4).
+
+    An area this small next to the polygon's extent is rounding noise of collinear points.
+    """
+    b = np.asarray(bounds, dtype=float)
+    extent = np.maximum(np.maximum(b[..., 2] - b[..., 0], b[..., 3] - b[..., 1]), 1e-300)
+    return 1e-12 * extent ** 2
 
 
 def _distinct(pts: list) -> list:
@@ -154,9 +159,7 @@ def try_make_obstacles(items) -> list:
         return out
     owner = np.repeat(np.arange(len(rings)), [len(r) for r in rings])
     polys = shapely.polygons(shapely.linearrings(xy, indices=owner))
-    b = shapely.bounds(polys)
-    noise = 1e-12 * np.maximum(np.maximum(b[:, 2] - b[:, 0], b[:, 3] - b[:, 1]),
-                               1e-300) ** 2      # as _area_noise
+    noise = _area_noise(shapely.bounds(polys))
     area = shapely.area(polys)
     ok = shapely.is_valid(polys) & (area > noise) & (area < math.inf)
     # A valid polygon lies in its convex hull: the hull's area (make_obstacle's test) is
@@ -192,7 +195,7 @@ def make_obstacle(obstacle_id, points: Iterable, repair: bool = False) -> Obstac
     if len(set(distinct)) < 3:
         raise SceneError(f'{name}: needs at least 3 distinct vertices, got {len(set(distinct))}')
     poly = Polygon(distinct)
-    if poly.convex_hull.area <= _area_noise(poly):
+    if poly.convex_hull.area <= _area_noise(poly.bounds):
         raise SceneError(f'{name}: polygon has zero area (its vertices are collinear)')
     repaired = False
     if not poly.is_valid:
@@ -205,7 +208,7 @@ def make_obstacle(obstacle_id, points: Iterable, repair: bool = False) -> Obstac
             raise SceneError(f'{name}: polygon has zero area after repair')
         poly = shapely.union_all(parts)
         repaired = True
-    if poly.area <= _area_noise(poly) or not math.isfinite(poly.area):
+    if poly.area <= _area_noise(poly.bounds) or not math.isfinite(poly.area):
         raise SceneError(f'{name}: polygon has zero area (its parts cancel out)')
     return Obstacle(oid, shapely.normalize(poly), repaired)
 
