@@ -282,23 +282,35 @@ def test_a_few_obstacles_free_space_by_one_overlay_is_the_one_made_hole_by_hole(
     assert len(direct.nodes) > 8
 
 
+def _free_points_by_boxes(seed, radius, side, randoms):
+    """
+    Return the checker, search roadmap, search margin and free points of a field of boxes.
+
+    The points: the corners of the bounds, one within the search margin of the ``side``
+    ('left' or 'right') of each of six boxes, and ``randoms`` uniform ones; those not free
+    are left out.
+    """
+    rng = np.random.default_rng(seed)
+    scene = Scene(Bounds(0, 0, 20, 10), (0.5, 0.5), (19.5, 9.5), boxes(rng, 10),
+                  robot_radius=radius)
+    checker = CollisionChecker(scene)
+    margin = search_margin(CFG)
+    points = [(0.0, 0.0), (20.0, 10.0)]
+    for ob in scene.obstacles[:6]:
+        x0, y0, x1, y1 = ob.polygon.bounds
+        x = x0 - radius - margin / 3 if side == 'left' else x1 + radius + margin / 3
+        points.append((x, 0.5 * (y0 + y1)))
+    points += [tuple(rng.uniform((0, 0), (20, 10))) for _ in range(randoms)]
+    free = [np.array(p) for p in points if checker.point_is_free(p)]
+    return checker, search_roadmap(scene), margin, free
+
+
 @pytest.mark.parametrize('seed', range(6))
 @pytest.mark.parametrize('radius', [0.0, 0.25])
 def test_direct_lines_answer_as_each_line_tested_alone(seed, radius):
     # Starts and goals anywhere free, many within the search margin of a box (exact lines,
     # exit points): DirectLines tests them in batches, with the answers of direct_clear.
-    rng = np.random.default_rng(60 + seed)
-    scene = Scene(Bounds(0, 0, 20, 10), (0.5, 0.5), (19.5, 9.5), boxes(rng, 10),
-                  robot_radius=radius)
-    checker = CollisionChecker(scene)
-    rm = search_roadmap(scene)
-    margin = search_margin(CFG)
-    points = [(0.0, 0.0), (20.0, 10.0)]
-    for ob in scene.obstacles[:6]:
-        x0, y0, x1, y1 = ob.polygon.bounds
-        points.append((x0 - radius - margin / 3, 0.5 * (y0 + y1)))   # within the margin
-    points += [tuple(rng.uniform((0, 0), (20, 10))) for _ in range(12)]
-    points = [p for p in points if checker.point_is_free(p)]
+    checker, rm, margin, points = _free_points_by_boxes(60 + seed, radius, 'left', 12)
     kinds, clear = set(), 0
     for a, b in zip(points[::2], points[1::2]):
         sources = ends(rm, np.array(a), checker, margin, memo=False)
@@ -319,18 +331,7 @@ def test_legs_tested_together_answer_as_each_ends_own(seed, radius):
     # The legs of a start and a goal and of their exit points (some within the search
     # margin: exact legs), tested in one call per kind: each status as the end's own
     # free_among finds it, each straight line as direct_clear.
-    rng = np.random.default_rng(80 + seed)
-    scene = Scene(Bounds(0, 0, 20, 10), (0.5, 0.5), (19.5, 9.5), boxes(rng, 10),
-                  robot_radius=radius)
-    checker = CollisionChecker(scene)
-    rm = search_roadmap(scene)
-    margin = search_margin(CFG)
-    points = [(0.0, 0.0), (20.0, 10.0)]
-    for ob in scene.obstacles[:6]:
-        x0, y0, x1, y1 = ob.polygon.bounds
-        points.append((x1 + radius + margin / 3, 0.5 * (y0 + y1)))   # within the margin
-    points += [tuple(rng.uniform((0, 0), (20, 10))) for _ in range(8)]
-    points = [np.array(p) for p in points if checker.point_is_free(p)]
+    checker, rm, margin, points = _free_points_by_boxes(80 + seed, radius, 'right', 8)
     every = np.arange(len(rm.nodes))
     tested = 0
     for a, b in zip(points[::2], points[1::2]):

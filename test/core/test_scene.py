@@ -195,6 +195,21 @@ def test_an_obstacle_id_that_is_not_an_integer_is_refused(oid):
         make_obstacle(oid, SQUARE)
 
 
+def _refused_as_one_by_one(items) -> int:
+    """Check try_make_obstacles against make_obstacle item by item; return how many it refused."""
+    refused = 0
+    for (oid, points), quick in zip(items, try_make_obstacles(items)):
+        try:
+            one = make_obstacle(oid, points)
+        except SceneError:
+            assert quick is None
+            refused += 1
+            continue
+        assert quick is not None and quick == one
+        assert quick.polygon.wkb == one.polygon.wkb
+    return refused
+
+
 def test_obstacles_made_at_once_are_those_made_one_by_one():
     # Random rings, many of them self-crossing, some with repeated or collinear points:
     # each is the same Obstacle as make_obstacle's, or None where make_obstacle refuses it.
@@ -209,18 +224,7 @@ def test_obstacles_made_at_once_are_those_made_one_by_one():
         if k % 11 == 0:
             ring = [[0, 0], [1, 1], [2, 2], [3, 3]]     # collinear
         items.append((k, [tuple(float(v) for v in p) for p in ring]))
-    made = try_make_obstacles(items)
-    refused = 0
-    for (oid, points), quick in zip(items, made):
-        try:
-            one = make_obstacle(oid, points)
-        except SceneError:
-            assert quick is None
-            refused += 1
-            continue
-        assert quick is not None and quick == one
-        assert quick.polygon.wkb == one.polygon.wkb
-    assert 30 < refused < 270
+    assert 30 < _refused_as_one_by_one(items) < 270
 
 
 def test_slivers_near_the_area_noise_are_judged_at_once_as_one_by_one():
@@ -231,14 +235,4 @@ def test_slivers_near_the_area_noise_are_judged_at_once_as_one_by_one():
         items.append((k, [(0.0, 0.0), (1.0, 0.0), (0.5, float(height))]))
         items.append((100 + k, [(0.0, 0.0), (1.0, 0.0), (1.0, float(height)),
                                 (0.0, float(height) / 3)]))
-    made = try_make_obstacles(items)
-    refused = 0
-    for (oid, points), quick in zip(items, made):
-        try:
-            one = make_obstacle(oid, points)
-        except SceneError:
-            assert quick is None
-            refused += 1
-            continue
-        assert quick is not None and quick.polygon.wkb == one.polygon.wkb
-    assert 10 < refused < 70
+    assert 10 < _refused_as_one_by_one(items) < 70
