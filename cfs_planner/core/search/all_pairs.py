@@ -216,25 +216,19 @@ class GraphSearch:
         goal_at, goal_end = _best_legs(targets, tgt_legs, n)
         a = np.flatnonzero(np.isfinite(start_at))
         best_cost, way = math.inf, None
-        if a.size and np.isfinite(goal_at).any() and self.rows is not None:
-            distance, previous = _dijkstra(self.rows, a.tolist(),
-                                           np.maximum(start_at[a], _tiny(nodes)).tolist(), n)
-            total = distance + goal_at
-            b = int(np.argmin(total))
-            if math.isfinite(total[b]):
-                best_cost, way = float(total[b]), [b]
-                while previous[way[-1]] != n:
-                    way.append(previous[way[-1]])
-                way.reverse()
-        elif a.size and np.isfinite(goal_at).any():
-            # Node n is the start: one more row, its legs (plus the ends' costs).
-            graph = sp.csr_matrix(
-                (np.concatenate((self.data, np.maximum(start_at[a], _tiny(nodes)))),
-                 np.concatenate((self.indices, a.astype(np.int32))),
-                 np.append(self.indptr, np.int32(self.indptr[-1] + a.size))),
-                shape=(n + 1, n + 1))
-            distance, previous = dijkstra(graph, directed=True, indices=n,
-                                          return_predecessors=True)
+        if a.size and np.isfinite(goal_at).any():
+            # Node n is the start, joined to the nodes of its legs (plus the ends' costs).
+            first = np.maximum(start_at[a], _tiny(nodes))
+            if self.rows is not None:
+                distance, previous = _dijkstra(self.rows, a.tolist(), first.tolist(), n)
+            else:
+                graph = sp.csr_matrix(
+                    (np.concatenate((self.data, first)),
+                     np.concatenate((self.indices, a.astype(np.int32))),
+                     np.append(self.indptr, np.int32(self.indptr[-1] + a.size))),
+                    shape=(n + 1, n + 1))
+                distance, previous = dijkstra(graph, directed=True, indices=n,
+                                              return_predecessors=True)
             total = distance[:n] + goal_at
             b = int(np.argmin(total))
             if math.isfinite(total[b]):
