@@ -121,7 +121,8 @@ def _mitre_gentle_corners(polys, out, distance: float, max_excess: float) -> np.
         if cut:
             grown = shapely.intersection(
                 grown, _round_inflate(polys[group], distance, max_excess))
-        ok = ~shapely.is_empty(grown) & np.all(np.isfinite(shapely.bounds(grown)), axis=1) \
+        # An empty result has NaN bounds: one test for both, as for the mitre offsets.
+        ok = np.all(np.isfinite(shapely.bounds(grown)), axis=1) \
             & np.isin(shapely.get_type_id(grown), (3, 6))
         out[group[ok]] = grown[ok]
         done[group[ok]] = True
