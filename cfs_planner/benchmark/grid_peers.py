@@ -145,7 +145,8 @@ class GridDijkstra:
         r0 = max(int(math.floor((by0 - reach - y0) / res)) - 1, 0)
         r1 = min(int(math.ceil((by1 + reach - y0) / res)) + 1, h)
         free, costs = self.free, self.costs
-        window = (slice(max(r0, 0), max(r1, 0)), slice(max(c0, 0), max(c1, 0)))
+        # (r0, c0 are >= 0 already; a negative stop would count from the end.)
+        window = (slice(r0, max(r1, 0)), slice(c0, max(c1, 0)))
         # The box goes into the map's own grids, as a costmap takes a new obstacle; only
         # its window is saved, and put back after the timing (the next query sees the map).
         saved = free[window].copy(), costs[window].copy()
