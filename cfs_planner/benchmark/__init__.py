@@ -56,6 +56,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              '../shared/maps)')
     parser.add_argument('--map-pairs', type=int, default=None, metavar='N',
                         help='random pairs per map (default: 20, quick: 2)')
+    parser.add_argument('--maps-in-process', action='store_true',
+                        help='run the maps in this process, one after the other (for '
+                             'profiling; by default each map runs in a new process)')
     parser.add_argument('--no-dense', action='store_true',
                         help='skip the dense fields (3000 and 10,000 obstacles; not in quick)')
 

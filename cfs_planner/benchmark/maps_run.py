@@ -2,22 +2,24 @@
 The maps suite and the dense fields inside ``python -m cfs_planner bench``.
 
 :func:`prepare` reads the command line (which maps, how many pairs, quick or full),
-:func:`run` runs the maps one by one and then the dense fields, and the other functions
-turn the result into the targets, the Markdown section, the JSON part and the plots.
+:func:`run` runs the maps one by one (each in a new process, :mod:`map_process`) and then
+the dense fields, and the other functions turn the result into the targets, the Markdown
+section, the JSON part and the plots.
 """
 from dataclasses import replace
 import os
 import time
 from typing import Dict, List, Optional, Union
 
-from cfs_planner.benchmark import maps_report, maps_suite
+from cfs_planner.benchmark import map_process, maps_report, maps_suite
 
 
 def prepare(args) -> Union[Dict, str]:
     """Return what to run, or a one-line error for a bad option."""
     settings = maps_suite.QUICK_MAPS if args.quick else maps_suite.FULL_MAPS
     plan = {'settings': settings, 'maps': [], 'skip': None,
-            'dense': not (args.quick or args.no_dense)}
+            'dense': not (args.quick or args.no_dense),
+            'in_process': bool(getattr(args, 'maps_in_process', False))}
     if args.map_pairs is not None:
         if args.map_pairs < 1:
             return f'--map-pairs must be at least 1, got {args.map_pairs}'
@@ -66,17 +68,19 @@ def run(plan: Dict, progress, out_dir: str, no_plots: bool) -> Dict:
     """Run the selected maps and the dense fields; return everything for the report."""
     out = {'skip': plan['skip'], 'missing': plan.get('missing'), 'runs': {}, 'records': [],
            'infos': {}, 'dense': None, 'plots': [], 'elapsed_s': 0.0,
-           'settings': plan['settings'].__dict__}
+           'settings': plan['settings'].__dict__, 'in_process': plan.get('in_process')}
     t0 = time.perf_counter()
     if plan['skip']:
         progress.note(plan['skip'])
     selected = [n for n, _ in plan['maps']]
     pictured = [n for n in plan['settings'].plot_maps if n in selected] or selected[:2]
     for name, path in plan['maps']:
+        # Each map in a new process, as a node holds one map (map_process says why).
+        run_map = maps_suite.run_map if plan.get('in_process') else map_process.run_map
         maps_suite._quiet_gc()
         try:
-            r = maps_suite.run_map(name, path, plan['settings'], progress,
-                                   keep_paths=name in pictured and not no_plots)
+            r = run_map(name, path, plan['settings'], progress,
+                        keep_paths=name in pictured and not no_plots)
         except Exception as exc:  # noqa: BLE001 - one broken map must not end the benchmark
             progress.note(f'{name}: maps suite FAILED: {type(exc).__name__}: {exc}')
             out.setdefault('errors', {})[name] = f'{type(exc).__name__}: {exc}'
@@ -212,7 +216,12 @@ def _method_text(maps: Dict) -> str:
         'every vertex inside the extent shrunk as much; replans also against the box.',
         '- Ratios are per pair (CFS time / Dijkstra search time on the same pair), median '
         'per map. First plan ratio: CFS first plan / (Dijkstra inflation + set-up + search '
-        'of the same pair).'])
+        'of the same pair).',
+        ('- Processes: every map ran in this one process, one after the other '
+         '(`--maps-in-process`).' if maps.get('in_process') else
+         '- Processes: each map ran in a new Python process (every method on it, so both '
+         'sides of each ratio), as a node holds one map; a process that has planned on '
+         'other maps first plans later maps slower.')])
 
 
 def document(maps: Dict) -> Optional[Dict]:
