@@ -123,14 +123,15 @@ def segment_halfplanes(path: np.ndarray, model, inflation: float, reach=np.inf,
     seg, piece, normal, support, distance, penetrating, radii = (
         seg[keep], piece[keep], normal[keep], support[keep], distance[keep],
         penetrating[keep], radii[keep])
-    if seg.size:
-        violated = penetrating | (distance < radii + float(inflation) - tolerance)
-        _one_side(path, seg, arrays.data[piece], radii + float(inflation), normal, support,
-                  violated)
+    grow = radii + float(inflation)
+    violated = penetrating | (distance < grow - tolerance)
+    if violated.any():
+        # (A reference clear of its pieces, as the search's path is, needs neither.)
+        data = arrays.data[piece]
+        _one_side(path, seg, data, grow, normal, support, violated)
         if box is not None:
-            _inside_box(path, seg, arrays.data[piece], radii + float(inflation), normal,
-                        support, violated, box)
-    offset = support + radii + float(inflation)
+            _inside_box(path, seg, data, grow, normal, support, violated, box)
+    offset = support + grow
     return HalfPlanes(seg, piece, normal, offset, distance, penetrating)
 
 

@@ -52,11 +52,12 @@ def _ext_csc(ext, matrix, dtype):
     return ext.CSC(matrix.astype(dtype, copy=False))
 
 
-def update(solver, q, lower, upper, ax, px=None):
+def update(solver, q, lower, upper, ax, px=None, finite=False):
     """
     Update q, l, u (always together: osqp 1.x drops a lone l or u), A's and P's values.
 
     ``px`` None keeps P; new values of both matrices in one call cost one factorisation.
+    ``finite``: the bounds are already within OSQP's infinity (not clipped again).
 
     ``OSQP.update`` looks its infinity constant up through an import on every call, which
     costs more than the update; with the pinned osqp 1.1.3 the extension object is called
@@ -69,8 +70,9 @@ def update(solver, q, lower, upper, ax, px=None):
         else:
             solver.update(q=q, l=lower, u=upper, Ax=ax, Px=px)
         return
-    ext.update_data_vec(q=q, l=np.maximum(lower, -OSQP_INFTY),
-                        u=np.minimum(upper, OSQP_INFTY))
+    if not finite:
+        lower, upper = np.maximum(lower, -OSQP_INFTY), np.minimum(upper, OSQP_INFTY)
+    ext.update_data_vec(q=q, l=lower, u=upper)
     ext.update_data_mat(P_x=px, P_i=None, A_x=ax, A_i=None)
 
 

@@ -27,7 +27,7 @@ from typing import Optional
 
 from cfs_planner.core.objective import banded_form, hessian_arrays, hessian_values, \
     quadratic_bands
-from cfs_planner.core.osqp_backend import Csc, setup, update
+from cfs_planner.core.osqp_backend import Csc, OSQP_INFTY, setup, update
 from cfs_planner.core.qp_pool import QPPool
 from cfs_planner.core.qp_rows import rows_for
 import numpy as np
@@ -106,6 +106,26 @@ def _objective(bands, b, start, goal, x, ref) -> float:
     return banded_form(bands, z) + b * float(np.vdot(ref, ref - 2.0 * x))
 
 
+def _incidences(halfplanes, n: int):
+    """
+    Return ``(point, which, need, rank)``: every (half-plane, interior endpoint) incidence.
+
+    ``point`` is the interior index (0 .. N - 1) of the endpoint, ``which`` the half-plane,
+    ``rank`` the incidence's place among its point's rows (in half-plane order, first ends
+    first) and ``need`` (N,) the number of rows of each point.
+    """
+    both, which = halfplanes.incidences()            # path index of the endpoint
+    inner = (both >= 1) & (both <= n)
+    point = both[inner] - 1
+    which = which[inner]
+    order = np.argsort(point, kind='stable')
+    point, which = point[order], which[order]
+    need = np.bincount(point, minlength=n)
+    starts = np.cumsum(need) - need
+    rank = np.arange(point.shape[0]) - starts[point]
+    return point, which, need, rank
+
+
 class PathQP:
     """
     OSQP problem for one plan: fixed start, goal, weights, bounds and slot count.
@@ -161,6 +181,7 @@ class PathQP:
         self.slots = 0
         self.rebuilds = 0
         self.slack = np.zeros(self.n)
+        self._q = np.concatenate([np.zeros(2 * self.n), np.full(self.n, self.penalty)])
         self._build(np.full(self.n, 2 * max(1, int(slots))))
         self._set_up(False, np.r_[np.zeros(2 * self.n), self.penalty],
                      self._lower_rows()[:self._rows.hard_rows],
@@ -177,7 +198,7 @@ class PathQP:
         """Set the fixed start and goal (only the linear term and the constant change)."""
         self.start = np.asarray(start, dtype=float).reshape(2)
         self.goal = np.asarray(goal, dtype=float).reshape(2)
-        self._end_terms()
+        self._fixed_q = None      # the ends' linear terms, computed at the next solve
         self._fresh = True
         self._soft_plan = False
 
@@ -196,38 +217,35 @@ class PathQP:
         self._weights = w
         self._bands = quadratic_bands(self.n, self.a, self.b, self.c, w)
         self.P.data[:self._hessian_size] = hessian_values(self._bands)
-        self._end_terms()
+        self._fixed_q = None
         # OSQP gets the new values with the next solve's A: one factorisation, not two.
         self._stale_p = {soft for soft, solver in self._solvers.items() if solver is not None}
 
-    def _end_terms(self):
-        """Compute the linear term and the constant that the fixed start and goal give."""
+    def _end_terms(self) -> np.ndarray:
+        """Return the linear term (N, 2) that the fixed start and goal give (cached)."""
+        if self._fixed_q is not None:
+            return self._fixed_q
         bands, n = self._bands, self.n
-        q_sg = bands[n + 1, 0] if n + 1 <= 2 else 0.0
+        start, goal = self.start, self.goal
         if n >= 4:
             # Each end reaches its two neighbours only (the general case below, row by row:
             # the same numbers, without its arrays of zeros).
-            start, goal = self.start, self.goal
             fixed = np.zeros((n, 2))
             fixed[0] = 2.0 * (bands[1, 0] * start)
             fixed[1] = 2.0 * (bands[2, 0] * start)
             fixed[n - 2] = 2.0 * (bands[2, n - 1] * goal)
             fixed[n - 1] = 2.0 * (bands[1, n] * goal)
-            self._fixed_q = fixed
-            self._const = float(bands[0, 0] * start @ start + bands[0, n + 1] * goal @ goal
-                                + 2.0 * q_sg * start @ goal)
-            return
-        # Q[i, 0] for interior i = 1, 2 and Q[i, N + 1] for i = N, N - 1.
-        q_xs = np.zeros(n)
-        q_xg = np.zeros(n)
-        for o in (1, 2):
-            if o <= n:
-                q_xs[o - 1] += bands[o, 0]
-                q_xg[n - o] += bands[o, n + 1 - o]
-        self._fixed_q = 2.0 * (q_xs[:, None] * self.start + q_xg[:, None] * self.goal)
-        self._const = float(bands[0, 0] * self.start @ self.start
-                            + bands[0, n + 1] * self.goal @ self.goal
-                            + 2.0 * q_sg * self.start @ self.goal)
+        else:
+            # Q[i, 0] for interior i = 1, 2 and Q[i, N + 1] for i = N, N - 1.
+            q_xs = np.zeros(n)
+            q_xg = np.zeros(n)
+            for o in (1, 2):
+                if o <= n:
+                    q_xs[o - 1] += bands[o, 0]
+                    q_xg[n - o] += bands[o, n + 1 - o]
+            fixed = 2.0 * (q_xs[:, None] * start + q_xg[:, None] * goal)
+        self._fixed_q = fixed
+        return fixed
 
     def _build(self, capacity):
         """
@@ -242,6 +260,9 @@ class PathQP:
         self.slots = int(rows.capacity.max())
         self._m = rows.rows
         self._data = rows.data.copy()
+        # Each solve's bounds start from these (boxes written over, OSQP's own infinity).
+        self._row_lo_base = np.maximum(self._lower_rows(), -OSQP_INFTY)
+        self._row_hi_base = np.minimum(self._upper_rows(), OSQP_INFTY)
         self._solvers = {False: None, True: None}
         self._stale_p = set()
         self._last = None
@@ -313,15 +334,7 @@ class PathQP:
         num = len(halfplanes)
         # Every (half-plane, interior endpoint) incidence becomes one row of that point.
         if num:
-            both, which = halfplanes.incidences()            # path index of the endpoint
-            inner = (both >= 1) & (both <= n)
-            point = both[inner] - 1
-            which = which[inner]
-            order = np.argsort(point, kind='stable')
-            point, which = point[order], which[order]
-            need = np.bincount(point, minlength=n)
-            starts = np.concatenate([[0], np.cumsum(need)[:-1]])
-            rank = np.arange(point.shape[0]) - starts[point]
+            point, which, need, rank = _incidences(halfplanes, n)
         else:
             point = which = rank = np.zeros(0, dtype=np.int64)
             need = np.zeros(n, dtype=np.int64)
@@ -337,12 +350,12 @@ class PathQP:
         hard_rows = rows.hard_rows
         data = self._data
         data[:] = rows.data
-        row_lo = np.full(self._m, -np.inf)
-        row_hi = np.full(self._m, np.inf)
+        # Rows of OSQP's own infinity (update takes them as they are).
+        row_lo = self._row_lo_base.copy()
+        row_hi = self._row_hi_base.copy()
         lo, hi = self.move_limits(ref, delta)
         row_lo[:2 * n] = lo.reshape(-1)
         row_hi[:2 * n] = hi.reshape(-1)
-        row_lo[hard_rows - 1:] = 0.0
         soft = np.zeros(n, dtype=bool)
         if num:
             normal = halfplanes.normal[which]
@@ -352,9 +365,9 @@ class PathQP:
             row_lo[rows.first_row[point] + rank] = offset
             gap = offset - np.einsum('kd,kd->k', normal, ref[point])
             soft[point[gap > soft_above]] = True
-        row_hi[hard_rows - 1:] = np.where(soft, np.inf, 0.0)
-        q = np.concatenate([(self._fixed_q - 2.0 * self.b * ref).reshape(-1),
-                            np.full(n, self.penalty)])
+            row_hi[hard_rows - 1:] = np.where(soft, OSQP_INFTY, 0.0)
+        q = self._q
+        np.subtract(self._end_terms(), (2.0 * self.b) * ref, out=q[:2 * n].reshape(n, 2))
         is_soft = bool(soft.any())
         # Without a free slack the slacks are all zero: the hard form, without them but
         # the first (a third fewer variables and rows for ADMM: a map's step from the
@@ -375,7 +388,7 @@ class PathQP:
             else:
                 update(solver, q[:cols], row_lo[:m], row_hi[:m], data[:entries],
                        self.P.data[:self.P.nnz if form else self._hessian_size + 1]
-                       if form in self._stale_p else None)
+                       if form in self._stale_p else None, finite=True)
                 self._stale_p.discard(form)
             if form:
                 # A soft step only has to lead the way out: no polishing, fewer
@@ -406,26 +419,26 @@ class PathQP:
             self._broken = True
             return QPSolution(np.full((n, 2), np.nan), f'OSQP raised {type(exc).__name__}: '
                               f'{exc}', False, float('nan'), 0, is_soft, False)
-        status = str(res.info.status)
+        info = res.info
+        status_val, status, iterations = info.status_val, str(info.status), int(info.iter)
         z = np.array(res.x, dtype=float)
-        finite = z.shape == (cols,) and bool(np.all(np.isfinite(z)))
-        ok = finite and res.info.status_val == osqp.SolverStatus.OSQP_SOLVED
+        finite = z.shape == (cols,) and bool(np.isfinite(z).all())
+        ok = finite and status_val == osqp.SolverStatus.OSQP_SOLVED
         # An approximate answer is a usable next reference (every path is checked exactly
         # before it is returned): of a soft problem always, of a hard one (a large scene
         # where ADMM converges slowly) after a real effort of at least SOFT_MAX_ITER
         # iterations. A non-finite answer or an error is a failure.
-        usable = ok or (finite and res.info.status_val in _APPROXIMATE
-                        and (is_soft or int(res.info.iter) >= SOFT_MAX_ITER))
-        self.slack = np.zeros(n)
+        usable = ok or (finite and status_val in _APPROXIMATE
+                        and (is_soft or iterations >= SOFT_MAX_ITER))
         if z.shape == (cols,):
             x = z[:2 * n].reshape(n, 2)
-            if form:
-                self.slack = np.maximum(z[2 * n:], 0.0)
+            self.slack = np.maximum(z[2 * n:], 0.0) if form else np.zeros(n)
             self._last = (form, z, np.array(res.y, dtype=float))
         else:
             x = np.full((n, 2), np.nan)
+            self.slack = np.zeros(n)
             self._last = None
-        return QPSolution(x, status, ok, None, int(res.info.iter), is_soft, usable,
+        return QPSolution(x, status, ok, None, iterations, is_soft, usable,
                           (self._bands, self.b, self.start, self.goal, ref))
 
 
