@@ -197,27 +197,37 @@ class CollisionChecker:
             return 'path is not an array of numbers'
         if path.ndim != 2 or path.shape[1] != 2 or path.shape[0] == 0:
             return f'path must be a non-empty (M, 2) array, got shape {path.shape}'
-        bad = ~np.all(np.isfinite(path), axis=1)
-        if bad.any():
-            i = int(np.flatnonzero(bad)[0])
-            return f'point {i} {path[i].tolist()} is not finite'
+        # The path's extent answers the finiteness, the bounds and the one-point tests at
+        # once when all pass (the usual case); each test is made point by point otherwise.
+        low, high = path.min(axis=0), path.max(axis=0)
         lo_x, lo_y, hi_x, hi_y = self.inner
         t = TOLERANCE
-        out = ((path[:, 0] < lo_x - t) | (path[:, 0] > hi_x + t)
-               | (path[:, 1] < lo_y - t) | (path[:, 1] > hi_y + t))
-        if out.any():
+        if not (lo_x - t <= low[0] and high[0] <= hi_x + t
+                and lo_y - t <= low[1] and high[1] <= hi_y + t):
+            bad = ~np.all(np.isfinite(path), axis=1)
+            if bad.any():
+                i = int(np.flatnonzero(bad)[0])
+                return f'point {i} {path[i].tolist()} is not finite'
+            out = ((path[:, 0] < lo_x - t) | (path[:, 0] > hi_x + t)
+                   | (path[:, 1] < lo_y - t) | (path[:, 1] > hi_y + t))
             i = int(np.flatnonzero(out)[0])
             return self._bounds_problem(i, path[i])
         if len(path) == 1:
             problem = self.point_collision(path[0])
             return None if problem is None else 'point 0: ' + problem
-        if np.any(path[1:] != path[0]) \
-                and not self._query(object_array([shapely.linestrings(path)]))[1].size:
+        if (low < high).any():
             # The whole path as one line first: it is within the distance of (or meets) an
             # obstacle exactly when one of its segments is, and one query of one line costs
             # a quarter of one per segment; the segments are only needed to name a problem.
             # (A line of one repeated point has no extent for the tree: not this way.)
-            return None
+            line = shapely.linestrings(path)
+            if self._predicate == 'dwithin':
+                free = not len(self.polygons) or not self.tree.query(
+                    line, predicate='dwithin', distance=self._distance).size
+            else:
+                free = not self._query(object_array([line]))[1].size
+            if free:
+                return None
         seg = np.stack([path[:-1], path[1:]], axis=1)
         degenerate = np.all(seg[:, 0] == seg[:, 1], axis=1)
         geoms = np.empty(len(seg), dtype=object)

@@ -74,6 +74,10 @@ def test_non_finite_and_malformed_paths_are_rejected():
     assert 'shape' in checker.first_collision(np.zeros((0, 2)))
     assert not checker.path_is_free([[0, 0], [np.nan, np.nan]])
     assert not checker.point_is_free((np.nan, 0))
+    # A point out of the bounds before a non-finite one: the non-finite one is named.
+    assert checker.first_collision(np.array([[0, 0], [50, 1], [1, np.nan]])).startswith(
+        'point 2 ')
+    assert checker.first_collision(np.array([[0, 0], [50, 1], [1, 1]])).startswith('point 1 ')
 
 
 def test_repeated_points_and_single_point():
