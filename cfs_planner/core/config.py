@@ -3,9 +3,14 @@ from dataclasses import dataclass, fields
 import math
 from typing import Optional
 
+from cfs_planner.core.cache import bounded_cache
+
 OBSTACLE_MODELS = ('polygon', 'circle')
 INITIALIZATIONS = ('global', 'straight')
 OBJECTIVES = ('length', 'squared')
+
+# Configs found valid, by id (the entry holds the config, so its id is not reused meanwhile).
+_valid_configs = bounded_cache('valid planner configs', 8)
 
 
 @dataclass(frozen=True)
@@ -39,6 +44,16 @@ class PlannerConfig:
 
     def validate(self) -> 'PlannerConfig':
         """Raise ValueError naming the field and the problem; return self when valid."""
+        # The config is frozen and its fields are numbers, strings or None: once valid, it
+        # stays valid (a map's later plans pass the same object; the checks took 1 us).
+        # By identity: an equal config may not be valid (50.0 == 50 waypoints).
+        if _valid_configs.get(id(self)) is not self:
+            self._check()
+            _valid_configs.put(id(self), self)
+        return self
+
+    def _check(self) -> None:
+        """Raise ValueError naming the first bad field."""
         if not isinstance(self.num_waypoints, int) or isinstance(self.num_waypoints, bool):
             raise ValueError(f'num_waypoints: must be an integer, got {self.num_waypoints!r}')
         if not 1 <= self.num_waypoints <= 10000:
@@ -77,7 +92,6 @@ class PlannerConfig:
                 or not (self.path_resolution == 0 or self.path_resolution >= 1e-3)):
             raise ValueError(f'path_resolution: must be None, 0 (off) or a number >= 0.001 '
                              f'(metres), got {self.path_resolution!r}')
-        return self
 
     @classmethod
     def field_names(cls):

@@ -10,6 +10,7 @@ from dataclasses import dataclass, field, replace
 import math
 from typing import Iterable, Optional, Sequence, Tuple, Union
 
+from cfs_planner.core.cache import bounded_cache
 import numpy as np
 import shapely
 from shapely.geometry import MultiPolygon, Polygon
@@ -22,12 +23,25 @@ MAX_COORDINATE = 1e6
 Point = Tuple[float, float]
 Geometry = Union[Polygon, MultiPolygon]
 
+# Obstacle tuples that passed a scene's checks, by id (the entry holds the tuple, so its id
+# is not reused meanwhile): a map's later plans pass the same tuple, and checking its
+# hundreds of obstacles again took half of a straight-line plan's 10 us scene. An Obstacle
+# is frozen and holds an int id and an immutable shapely geometry: the tuple still passes.
+_checked_obstacles = bounded_cache('checked obstacle tuples', 8)
+
 
 class SceneError(ValueError):
     """A scene, obstacle or pose that cannot be planned on; the message says which and why."""
 
 
 def _finite_point(value, what: str) -> Point:
+    if type(value) is tuple and len(value) == 2:
+        x, y = value
+        # Two floats in range (False for NaN) are the answer as they are, in a tenth of the
+        # time of the general path (a plan's start and goal).
+        if type(x) is float and type(y) is float \
+                and abs(x) <= MAX_COORDINATE and abs(y) <= MAX_COORDINATE:
+            return value
     try:
         x, y = (float(v) for v in value)
     except (TypeError, ValueError):
@@ -213,6 +227,17 @@ def make_obstacle(obstacle_id, points: Iterable, repair: bool = False) -> Obstac
     return Obstacle(oid, shapely.normalize(poly), repaired)
 
 
+def _check_obstacles(obstacles: tuple) -> None:
+    """Raise SceneError unless every item is an Obstacle and no id appears twice."""
+    seen = set()
+    for ob in obstacles:
+        if not isinstance(ob, Obstacle):
+            raise SceneError(f'obstacles: expected Obstacle, got {type(ob).__name__}')
+        if ob.id in seen:
+            raise SceneError(f'obstacle {ob.id}: id appears more than once')
+        seen.add(ob.id)
+
+
 @dataclass(frozen=True)
 class Scene:
     """A planning problem. Construction validates it (raises SceneError)."""
@@ -242,13 +267,9 @@ class Scene:
         if not math.isfinite(radius) or radius < 0:
             raise SceneError(f'robot_radius: must be a finite number >= 0, got {radius}')
         obstacles = tuple(self.obstacles)
-        seen = set()
-        for ob in obstacles:
-            if not isinstance(ob, Obstacle):
-                raise SceneError(f'obstacles: expected Obstacle, got {type(ob).__name__}')
-            if ob.id in seen:
-                raise SceneError(f'obstacle {ob.id}: id appears more than once')
-            seen.add(ob.id)
+        if _checked_obstacles.get(id(obstacles)) is not obstacles:
+            _check_obstacles(obstacles)
+            _checked_obstacles.put(id(obstacles), obstacles)
         object.__setattr__(self, 'start', start)
         object.__setattr__(self, 'goal', goal)
         object.__setattr__(self, 'robot_radius', radius)
