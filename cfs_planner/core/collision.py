@@ -259,17 +259,7 @@ class CollisionChecker:
         b = np.asarray(b, dtype=float).reshape(-1, 2)
         d = self.radius + max(float(extra), 0.0) - TOLERANCE
         if len(a) == 1 and len(self.polygons):  # the common single leg, without overhead
-            p, q = a[0], b[0]
-            if not (math.isfinite(p[0] + p[1] + q[0] + q[1])):
-                return np.zeros(1, dtype=bool)
-            # (linestrings makes the same line in half the time of LineString.)
-            geom = shapely.Point(p) if (p == q).all() else shapely.linestrings(
-                np.concatenate((a, b)))
-            if d > 0:
-                hits = self.tree.query(geom, predicate='dwithin', distance=d)
-            else:
-                hits = self._query(object_array([geom]))[1]
-            return np.array([hits.size == 0])
+            return np.array([self.segment_clear(a[0], b[0], extra)])
         out = np.all(np.isfinite(a), axis=1) & np.all(np.isfinite(b), axis=1)
         if not len(self.polygons) or not out.any():
             return out
@@ -286,6 +276,29 @@ class CollisionChecker:
             hits = self._query(geoms)[0]
         out[hits] = False
         return out
+
+    def segment_clear(self, p, q, extra: float = 0.0) -> bool:
+        """Tell whether the one segment p -> q keeps radius + ``extra`` from obstacles."""
+        x0, y0, x1, y1 = float(p[0]), float(p[1]), float(q[0]), float(q[1])
+        if not math.isfinite(x0 + y0 + x1 + y1):
+            return False
+        if not len(self.polygons):
+            return True
+        d = self.radius + max(float(extra), 0.0) - TOLERANCE
+        # (linestrings makes the same line in half the time of LineString.)
+        geom = shapely.points(x0, y0) if x0 == x1 and y0 == y1 else shapely.linestrings(
+            np.array(((x0, y0), (x1, y1))))
+        geoms = np.empty(1, dtype=object)
+        geoms[0] = geom
+        if d > 0:
+            # STRtree.query spends 3 of its 5 us on its arguments (it broadcasts the one
+            # distance); the C tree's dwithin it ends in (shapely 2.2, pinned) takes
+            # the arrays as they are. The public query where that is missing.
+            tree = getattr(self.tree, '_tree', None)
+            if hasattr(tree, 'dwithin'):
+                return not tree.dwithin(geoms, np.array((d,)))[1].size
+            return not self.tree.query(geoms, predicate='dwithin', distance=d).size
+        return not self._query(geoms)[1].size
 
     def free_space(self) -> Polygon:
         """Return the region the robot centre may occupy (for pictures and tests)."""
