@@ -25,6 +25,7 @@ never returned as OK. A free straight line (radius plus safety margin from every
 is the plan at once, without the loop: it is what the first QP would return
 (:meth:`Planner._straight_line`).
 """
+import math
 import time
 from typing import Optional
 
@@ -35,11 +36,11 @@ from cfs_planner.core.config import PlannerConfig
 from cfs_planner.core.init.global_path import global_init
 from cfs_planner.core.init.straight import evenly_spaced, straight_init
 from cfs_planner.core.obstacles.model import build_obstacle_model, plan_starts
-from cfs_planner.core.path_density import densify
+from cfs_planner.core.path_density import dense_line, densify
 from cfs_planner.core.result import PlanResult, Status
 from cfs_planner.core.search.disconnection import provably_disconnected
 from cfs_planner.core.search.margins import search_margin
-from cfs_planner.core.warm_start import path_length, warm_start_path
+from cfs_planner.core.warm_start import warm_start_path
 import numpy as np
 
 # Iterations of the straight-line attempt made when the global search finds no path.
@@ -81,13 +82,13 @@ class Planner:
         """Plan a collision-free path for ``scene`` (see :func:`plan`)."""
         t0 = time.perf_counter()
         config = self.config
+        checker = CollisionChecker(scene)
+        line = self._straight_line(scene, checker, t0)
+        if line is not None:
+            return line
         deadline = None if config.time_budget is None else t0 + float(config.time_budget)
         start = np.asarray(scene.start, dtype=float)
         goal = np.asarray(scene.goal, dtype=float)
-        checker = CollisionChecker(scene)
-        line = self._straight_line(scene, checker, start, goal)
-        if line is not None:
-            return self._finished(line, t0)
         problem = checker.point_collision(start)
         if problem is not None:
             return _failure(Status.START_IN_COLLISION, f'The start is not free: {problem}.', t0)
@@ -121,7 +122,7 @@ class Planner:
                             'and the straight initialisation found none either).', t0)
         return self._run(scene, model, checker, deadline, t0, how, init)
 
-    def _straight_line(self, scene, checker, start, goal) -> Optional[PlanResult]:
+    def _straight_line(self, scene, checker, t0) -> Optional[PlanResult]:
         """
         Return the straight line as the plan when it is the CFS's answer, else None.
 
@@ -131,26 +132,39 @@ class Planner:
         every half-plane built from it, so the first QP would return it and the loop would
         stop there. It is also the shortest path. The one exact test of the whole segment
         covers every piece of it. Only for the exact pieces and the global initialisation:
-        the seed's circles and straight start are kept as the seed has them.
+        the seed's circles and straight start are kept as the seed has them. The output at
+        ``path_resolution`` is the densified line in closed form (:func:`dense_line`: the
+        waypoints bit for bit, the points between within rounding), and the length is the
+        distance from start to goal.
         """
         config = self.config
-        if config.obstacle_model != 'polygon' or config.initialization != 'global' \
-                or not (np.all(np.isfinite(start)) and np.all(np.isfinite(goal))) \
-                or np.array_equal(start, goal):
+        if config.obstacle_model != 'polygon' or config.initialization != 'global':
+            return None
+        x0, y0 = float(scene.start[0]), float(scene.start[1])
+        x1, y1 = float(scene.goal[0]), float(scene.goal[1])
+        if not math.isfinite(x0 + y0 + x1 + y1) or (x0 == x1 and y0 == y1):
             return None
         lo_x, lo_y, hi_x, hi_y = checker.inner
-        for p in (start, goal):
-            if not (lo_x <= p[0] <= hi_x and lo_y <= p[1] <= hi_y):
-                return None
-        if not checker.segments_clear(start, goal, extra=float(config.safety_margin))[0]:
+        if not (lo_x <= x0 <= hi_x and lo_y <= y0 <= hi_y
+                and lo_x <= x1 <= hi_x and lo_y <= y1 <= hi_y):
             return None
-        path = evenly_spaced(start, goal, config.num_waypoints)
+        if not checker.segment_clear((x0, y0), (x1, y1), extra=float(config.safety_margin)):
+            return None
+        spacing = config.path_resolution
+        line = dense_line((x0, y0), (x1, y1), config.num_waypoints, spacing) \
+            if spacing else None
+        if line is not None:
+            path, pieces = line
+            waypoints = path[::pieces].copy()
+        else:
+            waypoints = evenly_spaced((x0, y0), (x1, y1), config.num_waypoints)
+            path = densify(waypoints, spacing) if spacing else waypoints.copy()
         return PlanResult(
-            status=Status.OK, path=path, length=path_length(path), iterations=0,
+            status=Status.OK, path=path, length=math.hypot(x1 - x0, y1 - y0), iterations=0,
             reason='Planned as the straight line: it keeps the robot radius plus the '
                    'safety margin from every obstacle, so it is the shortest path and the '
                    'optimum of the first QP; no iteration was needed.',
-            converged=True, initial_path=path.copy())
+            converged=True, initial_path=waypoints, time_s=time.perf_counter() - t0)
 
     def _finished(self, result: PlanResult, t0: float) -> PlanResult:
         """Densify an OK result's path to ``path_resolution`` (after the loop) and time it."""

@@ -4,6 +4,7 @@ The seed's initialisation: the straight line, with blocked points moved vertical
 Kept for the seed-faithful configuration and as the fallback when the global search,
 which keeps a margin beyond the radius, finds no way.
 """
+import functools
 import math
 from typing import Optional
 
@@ -62,9 +63,19 @@ def evenly_spaced(start, goal, num_waypoints: int) -> np.ndarray:
     """Return the segment start -> goal with ``num_waypoints`` evenly spaced interior points."""
     start = np.asarray(start, dtype=float)
     goal = np.asarray(goal, dtype=float)
-    n = int(num_waypoints)
-    t = (np.arange(1, n + 1) / (n + 1))[:, None]
-    return np.vstack([start, start + t * (goal - start), goal])
+    # All rows at once, then the ends exactly (a third of the time of stacking them).
+    path = start + _fractions(int(num_waypoints)) * (goal - start)
+    path[0] = start
+    path[-1] = goal
+    return path
+
+
+@functools.lru_cache(maxsize=16)
+def _fractions(n: int) -> np.ndarray:
+    """Return the column (n + 2, 1) of k / (n + 1), read-only (shared by every call)."""
+    out = (np.arange(n + 2) / (n + 1))[:, None]
+    out.flags.writeable = False
+    return out
 
 
 def straight_init(scene, num_waypoints: int, config=None, model=None) -> np.ndarray:
