@@ -25,8 +25,8 @@ Geometry = Union[Polygon, MultiPolygon]
 
 # Obstacle tuples that passed a scene's checks, by id (the entry holds the tuple, so its id
 # is not reused meanwhile): a map's later plans pass the same tuple, and checking its
-# hundreds of obstacles again took half of a straight-line plan's 10 us scene. An Obstacle
-# is frozen and holds an int id and an immutable shapely geometry: the tuple still passes.
+# obstacles again took 5 of the 8 us of a warehouse scene (108 obstacles). An Obstacle is
+# frozen and holds an int id and an immutable shapely geometry: the tuple still passes.
 _checked_obstacles = bounded_cache('checked obstacle tuples', 8)
 
 
