@@ -461,7 +461,9 @@ def test_provably_disconnected_for_an_enclosed_goal_and_not_for_an_open_field():
     assert not provably_disconnected(enclosed.replace(goal=(9.5, 3.0), robot_radius=0.3))
 
 
-def test_tangent_table_rows_equal_the_per_node_test():
+@pytest.mark.parametrize('dense_nodes', [0, 10 ** 6])   # cheap test first / every pair
+def test_tangent_table_rows_equal_the_per_node_test(dense_nodes, monkeypatch):
+    monkeypatch.setattr(tangency, 'DENSE_TABLE_NODES', dense_nodes)
     scene = load_scene(os.path.join(SCENES, 'dense_field.yaml'))
     rm = roadmap_for(scene, scene.robot_radius + search_margin(CFG), search_excess(scene, CFG))
     k = len(rm.nodes)

@@ -13,6 +13,9 @@ import numpy as np
 
 # Relative size (sine of the angle) below which a line counts as running along an edge.
 TANGENT_TOLERANCE = 1e-9
+# Tables of at most this many nodes take the full test on every pair: picking the pairs
+# that pass the cheap test costs more than it saves there (17 nodes: 31 -> 23 us).
+DENSE_TABLE_NODES = 64
 
 
 def unit(v):
@@ -133,6 +136,12 @@ class NodeDirections:
         dy = y[None, :] - y[:, None]
         ca = dx * ay[:, None] - dy * ax[:, None]
         cb = dx * by[:, None] - dy * bx[:, None]
+        if k <= DENSE_TABLE_NODES:
+            # The full test on every pair: a pair the cheap test rejects fails it too (see
+            # the class notes), so the same answers.
+            out = ~not_tangent(dx, dy, ca, cb, ax, ay, bx, by)
+            np.fill_diagonal(out, False)
+            return out
         # The cheap test at the first end, then the full test on the pairs that pass it.
         pre = ca * cb >= -self.noise
         np.fill_diagonal(pre, False)
