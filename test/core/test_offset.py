@@ -3,6 +3,7 @@ from cfs_planner.core.geometry import offset
 from cfs_planner.core.geometry.offset import inflate
 from hypothesis import given, settings, strategies as st
 import numpy as np
+import pytest
 import shapely
 
 
@@ -55,3 +56,37 @@ def test_a_round_obstacle_gets_one_vertex_per_gentle_corner(monkeypatch):
     monkeypatch.undo()
     spiky = blob(43, 0.0, 1, sharp=3)
     assert shapely.get_num_coordinates(check(spiky, distance, excess)) < 2 * 43
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.lists(st.tuples(st.integers(3, 40), st.sampled_from([0.0, 0.5, 1.5]),
+                          st.integers(0, 3), st.booleans()), min_size=1, max_size=8),
+       st.integers(0, 10 ** 6))
+def test_sharp_corners_of_a_few_small_polygons_found_in_floats_as_in_numpy(shapes, seed):
+    # A few star polygons, either orientation, some with spikes (sharp convex corners)
+    # and dents (sharp reflex corners, not sharp for the mitre).
+    polys = []
+    for k, (n, wobble, sharp, reverse) in enumerate(shapes):
+        poly = blob(n, wobble, seed + k, sharp)
+        if poly.geom_type != 'Polygon' or poly.area < 1e-3:
+            continue
+        ring = np.asarray(poly.exterior.coords)
+        polys.append(shapely.Polygon(ring[::-1] if reverse else ring))
+    if not polys:
+        return
+    polys = offset.object_array(polys)
+    floats = offset._has_sharp_corner(polys, offset.MITRE_LIMIT * 0.98)
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(offset, 'SMALL_SHARP_POLYGONS', 0)
+        in_numpy = offset._has_sharp_corner(polys, offset.MITRE_LIMIT * 0.98)
+    np.testing.assert_array_equal(floats, in_numpy)
+
+
+def test_sharp_corner_test_tells_a_spike_from_a_dent():
+    square = [(0, 0), (4, 0), (4, 4), (0, 4)]
+    spike = [(0, 0), (4, 0), (4, 4), (2, 8), (1.9, 4), (0, 4)]     # a long thin tip
+    dent = [(0, 0), (4, 0), (4, 4), (2.1, 4), (2, 0.5), (1.9, 4), (0, 4)]   # reflex only
+    polys = offset.object_array([shapely.Polygon(r) for r in (square, spike, dent)]
+                                + [shapely.Polygon(spike[::-1])])
+    np.testing.assert_array_equal(offset._has_sharp_corner(polys, offset.MITRE_LIMIT * 0.98),
+                                  [False, True, False, True])

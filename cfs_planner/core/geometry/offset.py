@@ -28,6 +28,11 @@ MAX_MITRE_RATIO = 10.0
 # The mitre offset is this much (relative) farther out, so its edges never fall short of
 # the distance by rounding.
 MITRE_SLACK = 1e-9
+# Up to this many polygons of this many vertices in all are tested for sharp corners in
+# Python floats (numpy's calls cost more than the arithmetic there: the seed's four, 42 ->
+# 15 us).
+SMALL_SHARP_POLYGONS = 8
+SMALL_SHARP_VERTICES = 128
 
 
 def inflate(polygons, distance: float, max_excess: float):
@@ -141,6 +146,15 @@ def _oriented_rings(polys):
 
 def _has_sharp_corner(polys, limit: float) -> np.ndarray:
     """Tell for each polygon whether a convex corner has a mitre ratio above ``limit``."""
+    if 0 < len(polys) <= SMALL_SHARP_POLYGONS:
+        oriented = shapely.orient_polygons(polys)
+        if not shapely.get_num_interior_rings(oriented).any() \
+                and np.all(shapely.get_type_id(oriented) == 3):
+            # Polygons without holes: each one's coordinates are its one ring.
+            coords, owner = shapely.get_coordinates(oriented, return_index=True)
+            if len(coords) <= SMALL_SHARP_VERTICES:
+                return np.array(_sharp_rings(coords.tolist(), owner.tolist(), len(polys),
+                                             limit), dtype=bool)
     ring_geoms, ring_owner = _oriented_rings(polys)
     out = np.zeros(len(polys), dtype=bool)
     c, p, n, rid, _ = ring_neighbours(ring_geoms)
@@ -153,6 +167,36 @@ def _has_sharp_corner(polys, limit: float) -> np.ndarray:
     # 1 / cos(turn / 2).
     sharp_vertex = np.cos(0.5 * np.clip(turn, 0.0, math.pi)) < 1.0 / limit
     out[ring_owner[rid[sharp_vertex]]] = True
+    return out
+
+
+def _sharp_rings(coords: list, owner: list, count: int, limit: float) -> list:
+    """
+    Do :func:`_has_sharp_corner`'s test in Python floats on closed rings, one per polygon.
+
+    ``coords`` (x, y) pairs, ``owner`` the polygon of each (rings oriented, interior on the
+    left). The same operations on floats (math's atan2 and cos may differ from numpy's in
+    the last bit: that moves only a corner at the limit, 0.98 of the mitre limit, so it
+    is mitred safely either way).
+    """
+    out = [False] * count
+    bound = 1.0 / limit
+    start, n = 0, len(coords)
+    while start < n:
+        k = owner[start]
+        end = start
+        while end + 1 < n and owner[end + 1] == k:
+            end += 1
+        ring = coords[start:end]      # without the closing point
+        start = end + 1
+        for (px, py), (cx, cy), (nx, ny) in zip(ring[-1:] + ring[:-1], ring,
+                                                ring[1:] + ring[:1]):
+            e1x, e1y, e2x, e2y = cx - px, cy - py, nx - cx, ny - cy
+            turn = math.atan2(e1x * e2y - e1y * e2x, e1x * e2x + e1y * e2y)
+            # A left turn is a convex corner; its mitre ratio is 1 / cos(turn / 2).
+            if turn > 0 and math.cos(0.5 * min(turn, math.pi)) < bound:
+                out[k] = True
+                break
     return out
 
 
