@@ -1,7 +1,9 @@
 """Convex decomposition: exact cover, convex pieces, for every kind of input polygon."""
+from cfs_planner.core.geometry import polygon
 from cfs_planner.core.geometry.decomposition import (convex_decomposition, pieces_union,
                                                      split_convex)
-from cfs_planner.core.geometry.polygon import ccw, drop_collinear, is_convex_ring, signed_area
+from cfs_planner.core.geometry.polygon import (ccw, drop_collinear, is_convex_ring,
+                                               object_array, signed_area)
 from cfs_planner.core.scene import make_obstacle
 from hypothesis import given, settings, strategies as st
 import numpy as np
@@ -322,3 +324,33 @@ def test_object_array_holds_each_geometry_as_one_element():
     assert object_array(arr) is arr
     assert object_array([]).shape == (0,)
     np.testing.assert_array_equal(shapely.area(arr), [1.0, 1.0, 0.0])
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.lists(st.tuples(st.integers(0, 8), st.integers(0, 8)), min_size=3, max_size=14),
+       st.lists(st.tuples(st.integers(0, 8), st.integers(0, 8)), min_size=3, max_size=8))
+def test_right_turns_in_floats_equal_the_numpy_form(points, cut):
+    # Rings on a grid (collinear and repeated vertices abound), with holes cut in some.
+    region = shapely.make_valid(Polygon(points)).difference(
+        shapely.make_valid(Polygon(cut)).buffer(-0.5, join_style='mitre'))
+    parts = [g for g in shapely.get_parts(region) if g.geom_type == 'Polygon']
+    if not parts:
+        return
+    rings = shapely.get_rings(shapely.orient_polygons(object_array(parts)))
+    floats = polygon.right_turns(rings)
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(polygon, 'SMALL_RINGS_VERTICES', 0)
+        in_numpy = polygon.right_turns(rings)
+    for a, b in zip(floats, in_numpy):
+        assert a.shape == b.shape and a.shape[1:] == (2,)
+        np.testing.assert_array_equal(a, b)
+
+
+def test_right_turns_are_the_corners_of_a_hole():
+    square = shapely.orient_polygons(Polygon([(0, 0), (9, 0), (9, 9), (0, 9)],
+                                             holes=[[(3, 3), (5, 3), (5, 5), (4, 5), (3, 5)]]))
+    corners, before, after = polygon.right_turns(shapely.get_rings(square))
+    # The hole runs clockwise: each of its four corners turns right, (4, 5) goes straight.
+    assert sorted(map(tuple, corners.tolist())) == [(3, 3), (3, 5), (5, 3), (5, 5)]
+    for c, b, a in zip(corners, before, after):
+        assert np.sum(np.abs(c - b)) in (1, 2) and np.sum(np.abs(a - c)) in (1, 2)

@@ -19,6 +19,9 @@ COLLINEAR_TOL = 1e-12
 # Rings with at least this many vertices get their turns from numpy, shorter ones from
 # a plain Python loop.
 NUMPY_MIN_VERTICES = 48
+# Rings of fewer vertices than this in all get their right turns (:func:`right_turns`) in
+# Python floats (a small scene's free space: 26 vertices, 26 -> 12 us).
+SMALL_RINGS_VERTICES = 128
 
 
 def object_array(items) -> np.ndarray:
@@ -203,3 +206,40 @@ def ring_neighbours(rings):
     lengths = close - start
     return (coords[idx], coords[before[idx]], coords[idx + 1], ring_id[idx],
             np.repeat(lengths, lengths))
+
+
+def right_turns(rings):
+    """
+    Return the vertices of ``rings`` (shapely LinearRings) that turn right, with neighbours.
+
+    Returns ``(vertices, previous, next)``, (K, 2) each: the vertices :func:`turn_signs`
+    finds turning right (< 0) in rings of at least 3 vertices, in ring order, as
+    :func:`ring_neighbours` gives them. Few vertices are taken in Python floats by the same
+    operations (:func:`turns_list`), many in numpy.
+    """
+    coords, ring_id = shapely.get_coordinates(rings, return_index=True)
+    if len(coords) >= SMALL_RINGS_VERTICES:
+        c, p, n, _, size = ring_neighbours(rings)
+        right = (turn_signs(p, c, n) < 0) & (size >= 3)
+        return c[right], p[right], n[right]
+    pts, ids = coords.tolist(), ring_id.tolist()
+    found = []      # (vertex, previous, next) positions in ``coords``
+    tol = COLLINEAR_TOL
+    start, total = 0, len(pts)
+    while start < total:
+        end = start
+        while end + 1 < total and ids[end + 1] == ids[start]:
+            end += 1
+        last = end - 1      # ``end`` is the closing point
+        for k in range(start, end) if end - start >= 3 else ():
+            i, j = (k - 1 if k > start else last), (k + 1 if k < last else start)
+            (ox, oy), (ax, ay), (bx, by) = pts[i], pts[k], pts[j]
+            c = (ax - ox) * (by - oy) - (ay - oy) * (bx - ox)
+            # turns_list's -1 (not collinear, not left; NaN alike)
+            if not (abs(c) <= tol * (abs(ax - ox) + abs(ay - oy)) * (abs(bx - ax)
+                                                                     + abs(by - ay))
+                    or c > 0):
+                found += (k, i, j)
+        start = end + 1
+    at = np.array(found, dtype=np.int64).reshape(-1, 3)
+    return coords[at[:, 0]], coords[at[:, 1]], coords[at[:, 2]]

@@ -12,7 +12,7 @@ from typing import Optional
 
 from cfs_planner.core.cache import bounded_cache, wkb_keys
 from cfs_planner.core.geometry.offset import inflate
-from cfs_planner.core.geometry.polygon import ring_neighbours, turn_signs
+from cfs_planner.core.geometry.polygon import right_turns
 from cfs_planner.core.geometry.region import box_minus_union_tol, minus_local
 from cfs_planner.core.search.edges import EdgeTable
 from cfs_planner.core.search.grown import GrownFree
@@ -208,9 +208,8 @@ class Roadmap:
             # One polygon (the usual free space) is its only part.
             rings = shapely.get_rings(oriented if isinstance(oriented, shapely.Polygon)
                                       else shapely.get_parts(oriented))
-            c, p, n, _, size = ring_neighbours(rings)
-            reflex = (turn_signs(p, c, n) < 0) & (size >= 3)  # right turn, free on the left
-            self.nodes, self.prev, self.next = c[reflex], p[reflex], n[reflex]
+            # A right turn, free space on the left: a reflex corner.
+            self.nodes, self.prev, self.next = right_turns(rings)
         self.rel_a = self.prev - self.nodes
         self.rel_b = self.next - self.nodes
         self.size_a = np.hypot(self.rel_a[:, 0], self.rel_a[:, 1])
