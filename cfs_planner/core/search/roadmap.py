@@ -64,8 +64,9 @@ class Roadmap:
             box = shapely.box(lo_x, lo_y, hi_x, hi_y)
             polys = [ob.polygon for ob in scene.obstacles]
             if 0 < len(polys) <= DIRECT_OBSTACLES:
-                # The definition itself: one overlay and one buffer.
-                self.free = box.difference(shapely.union_all(
+                # The definition itself: one overlay and one buffer. (The union unites
+                # only the grown obstacles that meet: those apart are parts as they are.)
+                self.free = box.difference(shapely.disjoint_subset_union_all(
                     inflate(polys, inflation, max_excess)))
                 tol = shapely.buffer(self.free, eps, join_style='mitre')
             elif polys:
