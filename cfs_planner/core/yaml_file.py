@@ -10,7 +10,6 @@ No ROS here.
 import re
 from typing import Any
 
-from cfs_planner.core.cache import bounded_cache
 from cfs_planner.core.scene import SceneError
 import yaml
 
@@ -28,6 +27,10 @@ _BASE = getattr(yaml, 'CSafeLoader', yaml.SafeLoader)
 class SafeLoader(_BASE):
     """Safe YAML with two fixes: ``1e3`` is a float, and a repeated key is an error."""
 
+    def __init__(self, stream):
+        self._plain_tags = {}   # a plain scalar's text -> its tag (see resolve)
+        super().__init__(stream)
+
     def construct_mapping(self, node, deep=False):
         if isinstance(node, yaml.MappingNode):
             seen = {}
@@ -44,23 +47,26 @@ class SafeLoader(_BASE):
         return super().construct_mapping(node, deep=deep)
 
     def resolve(self, kind, value, implicit):
-        """Return the tag of a node; a scalar's, a function of its text, once per text."""
+        """Return the tag of a node; a plain scalar's, a function of its text, once per text."""
         # PyYAML runs a list of regular expressions per scalar (a scene file is mostly
-        # numbers, the same few again and again); with no path resolvers a scalar's tag
-        # depends on its text and implicit flags alone.
-        if kind is not yaml.ScalarNode or self.yaml_path_resolvers or len(value) > 32:
+        # numbers, the same few again and again); with no path resolvers a plain scalar's
+        # tag depends on its text alone, any other node's on its kind alone. Remembered
+        # per document (a new loader, a new memo), so every read costs what a new
+        # process's does.
+        if self.yaml_path_resolvers:
             return super().resolve(kind, value, implicit)
-        key = (value, implicit)
-        tag = _SCALAR_TAGS.get(key)
-        if tag is None:
-            tag = super().resolve(kind, value, implicit)
-            _SCALAR_TAGS.put(key, tag)
-        return tag
-
-
-# (text, implicit) -> tag, for SafeLoader.resolve; forgotten by clear_caches like the rest,
-# so a cold plan reads its scene file as a new process would.
-_SCALAR_TAGS = bounded_cache('yaml scalar tags', 4096)
+        if kind is yaml.ScalarNode:
+            if not implicit[0]:
+                return self.DEFAULT_SCALAR_TAG
+            tag = self._plain_tags.get(value)
+            if tag is None:
+                tag = self._plain_tags[value] = super().resolve(kind, value, implicit)
+            return tag
+        if kind is yaml.SequenceNode:
+            return self.DEFAULT_SEQUENCE_TAG
+        if kind is yaml.MappingNode:
+            return self.DEFAULT_MAPPING_TAG
+        return super().resolve(kind, value, implicit)
 
 
 # YAML 1.1 (PyYAML) reads 1e3 or 1E-3 as strings; accept them as the numbers users mean.

@@ -88,6 +88,29 @@ def test_scalar_tags_are_pyyamls_from_the_first_text_to_the_repeat(implicit):
         loader.dispose()
 
 
+def test_collection_tags_are_pyyamls():
+    loader = yaml_file.SafeLoader('')
+    try:
+        for kind in (yaml.SequenceNode, yaml.MappingNode):
+            for implicit in (True, False):
+                expected = yaml.resolver.BaseResolver.resolve(loader, kind, None, implicit)
+                assert loader.resolve(kind, None, implicit) == expected
+    finally:
+        loader.dispose()
+
+
+def test_each_document_resolves_its_scalars_afresh():
+    # Tags are remembered per loader: a second document starts with none of the first's.
+    first = yaml_file.SafeLoader('')
+    first.resolve(yaml.ScalarNode, '12', (True, False))
+    second = yaml_file.SafeLoader('')
+    try:
+        assert '12' in first._plain_tags and not second._plain_tags
+    finally:
+        first.dispose()
+        second.dispose()
+
+
 @pytest.mark.parametrize('newline', [b'\r\n', b'\r'])
 def test_a_file_with_other_newlines_reads_as_in_text_mode(tmp_path, newline):
     body = b'# a comment\na: [1, 2]\nb: |\n  two\n  lines\nc: {x: 1.5}\n'
