@@ -383,3 +383,31 @@ def test_an_exit_leg_checked_later_gives_the_exit_point_found_at_once(degrees):
             np.testing.assert_array_equal(a.point, b.point)
             assert a.unchecked is None
     assert blocked
+
+
+@pytest.mark.parametrize('seed', range(4))
+def test_points_near_the_bounds_are_covered_as_geos_covers_them(seed):
+    # Obstacles on the bounds and sharp corners near them; points within a few tolerances
+    # of the shrunk bounds, inside and out, are judged as the grown free space covers them.
+    rng = np.random.default_rng(seed)
+    walls = (make_obstacle(90, [(3, 0), (4, 0), (3.5, 2)]),
+             make_obstacle(91, [(0, 4), (2, 4.02), (0, 4.04)]))
+    for radius, count in ((0.0, 3), (0.2, 12)):
+        scene = Scene(Bounds(0, 0, 20, 10), (0.5, 0.5), (19.5, 9.5),
+                      boxes(rng, count) + walls, robot_radius=radius)
+        inflation = radius + search_margin(CFG)
+        for built in (roadmap.Roadmap(scene, inflation, inflation),
+                      roadmap.Roadmap.with_added(roadmap.Roadmap(scene, inflation, inflation),
+                                                 [walls[0].polygon.buffer(-0.1)])):
+            lo, hi = inflation, np.array([20.0, 10.0]) - inflation
+            eps = built.eps
+            edge = rng.uniform(lo, hi, (400, 2))
+            side = rng.integers(0, 4, 400)
+            offset = rng.choice([-20, -6, -1, -1e-3, 0, 1e-3, 1, 6, 20], 400) * eps
+            edge[side == 0, 0] = lo + offset[side == 0]
+            edge[side == 1, 0] = hi[0] + offset[side == 1]
+            edge[side == 2, 1] = lo + offset[side == 2]
+            edge[side == 3, 1] = hi[1] + offset[side == 3]
+            truth = shapely.covers(built.free_tol, shapely.points(edge))
+            assert truth.any() and not truth.all()
+            assert [built.covers_point(p) for p in edge] == truth.tolist()

@@ -30,6 +30,9 @@ MAX_ADDED = 8
 # Batches of at least this many lines from one node first go through the sure blocked test
 # (:mod:`cfs_planner.core.search.occlusion`); smaller ones go to GEOS directly.
 OCCLUSION_LINES = 32
+# How far beyond the shrunk bounds the grown free space may reach, in tolerances (see
+# Roadmap.box_tol).
+BOX_REACH = 10.0
 # Free spaces of at most this many obstacles are made by one overlay and one buffer (their
 # definition): below this box_minus_union_tol's bookkeeping (isolated obstacles made holes
 # one by one, for fields of many) costs more than it saves.
@@ -58,6 +61,10 @@ class Roadmap:
         scale = max(b.max_x - b.min_x, b.max_y - b.min_y, 1.0)
         eps = 1e-9 * scale
         self.eps = eps
+        # The grown free space lies in the shrunk bounds grown by eps (GEOS's mitre joins
+        # reach at most 5 eps): nothing outside this box is covered.
+        reach = BOX_REACH * eps
+        self.box_tol = (lo_x - reach, lo_y - reach, hi_x + reach, hi_y + reach)
         if lo_x > hi_x or lo_y > hi_y:
             self.free = tol = shapely.Polygon()
         else:
@@ -98,6 +105,7 @@ class Roadmap:
         """
         rm = cls.__new__(cls)
         rm.inflation, rm.max_excess, rm.eps = base.inflation, base.max_excess, base.eps
+        rm.box_tol = base.box_tol
         grown = inflate(polygons, base.inflation, base.max_excess)
         grown = grown[0] if len(grown) == 1 else shapely.union_all(grown)
         if base.free.is_empty or grown.is_empty:
@@ -287,6 +295,9 @@ class Roadmap:
     def covers_point(self, p) -> bool:
         """Tell whether the grown free space covers ``p`` (the last few points remembered)."""
         key = (float(p[0]), float(p[1]))
+        lo_x, lo_y, hi_x, hi_y = self.box_tol
+        if not (lo_x <= key[0] <= hi_x and lo_y <= key[1] <= hi_y):
+            return False    # (a start or goal on the bounds, NaN alike)
         hit = self._covered.get(key)
         if hit is None:
             # A start or goal is asked about once per batch of its legs.
