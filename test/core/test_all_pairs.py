@@ -300,6 +300,26 @@ def test_the_small_graphs_dijkstra_gives_scipys_distances(seed):
         assert total == pytest.approx(distance[v], rel=1e-12)
 
 
+@pytest.mark.parametrize('seed', range(3))
+def test_the_small_graphs_rows_are_the_compressed_rows_in_their_order(seed, monkeypatch):
+    # The Python search's (neighbour, length) lists hold each node's edges in the order of
+    # the compressed rows scipy's search reads (ties between equal ways break alike).
+    rng = np.random.default_rng(seed)
+    n = 30
+    key = np.unique([a * n + b for a, b in rng.integers(0, n, (120, 2)) if a != b])
+    i, j = key // n, key % n
+    w = rng.choice([0.5, 1.0, 1.5], key.size)        # ties on purpose
+    small = all_pairs.GraphSearch(type('Rm', (), {'nodes': np.zeros((n, 2))})(), (i, j))
+    small._graph(i, j, w)
+    monkeypatch.setattr(all_pairs, 'SMALL_GRAPH_NODES', 0)
+    large = all_pairs.GraphSearch(small.rm, (i, j))
+    large._graph(i, j, w)
+    assert small.rows is not None and large.rows is None
+    for u in range(n):
+        at = slice(large.indptr[u], large.indptr[u + 1])
+        assert small.rows[u] == list(zip(large.indices[at].tolist(), large.data[at].tolist()))
+
+
 @pytest.mark.parametrize('seed', range(4))
 @pytest.mark.parametrize('ellipse', ['rounds', 'narrow'])
 def test_the_ellipse_rounds_join_ends_within_the_margin_as_the_whole_search(

@@ -186,6 +186,17 @@ class GraphSearch:
     def _graph(self, i, j, length):
         """Store the edges ``i[k]`` - ``j[k]`` of ``length[k]``, both ways."""
         n = len(self.rm.nodes)
+        if n <= SMALL_GRAPH_NODES:
+            # Each node's (neighbour, length) pairs, for the search in Python: those where
+            # it is ``i`` first, then those where it is ``j``, each in the order given (the
+            # compressed rows' order below).
+            self.rows = [[] for _ in range(n)]
+            edges = list(zip(i.tolist(), j.tolist(), length.tolist()))
+            for a, b, w in edges:
+                self.rows[a].append((b, w))
+            for a, b, w in edges:
+                self.rows[b].append((a, w))
+            return
         # Both ways, as scipy's directed Dijkstra reads them (its undirected mode pays for
         # the symmetric copy on every call), in compressed rows made here (scipy's own
         # conversion costs more than the rest of the set-up).
@@ -196,11 +207,6 @@ class GraphSearch:
         self.indptr = np.zeros(n + 1, dtype=np.int32)
         np.cumsum(np.bincount(rows, minlength=n), out=self.indptr[1:])
         self.rows = None
-        if n <= SMALL_GRAPH_NODES:
-            # Each node's (neighbour, length) pairs, for the search in Python.
-            at, to, weight = self.indptr.tolist(), self.indices.tolist(), self.data.tolist()
-            self.rows = [list(zip(to[at[u]:at[u + 1]], weight[at[u]:at[u + 1]]))
-                         for u in range(n)]
 
     def search(self, sources, targets, direct):
         """Return ``(path, cost)`` as :meth:`NodeTable.search` does, or None."""
