@@ -10,6 +10,7 @@ cut, and one that meets either leaves that region or touches its boundary. The s
 without the overlay; the region itself is made only when asked for (the sure-blocked test,
 a free space of several parts).
 """
+from cfs_planner.core.geometry.polygon import object_array
 from cfs_planner.core.geometry.region import minus_local
 import numpy as np
 import shapely
@@ -87,6 +88,8 @@ class GrownFree:
 
 
 def _prepared_parts(region):
+    if isinstance(region, shapely.Polygon):     # its only part
+        return object_array([region])
     parts = shapely.get_parts(region)
     if len(parts) > 1:
         shapely.prepare(parts)
