@@ -1,5 +1,5 @@
 """The padded piece arrays, their cache, the empty scene and the lazily built pieces."""
-from cfs_planner.core.cache import clear_caches
+from cfs_planner.core.cache import clear_caches, wkb_keys
 from cfs_planner.core.config import PlannerConfig
 from cfs_planner.core.feasible_set import point_halfplanes, segment_halfplanes
 from cfs_planner.core.geometry.decomposition import convex_decomposition
@@ -64,6 +64,38 @@ def test_cache_reuses_unchanged_obstacles():
     assert b.num_pieces == a.num_pieces
     last = b.piece(int(np.flatnonzero(b.owner == 4)[0]))
     assert last[:, 1].max() == 2.5
+
+
+@pytest.mark.parametrize('count, tiled, lazy',
+                         [(4, False, False), (8, False, False), (9, False, True),
+                          (3, True, True)])
+def test_a_few_obstacles_get_the_whole_model_a_lazy_one_would_make(count, tiled, lazy):
+    # A few untiled obstacles (the seed's and boxes, one of them a MultiPolygon) get the
+    # model the lazy one makes whole at its first request: the same arrays and scale.
+    clear_caches()
+    obstacles = list(seed_scene().obstacles)
+    obstacles.insert(1, make_obstacle(5, [(1, 5), (2, 5.5), (2, 5), (1, 5.5)],
+                                      repair=True))    # a bow-tie: two parts
+    k = 6
+    while len(obstacles) < count:
+        x = 0.5 + 0.6 * k
+        obstacles.append(make_obstacle(k, [(x, 3.0), (x + 0.3, 3.0), (x + 0.3, 3.3)]))
+        k += 1
+    obstacles = obstacles[:count]
+    if tiled:       # a round obstacle of more vertices than a tile holds
+        circle = shapely.Point(8.5, 3.0).buffer(0.4, quad_segs=32)
+        obstacles[-1] = make_obstacle(99, list(circle.exterior.coords))
+    assert obstacles[1].polygon.geom_type == 'MultiPolygon'
+    scene = Scene(Bounds(0, 0, 10, 6), (0, 0), (10, 0), tuple(obstacles))
+    model = build_obstacle_model(scene, PlannerConfig())
+    assert isinstance(model, LazyObstacleModel) is lazy
+    keys = [(w, 'polygon', 0.0) for w in wkb_keys([ob.polygon for ob in obstacles])]
+    clear_caches()
+    made = LazyObstacleModel(tuple(obstacles), keys).full()
+    whole = model.full() if lazy else model
+    for name in ('vertices', 'counts', 'radii', 'owner', 'bbox'):
+        np.testing.assert_array_equal(getattr(whole, name), getattr(made, name))
+    assert whole.scale == made.scale and whole.num_pieces > count
 
 
 def test_empty_scene_has_correct_shapes():

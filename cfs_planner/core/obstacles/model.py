@@ -14,6 +14,8 @@ from typing import List, Optional, Sequence, Tuple
 
 from cfs_planner.core.cache import bounded_cache, RecentBases, wkb_keys
 from cfs_planner.core.geometry.decomposition import convex_decomposition
+from cfs_planner.core.geometry.polygon import object_array
+from cfs_planner.core.geometry.region import TILE_VERTICES
 import numpy as np
 import shapely
 from shapely.geometry import Polygon
@@ -138,8 +140,9 @@ def build_obstacle_model(scene, config):
     Cached per obstacle (keyed by its geometry, the model kind and, for circles,
     ``config.circle_max_edge``) and per whole scene. Polygon pieces come as a
     :class:`~cfs_planner.core.obstacles.lazy.LazyObstacleModel` (read like an
-    :class:`ObstacleModel`, built where used);
-    circles as an :class:`ObstacleModel`.
+    :class:`ObstacleModel`, built where used), or, for at most ``LAZY_UNITS`` obstacles
+    none of which is tiled, as the :class:`ObstacleModel` such a lazy model would make
+    whole at its first request; circles as an :class:`ObstacleModel`.
     """
     kind = config.obstacle_model
     if kind not in KINDS:
@@ -154,11 +157,19 @@ def build_obstacle_model(scene, config):
     if model is not None:
         return model
     if kind == 'polygon':
-        from cfs_planner.core.obstacles.lazy import LazyObstacleModel   # it builds on this
+        # (lazy.py builds on this module: imported here.)
+        from cfs_planner.core.obstacles.lazy import LAZY_UNITS, LazyObstacleModel
         base = _base_model(model_key)
-        model = (LazyObstacleModel(obstacles, keys) if base is None
-                 else LazyObstacleModel.with_added(base, obstacles, keys))
-        _bases.put(model_key[2], model)
+        polygons = object_array([ob.polygon for ob in obstacles])
+        if base is None and len(obstacles) <= LAZY_UNITS \
+                and shapely.get_num_coordinates(polygons).max() <= TILE_VERTICES:
+            # A few obstacles, none tiled: the lazy model would decompose them all at the
+            # first request, into this same model (its units are the obstacles, in order).
+            model = _whole(obstacles, keys, polygons)
+        else:
+            model = (LazyObstacleModel(obstacles, keys) if base is None
+                     else LazyObstacleModel.with_added(base, obstacles, keys))
+            _bases.put(model_key[2], model)
     else:
         pieces: List[np.ndarray] = []
         radii: List[float] = []
@@ -171,6 +182,18 @@ def build_obstacle_model(scene, config):
         model = assemble(kind, pieces, radii, owners)
     _model_cache.put(model_key, model)
     return model
+
+
+def _whole(obstacles, keys, polygons) -> ObstacleModel:
+    """Return the polygon model of every piece of ``obstacles`` (a lazy one's whole model)."""
+    pieces: List[np.ndarray] = []
+    owners: List[int] = []
+    for ob, key in zip(obstacles, keys):
+        entry = cached_pieces(ob.polygon, key, 'polygon', 0.0, ob.id)
+        pieces.extend(entry[0])
+        owners.extend([ob.id] * len(entry[0]))
+    return assemble('polygon', pieces, [0.0] * len(pieces), owners,
+                    float(np.abs(shapely.bounds(polygons)).max()))
 
 
 def _base_model(model_key):
