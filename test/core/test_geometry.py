@@ -329,7 +329,7 @@ def test_object_array_holds_each_geometry_as_one_element():
 @settings(max_examples=40, deadline=None)
 @given(st.lists(st.tuples(st.integers(0, 8), st.integers(0, 8)), min_size=3, max_size=14),
        st.lists(st.tuples(st.integers(0, 8), st.integers(0, 8)), min_size=3, max_size=8))
-def test_right_turns_in_floats_equal_the_numpy_form(points, cut):
+def test_right_turns_in_floats_and_numpy_are_those_of_the_vertices_turns(points, cut):
     # Rings on a grid (collinear and repeated vertices abound), with holes cut in some.
     region = shapely.make_valid(Polygon(points)).difference(
         shapely.make_valid(Polygon(cut)).buffer(-0.5, join_style='mitre'))
@@ -341,9 +341,13 @@ def test_right_turns_in_floats_equal_the_numpy_form(points, cut):
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(polygon, 'SMALL_RINGS_VERTICES', 0)
         in_numpy = polygon.right_turns(rings)
-    for a, b in zip(floats, in_numpy):
-        assert a.shape == b.shape and a.shape[1:] == (2,)
-        np.testing.assert_array_equal(a, b)
+    # Both as every vertex with its neighbours, then the turn of each, would have them.
+    c, p, n, _, size = polygon.ring_neighbours(rings)
+    right = (polygon.turn_signs(p, c, n) < 0) & (size >= 3)
+    for got in (floats, in_numpy):
+        for a, b in zip(got, (c[right], p[right], n[right])):
+            assert a.shape == b.shape and a.shape[1:] == (2,)
+            np.testing.assert_array_equal(a, b)
 
 
 def test_right_turns_are_the_corners_of_a_hole():

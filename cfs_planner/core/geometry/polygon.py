@@ -219,9 +219,7 @@ def right_turns(rings):
     """
     coords, ring_id = shapely.get_coordinates(rings, return_index=True)
     if len(coords) >= SMALL_RINGS_VERTICES:
-        c, p, n, _, size = ring_neighbours(rings)
-        right = (turn_signs(p, c, n) < 0) & (size >= 3)
-        return c[right], p[right], n[right]
+        return _right_turns_numpy(coords, ring_id)
     pts, ids = coords.tolist(), ring_id.tolist()
     found = []      # (vertex, previous, next) positions in ``coords``
     tol = COLLINEAR_TOL
@@ -243,3 +241,32 @@ def right_turns(rings):
         start = end + 1
     at = np.array(found, dtype=np.int64).reshape(-1, 3)
     return coords[at[:, 0]], coords[at[:, 1]], coords[at[:, 2]]
+
+
+def _right_turns_numpy(coords, ring_id):
+    """Do :func:`right_turns` on closed rings' coordinates in numpy (turn_signs' operations)."""
+    n = len(coords)
+    if n == 0:
+        empty = np.zeros((0, 2))
+        return empty, empty.copy(), empty.copy()
+    close = np.flatnonzero(np.diff(ring_id, append=-1))     # each ring's closing point
+    start = np.empty_like(close)
+    start[0] = 0
+    start[1:] = close[:-1] + 1
+    before = np.arange(-1, n - 1)
+    before[start] = close - 1
+    keep = np.ones(n, dtype=bool)
+    keep[close] = False
+    sizes = close - start
+    if sizes.min() < 3:
+        keep &= np.repeat(sizes >= 3, sizes + 1)
+    # Vertex k's next is k + 1 (the closing point after a ring's last vertex): the turns
+    # of every coordinate but the last at once, those of closing points left out after.
+    x, y = coords[:, 0], coords[:, 1]
+    ox, oy = x[before[:-1]], y[before[:-1]]
+    ax, ay, bx, by = x[:-1], y[:-1], x[1:], y[1:]
+    c = (ax - ox) * (by - oy) - (ay - oy) * (bx - ox)
+    bound = COLLINEAR_TOL * (np.abs(ax - ox) + np.abs(ay - oy)) * (np.abs(bx - ax)
+                                                                   + np.abs(by - ay))
+    at = np.flatnonzero(~((np.abs(c) <= bound) | (c > 0)) & keep[:-1])
+    return coords[at], coords[before[at]], coords[at + 1]
