@@ -30,7 +30,7 @@ MAX_MITRE_RATIO = 10.0
 MITRE_SLACK = 1e-9
 # Up to this many polygons of this many vertices in all are tested for sharp corners in
 # Python floats (numpy's calls cost more than the arithmetic there: the seed's four, 42 ->
-# 15 us).
+# 20 us).
 SMALL_SHARP_POLYGONS = 8
 SMALL_SHARP_VERTICES = 128
 

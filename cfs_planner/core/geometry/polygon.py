@@ -20,7 +20,7 @@ COLLINEAR_TOL = 1e-12
 # a plain Python loop.
 NUMPY_MIN_VERTICES = 48
 # Rings of fewer vertices than this in all get their right turns (:func:`right_turns`) in
-# Python floats (a small scene's free space: 26 vertices, 26 -> 12 us).
+# Python floats (the seed's free space, 26 vertices: 32 -> 18 us).
 SMALL_RINGS_VERTICES = 128
 
 
