@@ -19,6 +19,9 @@ COLLINEAR_TOL = 1e-12
 # Rings with at least this many vertices get their turns from numpy, shorter ones from
 # a plain Python loop.
 NUMPY_MIN_VERTICES = 48
+# Rings of fewer vertices than this in all get their right turns (:func:`right_turns`) in
+# Python floats (the seed's free space, 26 vertices: 32 -> 18 us).
+SMALL_RINGS_VERTICES = 128
 
 
 def object_array(items) -> np.ndarray:
@@ -203,3 +206,67 @@ def ring_neighbours(rings):
     lengths = close - start
     return (coords[idx], coords[before[idx]], coords[idx + 1], ring_id[idx],
             np.repeat(lengths, lengths))
+
+
+def right_turns(rings):
+    """
+    Return the vertices of ``rings`` (shapely LinearRings) that turn right, with neighbours.
+
+    Returns ``(vertices, previous, next)``, (K, 2) each: the vertices :func:`turn_signs`
+    finds turning right (< 0) in rings of at least 3 vertices, in ring order, as
+    :func:`ring_neighbours` gives them. Few vertices are taken in Python floats by the same
+    operations (:func:`turns_list`), many in numpy.
+    """
+    coords, ring_id = shapely.get_coordinates(rings, return_index=True)
+    if len(coords) >= SMALL_RINGS_VERTICES:
+        return _right_turns_numpy(coords, ring_id)
+    pts, ids = coords.tolist(), ring_id.tolist()
+    found = []      # (vertex, previous, next) positions in ``coords``
+    tol = COLLINEAR_TOL
+    start, total = 0, len(pts)
+    while start < total:
+        end = start
+        while end + 1 < total and ids[end + 1] == ids[start]:
+            end += 1
+        last = end - 1      # ``end`` is the closing point
+        for k in range(start, end) if end - start >= 3 else ():
+            i, j = (k - 1 if k > start else last), (k + 1 if k < last else start)
+            (ox, oy), (ax, ay), (bx, by) = pts[i], pts[k], pts[j]
+            c = (ax - ox) * (by - oy) - (ay - oy) * (bx - ox)
+            # turns_list's -1 (not collinear, not left; NaN alike)
+            if not (abs(c) <= tol * (abs(ax - ox) + abs(ay - oy)) * (abs(bx - ax)
+                                                                     + abs(by - ay))
+                    or c > 0):
+                found += (k, i, j)
+        start = end + 1
+    at = np.array(found, dtype=np.int64).reshape(-1, 3)
+    return coords[at[:, 0]], coords[at[:, 1]], coords[at[:, 2]]
+
+
+def _right_turns_numpy(coords, ring_id):
+    """Do :func:`right_turns` on closed rings' coordinates in numpy (turn_signs' operations)."""
+    n = len(coords)
+    if n == 0:
+        empty = np.zeros((0, 2))
+        return empty, empty.copy(), empty.copy()
+    close = np.flatnonzero(np.diff(ring_id, append=-1))     # each ring's closing point
+    start = np.empty_like(close)
+    start[0] = 0
+    start[1:] = close[:-1] + 1
+    before = np.arange(-1, n - 1)
+    before[start] = close - 1
+    keep = np.ones(n, dtype=bool)
+    keep[close] = False
+    sizes = close - start
+    if sizes.min() < 3:
+        keep &= np.repeat(sizes >= 3, sizes + 1)
+    # Vertex k's next is k + 1 (the closing point after a ring's last vertex): the turns
+    # of every coordinate but the last at once, those of closing points left out after.
+    x, y = coords[:, 0], coords[:, 1]
+    ox, oy = x[before[:-1]], y[before[:-1]]
+    ax, ay, bx, by = x[:-1], y[:-1], x[1:], y[1:]
+    c = (ax - ox) * (by - oy) - (ay - oy) * (bx - ox)
+    bound = COLLINEAR_TOL * (np.abs(ax - ox) + np.abs(ay - oy)) * (np.abs(bx - ax)
+                                                                   + np.abs(by - ay))
+    at = np.flatnonzero(~((np.abs(c) <= bound) | (c > 0)) & keep[:-1])
+    return coords[at], coords[before[at]], coords[at + 1]

@@ -12,7 +12,7 @@ from typing import Optional
 
 from cfs_planner.core.cache import bounded_cache, wkb_keys
 from cfs_planner.core.geometry.offset import inflate
-from cfs_planner.core.geometry.polygon import ring_neighbours, turn_signs
+from cfs_planner.core.geometry.polygon import right_turns
 from cfs_planner.core.geometry.region import box_minus_union_tol, minus_local
 from cfs_planner.core.search.edges import EdgeTable
 from cfs_planner.core.search.grown import GrownFree
@@ -30,6 +30,9 @@ MAX_ADDED = 8
 # Batches of at least this many lines from one node first go through the sure blocked test
 # (:mod:`cfs_planner.core.search.occlusion`); smaller ones go to GEOS directly.
 OCCLUSION_LINES = 32
+# How far beyond the shrunk bounds the grown free space may reach, in tolerances (see
+# Roadmap.box_tol).
+BOX_REACH = 10.0
 # Free spaces of at most this many obstacles are made by one overlay and one buffer (their
 # definition): below this box_minus_union_tol's bookkeeping (isolated obstacles made holes
 # one by one, for fields of many) costs more than it saves.
@@ -58,14 +61,19 @@ class Roadmap:
         scale = max(b.max_x - b.min_x, b.max_y - b.min_y, 1.0)
         eps = 1e-9 * scale
         self.eps = eps
+        # The grown free space lies in the shrunk bounds grown by eps (GEOS's mitre joins
+        # reach at most 5 eps): nothing outside this box is covered.
+        reach = BOX_REACH * eps
+        self.box_tol = (lo_x - reach, lo_y - reach, hi_x + reach, hi_y + reach)
         if lo_x > hi_x or lo_y > hi_y:
             self.free = tol = shapely.Polygon()
         else:
             box = shapely.box(lo_x, lo_y, hi_x, hi_y)
             polys = [ob.polygon for ob in scene.obstacles]
             if 0 < len(polys) <= DIRECT_OBSTACLES:
-                # The definition itself: one overlay and one buffer.
-                self.free = box.difference(shapely.union_all(
+                # The definition itself: one overlay and one buffer. (The union unites
+                # only the grown obstacles that meet: those apart are parts as they are.)
+                self.free = box.difference(shapely.disjoint_subset_union_all(
                     inflate(polys, inflation, max_excess)))
                 tol = shapely.buffer(self.free, eps, join_style='mitre')
             elif polys:
@@ -97,6 +105,7 @@ class Roadmap:
         """
         rm = cls.__new__(cls)
         rm.inflation, rm.max_excess, rm.eps = base.inflation, base.max_excess, base.eps
+        rm.box_tol = base.box_tol
         grown = inflate(polygons, base.inflation, base.max_excess)
         grown = grown[0] if len(grown) == 1 else shapely.union_all(grown)
         if base.free.is_empty or grown.is_empty:
@@ -208,9 +217,8 @@ class Roadmap:
             # One polygon (the usual free space) is its only part.
             rings = shapely.get_rings(oriented if isinstance(oriented, shapely.Polygon)
                                       else shapely.get_parts(oriented))
-            c, p, n, _, size = ring_neighbours(rings)
-            reflex = (turn_signs(p, c, n) < 0) & (size >= 3)  # right turn, free on the left
-            self.nodes, self.prev, self.next = c[reflex], p[reflex], n[reflex]
+            # A right turn, free space on the left: a reflex corner.
+            self.nodes, self.prev, self.next = right_turns(rings)
         self.rel_a = self.prev - self.nodes
         self.rel_b = self.next - self.nodes
         self.size_a = np.hypot(self.rel_a[:, 0], self.rel_a[:, 1])
@@ -287,6 +295,9 @@ class Roadmap:
     def covers_point(self, p) -> bool:
         """Tell whether the grown free space covers ``p`` (the last few points remembered)."""
         key = (float(p[0]), float(p[1]))
+        lo_x, lo_y, hi_x, hi_y = self.box_tol
+        if not (lo_x <= key[0] <= hi_x and lo_y <= key[1] <= hi_y):
+            return False    # (a start or goal on the bounds, NaN alike)
         hit = self._covered.get(key)
         if hit is None:
             # A start or goal is asked about once per batch of its legs.
