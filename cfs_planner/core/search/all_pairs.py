@@ -46,6 +46,7 @@ class NodeTable:
         n = len(rm.nodes)
         i, j, length = visible_edges(rm)
         self.edges = (i, j)               # for a roadmap built from this one (GraphSearch)
+        self.graph = TableGraph(n, i, j, length)
         graph = sp.csr_matrix((length, (i, j)), shape=(n, n))
         self.distance, self.previous = shortest_path(graph, method='D', directed=False,
                                                      return_predecessors=True)
@@ -129,14 +130,20 @@ def inherited_pairs(rm):
     i, j = inh.new_of[bi], inh.new_of[bj]
     keep = (i >= 0) & (j >= 0)
     i, j = i[keep], j[keep]
+    a, b = fresh_pairs(rm)
+    return np.concatenate((np.minimum(i, j), a)), np.concatenate((np.maximum(i, j), b))
+
+
+def fresh_pairs(rm):
+    """Return ``(i, j)`` (i < j) of the tangent pairs of a built roadmap with a fresh node."""
+    inh = rm.inherited
     rows, _ = inh.blocks()     # the columns are the rows transposed
     r, x = np.nonzero(rows)
     f = inh.fresh[r]
     # Pairs of two fresh nodes come twice (once from each); kept-kept pairs never here.
     a, b = np.minimum(f, x), np.maximum(f, x)
     key = np.unique(a * len(rm.nodes) + b)
-    a, b = key // len(rm.nodes), key % len(rm.nodes)
-    return np.concatenate((np.minimum(i, j), a)), np.concatenate((np.maximum(i, j), b))
+    return key // len(rm.nodes), key % len(rm.nodes)
 
 
 def _tested(rm, i, j):
@@ -162,15 +169,45 @@ def _tiny(nodes) -> float:
     return 1e-12 * max(float(np.ptp(nodes)) if len(nodes) else 0.0, 1.0)
 
 
+class TableGraph:
+    """
+    A tabled roadmap's graph as each node's (neighbour, length) lists, made on first use.
+
+    For the searches of the roadmaps built from it (:class:`GraphSearch`): their edges
+    between unchanged nodes are these, read where the search goes, not copied.
+    """
+
+    def __init__(self, n: int, i, j, length):
+        self._edges = (n, i, j, length)
+        self._rows = None
+
+    @property
+    def rows(self) -> list:
+        """Return each node's (neighbour, length) pairs (both ways round)."""
+        if self._rows is None:
+            n, i, j, length = self._edges
+            rows = [[] for _ in range(n)]
+            for a, b, w in zip(i.tolist(), j.tolist(), length.tolist()):
+                rows[a].append((b, w))
+                rows[b].append((a, w))
+            self._rows = rows
+        return self._rows
+
+
 class GraphSearch:
     """
-    One Dijkstra per search over a roadmap's whole graph, for a roadmap built from a tabled one.
+    One search per query over a roadmap's whole graph, for a roadmap built from a tabled one.
 
     A roadmap made by adding an obstacle to one with a table (a replan after an obstacle
     message) inherits every edge the base tested, so its graph is known but for the new
-    obstacle's nodes: those are tested once (by the first search, with its legs), and each
-    search is one Dijkstra (scipy, in C) from the start's legs to the goal's, over the same
-    graph as :class:`NodeTable`.
+    obstacle's nodes: their pairs are tested once (by the first search, with its legs),
+    and each search is an A* from the start's legs to the goal's that walks the base's
+    edges (:class:`TableGraph`) between unchanged nodes, those the new obstacle blocks left
+    out (the roadmap tested them again: see Roadmap.with_added), and the fresh nodes' own:
+    the same graph as :class:`NodeTable` would search, none of it copied. Its heuristic is
+    the straight distance to the nearest goal (its cost added), consistent, so the first
+    cost it settles at a goal is the optimum. Given the node ``pairs`` to search (a small
+    roadmap's every tangent pair) it runs one Dijkstra over them instead.
     """
 
     def __init__(self, rm, pairs=None):
@@ -180,12 +217,25 @@ class GraphSearch:
         The pairs not known yet are tested by the first search, with its legs.
         """
         self.rm = rm
-        self.pending = inherited_pairs(rm) if pairs is None else pairs
+        self.base = None
+        if pairs is None:
+            self.base = rm.inherited.graph
+            pairs = fresh_pairs(rm)
+        self.pending = pairs
         self._setup = threading.Lock()   # the first search makes the graph; others wait
 
     def _graph(self, i, j, length):
         """Store the edges ``i[k]`` - ``j[k]`` of ``length[k]``, both ways."""
         n = len(self.rm.nodes)
+        if self.base is not None:
+            # The fresh nodes' edges, by node, and the maps to and from the base's nodes.
+            self.extra = {}
+            for a, b, w in zip(i.tolist(), j.tolist(), length.tolist()):
+                self.extra.setdefault(a, []).append((b, w))
+                self.extra.setdefault(b, []).append((a, w))
+            self.new_of = self.rm.inherited.new_of.tolist()
+            self.base_of = self.rm.inherited.base_of.tolist()
+            return
         if n <= SMALL_GRAPH_NODES:
             # Each node's (neighbour, length) pairs, for the search in Python: those where
             # it is ``i`` first, then those where it is ``j``, each in the order given (the
@@ -225,23 +275,10 @@ class GraphSearch:
         if a.size and np.isfinite(goal_at).any():
             # Node n is the start, joined to the nodes of its legs (plus the ends' costs).
             first = np.maximum(start_at[a], _tiny(nodes))
-            if self.rows is not None:
-                distance, previous = _dijkstra(self.rows, a.tolist(), first.tolist(), n)
+            if self.base is not None:
+                best_cost, way = self._astar(a.tolist(), first.tolist(), goal_at, targets)
             else:
-                graph = sp.csr_matrix(
-                    (np.concatenate((self.data, first)),
-                     np.concatenate((self.indices, a.astype(np.int32))),
-                     np.append(self.indptr, np.int32(self.indptr[-1] + a.size))),
-                    shape=(n + 1, n + 1))
-                distance, previous = dijkstra(graph, directed=True, indices=n,
-                                              return_predecessors=True)
-            total = distance[:n] + goal_at
-            b = int(np.argmin(total))
-            if math.isfinite(total[b]):
-                best_cost, way = float(total[b]), [b]
-                while previous[way[-1]] != n:
-                    way.append(int(previous[way[-1]]))
-                way.reverse()
+                best_cost, way = self._dijkstra(a, first, goal_at)
         found = _direct(sources, targets, best_cost, direct)
         if found is not None:
             return found
@@ -250,6 +287,100 @@ class GraphSearch:
         s, t = int(start_end[way[0]]), int(goal_end[way[-1]])
         chain = sources[s].chain + [nodes[k] for k in way] + targets[t].chain[::-1]
         return np.asarray(chain, dtype=float), best_cost
+
+    def _dijkstra(self, a, first, goal_at):
+        """Return the cost and node way of the best path over the pairs' graph, or inf, None."""
+        n = len(goal_at)
+        if self.rows is not None:
+            distance, previous = _dijkstra(self.rows, a.tolist(), first.tolist(), n)
+        else:
+            graph = sp.csr_matrix(
+                (np.concatenate((self.data, first)),
+                 np.concatenate((self.indices, a.astype(np.int32))),
+                 np.append(self.indptr, np.int32(self.indptr[-1] + a.size))),
+                shape=(n + 1, n + 1))
+            distance, previous = dijkstra(graph, directed=True, indices=n,
+                                          return_predecessors=True)
+        total = distance[:n] + goal_at
+        b = int(np.argmin(total))
+        if not math.isfinite(total[b]):
+            return math.inf, None
+        way = [b]
+        while previous[way[-1]] != n:
+            way.append(int(previous[way[-1]]))
+        return float(total[b]), way[::-1]
+
+    def _astar(self, first, first_length, goal_at, targets):
+        """
+        Return the cost and node way of the best path over the inherited graph, or inf, None.
+
+        A* from a start joined to nodes ``first`` (legs of ``first_length``) to the goal
+        legs ``goal_at`` (inf where none). A path's cost is the sum along it in the order
+        Dijkstra adds it, so the optimum is the same number.
+        """
+        rm = self.rm
+        nodes = rm.nodes
+        n = len(nodes)
+        h = None
+        for end in targets:
+            d = np.hypot(nodes[:, 0] - end.point[0], nodes[:, 1] - end.point[1]) + end.cost
+            h = d if h is None else np.minimum(h, d)
+        h, goal = h.tolist(), goal_at.tolist()
+        rows, extra, new_of, base_of = self.base.rows, self.extra, self.new_of, self.base_of
+        # The roadmap's answers, read in place as ints (numpy scalars cost a microsecond).
+        known = memoryview(rm.vis.dense.reshape(-1))
+        push, pop = heapq.heappush, heapq.heappop
+        distance, previous = [math.inf] * n, [-1] * n
+        heap = []
+        for v, d in zip(first, first_length):
+            if d < distance[v]:
+                distance[v], previous[v] = d, n
+                heap.append((d + h[v], d, v))
+        heapq.heapify(heap)
+        best, end = math.inf, -1
+        while heap:
+            f, d, u = pop(heap)
+            if f >= best:
+                break       # no way through an open node costs less than the best found
+            if d > distance[u]:
+                continue
+            if d + goal[u] < best:
+                best, end = d + goal[u], u
+            b = base_of[u]
+            if b >= 0:
+                # The base's edges between unchanged nodes, those still visible (the
+                # roadmap holds each one's answer: see Roadmap.with_added).
+                row = u * n
+                for c, w in rows[b]:
+                    v = new_of[c]
+                    if v < 0:
+                        continue
+                    seen = known[row + v]
+                    if seen != 1 and (seen == 2 or not self._clear(u, v)):
+                        continue
+                    dv = d + w
+                    if dv < distance[v]:
+                        distance[v], previous[v] = dv, u
+                        push(heap, (dv + h[v], dv, v))
+            for v, w in extra.get(u, ()):
+                dv = d + w
+                if dv < distance[v]:
+                    distance[v], previous[v] = dv, u
+                    push(heap, (dv + h[v], dv, v))
+        if end < 0:
+            return math.inf, None
+        way = [end]
+        while previous[way[-1]] != n:
+            way.append(previous[way[-1]])
+        return best, way[::-1]
+
+    def _clear(self, u: int, v: int) -> bool:
+        """Test (and store) an inherited edge the roadmap holds no answer for."""
+        rm = self.rm
+        ok = bool(rm.node_pairs_visible(np.array([u]), np.array([v]))[0])
+        with rm.lock:
+            rm.record_edges([u], [v], [1 if ok else 2])
+        return ok
 
 
 def _dijkstra(rows, first, first_length, n):

@@ -16,7 +16,8 @@ class Inheritance:
     What a roadmap takes of its base: matched nodes, candidates, tables, graph edges.
 
     The base's tangent candidates, its table of all pairs, its graph's edges (``edges``,
-    when it has its all-pairs table), and the fresh nodes' pairs.
+    when it has its all-pairs table, and ``graph``, the same as lists per node), and the
+    fresh nodes' pairs.
 
     ``new_of`` maps each base node to the node at the same place in ``rm`` (or -1); it is
     narrowed to those whose ring neighbours are unchanged too. ``base_of`` is the inverse
@@ -38,6 +39,9 @@ class Inheritance:
         self.base_cand = base.cand
         self.base_pairs = base.pairs.table
         self.edges = None if base.table is None else base.table.edges
+        # The same edges as each base node's (neighbour, length) lists, made once per base
+        # (search.all_pairs.TableGraph): a replan's search walks them.
+        self.graph = None if base.table is None else base.table.graph
         self.directions = new
         self.new_of, self.base_of = new_of, base_of
         self.fresh = np.flatnonzero(base_of < 0)

@@ -1,0 +1,129 @@
+"""The replan's A* over a graph inherited from a tabled roadmap: the optimum of a fresh one."""
+from cfs_planner.core.cache import clear_caches
+from cfs_planner.core.collision import CollisionChecker
+from cfs_planner.core.scene import Bounds, make_obstacle, Scene
+from cfs_planner.core.search import all_pairs, astar, roadmap
+import numpy as np
+from path_oracle import assert_path_free
+import pytest
+from search_helpers import length, search, search_roadmap
+
+
+def _boxes(rng, count):
+    boxes = []
+    for k in range(count):
+        x, y = rng.uniform(1, 18), rng.uniform(1, 8)
+        w, h = rng.uniform(0.3, 2.5), rng.uniform(0.3, 2.5)
+        boxes.append(make_obstacle(k + 1, [(x, y), (x + w, y), (x + w, y + h), (x, y + h)]))
+    return boxes
+
+
+def _free_pairs(scene, rng, count):
+    checker = CollisionChecker(scene)
+    b, out = scene.bounds, []
+    while len(out) < 2 * count:
+        p = (rng.uniform(b.min_x, b.max_x), rng.uniform(b.min_y, b.max_y))
+        if checker.point_is_free(p):
+            out.append(p)
+    return list(zip(out[::2], out[1::2]))
+
+
+def _fresh_length(scene, monkeypatch):
+    """Return the length of the A*'s path on a roadmap of ``scene`` built from nothing."""
+    with monkeypatch.context() as m:
+        m.setattr(astar, 'roadmap_for', lambda sc, i, e: roadmap.Roadmap(sc, i, e))
+        m.setattr(astar, 'table_for', lambda rm: None)
+        found = search(scene)
+    return None if found is None else length(found)
+
+
+def _tabled_field(seed, radius):
+    rng = np.random.default_rng(300 + seed)
+    scene = Scene(Bounds(0, 0, 20, 10), (0.5, 0.5), (19.5, 9.5), tuple(_boxes(rng, 14)),
+                  radius)
+    clear_caches()
+    base = search_roadmap(scene)
+    base.table = all_pairs.NodeTable(base)
+    return scene, rng
+
+
+@pytest.mark.parametrize('seed', range(8))
+@pytest.mark.parametrize('radius', [0.0, 0.2])
+def test_a_box_dropped_on_the_path_gets_the_fresh_roadmaps_length(seed, radius, monkeypatch):
+    # A box of random size at a random point near the middle of the path (where the
+    # benchmark drops it): the A* over the inherited graph finds the length of an A* on a
+    # roadmap built from nothing, a free path between the same ends, or no path as it does.
+    scene, rng = _tabled_field(seed, radius)
+    runs = []
+    real = all_pairs.GraphSearch._astar
+    monkeypatch.setattr(all_pairs.GraphSearch, '_astar',
+                        lambda *a: runs.append(1) or real(*a))
+    tried = 0
+    for start, goal in _free_pairs(scene, rng, 6):
+        s = scene.replace(start=start, goal=goal)
+        path = search(s)
+        if path is None or len(path) < 3:
+            continue
+        at = float(rng.uniform(0.3, 0.7)) * length(path)
+        seg = np.cumsum(np.hypot(*np.diff(path, axis=0).T))
+        k = int(np.searchsorted(seg, at))
+        c = path[k + 1] + rng.uniform(-0.3, 0.3, 2)
+        side = float(rng.uniform(0.2, 0.8))
+        box = make_obstacle(900, [(c[0], c[1]), (c[0] + side, c[1]),
+                                  (c[0] + side, c[1] + side), (c[0], c[1] + side)])
+        replan = s.replace(obstacles=s.obstacles + (box,))
+        checker = CollisionChecker(replan)
+        if not (checker.point_is_free(start) and checker.point_is_free(goal)):
+            continue
+        before = len(runs)
+        found = search(replan)
+        rm = search_roadmap(replan)
+        assert rm.inherited is not None and rm.graph_search is not None
+        fresh = _fresh_length(replan, monkeypatch)
+        assert (found is None) == (fresh is None)
+        if found is not None:
+            assert len(runs) > before or len(found) == 2     # the A* ran (or a free line)
+            assert length(found) == pytest.approx(fresh, rel=1e-9, abs=1e-9)
+            assert_path_free(replan, found)
+            np.testing.assert_allclose(found[0], start)
+            np.testing.assert_allclose(found[-1], goal)
+        tried += 1
+    assert tried and runs
+
+
+@pytest.mark.parametrize('seed', range(4))
+def test_inherited_edges_the_roadmap_holds_no_answer_for_are_tested_when_walked(
+        seed, monkeypatch):
+    # The search reads each inherited edge's answer from the roadmap; one it finds unknown
+    # is tested then (and stored as GEOS says), so forgetting them all changes no length.
+    scene, rng = _tabled_field(seed, 0.2)
+    box = make_obstacle(900, [(9.0, 4.5), (9.6, 4.5), (9.6, 5.1), (9.0, 5.1)])
+    grown = scene.replace(obstacles=scene.obstacles + (box,))
+    rm = search_roadmap(grown)
+    assert rm.inherited is not None and rm.inherited.graph is not None
+    rm.vis.dense[:] = 0                                   # every answer forgotten
+    for start, goal in _free_pairs(grown, rng, 4):
+        s = grown.replace(start=start, goal=goal)
+        found = search(s)
+        fresh = _fresh_length(s, monkeypatch)
+        assert (found is None) == (fresh is None)
+        if found is not None:
+            assert length(found) == pytest.approx(fresh, rel=1e-9, abs=1e-9)
+            assert_path_free(s, found)
+    u, v = np.nonzero(rm.vis.dense)
+    assert u.size
+    np.testing.assert_array_equal(rm.vis.dense[u, v] == 1, rm.node_pairs_visible(u, v))
+
+
+def test_the_table_graphs_rows_hold_each_edge_both_ways():
+    rng = np.random.default_rng(5)
+    n = 25
+    key = np.unique([a * n + b for a, b in rng.integers(0, n, (80, 2)) if a < b])
+    i, j = key // n, key % n
+    w = rng.uniform(0.1, 2.0, key.size)
+    rows = all_pairs.TableGraph(n, i, j, w).rows
+    assert len(rows) == n
+    both = sorted((a, b, c) for a, row in enumerate(rows) for b, c in row)
+    expected = sorted([(a, b, c) for a, b, c in zip(i.tolist(), j.tolist(), w.tolist())]
+                      + [(b, a, c) for a, b, c in zip(i.tolist(), j.tolist(), w.tolist())])
+    assert both == expected
