@@ -2,11 +2,12 @@
 from cfs_planner.core.cache import clear_caches
 from cfs_planner.core.collision import CollisionChecker
 from cfs_planner.core.scene import Bounds, make_obstacle, Scene
-from cfs_planner.core.search import all_pairs, astar, roadmap
+from cfs_planner.core.search import all_pairs, astar, inherit, roadmap, tangency
 import numpy as np
 from path_oracle import assert_path_free
 import pytest
 from search_helpers import length, search, search_roadmap
+import shapely
 
 
 def _boxes(rng, count):
@@ -127,3 +128,47 @@ def test_the_table_graphs_rows_hold_each_edge_both_ways():
     expected = sorted([(a, b, c) for a, b, c in zip(i.tolist(), j.tolist(), w.tolist())]
                       + [(b, a, c) for a, b, c in zip(i.tolist(), j.tolist(), w.tolist())])
     assert both == expected
+
+
+def test_the_known_lines_are_the_known_edges_segments_as_the_list_grows():
+    # Kept between replans (made once each): after more edges are stored the earlier lines
+    # keep their places, and every line asked for is its edge's segment.
+    scene, rng = _tabled_field(1, 0.2)
+    base = search_roadmap(scene)
+    u, v, _ = base.known_edges()
+    first = base.known_lines(u, v, np.arange(0, len(u), 3))
+    more = np.arange(min(len(base.nodes), 20))
+    base.record_edges(np.zeros(len(more) - 1, dtype=np.int64), more[1:],
+                      np.ones(len(more) - 1, dtype=np.int8))
+    u, v, _ = base.known_edges()
+    at = np.arange(len(u))
+    lines = base.known_lines(u, v, at)
+    assert lines[::3][:len(first)].tolist() == first.tolist()   # the same objects
+    for k in at:
+        np.testing.assert_array_equal(shapely.get_coordinates(lines[k]),
+                                      base.nodes[[u[k], v[k]]])
+
+
+@pytest.mark.parametrize('k', [30, 200])
+def test_the_fresh_nodes_rows_are_those_of_the_table_of_all_pairs(k):
+    # On a grid (many collinear nodes and neighbours: the float-noise cases), at random, and
+    # nodes on a line whose neighbours lie a hair to either side of it (lines along it pass
+    # the cheap test at the node, and fail the full one there).
+    rng = np.random.default_rng(k)
+    grid = np.stack(np.meshgrid(np.arange(10.0), np.arange(k // 10)), -1).reshape(-1, 2)
+    line = np.stack([np.arange(k, dtype=float), np.zeros(k)], -1)
+    hair = np.tile([1.0, 1e-5], (k, 1))         # the even nodes'; the odd ones are corners
+    corner_a, corner_b = hair.copy(), -hair
+    corner_a[1::2], corner_b[1::2] = (0.0, 1.0), (1.0, 0.0)
+    for nodes, steps in ((grid, None), (rng.uniform(0, 10, (k, 2)), None),
+                         (line, (corner_a, corner_b))):
+        if steps is None:
+            steps = rng.integers(-1, 2, (2, len(nodes), 2)).astype(float)
+            steps[(steps == 0).all(axis=2)] = (1.0, 0.0)
+        dirs = tangency.NodeDirections.of_nodes(nodes, steps[0], steps[1])
+        rows = np.sort(rng.choice(len(nodes), 12, replace=False))
+        table = dirs.matrix()
+        np.testing.assert_array_equal(inherit.compatible_rows(dirs, rows), table[rows])
+    rows = np.arange(0, k, 2)
+    np.testing.assert_array_equal(inherit.compatible_rows(dirs, rows), table[rows])
+    assert table[1::2, 1::2].any() and not table[::2].any()   # corner pairs only

@@ -7,7 +7,7 @@ tangent candidates, rows of the table of all pairs, and (search.all_pairs) the e
 graph. Only the fresh nodes (the obstacle's corners, nodes whose neighbours changed) are
 tested, once, against every node.
 """
-from cfs_planner.core.search.tangency import NodeDirections, not_tangent
+from cfs_planner.core.search.tangency import NodeDirections, TANGENT_TOLERANCE
 import numpy as np
 
 
@@ -108,10 +108,22 @@ def compatible_rows(dirs: NodeDirections, rows: np.ndarray) -> np.ndarray:
     ca = dx * ay[i] - dy * ax[i]
     cb = dx * by[i] - dy * bx[i]
     # As the matrix: the cheap test at the row's node, the full test on what passes it.
-    pre = ca * cb >= -dirs.noise
+    prod = ca * cb
+    pre = prod >= -dirs.noise
     pre[np.arange(len(rows)), rows] = False
-    r, j = np.nonzero(pre)
-    bad = not_tangent(dx[r, j], dy[r, j], ca[r, j], cb[r, j], ax[j], ay[j], bx[j], by[j])
-    out = np.zeros(pre.shape, dtype=bool)
-    out[r[~bad], j[~bad]] = True
-    return out
+    at = np.flatnonzero(pre)            # (flat positions: one gather per array)
+    j = at % len(x)
+    dx, dy = dx.reshape(-1)[at], dy.reshape(-1)[at]
+    # not_tangent, its test at the row's node only where that can fail (a negative
+    # product, rare past the cheap test): the same operations, the same answers.
+    tol = TANGENT_TOLERANCE * (np.abs(dx) + np.abs(dy))
+    ca2 = dx * ay[j] - dy * ax[j]
+    cb2 = dx * by[j] - dy * bx[j]
+    bad = (ca2 * cb2 < 0) & (np.abs(ca2) > tol) & (np.abs(cb2) > tol)
+    neg = np.flatnonzero(prod.reshape(-1)[at] < 0)
+    if neg.size:
+        ca, cb = ca.reshape(-1)[at[neg]], cb.reshape(-1)[at[neg]]
+        bad[neg] |= (np.abs(ca) > tol[neg]) & (np.abs(cb) > tol[neg])
+    out = np.zeros(pre.size, dtype=bool)
+    out[at[~bad]] = True
+    return out.reshape(pre.shape)

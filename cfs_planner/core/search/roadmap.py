@@ -136,8 +136,7 @@ class Roadmap:
         near = keep & (values == 1) & (lo_x <= x1) & (hi_x >= x0) & (lo_y <= y1) & (hi_y >= y0)
         if near.any():
             at = np.flatnonzero(near)
-            nodes = base.nodes
-            lines = shapely.linestrings(np.stack([nodes[u[at]], nodes[v[at]]], axis=1))
+            lines = base.known_lines(u, v, at)
             shapely.prepare(grown)
             values = values.copy()
             values[at[shapely.intersects(grown, lines)]] = 2
@@ -169,6 +168,28 @@ class Roadmap:
                      np.minimum(a[:, 1], b[:, 1]), np.maximum(a[:, 1], b[:, 1]))
             self._edge_boxes = boxes
         return boxes
+
+    def known_lines(self, u, v, at):
+        """
+        Return the lines of the edges ``u[at]``, ``v[at]`` of :meth:`known_edges`.
+
+        Each made once and kept (the list only grows, so a line's place in it stays): the
+        map's roadmap is the base of every replan on it, and their tests are of the same
+        few dozen lines near the path.
+        """
+        lines = self._edge_lines
+        if len(lines) != len(u):
+            grown = np.full(len(u), None, dtype=object)
+            grown[:len(lines)] = lines
+            lines = self._edge_lines = grown
+        out = lines[at]
+        need = np.flatnonzero(np.equal(out, None))
+        if need.size:
+            k = at[need]
+            out[need] = shapely.linestrings(
+                np.stack([self.nodes[u[k]], self.nodes[v[k]]], axis=1))
+            lines[k] = out[need]
+        return out
 
     def known_edges(self):
         """Return ``(u, v, values)`` of every edge stored (see :meth:`record_edges`)."""
@@ -232,6 +253,7 @@ class Roadmap:
         # known edges are found without reading all k * k entries.
         self._edge_log = []  # (u, v, values) chunks of the stored edges, see record_edges
         self._edge_boxes = None  # their bounding boxes, see known_boxes
+        self._edge_lines = np.zeros(0, dtype=object)  # their lines, see known_lines
         self.cand = {}  # node -> nodes tangent-compatible with it
         self.inherited = None  # what with_added keeps of the base (search.inherit)
         self.pairs = PairTest(k)
