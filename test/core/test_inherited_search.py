@@ -172,3 +172,21 @@ def test_the_fresh_nodes_rows_are_those_of_the_table_of_all_pairs(k):
     rows = np.arange(0, k, 2)
     np.testing.assert_array_equal(inherit.compatible_rows(dirs, rows), table[rows])
     assert table[1::2, 1::2].any() and not table[::2].any()   # corner pairs only
+
+
+def test_index_of_finds_each_node_at_the_same_place_among_the_new_ones():
+    # Points on a coarse grid (repeated places among the new ones) and some gone: a node
+    # maps to a row at its own place, and a node whose place is in the new rows maps.
+    rng = np.random.default_rng(8)
+    scene, _ = _tabled_field(2, 0.2)
+    base = search_roadmap(scene)
+    for _ in range(3):
+        keep = rng.random(len(base.nodes)) < 0.7
+        among = np.concatenate([base.nodes[keep], base.nodes[keep][:5],
+                                rng.uniform(0, 20, (7, 2))])
+        among = among[rng.permutation(len(among))]
+        new_of = base.index_of(among)
+        hit = new_of >= 0
+        np.testing.assert_array_equal(among[new_of[hit]], base.nodes[hit])
+        places = {tuple(p) for p in among.tolist()}
+        assert [tuple(p) in places for p in base.nodes.tolist()] == hit.tolist()

@@ -117,7 +117,7 @@ class Roadmap:
                 base.grown, shapely.buffer(grown, -rm.eps, join_style='mitre'))
         rm._finish()
         if len(rm.nodes) and len(base.nodes):
-            new_of = _index_of(base.nodes, rm.nodes)    # base node -> same place here, or -1
+            new_of = base.index_of(rm.nodes)    # base node -> same place here, or -1
             rm._inherit_visibility(base, grown, new_of)
             rm.inherited = Inheritance(base, rm, new_of.copy())
         return rm
@@ -201,6 +201,27 @@ class Roadmap:
                 self._edge_log[:] = [tuple(np.concatenate(c) for c in zip(*self._edge_log))]
             return self._edge_log[0]
 
+    def index_of(self, among: np.ndarray) -> np.ndarray:
+        """
+        Return for each node the index of a row of ``among`` at the same place, or -1.
+
+        The nodes' places are sorted once (a map's roadmap is the base of every replan on
+        it) and each row of ``among`` looked up there.
+        """
+        if self._ranked is None:
+            keys = self.nodes[:, 0] + 1j * self.nodes[:, 1]
+            order = np.argsort(keys, kind='stable')
+            self._ranked = (order, keys[order])
+        order, ranked = self._ranked
+        out = np.full(len(ranked), -1, dtype=np.int64)
+        if not len(ranked):
+            return out
+        probe = among[:, 0] + 1j * among[:, 1]
+        at = np.minimum(np.searchsorted(ranked, probe), len(ranked) - 1)
+        hit = np.flatnonzero(ranked[at] == probe)
+        out[order[at[hit]]] = hit
+        return out
+
     def _finish(self):
         """Find the graph nodes and set up what the searches keep."""
         self.empty = bool(self.free.is_empty)
@@ -254,6 +275,7 @@ class Roadmap:
         self._edge_log = []  # (u, v, values) chunks of the stored edges, see record_edges
         self._edge_boxes = None  # their bounding boxes, see known_boxes
         self._edge_lines = np.zeros(0, dtype=object)  # their lines, see known_lines
+        self._ranked = None  # the nodes' places sorted, see index_of
         self.cand = {}  # node -> nodes tangent-compatible with it
         self.inherited = None  # what with_added keeps of the base (search.inherit)
         self.pairs = PairTest(k)
@@ -394,16 +416,6 @@ class Roadmap:
                 inside = self.grown.covers(shapely.points(a[~same]))
             out[~same] = ~self.meets_boundary(lines) & inside
         return out
-
-
-def _index_of(points: np.ndarray, among: np.ndarray) -> np.ndarray:
-    """Return for each row of ``points`` the index of an equal row of ``among``, or -1."""
-    keys = among[:, 0] + 1j * among[:, 1]
-    order = np.argsort(keys, kind='stable')
-    ranked = keys[order]
-    probe = points[:, 0] + 1j * points[:, 1]
-    at = np.minimum(np.searchsorted(ranked, probe), len(ranked) - 1)
-    return np.where(ranked[at] == probe, order[at], -1)
 
 
 _roadmaps = bounded_cache('search roadmaps', ROADMAP_CACHE_SIZE)
