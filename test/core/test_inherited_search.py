@@ -1,8 +1,8 @@
-"""The replan's A* over a graph inherited from a tabled roadmap: the optimum of a fresh one."""
+"""The replan's A* over a graph inherited from a tabled roadmap: a fresh roadmap's optimum."""
 from cfs_planner.core.cache import clear_caches
 from cfs_planner.core.collision import CollisionChecker
 from cfs_planner.core.scene import Bounds, make_obstacle, Scene
-from cfs_planner.core.search import all_pairs, astar, inherit, roadmap, tangency
+from cfs_planner.core.search import all_pairs, astar, inherit, inherited_graph, roadmap, tangency
 import numpy as np
 from path_oracle import assert_path_free
 import pytest
@@ -56,9 +56,8 @@ def test_a_box_dropped_on_the_path_gets_the_fresh_roadmaps_length(seed, radius, 
     # roadmap built from nothing, a free path between the same ends, or no path as it does.
     scene, rng = _tabled_field(seed, radius)
     runs = []
-    real = all_pairs.GraphSearch._astar
-    monkeypatch.setattr(all_pairs.GraphSearch, '_astar',
-                        lambda *a: runs.append(1) or real(*a))
+    real = all_pairs.inherited_astar
+    monkeypatch.setattr(all_pairs, 'inherited_astar', lambda *a: runs.append(1) or real(*a))
     tried = 0
     for start, goal in _free_pairs(scene, rng, 6):
         s = scene.replace(start=start, goal=goal)
@@ -122,7 +121,7 @@ def test_the_table_graphs_rows_hold_each_edge_both_ways():
     key = np.unique([a * n + b for a, b in rng.integers(0, n, (80, 2)) if a < b])
     i, j = key // n, key % n
     w = rng.uniform(0.1, 2.0, key.size)
-    rows = all_pairs.TableGraph(n, i, j, w).rows
+    rows = inherited_graph.TableGraph(n, i, j, w).rows
     assert len(rows) == n
     both = sorted((a, b, c) for a, row in enumerate(rows) for b, c in row)
     expected = sorted([(a, b, c) for a, b, c in zip(i.tolist(), j.tolist(), w.tolist())]

@@ -6,7 +6,8 @@ more than once: a robot's day on one map) gets, once, every tangent-compatible e
 and the shortest path between every two nodes (scipy's Dijkstra, in C). A later search is
 then the legs of its start and goal and one table lookup. A roadmap built from such a one
 by adding an obstacle (a replan) knows its graph too, but for the new nodes: until its own
-table is due, each search is one Dijkstra over it (:class:`GraphSearch`). The graph is the
+table is due, each search is an A* over it (:class:`GraphSearch`, its search in
+:mod:`cfs_planner.core.search.inherited_graph`). The graph is the
 one A* searches (:mod:`cfs_planner.core.search.astar`): edges between nodes tangent at both
 ends, legs checked as the search's :class:`~cfs_planner.core.search.endpoints.Legs` check
 them, the straight lines between the ends where clear; so the answer is the same optimum.
@@ -16,6 +17,7 @@ import math
 import threading
 
 from cfs_planner.core.search.endpoints import batch_legs, confirm
+from cfs_planner.core.search.inherited_graph import fresh_pairs, inherited_astar, TableGraph
 from cfs_planner.core.search.tangency import tangent_at
 import numpy as np
 import scipy.sparse as sp
@@ -134,18 +136,6 @@ def inherited_pairs(rm):
     return np.concatenate((np.minimum(i, j), a)), np.concatenate((np.maximum(i, j), b))
 
 
-def fresh_pairs(rm):
-    """Return ``(i, j)`` (i < j) of the tangent pairs of a built roadmap with a fresh node."""
-    inh = rm.inherited
-    rows, _ = inh.blocks()     # the columns are the rows transposed
-    r, x = np.nonzero(rows)
-    f = inh.fresh[r]
-    # Pairs of two fresh nodes come twice (once from each); kept-kept pairs never here.
-    a, b = np.minimum(f, x), np.maximum(f, x)
-    key = np.unique(a * len(rm.nodes) + b)
-    return key // len(rm.nodes), key % len(rm.nodes)
-
-
 def _tested(rm, i, j):
     """Return the visible pairs of ``i[k]``, ``j[k]`` and their lengths (testing the unknown)."""
     nodes = rm.nodes
@@ -169,31 +159,6 @@ def _tiny(nodes) -> float:
     return 1e-12 * max(float(np.ptp(nodes)) if len(nodes) else 0.0, 1.0)
 
 
-class TableGraph:
-    """
-    A tabled roadmap's graph as each node's (neighbour, length) lists, made on first use.
-
-    For the searches of the roadmaps built from it (:class:`GraphSearch`): their edges
-    between unchanged nodes are these, read where the search goes, not copied.
-    """
-
-    def __init__(self, n: int, i, j, length):
-        self._edges = (n, i, j, length)
-        self._rows = None
-
-    @property
-    def rows(self) -> list:
-        """Return each node's (neighbour, length) pairs (both ways round)."""
-        if self._rows is None:
-            n, i, j, length = self._edges
-            rows = [[] for _ in range(n)]
-            for a, b, w in zip(i.tolist(), j.tolist(), length.tolist()):
-                rows[a].append((b, w))
-                rows[b].append((a, w))
-            self._rows = rows
-        return self._rows
-
-
 class GraphSearch:
     """
     One search per query over a roadmap's whole graph, for a roadmap built from a tabled one.
@@ -202,12 +167,12 @@ class GraphSearch:
     message) inherits every edge the base tested, so its graph is known but for the new
     obstacle's nodes: their pairs are tested once (by the first search, with its legs),
     and each search is an A* from the start's legs to the goal's that walks the base's
-    edges (:class:`TableGraph`) between unchanged nodes, those the new obstacle blocks left
-    out (the roadmap tested them again: see Roadmap.with_added), and the fresh nodes' own:
-    the same graph as :class:`NodeTable` would search, none of it copied. Its heuristic is
-    the straight distance to the nearest goal (its cost added), consistent, so the first
-    cost it settles at a goal is the optimum. Given the node ``pairs`` to search (a small
-    roadmap's every tangent pair) it runs one Dijkstra over them instead.
+    edges between unchanged nodes, those the new obstacle blocks left out (the roadmap
+    tested them again: see Roadmap.with_added), and the fresh nodes' own: the same graph
+    as :class:`NodeTable` would search, none of it copied (see
+    :func:`~cfs_planner.core.search.inherited_graph.inherited_astar`). Given the node
+    ``pairs`` to search (a small roadmap's every tangent pair) it runs one Dijkstra over
+    them instead.
     """
 
     def __init__(self, rm, pairs=None):
@@ -276,7 +241,9 @@ class GraphSearch:
             # Node n is the start, joined to the nodes of its legs (plus the ends' costs).
             first = np.maximum(start_at[a], _tiny(nodes))
             if self.base is not None:
-                best_cost, way = self._astar(a.tolist(), first.tolist(), goal_at, targets)
+                best_cost, way = inherited_astar(rm, self.base, self.extra, self.new_of,
+                                                 self.base_of, a.tolist(), first.tolist(),
+                                                 goal_at, targets)
             else:
                 best_cost, way = self._dijkstra(a, first, goal_at)
         found = _direct(sources, targets, best_cost, direct)
@@ -309,78 +276,6 @@ class GraphSearch:
         while previous[way[-1]] != n:
             way.append(int(previous[way[-1]]))
         return float(total[b]), way[::-1]
-
-    def _astar(self, first, first_length, goal_at, targets):
-        """
-        Return the cost and node way of the best path over the inherited graph, or inf, None.
-
-        A* from a start joined to nodes ``first`` (legs of ``first_length``) to the goal
-        legs ``goal_at`` (inf where none). A path's cost is the sum along it in the order
-        Dijkstra adds it, so the optimum is the same number.
-        """
-        rm = self.rm
-        nodes = rm.nodes
-        n = len(nodes)
-        h = None
-        for end in targets:
-            d = np.hypot(nodes[:, 0] - end.point[0], nodes[:, 1] - end.point[1]) + end.cost
-            h = d if h is None else np.minimum(h, d)
-        h, goal = h.tolist(), goal_at.tolist()
-        rows, extra, new_of, base_of = self.base.rows, self.extra, self.new_of, self.base_of
-        # The roadmap's answers, read in place as ints (numpy scalars cost a microsecond).
-        known = memoryview(rm.vis.dense.reshape(-1))
-        push, pop = heapq.heappush, heapq.heappop
-        distance, previous = [math.inf] * n, [-1] * n
-        heap = []
-        for v, d in zip(first, first_length):
-            if d < distance[v]:
-                distance[v], previous[v] = d, n
-                heap.append((d + h[v], d, v))
-        heapq.heapify(heap)
-        best, end = math.inf, -1
-        while heap:
-            f, d, u = pop(heap)
-            if f >= best:
-                break       # no way through an open node costs less than the best found
-            if d > distance[u]:
-                continue
-            if d + goal[u] < best:
-                best, end = d + goal[u], u
-            b = base_of[u]
-            if b >= 0:
-                # The base's edges between unchanged nodes, those still visible (the
-                # roadmap holds each one's answer: see Roadmap.with_added).
-                row = u * n
-                for c, w in rows[b]:
-                    v = new_of[c]
-                    if v < 0:
-                        continue
-                    seen = known[row + v]
-                    if seen != 1 and (seen == 2 or not self._clear(u, v)):
-                        continue
-                    dv = d + w
-                    if dv < distance[v]:
-                        distance[v], previous[v] = dv, u
-                        push(heap, (dv + h[v], dv, v))
-            for v, w in extra.get(u, ()):
-                dv = d + w
-                if dv < distance[v]:
-                    distance[v], previous[v] = dv, u
-                    push(heap, (dv + h[v], dv, v))
-        if end < 0:
-            return math.inf, None
-        way = [end]
-        while previous[way[-1]] != n:
-            way.append(previous[way[-1]])
-        return best, way[::-1]
-
-    def _clear(self, u: int, v: int) -> bool:
-        """Test (and store) an inherited edge the roadmap holds no answer for."""
-        rm = self.rm
-        ok = bool(rm.node_pairs_visible(np.array([u]), np.array([v]))[0])
-        with rm.lock:
-            rm.record_edges([u], [v], [1 if ok else 2])
-        return ok
 
 
 def _dijkstra(rows, first, first_length, n):
