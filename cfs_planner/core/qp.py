@@ -182,14 +182,14 @@ class PathQP:
         self.rebuilds = 0
         self.slack = np.zeros(self.n)
         self._q = np.concatenate([np.zeros(2 * self.n), np.full(self.n, self.penalty)])
+        # OSQP is set up by the first solve, with that solve's values: set up here (with
+        # no half-plane yet) it would factorise once more when they arrive, and a plan whose
+        # first step takes the soft form never uses the hard one.
         self._build(np.full(self.n, 2 * max(1, int(slots))))
-        self._set_up(False, np.r_[np.zeros(2 * self.n), self.penalty],
-                     self._lower_rows()[:self._rows.hard_rows],
-                     self._upper_rows()[:self._rows.hard_rows])
 
     @property
     def _solver(self):
-        """Return the hard form's OSQP solver (tests reach it to make it fail)."""
+        """Return the hard form's OSQP solver (None before a solve needs it)."""
         return self._solvers[False]
 
     # -- assembly ---------------------------------------------------------------------------
@@ -260,27 +260,20 @@ class PathQP:
         self.slots = int(rows.capacity.max())
         self._m = rows.rows
         self._data = rows.data.copy()
-        # Each solve's bounds start from these (boxes written over, OSQP's own infinity).
-        self._row_lo_base = np.maximum(self._lower_rows(), -OSQP_INFTY)
-        self._row_hi_base = np.minimum(self._upper_rows(), OSQP_INFTY)
+        # Each solve's bounds start from these (OSQP's own infinity; every solve writes
+        # its boxes over the first 2N rows): the slack rows are 0 <= s <= 0 until a
+        # solve frees a slack.
+        lo = np.full(rows.rows, -OSQP_INFTY)
+        hi = np.full(rows.rows, OSQP_INFTY)
+        lo[rows.hard_rows - 1:] = 0.0
+        hi[rows.hard_rows - 1:] = 0.0
+        self._row_lo_base, self._row_hi_base = lo, hi
         self._solvers = {False: None, True: None}
         self._stale_p = set()
         self._last = None
         self._broken = False
         self._fresh = True
         self.rebuilds += 1
-
-    def _lower_rows(self) -> np.ndarray:
-        lo = np.full(self._m, -np.inf)
-        lo[:2 * self.n] = np.tile(self.lower, self.n)
-        lo[self._rows.hard_rows - 1:] = 0.0
-        return lo
-
-    def _upper_rows(self) -> np.ndarray:
-        hi = np.full(self._m, np.inf)
-        hi[:2 * self.n] = np.tile(self.upper, self.n)
-        hi[self._rows.hard_rows - 1:] = 0.0
-        return hi
 
     def _set_up(self, soft: bool, q, row_lo, row_hi):
         """Set up the hard or soft form's solver with these values (their form's sizes)."""

@@ -66,24 +66,28 @@ class Rows:
 def rows_for(n: int, capacity) -> Rows:
     """Return the :class:`Rows` of ``n`` points with ``capacity`` (N,) rows each (at least 1)."""
     cap = np.maximum(np.asarray(capacity, dtype=np.int64).reshape(n), 1)
-    first = 2 * n + np.concatenate([[0], np.cumsum(cap)[:-1]])
-    slots = 2 * n + int(cap.sum())        # the rows before the slack bounds
-    cols = 3 * n
+    ends = np.cumsum(cap)
+    first = 2 * n + ends - cap
+    slots = 2 * n + int(ends[-1])         # the rows before the slack bounds
     # Every column: its point's half-plane rows plus one more (a box row first, a slack
     # bound row last).
-    per_col = np.concatenate([np.repeat(cap, 2), cap]) + 1
-    indptr = np.concatenate([[0], np.cumsum(per_col)]).astype(np.int64)
-    point_of_col = np.concatenate([np.repeat(np.arange(n), 2), np.arange(n)])
-    col_of_entry = np.repeat(np.arange(cols), per_col)
-    pos = np.arange(indptr[-1]) - indptr[col_of_entry]
-    pt = point_of_col[col_of_entry]
-    slack = col_of_entry >= 2 * n
-    indices = np.where(slack, np.where(pos < cap[pt], first[pt] + pos, slots + pt),
-                       np.where(pos == 0, col_of_entry, first[pt] + pos - 1))
+    per_col = np.empty(3 * n, dtype=np.int64)
+    per_col[0:2 * n:2] = per_col[1:2 * n:2] = per_col[2 * n:] = cap + 1
+    indptr = np.zeros(3 * n + 1, dtype=np.int64)
+    np.cumsum(per_col, out=indptr[1:])
+    # An entry's row is its place in the column plus where its point's rows begin (one
+    # before, in a coordinate's column: its box row comes first); then the box rows and
+    # the slack bound rows themselves.
+    start = np.empty(3 * n, dtype=np.int64)
+    start[0:2 * n:2] = start[1:2 * n:2] = first - 1
+    start[2 * n:] = first
+    indices = np.arange(indptr[-1], dtype=np.int64) + np.repeat(start - indptr[:-1], per_col)
+    indices[indptr[:2 * n]] = np.arange(2 * n)
+    indices[indptr[2 * n + 1:] - 1] = slots + np.arange(n)
     data = np.zeros(indptr[-1])
-    data[(pos == 0) & ~slack] = 1.0      # the boxes
-    data[slack] = 1.0                    # a slack enters its point's rows and its bound
+    data[indptr[:2 * n]] = 1.0           # the boxes
+    data[indptr[2 * n]:] = 1.0           # a slack enters its point's rows and its bound
     return Rows(n=n, capacity=cap, first_row=first, hard_rows=slots + 1,
-                rows=slots + n, indptr=indptr, indices=indices.astype(np.int64),
+                rows=slots + n, indptr=indptr, indices=indices,
                 xptr=indptr[0:2 * n:2] + 1, yptr=indptr[1:2 * n:2] + 1, data=data,
                 hard_entries=int(indptr[2 * n + 1]))

@@ -3,6 +3,7 @@ from cfs_planner.core.feasible_set import HalfPlanes
 from cfs_planner.core.qp import PathQP, QPPool
 from hypothesis import given, settings, strategies as st
 import numpy as np
+import osqp
 import pytest
 
 
@@ -219,15 +220,15 @@ def test_osqp_raising_is_a_failed_solution_and_the_next_solve_recovers(monkeypat
     start, goal = np.array([0.0, 0.0]), np.array([4.0, 0.0])
     ref = np.array([[1.0, 1.0], [2.0, 1.0], [3.0, 1.0]])
     qp = PathQP(start, goal, 3, 1.0, 0.1, 0.0, [-10, -10], [10, 10])
-    real = type(qp._solver).solve
+    real = osqp.OSQP.solve
 
     def raising(self, *args, **kwargs):
         raise RuntimeError('workspace allocation failed')
-    monkeypatch.setattr(type(qp._solver), 'solve', raising)
+    monkeypatch.setattr(osqp.OSQP, 'solve', raising)
     sol = qp.solve(ref, NONE, 10.0)
     assert not sol.ok and not sol.usable
     assert 'workspace allocation failed' in sol.status
-    monkeypatch.setattr(type(qp._solver), 'solve', real)
+    monkeypatch.setattr(osqp.OSQP, 'solve', real)
     again = qp.solve(ref, NONE, 10.0)
     assert again.ok and np.all(np.isfinite(again.x))
 
@@ -266,7 +267,6 @@ def test_osqp_prints_nothing_with_or_without_active_constraints(capfd):
 def test_an_approximate_hard_answer_is_usable_only_after_a_real_effort(monkeypatch):
     """Large scenes: ADMM may stop at its limit; after 1000+ iterations the answer is kept."""
     import types
-    import osqp
     start, goal = np.array([0.0, 0.0]), np.array([3.0, 0.0])
     ref = np.array([[1.0, 0.6], [2.0, 0.6]])
     hp = halfplanes([0, 1, 2], [[0.0, 1.0], [0.1, 1.0], [0.0, 1.0]], [0.5, 0.45, 0.5])
@@ -276,14 +276,13 @@ def test_an_approximate_hard_answer_is_usable_only_after_a_real_effort(monkeypat
                                      status_val=osqp.SolverStatus.OSQP_MAX_ITER_REACHED)
         answer = types.SimpleNamespace(x=np.array([1.0, 0.5, 2.0, 0.5, 0.0]), y=np.zeros(qp._m),
                                        info=info)   # a hard step: one slack
-        monkeypatch.setattr(qp._solver, 'solve', lambda raise_error=False: answer)
+        monkeypatch.setattr(osqp.OSQP, 'solve', lambda self, raise_error=False: answer)
         sol = qp.solve(ref, hp, 10.0)
         assert not sol.ok and sol.usable is usable
         np.testing.assert_allclose(sol.x, [[1.0, 0.5], [2.0, 0.5]])
 
 
 def test_direct_setup_solves_like_the_public_osqpsetup():
-    import osqp
     import scipy.sparse as sp
     from cfs_planner.core.osqp_backend import setup
     P = sp.triu(sp.csc_matrix(np.array([[4.0, 1.0], [1.0, 2.0]])), format='csc')
@@ -323,6 +322,41 @@ def test_direct_setup_solves_like_the_public_osqpsetup():
                                            'polishing': False})
     res = capped.solve(raise_error=False)
     assert res.info.status_val == osqp.SolverStatus.OSQP_MAX_ITER_REACHED
+
+
+@pytest.mark.parametrize('capacity', [[1], [1, 3, 2], [4, 1, 1, 5], [0, 2, 7, 1, 3]])
+def test_the_row_layout_is_the_one_its_docstring_describes(capacity):
+    """Boxes first, each point's half-plane rows in order, then the slack bounds."""
+    from cfs_planner.core.qp_rows import rows_for
+    n = len(capacity)
+    rows = rows_for(n, capacity)
+    cap = [max(c, 1) for c in capacity]
+    slots = 2 * n + sum(cap)
+    expected = np.zeros((slots + n, 3 * n))
+    row = 2 * n
+    for i, c in enumerate(cap):
+        expected[2 * i, 2 * i] = expected[2 * i + 1, 2 * i + 1] = 1.0      # its box
+        assert rows.first_row[i] == row
+        expected[row:row + c, [2 * i, 2 * i + 1]] = 2.0                  # a normal's place
+        expected[row:row + c, 2 * n + i] = 1.0                           # its slack
+        expected[slots + i, 2 * n + i] = 1.0                             # the slack's bound
+        row += c
+    assert rows.hard_rows == slots + 1 and rows.rows == slots + n
+    # OSQP reads the columns as they are: each one's rows strictly increasing.
+    for col in range(3 * n):
+        assert np.all(np.diff(rows.indices[rows.indptr[col]:rows.indptr[col + 1]]) > 0)
+    pattern = rows.matrix(np.ones_like(rows.data), True)
+    assert pattern.nnz == np.count_nonzero(expected)
+    np.testing.assert_array_equal(pattern.toarray(), expected != 0)
+    # The stored values: ones for the boxes and slacks, zeros where the normals go ...
+    np.testing.assert_array_equal(rows.matrix(rows.data, True).toarray(),
+                                  np.where(expected == 1.0, 1.0, 0.0))
+    # ... which xptr / yptr point at, a point's r-th row at xptr[i] + r (and yptr[i] + r).
+    for i, c in enumerate(cap):
+        for r in range(c):
+            for col, ptr in ((2 * i, rows.xptr), (2 * i + 1, rows.yptr)):
+                assert rows.indptr[col] <= ptr[i] + r < rows.indptr[col + 1]
+                assert rows.indices[ptr[i] + r] == rows.first_row[i] + r
 
 
 def test_the_hard_form_is_the_soft_form_with_its_slacks_at_zero():
