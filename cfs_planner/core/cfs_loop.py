@@ -14,7 +14,6 @@ from cfs_planner.core.feasible_set import point_halfplanes, segment_halfplanes
 from cfs_planner.core.objective import path_objective
 from cfs_planner.core.qp import POOL
 from cfs_planner.core.result import PlanResult, Status
-from cfs_planner.core.warm_start import path_length
 import numpy as np
 
 # Trust region half-width (per axis, per iteration) in waypoint spacings of the initial path.
@@ -70,7 +69,8 @@ class CfsLoop:
         self.scale = max(b.max_x - b.min_x, b.max_y - b.min_y)
         n = init.shape[0] - 2
         self.n = n
-        spacing = max(path_length(init) / (n + 1), 1e-3 * self.scale)
+        self._sized = None
+        spacing = max(self._length(init) / (n + 1), 1e-3 * self.scale)
         self.spacing = spacing
         # The length weights need a reference that is already out of the pieces (the
         # search's path, a warm start); from the straight line the seed's squared lengths
@@ -93,6 +93,22 @@ class CfsLoop:
         self.first_tolerance = float(config.tolerance)
         if how == 'global search' and self.weighted:
             self.first_tolerance *= FIRST_STEP_TOLERANCE_FACTOR
+
+    def _sizes(self, path) -> np.ndarray:
+        """
+        Return the segment lengths of ``path``, kept for the last path asked.
+
+        An iterate's cost, the next step's length weights and the result's length all
+        need the lengths of the same path: computed once.
+        """
+        if self._sized is None or self._sized[0] is not path:
+            d = path[1:] - path[:-1]
+            self._sized = (path, np.hypot(d[:, 0], d[:, 1]))
+        return self._sized[1]
+
+    def _length(self, path) -> float:
+        """Return the length of ``path`` (as :func:`~cfs_planner.core.warm_start.path_length`)."""
+        return float(self._sizes(path).sum())
 
     def _reach(self, lo, hi, ref):
         """Per segment: how far the next segment may be from the reference segment."""
@@ -140,7 +156,7 @@ class CfsLoop:
                                                  self._reach(lo, hi, ref), self.box,
                                                  self.violated_above), ref)
         viol = hp.violation(ref) if len(hp) else np.zeros(0)
-        if np.any(viol > 0):
+        if (viol > 0).any():
             # Points that must move farther than the trust region to satisfy their
             # half-planes get a wider one, and the half-planes are rebuilt for that reach.
             need = np.zeros(self.n + 2)
@@ -166,7 +182,7 @@ class CfsLoop:
         """
         if not self.weighted:
             return None
-        size = np.hypot(*np.diff(ref, axis=0).T)
+        size = self._sizes(ref)
         return self.spacing / np.maximum(size, MIN_WEIGHTED_SPACING * self.spacing)
 
     def _cost(self, path) -> float:
@@ -174,7 +190,7 @@ class CfsLoop:
         a, c = self.config.weight_length, self.config.weight_smoothness
         if not self.weighted:
             return path_objective(path, path, a, 0.0, c)
-        return a * self.spacing * path_length(path) + path_objective(path, path, 0.0, 0.0, c)
+        return a * self.spacing * self._length(path) + path_objective(path, path, 0.0, 0.0, c)
 
     def run(self) -> PlanResult:
         """Iterate to a result (a pooled QP is taken for the run and given back)."""
@@ -258,7 +274,7 @@ class CfsLoop:
         reason = f'Planned from the {self.how} in {iterations} iterations: {why}.'
         if it != iterations:
             reason += f' Returned iteration {it}, the best collision-free one.'
-        return PlanResult(status=Status.OK, path=path.copy(), length=path_length(path),
+        return PlanResult(status=Status.OK, path=path.copy(), length=self._length(path),
                           iterations=iterations, costs=costs, reason=reason,
                           converged=converged, initial_path=self.init)
 

@@ -105,11 +105,15 @@ def segment_halfplanes(path: np.ndarray, model, inflation: float, reach=np.inf,
     """
     path = np.asarray(path, dtype=float)
     num_segments = path.shape[0] - 1
-    # Only the pieces that can be in reach (a lazy model decomposes just those).
-    model = pieces_near(model, path, float(inflation) + float(np.max(reach)))
-    if model.num_pieces == 0 or num_segments <= 0:
+    if num_segments <= 0:
         return _empty()
-    reach = np.broadcast_to(np.asarray(reach, dtype=float), (num_segments,))
+    if not (isinstance(reach, np.ndarray) and reach.shape == (num_segments,)
+            and reach.dtype == float):      # (the loop's reach is one already)
+        reach = np.broadcast_to(np.asarray(reach, dtype=float), (num_segments,))
+    # Only the pieces that can be in reach (a lazy model decomposes just those).
+    model = pieces_near(model, path, float(inflation) + float(reach.max()))
+    if model.num_pieces == 0:
+        return _empty()
     arrays = piece_arrays(model)
     # The boxes include the discs, so the box gap only needs the inflation and the reach.
     seg, piece = candidate_pairs(path, model.bbox, float(inflation) + reach, arrays.tree)

@@ -99,16 +99,26 @@ class PieceArrays:
 
 def _piece_data(verts: np.ndarray) -> np.ndarray:
     """Return the ``data`` rows of :class:`PieceArrays` for (P, V, 2) ``verts``."""
-    vx, vy = verts[:, :, 0], verts[:, :, 1]
-    ex = np.roll(vx, -1, axis=1) - vx
-    ey = np.roll(vy, -1, axis=1) - vy
+    p, v = verts.shape[0], verts.shape[1]
+    data = np.empty((p, 7, v))
+    # Written in place (no roll, no stack): the same numbers.
+    data[:, 0] = verts[:, :, 0]
+    data[:, 1] = verts[:, :, 1]
+    vx, vy, ex, ey = data[:, 0], data[:, 1], data[:, 2], data[:, 3]
+    np.subtract(vx[:, 1:], vx[:, :-1], out=ex[:, :-1])
+    np.subtract(vx[:, :1], vx[:, -1:], out=ex[:, -1:])
+    np.subtract(vy[:, 1:], vy[:, :-1], out=ey[:, :-1])
+    np.subtract(vy[:, :1], vy[:, -1:], out=ey[:, -1:])
     ee = ex * ex + ey * ey
     ok = ee > MIN_SQUARE
     safe = np.where(ok, ee, 1.0)
-    inv_ee = np.where(ok, 1.0 / safe, 0.0)
-    inv_len = np.where(ok, 1.0 / np.sqrt(safe), 0.0)
-    no_axis = np.where(ok, 0.0, -np.inf)
-    return np.ascontiguousarray(np.stack([vx, vy, ex, ey, inv_ee, inv_len, no_axis], axis=1))
+    np.divide(1.0, safe, out=data[:, 4])
+    data[:, 4][~ok] = 0.0
+    np.sqrt(safe, out=data[:, 5])
+    np.divide(1.0, data[:, 5], out=data[:, 5])
+    data[:, 5][~ok] = 0.0
+    data[:, 6] = np.where(ok, 0.0, -np.inf)
+    return data
 
 
 # Keyed by id(model); the entry holds the model, so the id is not reused while cached.
