@@ -232,12 +232,12 @@ class CfsLoop:
                 self.soft_above = 0.0
                 sol = qp.solve(ref[1:-1], hp, delta, soft_above=-np.inf)
             iterations += 1
-            if not sol.usable or not np.all(np.isfinite(sol.x)):
+            if not sol.usable or not np.isfinite(sol.x).all():
                 return PlanResult(
                     status=Status.SOLVER_FAILED, iterations=iterations, costs=costs,
                     reason=f'The QP solver failed at iteration {iterations} '
                            f'(OSQP status: {sol.status}).', initial_path=self.init)
-            new = np.vstack([start[None, :], sol.x, goal[None, :]])
+            new = np.concatenate((start[None, :], sol.x, goal[None, :]))
             if self.length_objective and not self.weighted and not sol.soft \
                     and not self.pointwise:
                 # Out of the pieces: from here on the loop shortens the path, and its
@@ -246,7 +246,7 @@ class CfsLoop:
                 prev_cost = self._cost(ref)
             cost = self._cost(new)
             costs.append(cost)
-            moved = float(np.max(np.abs(new - ref)))
+            moved = float(np.abs(new - ref).max())
             ref = new
             candidates.append((cost, iterations, ref))
             tolerance = self.first_tolerance if iterations == 1 else config.tolerance
