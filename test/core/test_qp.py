@@ -216,6 +216,28 @@ def test_pool_reuses_a_problem_with_new_ends_and_bounds():
     assert other is not qp          # different weights: a new problem
 
 
+def test_osqp_is_set_up_by_the_first_solve_with_its_values():
+    """A new problem's first step (set up with it) answers as one set up earlier would."""
+    start, goal = np.array([0.0, 0.0]), np.array([4.0, 0.0])
+    ref = np.array([[1.0, 1.5], [2.0, 1.5], [3.0, 1.5]])
+    hp = halfplanes([1, 2], [[0.0, 1.0], [0.1, 1.0]], [1.0, 1.2])
+    new = PathQP(start, goal, 3, 1.0, 0.1, 0.0, [-10, -10], [10, 10])
+    assert new._solvers == {False: None, True: None}      # nothing set up yet
+    first = new.solve(ref, hp, 10.0)
+    # The same step on a problem set up (and factorised) by an unconstrained solve first.
+    used = PathQP(start, goal, 3, 1.0, 0.1, 0.0, [-10, -10], [10, 10])
+    assert used.solve(ref, NONE, 10.0).ok
+    used.set_ends(start, goal)                            # a new plan's start, as `new`
+    again = used.solve(ref, hp, 10.0)
+    assert first.ok and again.ok and first.iterations == again.iterations
+    np.testing.assert_allclose(first.x, again.x, atol=1e-9)
+    assert first.x[0, 1] >= 1.0 - 1e-6 and 0.1 * first.x[2, 0] + first.x[2, 1] >= 1.2 - 1e-6
+    # A plan whose first step is soft sets up the soft form alone.
+    soft = PathQP(start, goal, 3, 1.0, 0.1, 0.0, [-10, -10], [10, 10])
+    assert soft.solve(ref, halfplanes([1], [[0.0, 1.0]], [2.0]), 10.0).soft
+    assert soft._solvers[False] is None and soft._solvers[True] is not None
+
+
 def test_osqp_raising_is_a_failed_solution_and_the_next_solve_recovers(monkeypatch):
     start, goal = np.array([0.0, 0.0]), np.array([4.0, 0.0])
     ref = np.array([[1.0, 1.0], [2.0, 1.0], [3.0, 1.0]])
