@@ -78,9 +78,15 @@ def hessian_values(bands: np.ndarray) -> np.ndarray:
     return 2.0 * bands[band, point + 1]
 
 
+def hessian_pattern(num_points: int):
+    """Return ``(indices, indptr)`` of :func:`upper_hessian` for ``num_points`` (read-only)."""
+    indptr, indices, _, _ = _hessian_pattern(num_points)
+    return indices, indptr
+
+
 def hessian_arrays(bands: np.ndarray):
     """Return ``(data, indices, indptr)`` of :func:`upper_hessian` (the pattern read-only)."""
-    indptr, indices, _, _ = _hessian_pattern(bands.shape[1] - 2)
+    indices, indptr = hessian_pattern(bands.shape[1] - 2)
     return hessian_values(bands), indices, indptr
 
 

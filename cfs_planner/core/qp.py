@@ -25,7 +25,7 @@ reference) does without. Set-up problems are pooled for later plans
 """
 from typing import Optional
 
-from cfs_planner.core.objective import banded_form, hessian_arrays, hessian_values, \
+from cfs_planner.core.objective import banded_form, hessian_pattern, hessian_values, \
     quadratic_bands
 from cfs_planner.core.osqp_backend import Csc, OSQP_INFTY, setup, update
 from cfs_planner.core.qp_pool import QPPool
@@ -163,17 +163,19 @@ class PathQP:
         self.settings = dict(_DEFAULT_SETTINGS)
         if settings:
             self.settings.update(settings)
-        bands = quadratic_bands(self.n, self.a, self.b, self.c)
-        self._bands = bands
-        h_data, h_indices, h_indptr = hessian_arrays(bands)
+        h_indices, h_indptr = hessian_pattern(self.n)
         # The slacks have a diagonal quadratic term (it keeps ADMM well conditioned).
         cols = 3 * self.n
         end = int(h_indptr[-1])
         indptr = np.concatenate([h_indptr, end + np.arange(1, self.n + 1)])
         indices = np.concatenate([h_indices, np.arange(2 * self.n, cols)])
-        data = np.concatenate([h_data, np.full(self.n, self.penalty_quadratic)])
+        data = np.empty(end + self.n)
+        data[end:] = self.penalty_quadratic
         self.P = Csc(data, indices, indptr, (cols, cols))
         self._hessian_size = end
+        # The objective's bands and P's values of the points, computed when a solve (or
+        # the objective) first needs them: a plan sets its length weights before that.
+        self._bands = None
         self._weights = None
         self._solvers = {False: None, True: None}    # by softness, set up when first needed
         self._stale_p = set()                         # solvers that have not got P's values
@@ -215,17 +217,24 @@ class PathQP:
         if w is not None and self._weights is not None and np.array_equal(w, self._weights):
             return
         self._weights = w
-        self._bands = quadratic_bands(self.n, self.a, self.b, self.c, w)
-        self.P.data[:self._hessian_size] = hessian_values(self._bands)
+        self._bands = None        # and P's values: made again when next needed
         self._fixed_q = None
         # OSQP gets the new values with the next solve's A: one factorisation, not two.
         self._stale_p = {soft for soft, solver in self._solvers.items() if solver is not None}
+
+    def _quadratic(self) -> np.ndarray:
+        """Return the objective's bands for the current weights (P's values made with them)."""
+        if self._bands is None:
+            bands = quadratic_bands(self.n, self.a, self.b, self.c, self._weights)
+            self.P.data[:self._hessian_size] = hessian_values(bands)
+            self._bands = bands
+        return self._bands
 
     def _end_terms(self) -> np.ndarray:
         """Return the linear term (N, 2) that the fixed start and goal give (cached)."""
         if self._fixed_q is not None:
             return self._fixed_q
-        bands, n = self._bands, self.n
+        bands, n = self._quadratic(), self.n
         start, goal = self.start, self.goal
         if n >= 4:
             # Each end reaches its two neighbours only (the general case below, row by row:
@@ -278,6 +287,7 @@ class PathQP:
     def _set_up(self, soft: bool, q, row_lo, row_hi):
         """Set up the hard or soft form's solver with these values (their form's sizes)."""
         n, size = self.n, self._hessian_size
+        self._quadratic()         # P's values
         if soft:
             P = self.P
         else:
@@ -309,7 +319,7 @@ class PathQP:
         """Return the path objective at interior points ``x`` (N, 2) for ``ref`` (N, 2)."""
         x = np.asarray(x, dtype=float).reshape(self.n, 2)
         ref = np.asarray(ref, dtype=float).reshape(self.n, 2)
-        return _objective(self._bands, self.b, self.start, self.goal, x, ref)
+        return _objective(self._quadratic(), self.b, self.start, self.goal, x, ref)
 
     def solve(self, ref: np.ndarray, halfplanes, delta, soft_above: float = 0.0) -> QPSolution:
         """
@@ -360,6 +370,7 @@ class PathQP:
             soft[point[gap > soft_above]] = True
             row_hi[hard_rows - 1:] = np.where(soft, OSQP_INFTY, 0.0)
         q = self._q
+        # (The end terms make the bands, and P's values, when the weights have changed.)
         np.subtract(self._end_terms(), (2.0 * self.b) * ref, out=q[:2 * n].reshape(n, 2))
         is_soft = bool(soft.any())
         # Without a free slack the slacks are all zero: the hard form, without them but
@@ -432,7 +443,7 @@ class PathQP:
             self.slack = np.zeros(n)
             self._last = None
         return QPSolution(x, status, ok, None, iterations, is_soft, usable,
-                          (self._bands, self.b, self.start, self.goal, ref))
+                          (self._quadratic(), self.b, self.start, self.goal, ref))
 
 
 POOL = QPPool()
