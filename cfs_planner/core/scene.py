@@ -7,6 +7,7 @@ No ROS here; the node, the command line and the scene files all build scenes thr
 :func:`make_obstacle` and :class:`Scene`.
 """
 from dataclasses import dataclass, field, replace
+import itertools
 import math
 from typing import Iterable, Optional, Sequence, Tuple, Union
 
@@ -168,11 +169,15 @@ def try_make_obstacles(items) -> list:
             rings.append(distinct)
     if not keep:
         return out
-    xy = np.array([p for r in rings for p in r], dtype=float).reshape(-1, 2)
+    # The rings closed, as one coordinate array and its offsets: one shapely call makes all
+    # the polygons (the same coordinates as linearrings and polygons, in a third of the time).
+    xy = np.array([p for r in rings for p in r + r[:1]], dtype=float).reshape(-1, 2)
     if not np.abs(xy).max() <= MAX_COORDINATE:      # also False for NaN
         return out
-    owner = np.repeat(np.arange(len(rings)), [len(r) for r in rings])
-    polys = shapely.polygons(shapely.linearrings(xy, indices=owner))
+    ends = np.fromiter(itertools.accumulate((len(r) + 1 for r in rings), initial=0),
+                       dtype=np.int64, count=len(rings) + 1)
+    polys = shapely.from_ragged_array(shapely.GeometryType.POLYGON, xy,
+                                      (ends, np.arange(len(rings) + 1)))
     noise = _area_noise(shapely.bounds(polys))
     area = shapely.area(polys)
     ok = shapely.is_valid(polys) & (area > noise) & (area < math.inf)
