@@ -251,12 +251,31 @@ class CollisionChecker:
         """Tell whether every point and segment of ``path`` is free."""
         return self.first_collision(path) is None
 
-    def clearance(self, p) -> float:
-        """Return the distance from ``p`` to the nearest obstacle minus the radius (or inf)."""
+    def clearance(self, p, at_most: Optional[float] = None) -> float:
+        """
+        Return the distance from ``p`` to the nearest obstacle minus the radius (or inf).
+
+        With ``at_most``, a clearance above it may come back as any number above it (inf
+        when no obstacle is that near): only the obstacles the tree finds within the radius
+        plus ``at_most`` are measured (the search asks only for half the clearance, up to
+        its margin; the distance to every obstacle was most of the seed's two calls).
+        """
         if not len(self.polygons):
             return math.inf
-        d = shapely.distance(self.polygons, shapely.Point(float(p[0]), float(p[1])))
-        return float(np.min(d)) - self.radius
+        point = shapely.Point(float(p[0]), float(p[1]))
+        polygons = self.polygons
+        if at_most is not None:
+            # A little beyond: a polygon at the limit, measured by its tiles, is found.
+            reach = (self.radius + max(float(at_most), 0.0)) * (1.0 + 1e-9) + TOLERANCE
+            geoms = np.empty(1, dtype=object)
+            geoms[0] = point
+            tree = getattr(self.tree, '_tree', None)   # the C tree, as segment_clear
+            near = tree.dwithin(geoms, np.array((reach,)))[1] if hasattr(tree, 'dwithin') \
+                else self.tree.query(geoms, predicate='dwithin', distance=reach)[1]
+            if not near.size:
+                return math.inf
+            polygons = polygons[np.unique(self.owner[near])]
+        return float(shapely.distance(polygons, point).min()) - self.radius
 
     def segments_clear(self, a, b, extra: float = 0.0) -> np.ndarray:
         """

@@ -156,6 +156,26 @@ def test_point_robot_shrinks_only_the_obstacles_a_query_meets():
     assert sorted(k for k, g in enumerate(checker._shrunk_of) if g is not None) == [2, 3]
 
 
+@settings(max_examples=80, deadline=None)
+@given(st.floats(0.0, 10.0), st.floats(0.0, 10.0), st.sampled_from([0.0, 0.3]),
+       st.sampled_from([0.0, 0.05, 0.4, 2.0]))
+def test_clearance_up_to_a_limit_is_exact_below_it_and_above_it_beyond(x, y, radius, at_most):
+    from cfs_planner.core.scene import Obstacle
+    obstacles = (Obstacle(7, _ring_wall()), make_obstacle(8, [(3, 3), (5, 3), (4, 6)]),
+                 make_obstacle(9, [(6, 6), (7, 6), (7, 7)]))
+    checker = CollisionChecker(Scene(Bounds(0, 0, 10, 10), (0.5, 0.5), (5, 5), obstacles,
+                                     robot_radius=radius))
+    assert len(checker.parts) > len(obstacles)     # the wall is found through its tiles
+    # The oracle: shapely's distance to every original polygon.
+    exact = min(shapely.distance(ob.polygon, shapely.Point(x, y)) for ob in obstacles) - radius
+    assert checker.clearance((x, y)) == exact
+    limited = checker.clearance((x, y), at_most)
+    if exact <= at_most:
+        assert limited == exact
+    else:
+        assert limited > at_most
+
+
 def _ring_wall():
     """Return a wall 0.5 m thick around [1, 9]^2, many vertices: a polygon with a hole."""
     ring = shapely.box(1, 1, 9, 9).difference(shapely.box(1.5, 1.5, 8.5, 8.5))

@@ -165,7 +165,8 @@ class End:
 def _place(rm, point, checker, margin):
     """Return ``(inside, extra)`` of a point: in the search free space, and its legs' extra."""
     inside = rm.covers_point(point)
-    extra = margin if inside else min(max(checker.clearance(point), 0.0) / 2.0, margin)
+    extra = margin if inside else min(
+        max(checker.clearance(point, 2.0 * margin), 0.0) / 2.0, margin)
     return inside, extra
 
 
