@@ -51,14 +51,21 @@ def resample_keep_corners(polyline, n: int, exact: bool = False) -> np.ndarray:
         keep = np.ones(len(pts), dtype=bool)
         keep[1 + np.argsort(turn, kind='stable')[:len(pts) - 2 - n]] = False
         pts = pts[keep]
-    legs = np.hypot(*np.diff(pts, axis=0).T)
+    step = pts[1:] - pts[:-1]
+    legs = np.hypot(step[:, 0], step[:, 1])
     corners = len(pts) - 2
     extra = max(n - corners, 0)
     if len(legs) <= PYTHON_MAX_POINTS:
         leg, t = _spread_small(legs, extra)
     else:
         leg, t = _spread(legs, extra)
-    return np.vstack([pts[leg] + t * (pts[leg + 1] - pts[leg]), pts[-1:]])
+    # Each point start + t * step of its leg (t * step first, then the start: the same
+    # sums), written into the result (fewer numpy calls: the search's paths are short).
+    out = np.empty((len(leg) + 1, 2))
+    np.multiply(t, step[leg], out=out[:-1])
+    out[:-1] += pts[leg]
+    out[-1] = pts[-1]
+    return out
 
 
 def _spread(legs: np.ndarray, extra: int):

@@ -16,7 +16,7 @@ import math
 import threading
 
 from cfs_planner.core.search.endpoints import batch_legs, confirm
-from cfs_planner.core.search.tangency import tangent_at
+from cfs_planner.core.search.tangency import TANGENT_TOLERANCE
 import numpy as np
 import scipy.sparse as sp
 # Loads much of scipy (about 0.1 s, once per process): at import, not in a plan.
@@ -64,21 +64,34 @@ class NodeTable:
 
         ``sources`` / ``targets`` are the :class:`~cfs_planner.core.search.endpoints.End`
         options of the start and the goal, as A* gets them, ``direct`` their
-        :class:`~cfs_planner.core.search.endpoints.DirectLines`.
+        :class:`~cfs_planner.core.search.endpoints.DirectLines`. The straight line from
+        the start to the goal, when the caller left it unknown, is tested with the first
+        legs and returned when clear. The legs are tested in the order of the ways
+        through them (:func:`_cheapest_clear`): the way A* would find, for a few legs.
         """
         rm = self.rm
         nodes = rm.nodes
+        ends_ = list(sources) + list(targets)
+        cands = _tangents(rm, ends_)
+        lengths = [e.tangent_length for e in ends_]
+        n_src = len(sources)
+        ways = []
+        for s, (si, sd) in enumerate(zip(cands[:n_src], lengths[:n_src])):
+            for t, (ti, td) in enumerate(zip(cands[n_src:], lengths[n_src:])):
+                if si.size and ti.size:
+                    ways.append((s, t, si, ti, sd[:, None] + self.distance[si[:, None], ti]
+                                 + td[None, :]))
         best_cost, best = math.inf, None
-        src_legs, tgt_legs = _all_legs(rm, sources, targets, direct)
-        for s, (si, sd) in enumerate(src_legs):
-            for t, (ti, td) in enumerate(tgt_legs):
-                if not (si.size and ti.size):
-                    continue
-                total = sd[:, None] + self.distance[si][:, ti] + td[None, :]
-                k = int(np.argmin(total))
-                cost = float(total.flat[k]) + sources[s].cost + targets[t].cost
-                if cost < best_cost:
-                    best_cost, best = cost, (s, t, int(si[k // ti.size]), int(ti[k % ti.size]))
+        for w, (s, t, si, ti, total) in enumerate(ways):
+            found = _cheapest_clear(rm, sources[s], targets[t], si, ti, total, best_cost,
+                                    direct)
+            if w == 0 and direct.clear(0, 0):   # tested with those legs, unless known
+                return _straight(sources[0], targets[0])
+            if found is not None:
+                best_cost, best = found[1], (s, t, int(si[found[0] // ti.size]),
+                                             int(ti[found[0] % ti.size]))
+        if not ways and direct.clear(0, 0):
+            return _straight(sources[0], targets[0])
         # The straight lines between the ends, shortest first, where they beat the nodes.
         found = _direct(sources, targets, best_cost, direct)
         if found is not None:
@@ -89,6 +102,66 @@ class NodeTable:
         mid = [nodes[k] for k in self.way(a, b)]
         chain = sources[s].chain + mid + targets[t].chain[::-1]
         return np.asarray(chain, dtype=float), best_cost
+
+
+# The ways whose legs a table search tests first (then twice as many each time).
+FIRST_WAYS = 8
+
+
+def _cheapest_clear(rm, src, tgt, si, ti, total, bound, direct):
+    """
+    Return ``(k, cost)`` of the cheapest way of ``total`` with both legs clear, or None.
+
+    ``total[i, j]``: the way from ``src`` by a leg to node ``si[i]``, through the table to
+    ``ti[j]`` and by a leg to ``tgt`` (overwritten here); ``k`` is its index in
+    ``total.flat``, ``cost`` adds the ends' costs and must lie below ``bound``. The least
+    over the ways whose legs are not known blocked (the first of equal ones, as
+    ``argmin`` over the clear ones gives) is the answer once its legs are known clear;
+    until then the unknown legs of the ``FIRST_WAYS`` cheapest ways (then twice as many)
+    are tested in one call (:func:`~cfs_planner.core.search.endpoints.batch_legs`, with
+    the straight lines between the ends not known yet), and the ways through blocked legs
+    are dropped. Most searches test a few legs instead of all.
+    """
+    size = FIRST_WAYS
+    n = ti.size
+    while True:
+        a, b = src.legs.status[si], tgt.legs.status[ti]
+        if a.any():
+            total[a == 2] = math.inf
+        if b.any():
+            total[:, b == 2] = math.inf
+        k = int(total.argmin())
+        i, j = divmod(k, n)
+        cost = total.item(k) + src.cost + tgt.cost
+        if not cost < bound:
+            return None
+        if a[i] == 1 and b[j] == 1:
+            return k, cost
+        near = total.argpartition(size, axis=None)[:size].tolist() if size < total.size \
+            else range(total.size)
+        a_known, b_known = a.tolist(), b.tolist()
+        rows = sorted({r for r in (w // n for w in near) if not a_known[r]} | (
+            set() if a_known[i] else {i}))   # this way's legs in any case
+        cols = sorted({c for c in (w % n for w in near) if not b_known[c]} | (
+            set() if b_known[j] else {j}))
+        _test_legs(rm, src, tgt, si[rows], ti[cols], direct)
+        size *= 2
+
+
+def _test_legs(rm, src, tgt, need_a, need_b, direct) -> None:
+    """Test the legs of ``src`` to nodes ``need_a`` and of ``tgt`` to ``need_b`` (one call)."""
+    need = [need_a, need_b]
+    batch_legs(rm, [src, tgt], need, direct)
+    for end, nodes in zip((src, tgt), need):
+        # A leg of zero length (a node at the point) is left to Legs (see batch_legs).
+        left = nodes[end.legs.status[nodes] == 0]
+        if left.size:
+            end.legs.free_among(left)
+
+
+def _straight(src, tgt):
+    """Return ``(path, cost)`` of the straight line between two ends (the start and goal)."""
+    return np.vstack([src.point, tgt.point]), float(np.hypot(*(tgt.point - src.point)))
 
 
 def visible_edges(rm):
@@ -293,7 +366,8 @@ def _direct(sources, targets, best_cost, direct):
     Return the shortest clear straight line between two ends cheaper than ``best_cost``.
 
     The line between the first of each (the start and the goal themselves) is not tested:
-    the caller (:func:`~cfs_planner.core.search.astar.astar`) found it blocked. ``direct``
+    the caller found it blocked (:func:`~cfs_planner.core.search.astar.astar`, or
+    :meth:`NodeTable.search` with the legs). ``direct``
     is the search's :class:`~cfs_planner.core.search.endpoints.DirectLines`.
     """
     lines = sorted((src.cost + tgt.cost + float(np.hypot(*(src.point - tgt.point))), s, t)
@@ -340,10 +414,24 @@ def _tangents(rm, ends_) -> list:
     """Return per end the nodes whose line from it is tangent there (kept on the end)."""
     todo = [e for e in ends_ if e.tangent is None]
     if todo:
-        # One broadcast test for all the ends: element by element the same operations.
-        d = np.array([e.point for e in todo], dtype=float)[:, None, :] - rm.nodes[None, :, :]
-        for e, row in zip(todo, tangent_at(rm.rel_a, rm.rel_b, d, rm.size_a, rm.size_b)):
-            e.tangent = np.flatnonzero(row)
+        # One broadcast test for all the ends, in columns (no (ends, nodes, 2) array):
+        # element by element tangent_at's operations.
+        p = np.array([e.point for e in todo], dtype=float)
+        nodes, ra, rb = rm.nodes, rm.rel_a, rm.rel_b
+        dx, dy = p[:, :1] - nodes[:, 0], p[:, 1:] - nodes[:, 1]
+        ca = dx * ra[:, 1]
+        ca -= dy * ra[:, 0]
+        cb = dx * rb[:, 1]
+        cb -= dy * rb[:, 0]
+        # The legs' lengths too, kept on the end (hypot ignores the signs).
+        length = np.hypot(dx, dy)
+        tol = length * TANGENT_TOLERANCE
+        ok = ca * cb >= 0
+        ok |= np.abs(ca, out=ca) <= tol * rm.size_a
+        ok |= np.abs(cb, out=cb) <= tol * rm.size_b
+        for e, row, size in zip(todo, ok, length):
+            e.tangent = row.nonzero()[0]
+            e.tangent_length = size[e.tangent]
     return [e.tangent for e in ends_]
 
 
@@ -358,9 +446,13 @@ def exact_first(rm, sources, targets, direct) -> bool:
     of those is blocked (see :func:`~cfs_planner.core.search.endpoints.confirm`).
     """
     every = list(sources) + list(targets)
-    ends_ = [e for e in every
-             if e.legs.memo_key is None or e.legs.memo_key not in rm.reach_memo]
+    # Only the legs of ends outside the search free space are exact (batch_legs skips the
+    # others): with none of those and no exit leg waiting, there is nothing to test.
+    ends_ = [e for e in every if not e.legs.inside
+             and (e.legs.memo_key is None or e.legs.memo_key not in rm.reach_memo)]
     exits = [e for e in every if e.unchecked is not None]
+    if not ends_ and not exits:
+        return True
     clear = batch_legs(rm, ends_, _tangents(rm, ends_), direct, exact_only=True, exits=exits)
     return confirm(rm, exits, clear)
 

@@ -159,6 +159,7 @@ class End:
         self.chain = chain
         self.cost = cost
         self.tangent = None   # the nodes whose line from ``point`` is tangent, when asked
+        self.tangent_length = None   # the lengths of the legs to them
         self.unchecked = None   # (memo key, place, extra) while the leg to it waits (ends)
 
 
@@ -298,13 +299,15 @@ def batch_legs(rm, ends_, candidates, direct: DirectLines, exact_only: bool = Fa
         if not todo.size:
             continue
         at = nodes[todo]
+        if legs.inside:
+            inside.append((legs, todo, at))   # legs of zero length: see below
+            continue
         moved = (at[:, 0] != legs.point[0]) | (at[:, 1] != legs.point[1])
         if not moved.all():
             todo, at = todo[moved], at[moved]
             if not todo.size:
                 continue
-        (inside if legs.inside else exact.setdefault(legs.extra, [])).append(
-            (legs, todo, at))
+        exact.setdefault(legs.extra, []).append((legs, todo, at))
     waiting = {}
     for k, end in enumerate(exits):
         waiting.setdefault(end.unchecked[2], []).append(k)
@@ -327,24 +330,40 @@ def batch_legs(rm, ends_, candidates, direct: DirectLines, exact_only: bool = Fa
             unknown = None
     if inside or unknown is not None:
         # The first end of each line is covered (an end inside, or a node): meeting the
-        # boundary of the grown free space is all to test, as segments_visible does.
-        spans = [(legs.point, at) for legs, _, at in inside]
+        # boundary of the grown free space is all to test, as segments_visible does. The
+        # lines' coordinates are filled into one array (numpy's per-call cost on a few
+        # dozen lines is most of the work around the test).
+        size = sum(todo.size for _, todo, _ in inside) + len(lines) + (
+            0 if unknown is None else unknown.size)
+        ends = np.empty((size, 2, 2))
+        k = 0
+        for legs, todo, at in inside:
+            ends[k:k + todo.size, 0] = legs.point
+            ends[k:k + todo.size, 1] = at
+            k += todo.size
         if unknown is not None:
-            spans.append((nodes[pairs[0][unknown]], nodes[pairs[1][unknown]]))
-        spans += [(direct.sources[s].point, direct.targets[t].point) for s, t in lines]
-        a, b = _stacked(spans)
-        ok = ~rm.meets_boundary(shapely.linestrings(
-            np.concatenate((a, b), axis=1).reshape(-1, 2, 2)))
+            ends[k:k + unknown.size, 0] = nodes[pairs[0][unknown]]
+            ends[k:k + unknown.size, 1] = nodes[pairs[1][unknown]]
+            k += unknown.size
+        for s, t in lines:
+            ends[k, 0], ends[k, 1] = direct.sources[s].point, direct.targets[t].point
+            k += 1
+        # 1 where clear, 2 where blocked (the status codes of Legs and the roadmap); a
+        # leg of zero length (a node at the point) stays unknown (0), for Legs.
+        mark = 1 + rm.meets_boundary(shapely.linestrings(ends))
+        legs_end = size - len(lines) - (0 if unknown is None else unknown.size)
+        same = (ends[:legs_end, 0] == ends[:legs_end, 1]).all(axis=1)
+        if same.any():
+            mark[:legs_end][same] = 0
         k = 0
         for legs, todo, _ in inside:
-            legs.status[todo] = np.where(ok[k:k + todo.size], 1, 2)
+            legs.status[todo] = mark[k:k + todo.size]
             k += todo.size
         if unknown is not None:
             with rm.lock:
-                rm.record_edges(pairs[0][unknown], pairs[1][unknown],
-                                np.where(ok[k:k + unknown.size], 1, 2))
+                rm.record_edges(pairs[0][unknown], pairs[1][unknown], mark[k:k + unknown.size])
             k += unknown.size
-        direct.known.update(zip(lines, ok[k:].tolist()))
+        direct.known.update(zip(lines, (v == 1 for v in mark[k:].tolist())))
     clear = [False] * len(exits)
     for extra, group in exact.items():
         these = exact_lines.get(extra, [])
