@@ -7,6 +7,7 @@ from cfs_planner.core.config import PlannerConfig
 from cfs_planner.core.scene import Bounds, make_obstacle, Scene
 from cfs_planner.core.scene_file import load_scene
 from cfs_planner.core.search import all_pairs, astar, roadmap
+from cfs_planner.core.search.endpoints import batch_legs
 from cfs_planner.core.search.margins import search_margin
 import numpy as np
 from path_oracle import assert_path_free
@@ -334,3 +335,59 @@ def test_the_ellipse_rounds_join_ends_within_the_margin_as_the_whole_search(
             assert_path_free(s, rounds)
             tried += 1
     assert tried
+
+
+@pytest.mark.parametrize('name', ['seed', 'dense_field', 'maze', 'u_trap'])
+def test_the_table_tests_legs_as_needed_and_finds_the_way_all_legs_give(name, monkeypatch):
+    # A table search tests the legs of the cheapest ways first. With every tangent leg
+    # tested beforehand (the table's argmin over all clear legs) it must find the same
+    # path, bit for bit; left to itself it leaves some legs untested. Starts and goals
+    # anywhere free (some within the margin: exact legs, exit points), and some at a node
+    # (a leg of zero length).
+    scene = load_scene(os.path.join(SCENES, name + '.yaml'))
+    rng = np.random.default_rng(3)
+    monkeypatch.setattr(all_pairs, 'NODES_PER_SEARCH', 10 ** 6)    # the table from search 2
+    clear_caches()
+    search(scene)
+    search(scene)
+    rm = search_roadmap(scene)
+    assert rm.table is not None
+    checker = CollisionChecker(scene)
+    nodes = [tuple(p) for p in rm.nodes[rng.choice(len(rm.nodes), 4, replace=False)]]
+    ends = pairs_of(scene, rng, 12) + [(nodes[0], nodes[1]), (nodes[2], scene.goal),
+                                       (scene.start, nodes[3])]
+    untested = tested = 0
+    real = rm.table.search
+    for start, goal in ends:
+        s = scene.replace(start=start, goal=goal)
+        if not (checker.point_is_free(start) and checker.point_is_free(goal)):
+            continue
+        seen = []
+
+        def everything_first(sources, targets, direct):
+            every = list(sources) + list(targets)
+            batch_legs(rm, every, all_pairs._tangents(rm, every), direct)
+            for end in every:
+                end.legs.free_among(end.tangent)
+            return real(sources, targets, direct)
+
+        def watched(sources, targets, direct):
+            found = real(sources, targets, direct)
+            seen.extend((e.legs.status[e.tangent] == 0).sum() for e in sources + targets)
+            seen.extend(e.tangent.size for e in sources + targets)
+            return found
+
+        monkeypatch.setattr(rm.table, 'search', everything_first)
+        eager = search(s)
+        monkeypatch.setattr(rm.table, 'search', watched)
+        for key in list(rm.leg_memo):      # the goal's legs as a new goal's (none known)
+            del rm.leg_memo[key]
+        lazy = search(s)
+        assert (eager is None) == (lazy is None)
+        if eager is not None:
+            np.testing.assert_array_equal(lazy, eager)
+            assert_path_free(s, lazy)
+        half = len(seen) // 2
+        untested += sum(seen[:half])
+        tested += sum(seen[half:]) - sum(seen[:half])
+    assert 0 < untested < untested + tested

@@ -21,6 +21,7 @@ import numpy as np
 import scipy.sparse as sp
 # Loads much of scipy (about 0.1 s, once per process): at import, not in a plan.
 from scipy.sparse.csgraph import dijkstra, shortest_path
+import shapely
 
 # Roadmaps with more nodes keep the A* (the table's set-up grows with the pairs).
 MAX_NODES = 600
@@ -99,9 +100,12 @@ class NodeTable:
         if best is None:
             return None
         s, t, a, b = best
-        mid = [nodes[k] for k in self.way(a, b)]
-        chain = sources[s].chain + mid + targets[t].chain[::-1]
-        return np.asarray(chain, dtype=float), best_cost
+        way, head, tail = self.way(a, b), sources[s].chain, targets[t].chain[::-1]
+        chain = np.empty((len(head) + len(way) + len(tail), 2))
+        chain[:len(head)] = head
+        chain[len(head):len(head) + len(way)] = nodes[way]
+        chain[len(head) + len(way):] = tail
+        return chain, best_cost
 
 
 # The ways whose legs a table search tests first (then twice as many each time).
@@ -144,19 +148,41 @@ def _cheapest_clear(rm, src, tgt, si, ti, total, bound, direct):
             set() if a_known[i] else {i}))   # this way's legs in any case
         cols = sorted({c for c in (w % n for w in near) if not b_known[c]} | (
             set() if b_known[j] else {j}))
-        _test_legs(rm, src, tgt, si[rows], ti[cols], direct)
+        _test_legs(rm, src, tgt, si, ti, rows, cols, direct)
+        if src.legs.status[si[i]] == 1 and tgt.legs.status[ti[j]] == 1:
+            return k, cost   # still the least: the ways dropped since were not below it
         size *= 2
 
 
-def _test_legs(rm, src, tgt, need_a, need_b, direct) -> None:
-    """Test the legs of ``src`` to nodes ``need_a`` and of ``tgt`` to ``need_b`` (one call)."""
-    need = [need_a, need_b]
+def _test_legs(rm, src, tgt, si, ti, rows, cols, direct) -> None:
+    """Test the legs of ``src`` to nodes ``si[rows]`` and of ``tgt`` to ``ti[cols]`` (one call)."""
+    need = [si[rows], ti[cols]]
+    nodes = rm.nodes
+    a_len, b_len = src.tangent_length.tolist(), tgt.tangent_length.tolist()
+    if src.legs.inside and tgt.legs.inside and len(direct.sources) == len(direct.targets) == 1 \
+            and all(a_len[r] for r in rows) and all(b_len[c] for c in cols):
+        # The common case (both ends in the search free space, no leg of zero length):
+        # what batch_legs does for it, in fewer numpy calls (a few dozen us a search).
+        p, q = src.point, tgt.point
+        line = (0, 0) not in direct.known and (p[0] != q[0] or p[1] != q[1])
+        na, nb = len(rows), len(cols)
+        ends = np.empty((na + nb + line, 2, 2))
+        ends[:na, 0], ends[:na, 1] = p, nodes[need[0]]
+        ends[na:na + nb, 0], ends[na:na + nb, 1] = q, nodes[need[1]]
+        if line:
+            ends[-1] = p, q
+        # The first end of each line is covered: meeting the boundary is all to test.
+        mark = 1 + rm.meets_boundary(shapely.linestrings(ends))
+        src.legs.status[need[0]] = mark[:na]
+        tgt.legs.status[need[1]] = mark[na:na + nb]
+        if line:
+            direct.known[(0, 0)] = bool(mark[-1] == 1)
+        return
     batch_legs(rm, [src, tgt], need, direct)
     for end, nodes in zip((src, tgt), need):
         # A leg of zero length (a node at the point) is left to Legs (see batch_legs).
-        left = nodes[end.legs.status[nodes] == 0]
-        if left.size:
-            end.legs.free_among(left)
+        if not end.legs.status[nodes].all():
+            end.legs.free_among(nodes)
 
 
 def _straight(src, tgt):
@@ -371,11 +397,11 @@ def _direct(sources, targets, best_cost, direct):
     is the search's :class:`~cfs_planner.core.search.endpoints.DirectLines`.
     """
     lines = sorted((src.cost + tgt.cost + float(np.hypot(*(src.point - tgt.point))), s, t)
-                   for s, src in enumerate(sources) for t, tgt in enumerate(targets))
+                   for s, src in enumerate(sources) for t, tgt in enumerate(targets) if s or t)
     for cost, s, t in lines:
         if cost >= best_cost:
             break
-        if (s or t) and direct.clear(s, t):
+        if direct.clear(s, t):
             chain = sources[s].chain + targets[t].chain[::-1]
             return np.asarray(chain, dtype=float), cost
     return None
