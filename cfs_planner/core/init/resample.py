@@ -98,7 +98,9 @@ def _spread_small(legs: np.ndarray, extra: int):
     alloc = [math.floor(s) for s in share]
     rest = extra - sum(alloc)
     if rest > 0:
-        order = sorted(range(len(share)), key=lambda k: -(share[k] - alloc[k]))
+        # By -(share - alloc), written alloc - share (the same float, exactly).
+        behind = [a - s for s, a in zip(share, alloc)]
+        order = sorted(range(len(share)), key=behind.__getitem__)
         for k in order[:rest]:
             alloc[k] += 1
     leg, t = [], []

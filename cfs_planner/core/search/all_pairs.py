@@ -102,9 +102,11 @@ class NodeTable:
         s, t, a, b = best
         way, head, tail = self.way(a, b), sources[s].chain, targets[t].chain[::-1]
         chain = np.empty((len(head) + len(way) + len(tail), 2))
-        chain[:len(head)] = head
         chain[len(head):len(head) + len(way)] = nodes[way]
-        chain[len(head) + len(way):] = tail
+        for k, p in enumerate(head):     # a point or two each: a row at a time
+            chain[k] = p
+        for k, p in enumerate(tail, len(head) + len(way)):
+            chain[k] = p
         return chain, best_cost
 
 

@@ -87,7 +87,7 @@ def shortest_polyline(scene, config=None, checker: Optional[CollisionChecker] = 
         checker = CollisionChecker(scene)
     if not (checker.point_is_free(start) and checker.point_is_free(goal)):
         return None
-    if np.array_equal(start, goal):
+    if start.tolist() == goal.tolist():     # (finite: checked just above)
         return np.vstack([start, goal])
     rm = roadmap_for(scene, r + margin, max_excess)
     return astar(rm, start, goal, checker, margin)
