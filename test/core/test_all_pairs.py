@@ -9,6 +9,7 @@ from cfs_planner.core.scene_file import load_scene
 from cfs_planner.core.search import all_pairs, astar, roadmap
 from cfs_planner.core.search.endpoints import batch_legs
 from cfs_planner.core.search.margins import search_margin
+from cfs_planner.core.search.table_legs import tangents
 import numpy as np
 from path_oracle import assert_path_free
 import pytest
@@ -366,7 +367,7 @@ def test_the_table_tests_legs_as_needed_and_finds_the_way_all_legs_give(name, mo
 
         def everything_first(sources, targets, direct):
             every = list(sources) + list(targets)
-            batch_legs(rm, every, all_pairs._tangents(rm, every), direct)
+            batch_legs(rm, every, tangents(rm, every), direct)
             for end in every:
                 end.legs.free_among(end.tangent)
             return real(sources, targets, direct)

@@ -16,12 +16,11 @@ import math
 import threading
 
 from cfs_planner.core.search.endpoints import batch_legs, confirm
-from cfs_planner.core.search.tangency import TANGENT_TOLERANCE
+from cfs_planner.core.search.table_legs import cheapest_clear, tangents
 import numpy as np
 import scipy.sparse as sp
 # Loads much of scipy (about 0.1 s, once per process): at import, not in a plan.
 from scipy.sparse.csgraph import dijkstra, shortest_path
-import shapely
 
 # Roadmaps with more nodes keep the A* (the table's set-up grows with the pairs).
 MAX_NODES = 600
@@ -68,12 +67,13 @@ class NodeTable:
         :class:`~cfs_planner.core.search.endpoints.DirectLines`. The straight line from
         the start to the goal, when the caller left it unknown, is tested with the first
         legs and returned when clear. The legs are tested in the order of the ways
-        through them (:func:`_cheapest_clear`): the way A* would find, for a few legs.
+        through them (:func:`~cfs_planner.core.search.table_legs.cheapest_clear`): the
+        way A* would find, for a few legs.
         """
         rm = self.rm
         nodes = rm.nodes
         ends_ = list(sources) + list(targets)
-        cands = _tangents(rm, ends_)
+        cands = tangents(rm, ends_)
         lengths = [e.tangent_length for e in ends_]
         n_src = len(sources)
         ways = []
@@ -84,8 +84,8 @@ class NodeTable:
                                  + td[None, :]))
         best_cost, best = math.inf, None
         for w, (s, t, si, ti, total) in enumerate(ways):
-            found = _cheapest_clear(rm, sources[s], targets[t], si, ti, total, best_cost,
-                                    direct)
+            found = cheapest_clear(rm, sources[s], targets[t], si, ti, total, best_cost,
+                                   direct)
             if w == 0 and direct.clear(0, 0):   # tested with those legs, unless known
                 return _straight(sources[0], targets[0])
             if found is not None:
@@ -108,83 +108,6 @@ class NodeTable:
         for k, p in enumerate(tail, len(head) + len(way)):
             chain[k] = p
         return chain, best_cost
-
-
-# The ways whose legs a table search tests first (then twice as many each time).
-FIRST_WAYS = 8
-
-
-def _cheapest_clear(rm, src, tgt, si, ti, total, bound, direct):
-    """
-    Return ``(k, cost)`` of the cheapest way of ``total`` with both legs clear, or None.
-
-    ``total[i, j]``: the way from ``src`` by a leg to node ``si[i]``, through the table to
-    ``ti[j]`` and by a leg to ``tgt`` (overwritten here); ``k`` is its index in
-    ``total.flat``, ``cost`` adds the ends' costs and must lie below ``bound``. The least
-    over the ways whose legs are not known blocked (the first of equal ones, as
-    ``argmin`` over the clear ones gives) is the answer once its legs are known clear;
-    until then the unknown legs of the ``FIRST_WAYS`` cheapest ways (then twice as many)
-    are tested in one call (:func:`~cfs_planner.core.search.endpoints.batch_legs`, with
-    the straight lines between the ends not known yet), and the ways through blocked legs
-    are dropped. Most searches test a few legs instead of all.
-    """
-    size = FIRST_WAYS
-    n = ti.size
-    while True:
-        a, b = src.legs.status[si], tgt.legs.status[ti]
-        if a.any():
-            total[a == 2] = math.inf
-        if b.any():
-            total[:, b == 2] = math.inf
-        k = int(total.argmin())
-        i, j = divmod(k, n)
-        cost = total.item(k) + src.cost + tgt.cost
-        if not cost < bound:
-            return None
-        if a[i] == 1 and b[j] == 1:
-            return k, cost
-        near = total.argpartition(size, axis=None)[:size].tolist() if size < total.size \
-            else range(total.size)
-        a_known, b_known = a.tolist(), b.tolist()
-        rows = sorted({r for r in (w // n for w in near) if not a_known[r]} | (
-            set() if a_known[i] else {i}))   # this way's legs in any case
-        cols = sorted({c for c in (w % n for w in near) if not b_known[c]} | (
-            set() if b_known[j] else {j}))
-        _test_legs(rm, src, tgt, si, ti, rows, cols, direct)
-        if src.legs.status[si[i]] == 1 and tgt.legs.status[ti[j]] == 1:
-            return k, cost   # still the least: the ways dropped since were not below it
-        size *= 2
-
-
-def _test_legs(rm, src, tgt, si, ti, rows, cols, direct) -> None:
-    """Test the legs of ``src`` to nodes ``si[rows]`` and of ``tgt`` to ``ti[cols]`` (one call)."""
-    need = [si[rows], ti[cols]]
-    nodes = rm.nodes
-    a_len, b_len = src.tangent_length.tolist(), tgt.tangent_length.tolist()
-    if src.legs.inside and tgt.legs.inside and len(direct.sources) == len(direct.targets) == 1 \
-            and all(a_len[r] for r in rows) and all(b_len[c] for c in cols):
-        # The common case (both ends in the search free space, no leg of zero length):
-        # what batch_legs does for it, in fewer numpy calls (a few dozen us a search).
-        p, q = src.point, tgt.point
-        line = (0, 0) not in direct.known and (p[0] != q[0] or p[1] != q[1])
-        na, nb = len(rows), len(cols)
-        ends = np.empty((na + nb + line, 2, 2))
-        ends[:na, 0], ends[:na, 1] = p, nodes[need[0]]
-        ends[na:na + nb, 0], ends[na:na + nb, 1] = q, nodes[need[1]]
-        if line:
-            ends[-1] = p, q
-        # The first end of each line is covered: meeting the boundary is all to test.
-        mark = 1 + rm.meets_boundary(shapely.linestrings(ends))
-        src.legs.status[need[0]] = mark[:na]
-        tgt.legs.status[need[1]] = mark[na:na + nb]
-        if line:
-            direct.known[(0, 0)] = bool(mark[-1] == 1)
-        return
-    batch_legs(rm, [src, tgt], need, direct)
-    for end, nodes in zip((src, tgt), need):
-        # A leg of zero length (a node at the point) is left to Legs (see batch_legs).
-        if not end.legs.status[nodes].all():
-            end.legs.free_among(nodes)
 
 
 def _straight(src, tgt):
@@ -423,7 +346,7 @@ def _all_legs(rm, sources, targets, direct, pairs=None):
              for e in ends_]
     todo = [k for k, f in enumerate(found) if f is None]
     nodes = rm.nodes
-    cands = _tangents(rm, [ends_[k] for k in todo])
+    cands = tangents(rm, [ends_[k] for k in todo])
     batch_legs(rm, [ends_[k] for k in todo], cands, direct, pairs=pairs)
     for k, cand in zip(todo, cands):
         end = ends_[k]
@@ -436,31 +359,6 @@ def _all_legs(rm, sources, targets, direct, pairs=None):
                 while len(rm.reach_memo) > 8:
                     rm.reach_memo.pop(next(iter(rm.reach_memo)))
     return found[:len(sources)], found[len(sources):]
-
-
-def _tangents(rm, ends_) -> list:
-    """Return per end the nodes whose line from it is tangent there (kept on the end)."""
-    todo = [e for e in ends_ if e.tangent is None]
-    if todo:
-        # One broadcast test for all the ends, in columns (no (ends, nodes, 2) array):
-        # element by element tangent_at's operations.
-        p = np.array([e.point for e in todo], dtype=float)
-        nodes, ra, rb = rm.nodes, rm.rel_a, rm.rel_b
-        dx, dy = p[:, :1] - nodes[:, 0], p[:, 1:] - nodes[:, 1]
-        ca = dx * ra[:, 1]
-        ca -= dy * ra[:, 0]
-        cb = dx * rb[:, 1]
-        cb -= dy * rb[:, 0]
-        # The legs' lengths too, kept on the end (hypot ignores the signs).
-        length = np.hypot(dx, dy)
-        tol = length * TANGENT_TOLERANCE
-        ok = ca * cb >= 0
-        ok |= np.abs(ca, out=ca) <= tol * rm.size_a
-        ok |= np.abs(cb, out=cb) <= tol * rm.size_b
-        for e, row, size in zip(todo, ok, length):
-            e.tangent = row.nonzero()[0]
-            e.tangent_length = size[e.tangent]
-    return [e.tangent for e in ends_]
 
 
 def exact_first(rm, sources, targets, direct) -> bool:
@@ -481,7 +379,7 @@ def exact_first(rm, sources, targets, direct) -> bool:
     exits = [e for e in every if e.unchecked is not None]
     if not ends_ and not exits:
         return True
-    clear = batch_legs(rm, ends_, _tangents(rm, ends_), direct, exact_only=True, exits=exits)
+    clear = batch_legs(rm, ends_, tangents(rm, ends_), direct, exact_only=True, exits=exits)
     return confirm(rm, exits, clear)
 
 
