@@ -25,7 +25,7 @@ reference) does without. Set-up problems are pooled for later plans
 """
 from typing import Optional
 
-from cfs_planner.core.objective import banded_form, hessian_arrays, hessian_values, \
+from cfs_planner.core.objective import banded_form, hessian_pattern, hessian_values, \
     quadratic_bands
 from cfs_planner.core.osqp_backend import Csc, OSQP_INFTY, setup, update
 from cfs_planner.core.qp_pool import QPPool
@@ -163,17 +163,19 @@ class PathQP:
         self.settings = dict(_DEFAULT_SETTINGS)
         if settings:
             self.settings.update(settings)
-        bands = quadratic_bands(self.n, self.a, self.b, self.c)
-        self._bands = bands
-        h_data, h_indices, h_indptr = hessian_arrays(bands)
+        h_indices, h_indptr = hessian_pattern(self.n)
         # The slacks have a diagonal quadratic term (it keeps ADMM well conditioned).
         cols = 3 * self.n
         end = int(h_indptr[-1])
         indptr = np.concatenate([h_indptr, end + np.arange(1, self.n + 1)])
         indices = np.concatenate([h_indices, np.arange(2 * self.n, cols)])
-        data = np.concatenate([h_data, np.full(self.n, self.penalty_quadratic)])
+        data = np.empty(end + self.n)
+        data[end:] = self.penalty_quadratic
         self.P = Csc(data, indices, indptr, (cols, cols))
         self._hessian_size = end
+        # The objective's bands and P's values of the points, computed when a solve (or
+        # the objective) first needs them: a plan sets its length weights before that.
+        self._bands = None
         self._weights = None
         self._solvers = {False: None, True: None}    # by softness, set up when first needed
         self._stale_p = set()                         # solvers that have not got P's values
@@ -182,14 +184,14 @@ class PathQP:
         self.rebuilds = 0
         self.slack = np.zeros(self.n)
         self._q = np.concatenate([np.zeros(2 * self.n), np.full(self.n, self.penalty)])
+        # OSQP is set up by the first solve, with that solve's values: set up here (with
+        # no half-plane yet) it would factorise once more when they arrive, and a plan whose
+        # first step takes the soft form never uses the hard one.
         self._build(np.full(self.n, 2 * max(1, int(slots))))
-        self._set_up(False, np.r_[np.zeros(2 * self.n), self.penalty],
-                     self._lower_rows()[:self._rows.hard_rows],
-                     self._upper_rows()[:self._rows.hard_rows])
 
     @property
     def _solver(self):
-        """Return the hard form's OSQP solver (tests reach it to make it fail)."""
+        """Return the hard form's OSQP solver (None before a solve needs it)."""
         return self._solvers[False]
 
     # -- assembly ---------------------------------------------------------------------------
@@ -215,17 +217,24 @@ class PathQP:
         if w is not None and self._weights is not None and np.array_equal(w, self._weights):
             return
         self._weights = w
-        self._bands = quadratic_bands(self.n, self.a, self.b, self.c, w)
-        self.P.data[:self._hessian_size] = hessian_values(self._bands)
+        self._bands = None        # and P's values: made again when next needed
         self._fixed_q = None
         # OSQP gets the new values with the next solve's A: one factorisation, not two.
         self._stale_p = {soft for soft, solver in self._solvers.items() if solver is not None}
+
+    def _quadratic(self) -> np.ndarray:
+        """Return the objective's bands for the current weights (P's values made with them)."""
+        if self._bands is None:
+            bands = quadratic_bands(self.n, self.a, self.b, self.c, self._weights)
+            self.P.data[:self._hessian_size] = hessian_values(bands)
+            self._bands = bands
+        return self._bands
 
     def _end_terms(self) -> np.ndarray:
         """Return the linear term (N, 2) that the fixed start and goal give (cached)."""
         if self._fixed_q is not None:
             return self._fixed_q
-        bands, n = self._bands, self.n
+        bands, n = self._quadratic(), self.n
         start, goal = self.start, self.goal
         if n >= 4:
             # Each end reaches its two neighbours only (the general case below, row by row:
@@ -260,9 +269,14 @@ class PathQP:
         self.slots = int(rows.capacity.max())
         self._m = rows.rows
         self._data = rows.data.copy()
-        # Each solve's bounds start from these (boxes written over, OSQP's own infinity).
-        self._row_lo_base = np.maximum(self._lower_rows(), -OSQP_INFTY)
-        self._row_hi_base = np.minimum(self._upper_rows(), OSQP_INFTY)
+        # Each solve's bounds start from these (OSQP's own infinity; every solve writes
+        # its boxes over the first 2N rows): the slack rows are 0 <= s <= 0 until a
+        # solve frees a slack.
+        lo = np.full(rows.rows, -OSQP_INFTY)
+        hi = np.full(rows.rows, OSQP_INFTY)
+        lo[rows.hard_rows - 1:] = 0.0
+        hi[rows.hard_rows - 1:] = 0.0
+        self._row_lo_base, self._row_hi_base = lo, hi
         self._solvers = {False: None, True: None}
         self._stale_p = set()
         self._last = None
@@ -270,21 +284,10 @@ class PathQP:
         self._fresh = True
         self.rebuilds += 1
 
-    def _lower_rows(self) -> np.ndarray:
-        lo = np.full(self._m, -np.inf)
-        lo[:2 * self.n] = np.tile(self.lower, self.n)
-        lo[self._rows.hard_rows - 1:] = 0.0
-        return lo
-
-    def _upper_rows(self) -> np.ndarray:
-        hi = np.full(self._m, np.inf)
-        hi[:2 * self.n] = np.tile(self.upper, self.n)
-        hi[self._rows.hard_rows - 1:] = 0.0
-        return hi
-
     def _set_up(self, soft: bool, q, row_lo, row_hi):
         """Set up the hard or soft form's solver with these values (their form's sizes)."""
         n, size = self.n, self._hessian_size
+        self._quadratic()         # P's values
         if soft:
             P = self.P
         else:
@@ -316,7 +319,7 @@ class PathQP:
         """Return the path objective at interior points ``x`` (N, 2) for ``ref`` (N, 2)."""
         x = np.asarray(x, dtype=float).reshape(self.n, 2)
         ref = np.asarray(ref, dtype=float).reshape(self.n, 2)
-        return _objective(self._bands, self.b, self.start, self.goal, x, ref)
+        return _objective(self._quadratic(), self.b, self.start, self.goal, x, ref)
 
     def solve(self, ref: np.ndarray, halfplanes, delta, soft_above: float = 0.0) -> QPSolution:
         """
@@ -367,6 +370,7 @@ class PathQP:
             soft[point[gap > soft_above]] = True
             row_hi[hard_rows - 1:] = np.where(soft, OSQP_INFTY, 0.0)
         q = self._q
+        # (The end terms make the bands, and P's values, when the weights have changed.)
         np.subtract(self._end_terms(), (2.0 * self.b) * ref, out=q[:2 * n].reshape(n, 2))
         is_soft = bool(soft.any())
         # Without a free slack the slacks are all zero: the hard form, without them but
@@ -439,7 +443,7 @@ class PathQP:
             self.slack = np.zeros(n)
             self._last = None
         return QPSolution(x, status, ok, None, iterations, is_soft, usable,
-                          (self._bands, self.b, self.start, self.goal, ref))
+                          (self._quadratic(), self.b, self.start, self.goal, ref))
 
 
 POOL = QPPool()

@@ -18,7 +18,7 @@ import threading
 
 from cfs_planner.core.search.endpoints import batch_legs, confirm
 from cfs_planner.core.search.inherited_graph import fresh_pairs, inherited_astar, TableGraph
-from cfs_planner.core.search.tangency import tangent_at
+from cfs_planner.core.search.table_legs import cheapest_clear, tangents
 import numpy as np
 import scipy.sparse as sp
 # Loads much of scipy (about 0.1 s, once per process): at import, not in a plan.
@@ -67,21 +67,35 @@ class NodeTable:
 
         ``sources`` / ``targets`` are the :class:`~cfs_planner.core.search.endpoints.End`
         options of the start and the goal, as A* gets them, ``direct`` their
-        :class:`~cfs_planner.core.search.endpoints.DirectLines`.
+        :class:`~cfs_planner.core.search.endpoints.DirectLines`. The straight line from
+        the start to the goal, when the caller left it unknown, is tested with the first
+        legs and returned when clear. The legs are tested in the order of the ways
+        through them (:func:`~cfs_planner.core.search.table_legs.cheapest_clear`): the
+        way A* would find, for a few legs.
         """
         rm = self.rm
         nodes = rm.nodes
+        ends_ = list(sources) + list(targets)
+        cands = tangents(rm, ends_)
+        lengths = [e.tangent_length for e in ends_]
+        n_src = len(sources)
+        ways = []
+        for s, (si, sd) in enumerate(zip(cands[:n_src], lengths[:n_src])):
+            for t, (ti, td) in enumerate(zip(cands[n_src:], lengths[n_src:])):
+                if si.size and ti.size:
+                    ways.append((s, t, si, ti, sd[:, None] + self.distance[si[:, None], ti]
+                                 + td[None, :]))
         best_cost, best = math.inf, None
-        src_legs, tgt_legs = _all_legs(rm, sources, targets, direct)
-        for s, (si, sd) in enumerate(src_legs):
-            for t, (ti, td) in enumerate(tgt_legs):
-                if not (si.size and ti.size):
-                    continue
-                total = sd[:, None] + self.distance[si][:, ti] + td[None, :]
-                k = int(np.argmin(total))
-                cost = float(total.flat[k]) + sources[s].cost + targets[t].cost
-                if cost < best_cost:
-                    best_cost, best = cost, (s, t, int(si[k // ti.size]), int(ti[k % ti.size]))
+        for w, (s, t, si, ti, total) in enumerate(ways):
+            found = cheapest_clear(rm, sources[s], targets[t], si, ti, total, best_cost,
+                                   direct)
+            if w == 0 and direct.clear(0, 0):   # tested with those legs, unless known
+                return _straight(sources[0], targets[0])
+            if found is not None:
+                best_cost, best = found[1], (s, t, int(si[found[0] // ti.size]),
+                                             int(ti[found[0] % ti.size]))
+        if not ways and direct.clear(0, 0):
+            return _straight(sources[0], targets[0])
         # The straight lines between the ends, shortest first, where they beat the nodes.
         found = _direct(sources, targets, best_cost, direct)
         if found is not None:
@@ -89,9 +103,19 @@ class NodeTable:
         if best is None:
             return None
         s, t, a, b = best
-        mid = [nodes[k] for k in self.way(a, b)]
-        chain = sources[s].chain + mid + targets[t].chain[::-1]
-        return np.asarray(chain, dtype=float), best_cost
+        way, head, tail = self.way(a, b), sources[s].chain, targets[t].chain[::-1]
+        chain = np.empty((len(head) + len(way) + len(tail), 2))
+        chain[len(head):len(head) + len(way)] = nodes[way]
+        for k, p in enumerate(head):     # a point or two each: a row at a time
+            chain[k] = p
+        for k, p in enumerate(tail, len(head) + len(way)):
+            chain[k] = p
+        return chain, best_cost
+
+
+def _straight(src, tgt):
+    """Return ``(path, cost)`` of the straight line between two ends (the start and goal)."""
+    return np.vstack([src.point, tgt.point]), float(np.hypot(*(tgt.point - src.point)))
 
 
 def visible_edges(rm):
@@ -325,15 +349,16 @@ def _direct(sources, targets, best_cost, direct):
     Return the shortest clear straight line between two ends cheaper than ``best_cost``.
 
     The line between the first of each (the start and the goal themselves) is not tested:
-    the caller (:func:`~cfs_planner.core.search.astar.astar`) found it blocked. ``direct``
+    the caller found it blocked (:func:`~cfs_planner.core.search.astar.astar`, or
+    :meth:`NodeTable.search` with the legs). ``direct``
     is the search's :class:`~cfs_planner.core.search.endpoints.DirectLines`.
     """
     lines = sorted((src.cost + tgt.cost + float(np.hypot(*(src.point - tgt.point))), s, t)
-                   for s, src in enumerate(sources) for t, tgt in enumerate(targets))
+                   for s, src in enumerate(sources) for t, tgt in enumerate(targets) if s or t)
     for cost, s, t in lines:
         if cost >= best_cost:
             break
-        if (s or t) and direct.clear(s, t):
+        if direct.clear(s, t):
             chain = sources[s].chain + targets[t].chain[::-1]
             return np.asarray(chain, dtype=float), cost
     return None
@@ -353,7 +378,7 @@ def _all_legs(rm, sources, targets, direct, pairs=None):
              for e in ends_]
     todo = [k for k, f in enumerate(found) if f is None]
     nodes = rm.nodes
-    cands = _tangents(rm, [ends_[k] for k in todo])
+    cands = tangents(rm, [ends_[k] for k in todo])
     batch_legs(rm, [ends_[k] for k in todo], cands, direct, pairs=pairs)
     for k, cand in zip(todo, cands):
         end = ends_[k]
@@ -368,17 +393,6 @@ def _all_legs(rm, sources, targets, direct, pairs=None):
     return found[:len(sources)], found[len(sources):]
 
 
-def _tangents(rm, ends_) -> list:
-    """Return per end the nodes whose line from it is tangent there (kept on the end)."""
-    todo = [e for e in ends_ if e.tangent is None]
-    if todo:
-        # One broadcast test for all the ends: element by element the same operations.
-        d = np.array([e.point for e in todo], dtype=float)[:, None, :] - rm.nodes[None, :, :]
-        for e, row in zip(todo, tangent_at(rm.rel_a, rm.rel_b, d, rm.size_a, rm.size_b)):
-            e.tangent = np.flatnonzero(row)
-    return [e.tangent for e in ends_]
-
-
 def exact_first(rm, sources, targets, direct) -> bool:
     """
     Test the exact legs and straight lines of a search that goes through the whole graph.
@@ -390,10 +404,14 @@ def exact_first(rm, sources, targets, direct) -> bool:
     of those is blocked (see :func:`~cfs_planner.core.search.endpoints.confirm`).
     """
     every = list(sources) + list(targets)
-    ends_ = [e for e in every
-             if e.legs.memo_key is None or e.legs.memo_key not in rm.reach_memo]
+    # Only the legs of ends outside the search free space are exact (batch_legs skips the
+    # others): with none of those and no exit leg waiting, there is nothing to test.
+    ends_ = [e for e in every if not e.legs.inside
+             and (e.legs.memo_key is None or e.legs.memo_key not in rm.reach_memo)]
     exits = [e for e in every if e.unchecked is not None]
-    clear = batch_legs(rm, ends_, _tangents(rm, ends_), direct, exact_only=True, exits=exits)
+    if not ends_ and not exits:
+        return True
+    clear = batch_legs(rm, ends_, tangents(rm, ends_), direct, exact_only=True, exits=exits)
     return confirm(rm, exits, clear)
 
 
