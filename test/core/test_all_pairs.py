@@ -6,7 +6,7 @@ from cfs_planner.core.collision import CollisionChecker
 from cfs_planner.core.config import PlannerConfig
 from cfs_planner.core.scene import Bounds, make_obstacle, Scene
 from cfs_planner.core.scene_file import load_scene
-from cfs_planner.core.search import all_pairs, astar, roadmap
+from cfs_planner.core.search import all_pairs, astar, graph_search, roadmap
 from cfs_planner.core.search.endpoints import batch_legs
 from cfs_planner.core.search.margins import search_margin
 from cfs_planner.core.search.table_legs import tangents
@@ -230,8 +230,8 @@ def test_a_small_roadmaps_first_search_over_its_whole_graph_finds_the_a_stars_le
                   tuple(_random_boxes(rng, 5, 16, 3)), radius)
     monkeypatch.setattr(all_pairs, 'WHOLE_GRAPH_NODES', 10 ** 6)   # the rounded corners too
     used = []
-    real = all_pairs.GraphSearch.search
-    monkeypatch.setattr(all_pairs.GraphSearch, 'search',
+    real = graph_search.GraphSearch.search
+    monkeypatch.setattr(graph_search.GraphSearch, 'search',
                         lambda *a: used.append(1) or real(*a))
     for start, goal in pairs_of(scene, rng, 8):
         s = scene.replace(start=start, goal=goal)
@@ -287,7 +287,7 @@ def test_the_small_graphs_dijkstra_gives_scipys_distances(seed):
     for a, b, c in zip(i.tolist(), j.tolist(), w.tolist()):
         rows[a].append((b, c))
         rows[b].append((a, c))
-    distance, previous = all_pairs._dijkstra(rows, first.tolist(), first_length.tolist(), n)
+    distance, previous = graph_search._dijkstra(rows, first.tolist(), first_length.tolist(), n)
     graph = csr_matrix((np.r_[w, w, first_length], (np.r_[i, j, np.full(first.size, n)],
                                                     np.r_[j, i, first])), shape=(n + 1, n + 1))
     expected = dijkstra(graph, directed=True, indices=n)[:n]
@@ -311,10 +311,10 @@ def test_the_small_graphs_rows_are_the_compressed_rows_in_their_order(seed, monk
     key = np.unique([a * n + b for a, b in rng.integers(0, n, (120, 2)) if a != b])
     i, j = key // n, key % n
     w = rng.choice([0.5, 1.0, 1.5], key.size)        # ties on purpose
-    small = all_pairs.GraphSearch(type('Rm', (), {'nodes': np.zeros((n, 2))})(), (i, j))
+    small = graph_search.GraphSearch(type('Rm', (), {'nodes': np.zeros((n, 2))})(), (i, j))
     small._graph(i, j, w)
-    monkeypatch.setattr(all_pairs, 'SMALL_GRAPH_NODES', 0)
-    large = all_pairs.GraphSearch(small.rm, (i, j))
+    monkeypatch.setattr(graph_search, 'SMALL_GRAPH_NODES', 0)
+    large = graph_search.GraphSearch(small.rm, (i, j))
     large._graph(i, j, w)
     assert small.rows is not None and large.rows is None
     for u in range(n):

@@ -2,7 +2,8 @@
 from cfs_planner.core.cache import clear_caches
 from cfs_planner.core.collision import CollisionChecker
 from cfs_planner.core.scene import Bounds, make_obstacle, Scene
-from cfs_planner.core.search import all_pairs, astar, inherit, inherited_graph, roadmap, tangency
+from cfs_planner.core.search import all_pairs, astar, graph_search, inherit, inherited_graph, \
+    roadmap, tangency
 import numpy as np
 from path_oracle import assert_path_free
 import pytest
@@ -56,8 +57,8 @@ def test_a_box_dropped_on_the_path_gets_the_fresh_roadmaps_length(seed, radius, 
     # roadmap built from nothing, a free path between the same ends, or no path as it does.
     scene, rng = _tabled_field(seed, radius)
     runs = []
-    real = all_pairs.inherited_astar
-    monkeypatch.setattr(all_pairs, 'inherited_astar', lambda *a: runs.append(1) or real(*a))
+    real = graph_search.inherited_astar
+    monkeypatch.setattr(graph_search, 'inherited_astar', lambda *a: runs.append(1) or real(*a))
     tried = 0
     for start, goal in _free_pairs(scene, rng, 6):
         s = scene.replace(start=start, goal=goal)

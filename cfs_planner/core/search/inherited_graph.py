@@ -21,7 +21,7 @@ class TableGraph:
     """
     A tabled roadmap's graph as each node's (neighbour, length) lists, made on first use.
 
-    For the searches of the roadmaps built from it (all_pairs.GraphSearch): their edges
+    For the searches of the roadmaps built from it (graph_search.GraphSearch): their edges
     between unchanged nodes are these, read where the search goes, not copied.
     """
 

@@ -285,7 +285,7 @@ class Roadmap:
         self.end_memo = {}  # (x, y, margin) -> the goal's place and exit point (endpoints)
         self.searches = 0  # searches so far, and their all-pairs table (search.all_pairs)
         self.table = None
-        self.graph_search = None  # its search over the whole graph (search.all_pairs)
+        self.graph_search = None  # its search over the whole graph (search.graph_search)
 
     def tangent_candidates(self, u: int, view=None) -> np.ndarray:
         """
