@@ -15,23 +15,9 @@ from path_oracle import assert_path_free
 import pytest
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
-from search_helpers import length, search, search_roadmap
+from search_helpers import free_points, length, pairs_of, random_boxes, search, \
+    search_roadmap
 SCENES = os.path.join(os.path.dirname(__file__), '..', '..', 'config', 'scenes')
-
-
-def free_points(scene, rng, count):
-    checker = CollisionChecker(scene)
-    b, out = scene.bounds, []
-    while len(out) < count:
-        p = (rng.uniform(b.min_x, b.max_x), rng.uniform(b.min_y, b.max_y))
-        if checker.point_is_free(p):
-            out.append(p)
-    return out
-
-
-def pairs_of(scene, rng, count):
-    pts = free_points(scene, rng, 2 * count)
-    return list(zip(pts[::2], pts[1::2]))
 
 
 def a_star_only(scene, monkeypatch):
@@ -65,23 +51,13 @@ def test_the_table_finds_the_lengths_the_a_star_finds(name, monkeypatch):
     assert used == 13 - (due - 1)             # from the search after the due count on
 
 
-def _random_boxes(rng, count, x_high, size_high):
-    """Return ``count`` boxes at random in [1, x_high] x [1, 8], sides up to ``size_high``."""
-    boxes = []
-    for k in range(count):
-        x, y = rng.uniform(1, x_high), rng.uniform(1, 8)
-        w, h = rng.uniform(0.3, size_high), rng.uniform(0.3, size_high)
-        boxes.append(make_obstacle(k + 1, [(x, y), (x + w, y), (x + w, y + h), (x, y + h)]))
-    return boxes
-
-
 @pytest.mark.parametrize('seed', range(6))
 @pytest.mark.parametrize('radius', [0.0, 0.3])
 def test_the_table_agrees_on_random_boxes_and_ends_near_obstacles(seed, radius, monkeypatch):
     # Ends drawn anywhere free: many lie within the search margin of an obstacle (legs
     # checked exactly, exit points), and some pairs have no path.
     rng = np.random.default_rng(seed)
-    boxes = _random_boxes(rng, 10, 16, 3)
+    boxes = random_boxes(rng, 10, 16, 3)
     scene = Scene(Bounds(0, 0, 20, 10), (0.5, 0.5), (19.5, 9.5), tuple(boxes), radius)
     clear_caches()
     for start, goal in pairs_of(scene, rng, 10):
@@ -162,7 +138,7 @@ def test_replans_agree_with_a_fresh_search_for_ends_near_obstacles(seed, radius,
     # As above, after two boxes are added to a roadmap with its table: ends within the
     # search margin (exact legs, exit points with their cost) and pairs with no path.
     rng = np.random.default_rng(50 + seed)
-    boxes = _random_boxes(rng, 12, 16, 3)
+    boxes = random_boxes(rng, 12, 16, 3)
     scene = Scene(Bounds(0, 0, 20, 10), (0.5, 0.5), (19.5, 9.5), tuple(boxes[:10]), radius)
     monkeypatch.setattr(all_pairs, 'NODES_PER_SEARCH', 10 ** 6)
     clear_caches()
@@ -197,7 +173,7 @@ def test_the_inherited_graph_equals_the_graph_tested_anew(seed):
     # GraphSearch takes the base's edges between unchanged nodes (tested again near the new
     # obstacle) and tests the fresh nodes' pairs: every edge of the new roadmap's graph.
     rng = np.random.default_rng(70 + seed)
-    boxes = _random_boxes(rng, 14, 18, 2)
+    boxes = random_boxes(rng, 14, 18, 2)
     scene = Scene(Bounds(0, 0, 20, 10), (0.5, 0.5), (19.5, 9.5), tuple(boxes[:11]), 0.2)
     clear_caches()
     base = search_roadmap(scene)
@@ -227,7 +203,7 @@ def test_a_small_roadmaps_first_search_over_its_whole_graph_finds_the_a_stars_le
     # anywhere free, many within the search margin of a box (exact legs, exit points).
     rng = np.random.default_rng(90 + seed)
     scene = Scene(Bounds(0, 0, 20, 10), (0.5, 0.5), (19.5, 9.5),
-                  tuple(_random_boxes(rng, 5, 16, 3)), radius)
+                  tuple(random_boxes(rng, 5, 16, 3)), radius)
     monkeypatch.setattr(all_pairs, 'WHOLE_GRAPH_NODES', 10 ** 6)   # the rounded corners too
     used = []
     real = graph_search.GraphSearch.search
@@ -331,7 +307,7 @@ def test_the_ellipse_rounds_join_ends_within_the_margin_as_the_whole_search(
     # every node in the order of reach) finds the length of the search over every node.
     rng = np.random.default_rng(40 + seed)
     scene = Scene(Bounds(0, 0, 20, 10), (0.5, 0.5), (19.5, 9.5),
-                  tuple(_random_boxes(rng, 10, 16, 3)), 0.0)
+                  tuple(random_boxes(rng, 10, 16, 3)), 0.0)
     gap = search_margin(PlannerConfig()) / 2
     checker = CollisionChecker(scene)
     beside = [(float(np.min(b.polygon.exterior.xy[0])) - gap,

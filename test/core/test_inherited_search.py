@@ -7,27 +7,8 @@ from cfs_planner.core.search import all_pairs, astar, graph_search, inherit, inh
 import numpy as np
 from path_oracle import assert_path_free
 import pytest
-from search_helpers import length, search, search_roadmap
+from search_helpers import length, pairs_of, random_boxes, search, search_roadmap
 import shapely
-
-
-def _boxes(rng, count):
-    boxes = []
-    for k in range(count):
-        x, y = rng.uniform(1, 18), rng.uniform(1, 8)
-        w, h = rng.uniform(0.3, 2.5), rng.uniform(0.3, 2.5)
-        boxes.append(make_obstacle(k + 1, [(x, y), (x + w, y), (x + w, y + h), (x, y + h)]))
-    return boxes
-
-
-def _free_pairs(scene, rng, count):
-    checker = CollisionChecker(scene)
-    b, out = scene.bounds, []
-    while len(out) < 2 * count:
-        p = (rng.uniform(b.min_x, b.max_x), rng.uniform(b.min_y, b.max_y))
-        if checker.point_is_free(p):
-            out.append(p)
-    return list(zip(out[::2], out[1::2]))
 
 
 def _fresh_length(scene, monkeypatch):
@@ -41,8 +22,8 @@ def _fresh_length(scene, monkeypatch):
 
 def _tabled_field(seed, radius):
     rng = np.random.default_rng(300 + seed)
-    scene = Scene(Bounds(0, 0, 20, 10), (0.5, 0.5), (19.5, 9.5), tuple(_boxes(rng, 14)),
-                  radius)
+    scene = Scene(Bounds(0, 0, 20, 10), (0.5, 0.5), (19.5, 9.5),
+                  tuple(random_boxes(rng, 14, 18, 2.5)), radius)
     clear_caches()
     base = search_roadmap(scene)
     base.table = all_pairs.NodeTable(base)
@@ -60,7 +41,7 @@ def test_a_box_dropped_on_the_path_gets_the_fresh_roadmaps_length(seed, radius, 
     real = graph_search.inherited_astar
     monkeypatch.setattr(graph_search, 'inherited_astar', lambda *a: runs.append(1) or real(*a))
     tried = 0
-    for start, goal in _free_pairs(scene, rng, 6):
+    for start, goal in pairs_of(scene, rng, 6):
         s = scene.replace(start=start, goal=goal)
         path = search(s)
         if path is None or len(path) < 3:
@@ -103,7 +84,7 @@ def test_inherited_edges_the_roadmap_holds_no_answer_for_are_tested_when_walked(
     rm = search_roadmap(grown)
     assert rm.inherited is not None and rm.inherited.graph is not None
     rm.vis.dense[:] = 0                                   # every answer forgotten
-    for start, goal in _free_pairs(grown, rng, 4):
+    for start, goal in pairs_of(grown, rng, 4):
         s = grown.replace(start=start, goal=goal)
         found = search(s)
         fresh = _fresh_length(s, monkeypatch)
