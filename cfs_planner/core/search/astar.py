@@ -9,8 +9,7 @@ import math
 from typing import Optional
 
 from cfs_planner.core.collision import CollisionChecker
-from cfs_planner.core.search.all_pairs import exact_first, NodeTable, searched_whole, \
-    table_for
+from cfs_planner.core.search.all_pairs import exact_first, searched_whole, table_for
 from cfs_planner.core.search.endpoints import DirectLines, ends
 from cfs_planner.core.search.margins import MIN_SEARCH_MARGIN, search_margin, ZERO_WIDTH_FACTOR
 from cfs_planner.core.search.roadmap import Roadmap, roadmap_for
@@ -158,19 +157,19 @@ def astar(rm: Roadmap, start, goal, checker, margin):
         lines = DirectLines(sources, targets, checker)
         exact_first(rm, sources, targets, lines)
     inside = sources[0].legs.inside and targets[0].legs.inside
-    # A table's search tests the straight line in its one call with the legs, after the
-    # parts are compared (a clear line lies in one part: the same answer either way).
-    later = inside and rm.table is not None
-    if not later and lines.clear(0, 0):
+    # A built table's search tests the straight line in its one call with the legs, after
+    # the parts are compared (a clear line lies in one part: the same answer either way).
+    # (table_for only hands a built table back: nothing counted or built here.)
+    table = table_for(rm) if inside and rm.table is not None else None
+    if table is None and lines.clear(0, 0):
         return np.vstack([start, goal])
     if inside:
         # Both in the search free space (so no exit points): a path needs them in one part.
         part = rm.component_of(start)
         if part is None or part != rm.component_of(goal):
             return None
-    table = table_for(rm)
-    if later and not isinstance(table, NodeTable) and lines.clear(0, 0):
-        return np.vstack([start, goal])   # (only where table_for is replaced: tests)
+    if table is None:
+        table = table_for(rm)
     if table is not None:
         # A small roadmap searched before: every node pair's shortest way is known.
         found = table.search(sources, targets, lines)
