@@ -269,9 +269,7 @@ class CollisionChecker:
             reach = (self.radius + max(float(at_most), 0.0)) * (1.0 + 1e-9) + TOLERANCE
             geoms = np.empty(1, dtype=object)
             geoms[0] = point
-            tree = getattr(self.tree, '_tree', None)   # the C tree, as segment_clear
-            near = tree.dwithin(geoms, np.array((reach,)))[1] if hasattr(tree, 'dwithin') \
-                else self.tree.query(geoms, predicate='dwithin', distance=reach)[1]
+            near = self._within(geoms, reach)
             if not near.size:
                 return math.inf
             polygons = polygons[np.unique(self.owner[near])]
@@ -320,14 +318,18 @@ class CollisionChecker:
         geoms = np.empty(1, dtype=object)
         geoms[0] = geom
         if d > 0:
-            # STRtree.query spends 3 of its 5 us on its arguments (it broadcasts the one
-            # distance); the C tree's dwithin it ends in (shapely 2.2, pinned) takes
-            # the arrays as they are. The public query where that is missing.
-            tree = getattr(self.tree, '_tree', None)
-            if hasattr(tree, 'dwithin'):
-                return not tree.dwithin(geoms, np.array((d,)))[1].size
-            return not self.tree.query(geoms, predicate='dwithin', distance=d).size
+            return not self._within(geoms, d).size
         return not self._query(geoms)[1].size
+
+    def _within(self, geoms, distance: float) -> np.ndarray:
+        """Return the tree indices of the parts within ``distance`` of one geometry."""
+        # STRtree.query spends 3 of its 5 us on its arguments (it broadcasts the one
+        # distance); the C tree's dwithin it ends in (shapely 2.2, pinned) takes the
+        # arrays as they are. The public query where that is missing.
+        tree = getattr(self.tree, '_tree', None)
+        if hasattr(tree, 'dwithin'):
+            return tree.dwithin(geoms, np.array((distance,)))[1]
+        return self.tree.query(geoms, predicate='dwithin', distance=distance)[1]
 
     def free_space(self) -> Polygon:
         """Return the region the robot centre may occupy (for pictures and tests)."""
