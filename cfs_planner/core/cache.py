@@ -80,6 +80,17 @@ class BoundedCache:
             self.put(key, value)
         return value
 
+    def check_once(self, obj, check: Callable[[object], None]) -> None:
+        """
+        Run ``check(obj)`` (which raises when ``obj`` is bad) unless ``obj`` passed it here.
+
+        By identity, for immutable objects: an equal object may not pass. The entry holds
+        the object, so its id is not reused by another while remembered.
+        """
+        if self.get(id(obj)) is not obj:
+            check(obj)
+            self.put(id(obj), obj)
+
     def items(self) -> List:
         """Return a snapshot of the ``(key, value)`` pairs, least recently used first."""
         with self._lock:

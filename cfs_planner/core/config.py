@@ -9,7 +9,7 @@ OBSTACLE_MODELS = ('polygon', 'circle')
 INITIALIZATIONS = ('global', 'straight')
 OBJECTIVES = ('length', 'squared')
 
-# Configs found valid, by id (the entry holds the config, so its id is not reused meanwhile).
+# Configs found valid (BoundedCache.check_once: by identity).
 _valid_configs = bounded_cache('valid planner configs', 8)
 
 
@@ -47,9 +47,7 @@ class PlannerConfig:
         # The config is frozen and its fields are numbers, strings or None: once valid, it
         # stays valid (a map's later plans pass the same object; the checks took 1 us).
         # By identity: an equal config may not be valid (50.0 == 50 waypoints).
-        if _valid_configs.get(id(self)) is not self:
-            self._check()
-            _valid_configs.put(id(self), self)
+        _valid_configs.check_once(self, PlannerConfig._check)
         return self
 
     def _check(self) -> None:

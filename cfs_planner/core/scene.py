@@ -24,10 +24,10 @@ MAX_COORDINATE = 1e6
 Point = Tuple[float, float]
 Geometry = Union[Polygon, MultiPolygon]
 
-# Obstacle tuples that passed a scene's checks, by id (the entry holds the tuple, so its id
-# is not reused meanwhile): a map's later plans pass the same tuple, and checking its
-# obstacles again took 5 of the 8 us of a warehouse scene (108 obstacles). An Obstacle is
-# frozen and holds an int id and an immutable shapely geometry: the tuple still passes.
+# Obstacle tuples that passed a scene's checks (BoundedCache.check_once: by identity): a
+# map's later plans pass the same tuple, and checking its obstacles again took 5 of the 8 us
+# of a warehouse scene (108 obstacles). An Obstacle is frozen and holds an int id and an
+# immutable shapely geometry: the tuple still passes.
 _checked_obstacles = bounded_cache('checked obstacle tuples', 8)
 
 
@@ -272,9 +272,7 @@ class Scene:
         if not math.isfinite(radius) or radius < 0:
             raise SceneError(f'robot_radius: must be a finite number >= 0, got {radius}')
         obstacles = tuple(self.obstacles)
-        if _checked_obstacles.get(id(obstacles)) is not obstacles:
-            _check_obstacles(obstacles)
-            _checked_obstacles.put(id(obstacles), obstacles)
+        _checked_obstacles.check_once(obstacles, _check_obstacles)
         object.__setattr__(self, 'start', start)
         object.__setattr__(self, 'goal', goal)
         object.__setattr__(self, 'robot_radius', radius)

@@ -21,6 +21,28 @@ def test_get_or_build_builds_once_per_key():
     assert built == [1]
 
 
+def test_check_once_checks_each_object_until_it_passes_and_not_an_equal_one():
+    c = cache.BoundedCache('test', 4)
+    checked = []
+
+    def check(obj):
+        checked.append(obj)
+        if obj[0] == 'bad':
+            raise ValueError('bad')
+
+    good, bad = ('good',), ('bad',)
+    for _ in range(2):
+        try:
+            c.check_once(bad, check)
+        except ValueError:
+            pass
+        c.check_once(good, check)
+    equal = tuple(x for x in good)          # equal to good, another object
+    c.check_once(equal, check)
+    assert checked == [bad, good, bad, equal]
+    assert [o is equal for o in checked] == [False, False, False, True]
+
+
 def test_clear_caches_forgets_every_registered_cache():
     mine = cache.bounded_cache('test registry', 4)
     mine.put('k', 'v')
