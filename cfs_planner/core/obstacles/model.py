@@ -165,35 +165,35 @@ def build_obstacle_model(scene, config):
                 and shapely.get_num_coordinates(polygons).max() <= TILE_VERTICES:
             # A few obstacles, none tiled: the lazy model would decompose them all at the
             # first request, into this same model (its units are the obstacles, in order).
-            model = _whole(obstacles, keys, polygons)
+            model = _whole(obstacles, keys, kind, edge,
+                           float(np.abs(shapely.bounds(polygons)).max()))
         else:
             model = (LazyObstacleModel(obstacles, keys) if base is None
                      else LazyObstacleModel.with_added(base, obstacles, keys))
             _bases.put(model_key[2], model)
     else:
-        pieces: List[np.ndarray] = []
-        radii: List[float] = []
-        owners: List[int] = []
-        for ob, key in zip(obstacles, keys):
-            entry = cached_pieces(ob.polygon, key, kind, edge, ob.id)
-            pieces.extend(entry[0])
-            radii.extend(entry[1])
-            owners.extend([ob.id] * len(entry[0]))
-        model = assemble(kind, pieces, radii, owners)
+        model = _whole(obstacles, keys, kind, edge)
     _model_cache.put(model_key, model)
     return model
 
 
-def _whole(obstacles, keys, polygons) -> ObstacleModel:
-    """Return the polygon model of every piece of ``obstacles`` (a lazy one's whole model)."""
+def _whole(obstacles, keys, kind: str, edge: float,
+           scale: Optional[float] = None) -> ObstacleModel:
+    """
+    Return the model of every piece of ``obstacles`` (each obstacle's pieces cached).
+
+    For polygons with ``scale`` the obstacles' largest coordinate magnitude: the model a
+    lazy one makes whole at its first request.
+    """
     pieces: List[np.ndarray] = []
+    radii: List[float] = []
     owners: List[int] = []
     for ob, key in zip(obstacles, keys):
-        entry = cached_pieces(ob.polygon, key, 'polygon', 0.0, ob.id)
+        entry = cached_pieces(ob.polygon, key, kind, edge, ob.id)
         pieces.extend(entry[0])
+        radii.extend(entry[1])
         owners.extend([ob.id] * len(entry[0]))
-    return assemble('polygon', pieces, [0.0] * len(pieces), owners,
-                    float(np.abs(shapely.bounds(polygons)).max()))
+    return assemble(kind, pieces, radii, owners, scale)
 
 
 def _base_model(model_key):
