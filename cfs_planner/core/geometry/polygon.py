@@ -78,13 +78,16 @@ def turn_signs(prev, cur, nxt) -> np.ndarray:
     o = np.asarray(prev, dtype=float).reshape(-1, 2)
     a = np.asarray(cur, dtype=float).reshape(-1, 2)
     b = np.asarray(nxt, dtype=float).reshape(-1, 2)
-    ox, oy = o[:, 0], o[:, 1]
-    ax, ay = a[:, 0], a[:, 1]
-    bx, by = b[:, 0], b[:, 1]
+    c, bound = _cross(o[:, 0], o[:, 1], a[:, 0], a[:, 1], b[:, 0], b[:, 1])
+    return np.where(np.abs(c) <= bound, 0, np.where(c > 0, 1, -1))
+
+
+def _cross(ox, oy, ax, ay, bx, by):
+    """Return the turn's cross product at a and its collinearity bound (arrays, by axis)."""
     c = (ax - ox) * (by - oy) - (ay - oy) * (bx - ox)
     bound = COLLINEAR_TOL * (np.abs(ax - ox) + np.abs(ay - oy)) * (np.abs(bx - ax)
                                                                    + np.abs(by - ay))
-    return np.where(np.abs(c) <= bound, 0, np.where(c > 0, 1, -1))
+    return c, bound
 
 
 def turning_angles(prev, cur, nxt) -> np.ndarray:
@@ -214,37 +217,31 @@ def right_turns(rings):
 
     Returns ``(vertices, previous, next)``, (K, 2) each: the vertices :func:`turn_signs`
     finds turning right (< 0) in rings of at least 3 vertices, in ring order, as
-    :func:`ring_neighbours` gives them. Few vertices are taken in Python floats by the same
-    operations (:func:`turns_list`), many in numpy.
+    :func:`ring_neighbours` gives them. Few vertices are taken in Python floats
+    (:func:`turns_list`), many in numpy (:func:`turn_signs`): the same operations.
     """
     coords, ring_id = shapely.get_coordinates(rings, return_index=True)
     if len(coords) >= SMALL_RINGS_VERTICES:
         return _right_turns_numpy(coords, ring_id)
     pts, ids = coords.tolist(), ring_id.tolist()
     found = []      # (vertex, previous, next) positions in ``coords``
-    tol = COLLINEAR_TOL
     start, total = 0, len(pts)
     while start < total:
         end = start
         while end + 1 < total and ids[end + 1] == ids[start]:
             end += 1
         last = end - 1      # ``end`` is the closing point
-        for k in range(start, end) if end - start >= 3 else ():
-            i, j = (k - 1 if k > start else last), (k + 1 if k < last else start)
-            (ox, oy), (ax, ay), (bx, by) = pts[i], pts[k], pts[j]
-            c = (ax - ox) * (by - oy) - (ay - oy) * (bx - ox)
-            # turns_list's -1 (not collinear, not left; NaN alike)
-            if not (abs(c) <= tol * (abs(ax - ox) + abs(ay - oy)) * (abs(bx - ax)
-                                                                     + abs(by - ay))
-                    or c > 0):
-                found += (k, i, j)
+        if end - start >= 3:
+            for k, t in enumerate(turns_list(pts[start:end]), start):
+                if t < 0:
+                    found += (k, k - 1 if k > start else last, k + 1 if k < last else start)
         start = end + 1
     at = np.array(found, dtype=np.int64).reshape(-1, 3)
     return coords[at[:, 0]], coords[at[:, 1]], coords[at[:, 2]]
 
 
 def _right_turns_numpy(coords, ring_id):
-    """Do :func:`right_turns` on closed rings' coordinates in numpy (turn_signs' operations)."""
+    """Do :func:`right_turns` on closed rings' coordinates in numpy."""
     n = len(coords)
     if n == 0:
         empty = np.zeros((0, 2))
@@ -263,10 +260,7 @@ def _right_turns_numpy(coords, ring_id):
     # Vertex k's next is k + 1 (the closing point after a ring's last vertex): the turns
     # of every coordinate but the last at once, those of closing points left out after.
     x, y = coords[:, 0], coords[:, 1]
-    ox, oy = x[before[:-1]], y[before[:-1]]
-    ax, ay, bx, by = x[:-1], y[:-1], x[1:], y[1:]
-    c = (ax - ox) * (by - oy) - (ay - oy) * (bx - ox)
-    bound = COLLINEAR_TOL * (np.abs(ax - ox) + np.abs(ay - oy)) * (np.abs(bx - ax)
-                                                                   + np.abs(by - ay))
+    c, bound = _cross(x[before[:-1]], y[before[:-1]], x[:-1], y[:-1], x[1:], y[1:])
+    # turn_signs' -1: not collinear, not left (NaN alike).
     at = np.flatnonzero(~((np.abs(c) <= bound) | (c > 0)) & keep[:-1])
     return coords[at], coords[before[at]], coords[at + 1]
