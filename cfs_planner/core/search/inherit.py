@@ -7,7 +7,8 @@ tangent candidates, rows of the table of all pairs, and (search.all_pairs) the e
 graph. Only the fresh nodes (the obstacle's corners, nodes whose neighbours changed) are
 tested, once, against every node.
 """
-from cfs_planner.core.search.tangency import NodeDirections, TANGENT_TOLERANCE
+from cfs_planner.core.search.tangency import NodeDirections, opposite_sides, \
+    TANGENT_TOLERANCE
 import numpy as np
 
 
@@ -117,13 +118,10 @@ def compatible_rows(dirs: NodeDirections, rows: np.ndarray) -> np.ndarray:
     # not_tangent, its test at the row's node only where that can fail (a negative
     # product, rare past the cheap test): the same operations, the same answers.
     tol = TANGENT_TOLERANCE * (np.abs(dx) + np.abs(dy))
-    ca2 = dx * ay[j] - dy * ax[j]
-    cb2 = dx * by[j] - dy * bx[j]
-    bad = (ca2 * cb2 < 0) & (np.abs(ca2) > tol) & (np.abs(cb2) > tol)
+    bad = opposite_sides(dx * ay[j] - dy * ax[j], dx * by[j] - dy * bx[j], tol)
     neg = np.flatnonzero(prod.reshape(-1)[at] < 0)
     if neg.size:
-        ca, cb = ca.reshape(-1)[at[neg]], cb.reshape(-1)[at[neg]]
-        bad[neg] |= (np.abs(ca) > tol[neg]) & (np.abs(cb) > tol[neg])
+        bad[neg] |= opposite_sides(ca.reshape(-1)[at[neg]], cb.reshape(-1)[at[neg]], tol[neg])
     out = np.zeros(pre.size, dtype=bool)
     out[at[~bad]] = True
     return out.reshape(pre.shape)

@@ -62,11 +62,14 @@ def not_tangent(dx, dy, ca, cb, ax, ay, bx, by) -> np.ndarray:
     strictly (beyond float noise) on opposite sides of the line.
     """
     tol = TANGENT_TOLERANCE * (np.abs(dx) + np.abs(dy))
-    bad = (ca * cb < 0) & (np.abs(ca) > tol) & (np.abs(cb) > tol)
-    ca = dx * ay - dy * ax
-    cb = dx * by - dy * bx
-    bad |= (ca * cb < 0) & (np.abs(ca) > tol) & (np.abs(cb) > tol)
+    bad = opposite_sides(ca, cb, tol)
+    bad |= opposite_sides(dx * ay - dy * ax, dx * by - dy * bx, tol)
     return bad
+
+
+def opposite_sides(ca, cb, tol) -> np.ndarray:
+    """Tell where a node's two neighbours lie strictly (beyond ``tol``) on opposite sides."""
+    return (ca * cb < 0) & (np.abs(ca) > tol) & (np.abs(cb) > tol)
 
 
 def _unit_columns(v, size=None):
