@@ -10,7 +10,7 @@ is tested as :func:`~cfs_planner.core.search.endpoints.batch_legs` tests it.
 import math
 
 from cfs_planner.core.search.endpoints import batch_legs
-from cfs_planner.core.search.tangency import TANGENT_TOLERANCE
+from cfs_planner.core.search.tangency import tangent_by_axis
 import numpy as np
 import shapely
 
@@ -95,21 +95,14 @@ def tangents(rm, ends_) -> list:
     """Return per end the nodes whose line from it is tangent there (kept on the end)."""
     todo = [e for e in ends_ if e.tangent is None]
     if todo:
-        # One broadcast test for all the ends, in columns (no (ends, nodes, 2) array):
-        # element by element tangent_at's operations.
+        # One broadcast test for all the ends, in columns (no (ends, nodes, 2) array).
         p = np.array([e.point for e in todo], dtype=float)
         nodes, ra, rb = rm.nodes, rm.rel_a, rm.rel_b
         dx, dy = p[:, :1] - nodes[:, 0], p[:, 1:] - nodes[:, 1]
-        ca = dx * ra[:, 1]
-        ca -= dy * ra[:, 0]
-        cb = dx * rb[:, 1]
-        cb -= dy * rb[:, 0]
         # The legs' lengths too, kept on the end (hypot ignores the signs).
         length = np.hypot(dx, dy)
-        tol = length * TANGENT_TOLERANCE
-        ok = ca * cb >= 0
-        ok |= np.abs(ca, out=ca) <= tol * rm.size_a
-        ok |= np.abs(cb, out=cb) <= tol * rm.size_b
+        ok = tangent_by_axis(dx, dy, ra[:, 0], ra[:, 1], rb[:, 0], rb[:, 1], rm.size_a,
+                             rm.size_b, length)
         for e, row, size in zip(todo, ok, length):
             e.tangent = row.nonzero()[0]
             e.tangent_length = size[e.tangent]

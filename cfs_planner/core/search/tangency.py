@@ -25,11 +25,6 @@ def unit(v):
     return v / np.where(size > 0, size, 1.0)[:, None]
 
 
-def cross(d, e):
-    """Return the z components of d x e (broadcasting over rows)."""
-    return d[..., 0] * e[..., 1] - d[..., 1] * e[..., 0]
-
-
 def tangent_at(rel_a, rel_b, d, size_a=None, size_b=None) -> np.ndarray:
     """
     Tell whether lines leaving nodes along ``d`` are tangent to the obstacle there.
@@ -45,11 +40,23 @@ def tangent_at(rel_a, rel_b, d, size_a=None, size_b=None) -> np.ndarray:
         size_a = np.hypot(rel_a[..., 0], rel_a[..., 1])
     if size_b is None:
         size_b = np.hypot(rel_b[..., 0], rel_b[..., 1])
-    ca = cross(d, rel_a)
-    cb = cross(d, rel_b)
+    dx, dy = d[..., 0], d[..., 1]
+    return tangent_by_axis(dx, dy, rel_a[..., 0], rel_a[..., 1], rel_b[..., 0], rel_b[..., 1],
+                           size_a, size_b, np.hypot(dx, dy))
+
+
+def tangent_by_axis(dx, dy, ax, ay, bx, by, size_a, size_b, length) -> np.ndarray:
+    """
+    Do :func:`tangent_at` on coordinates by axis: ``dx, dy`` the lines, ``length`` theirs.
+
+    ``ax, ay`` / ``bx, by`` are the neighbours relative to the nodes, ``size_a`` /
+    ``size_b`` their lengths (all broadcast together).
+    """
+    ca = dx * ay - dy * ax
+    cb = dx * by - dy * bx
     # A line along an edge (a start or goal on the inflated boundary, collinear nodes) is
     # tangent: crosses within float noise of zero count as zero.
-    tol = TANGENT_TOLERANCE * np.hypot(d[..., 0], d[..., 1])
+    tol = TANGENT_TOLERANCE * length
     return (ca * cb >= 0) | (np.abs(ca) <= tol * size_a) | (np.abs(cb) <= tol * size_b)
 
 
