@@ -108,7 +108,7 @@ def run_scenario(demo, node_exe, publisher_exe, params, share, env, deadline):
     publisher = None
     try:
         args = [a.format(share=share) for a in demo.publisher_args]
-        say(f'starting {publisher_exe} {" ".join(args)} (pictures go to out/)')
+        say(f'starting {publisher_exe} {" ".join(args)} (pictures and points go to out/)')
         publisher = start([publisher_exe, '--out', 'out', '--timeout', str(SCENARIO_TIMEOUT)]
                           + args, 'scenario_publisher', env)
         try:
@@ -166,7 +166,7 @@ def main():
     elapsed = time.monotonic() - began
     if not failed:
         say(f'demo succeeded in {elapsed:.1f} s: in each scenario a plan, a new obstacle '
-            f'across it, a replan that avoids it (pictures in out/)')
+            f'across it, a replan that avoids it (pictures and points in out/)')
         return 0
     say(f'demo FAILED after {elapsed:.1f} s: ' + '; '.join(failed))
     return 1

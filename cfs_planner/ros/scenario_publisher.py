@@ -75,9 +75,11 @@ def parse_args(argv):
                              '(default: the installed share/cfs_planner/config/scenes/'
                              'seed.yaml)')
     parser.add_argument('--out', default='out',
-                        help='directory for the pictures (default: %(default)s)')
+                        help="directory for the plans' pictures and points (default: "
+                             '%(default)s)')
     parser.add_argument('--prefix', default='scenario',
-                        help='the pictures are OUT/PREFIX_plan.png and OUT/PREFIX_replan.png '
+                        help='the pictures are OUT/PREFIX_plan.png and OUT/PREFIX_replan.png, '
+                             'the points OUT/PREFIX_plan.csv and OUT/PREFIX_replan.csv '
                              '(default: %(default)s)')
     parser.add_argument('--map-topic', default='map',
                         help="topic for a map scene's OccupancyGrid, reliable and transient "
@@ -274,13 +276,19 @@ class Scenario:
             return CollisionChecker(scene).first_collision(points)
         return self.check.problem(points, [ob.polygon for ob in self.own + tuple(added)])
 
-    def report(self, title, scene, points, values, picture, previous=None):
+    def report(self, title, scene, points, values, which, previous=None):
         length = float(values.get('path_length', 'nan'))
         ms = float(values.get('planning_time_ms', 'nan'))
         print(f'{title}: length {length:.3f} m, {len(points)} points, planning time '
               f'{ms:.1f} ms, {values.get("iterations")} iterations, '
               f'{values.get("obstacle_count")} obstacles')
-        print('  points: ' + ', '.join(f'({x:.3f}, {y:.3f})' for x, y in points))
+        # Hundreds of points are no reading on a terminal: the ends here, all in a file.
+        table = self.output(which, 'csv')
+        np.savetxt(table, points, fmt='%.6f', delimiter=',', header='x,y', comments='')
+        (x0, y0), (x1, y1) = points[0], points[-1]
+        print(f'  points: from ({x0:.3f}, {y0:.3f}) to ({x1:.3f}, {y1:.3f}), all {len(points)} '
+              f'in {table}')
+        picture = self.output(which, 'png')
         result = PlanResult(Status.OK, path=points, length=length,
                             iterations=int(values.get('iterations', 0)), time_s=ms / 1000.0,
                             reason=values.get('reason', ''), converged=True)
@@ -289,8 +297,8 @@ class Scenario:
                         f'{length:.3f} m, planned in {ms:.0f} ms')
         print(f'  picture: {picture}')
 
-    def picture(self, which):
-        return os.path.join(self.args.out, f'{self.args.prefix}_{which}.png')
+    def output(self, which, extension):
+        return os.path.join(self.args.out, f'{self.args.prefix}_{which}.{extension}')
 
     def run(self):
         scene, n, frame = self.scene, self.node, self.scene.frame_id
@@ -315,7 +323,7 @@ class Scenario:
         print(f'sent {len(self.own)} obstacles, the start and the goal')
         points, values = self.wait_for_plan('plan')
         problem = self.collision(points, scene)
-        self.report('plan', scene, points, values, self.picture('plan'))
+        self.report('plan', scene, points, values, 'plan')
         if problem is not None:
             raise ScenarioError(f'the plan is not collision-free: {problem}')
 
@@ -336,7 +344,7 @@ class Scenario:
         scene2 = scene.replace(obstacles=scene.obstacles + (obstacle,), start=tuple(robot))
         problem = self.collision(points2, scene2, (obstacle,))
         self.report(f'replan from the robot around obstacle {obstacle.id}', scene2, points2,
-                    values2, self.picture('replan'), previous=points)
+                    values2, 'replan', previous=points)
         if problem is not None:
             raise ScenarioError(f'the replan is not collision-free: {problem}')
         gap = float(np.linalg.norm(points2[0] - robot))

@@ -124,13 +124,19 @@ def test_an_invalid_ros_domain_id_gets_one_clear_line_and_exit_2(name, domain):
     assert '0..232' in lines[0] and 'Calculated port' not in done.stderr
 
 
-def printed_plans(stdout, scenario):
-    """Return the points of the plans the publisher printed in ``scenario``, and its squares."""
+def printed_plans(stdout, scenario, cwd):
+    """Return the plans the publisher reported in ``scenario`` (read from its files) and squares."""
     part = stdout.split(f'[scenario_publisher] scenario: {scenario},')[1]
     part = part.split('[scenario_publisher] scenario: ')[0]
-    plans = [np.array([[float(v) for v in xy.split(',')] for xy in
-                       line.split('points: (')[1].rstrip(')').split('), (')])
-             for line in part.splitlines() if '  points: (' in line]
+    plans = []
+    for line in part.splitlines():
+        if '  points: from (' in line:
+            ends = [[float(v) for v in xy.split(',')]
+                    for xy in line.split('from (')[1].split('), all ')[0].split(') to (')]
+            count, name = line.split(', all ')[1].split(' in ')
+            points = np.loadtxt(cwd / name, delimiter=',', skiprows=1, ndmin=2)
+            assert len(points) == int(count) and np.allclose(points[[0, -1]], ends, atol=6e-4)
+            plans.append(points)
     squares = [tuple(float(v) for v in line.split(' square at (')[1].split(')')[0].split(','))
                for line in part.splitlines() if ' square at (' in line]
     return plans, squares
@@ -158,15 +164,15 @@ def test_the_demo_runs_both_installed_executables_and_succeeds(tmp_path):
     for name in ('scenario_plan', 'scenario_replan', 'scenario_map_plan',
                  'scenario_map_replan'):
         assert (tmp_path / 'out' / f'{name}.png').stat().st_size > 0, name
-    # The map scenario's two plans, as printed, checked here on the depot's exact cells.
+    # The map scenario's two plans, from the files it names, checked on the depot's exact cells.
     assert 'sent the map on map (nav_msgs/OccupancyGrid' in out
-    (plan, replan), [(cx, cy)] = printed_plans(out, 'demo_depot')
+    (plan, replan), [(cx, cy)] = printed_plans(out, 'demo_depot', tmp_path)
     scene = load_scene(REPO / 'config' / 'scenes' / 'maps' / 'demo_depot.yaml')
     assert np.allclose(plan[0], scene.start) and np.allclose(plan[-1], scene.goal)
     assert np.allclose(replan[-1], scene.goal) and 0 < len(replan)
     cells = exact_cells(load_map(REPO / 'maps' / 'depot.yaml'))
     blocker = shapely.box(cx - 0.5, cy - 0.5, cx + 0.5, cy + 0.5)
-    limit = 0.2 - 2e-3   # the radius less the planner's 1 mm, less the printing's rounding
+    limit = 0.2 - 1e-3 - 1e-5   # the radius less the planner's 1 mm, less the file's rounding
     assert shapely.LineString(plan).distance(blocker) < limit, 'the square is across the plan'
     for points, obstacles in ((plan, cells), (replan, np.append(cells, blocker))):
         line = shapely.LineString(points)
