@@ -25,6 +25,18 @@ def _fmt(p) -> str:
     return f'[{p[0]:.6g}, {p[1]:.6g}]'
 
 
+def _finite_key(p):
+    """Return ``p`` as a tuple of two finite floats, or why it is not one (a string)."""
+    if isinstance(p, np.ndarray) and p.shape == (2,) and p.dtype == np.float64:
+        x, y = p.tolist()          # a plan's start and goal: without numpy's checks
+        if math.isfinite(x) and math.isfinite(y):
+            return x, y
+    p = np.asarray(p, dtype=float).reshape(-1)
+    if p.shape != (2,) or not np.all(np.isfinite(p)):
+        return f'point {p.tolist()} is not a finite [x, y]'
+    return float(p[0]), float(p[1])
+
+
 SHRUNK_CACHE_SIZE = 4096
 _shrunk_cache = bounded_cache('shrunk obstacles', SHRUNK_CACHE_SIZE)
 # The obstacles' arrays, tiles and tree per obstacle tuple (a map's later plans share one:
@@ -132,24 +144,46 @@ class CollisionChecker:
 
     def point_collision(self, p) -> Optional[str]:
         """Return why the robot cannot stand at ``p`` (bounds or an obstacle), or None."""
-        p = np.asarray(p, dtype=float).reshape(-1)
-        if p.shape != (2,) or not np.all(np.isfinite(p)):
-            return f'point {p.tolist()} is not a finite [x, y]'
-        key = (float(p[0]), float(p[1]))
-        if key not in self._points:
-            if len(self._points) >= 16:
-                self._points.clear()
-            self._points[key] = self._point_problem(p)
-        return self._points[key]
+        return self.points_collision((p,))[0]
 
-    def _point_problem(self, p) -> Optional[str]:
-        problem = self._bounds_problem(None, p)
-        if problem:
-            return problem
-        hits = self._query(object_array([shapely.Point(p)]))[1]
-        if hits.size == 0:
-            return None
-        k = int(hits.min())
+    def points_collision(self, points) -> list:
+        """
+        Return :meth:`point_collision` of each of ``points``, with one tree query for all.
+
+        A plan asks about its start and goal together: one query of both points costs
+        about what one point cost through the public query.
+        """
+        keys, answers, todo = [], {}, []
+        for p in points:
+            key = _finite_key(p)
+            keys.append(key)
+            if not isinstance(key, tuple):
+                continue
+            if key not in answers:
+                known = self._points.get(key, False)
+                if known is False:
+                    known = self._bounds_problem(None, key)
+                    if known is None and len(self.polygons):
+                        todo.append(key)
+                answers[key] = known
+        if todo:
+            geoms = shapely.points(np.array(todo))
+            if self._predicate == 'dwithin':
+                which, hit = self._within_pairs(geoms, self._distance)
+                hit = self.owner[hit] if which.size else hit
+            else:
+                which, hit = self._query(geoms)
+            for j in (np.unique(which).tolist() if which.size else ()):
+                answers[todo[j]] = self._obstacle_problem(todo[j], int(hit[which == j].min()))
+        for key, problem in answers.items():
+            if key not in self._points:
+                if len(self._points) >= 16:
+                    self._points.clear()
+                self._points[key] = problem
+        return [answers[key] if isinstance(key, tuple) else key for key in keys]
+
+    def _obstacle_problem(self, p, k: int) -> str:
+        """Say how the point ``p`` (in the bounds) meets obstacle ``k``, the first it meets."""
         poly = self.polygons[k]
         d = float(shapely.distance(poly, shapely.Point(p)))
         if d <= TOLERANCE:
@@ -220,12 +254,12 @@ class CollisionChecker:
             # obstacle exactly when one of its segments is, and one query of one line costs
             # a quarter of one per segment; the segments are only needed to name a problem.
             # (A line of one repeated point has no extent for the tree: not this way.)
-            line = shapely.linestrings(path)
+            line = np.empty(1, dtype=object)
+            line[0] = shapely.linestrings(path)
             if self._predicate == 'dwithin':
-                free = not len(self.polygons) or not self.tree.query(
-                    line, predicate='dwithin', distance=self._distance).size
+                free = not len(self.polygons) or not self._within(line, self._distance).size
             else:
-                free = not self._query(object_array([line]))[1].size
+                free = not self._query(line)[1].size
             if free:
                 return None
         seg = np.stack([path[:-1], path[1:]], axis=1)
@@ -323,13 +357,17 @@ class CollisionChecker:
 
     def _within(self, geoms, distance: float) -> np.ndarray:
         """Return the tree indices of the parts within ``distance`` of one geometry."""
+        return self._within_pairs(geoms, distance)[1]
+
+    def _within_pairs(self, geoms, distance: float) -> np.ndarray:
+        """Return the (geometry, part) index pairs within ``distance``, shape (2, K)."""
         # STRtree.query spends 3 of its 5 us on its arguments (it broadcasts the one
         # distance); the C tree's dwithin it ends in (shapely 2.2, pinned) takes the
         # arrays as they are. The public query where that is missing.
         tree = getattr(self.tree, '_tree', None)
         if hasattr(tree, 'dwithin'):
-            return tree.dwithin(geoms, np.array((distance,)))[1]
-        return self.tree.query(geoms, predicate='dwithin', distance=distance)[1]
+            return tree.dwithin(geoms, np.full(len(geoms), distance))
+        return self.tree.query(geoms, predicate='dwithin', distance=distance)
 
     def free_space(self) -> Polygon:
         """Return the region the robot centre may occupy (for pictures and tests)."""

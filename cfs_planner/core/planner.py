@@ -92,12 +92,12 @@ class Planner:
         deadline = None if config.time_budget is None else t0 + float(config.time_budget)
         start = np.asarray(scene.start, dtype=float)
         goal = np.asarray(scene.goal, dtype=float)
-        problem = checker.point_collision(start)
+        problem, goal_problem = checker.points_collision((start, goal))
         if problem is not None:
             return _failure(Status.START_IN_COLLISION, f'The start is not free: {problem}.', t0)
-        problem = checker.point_collision(goal)
-        if problem is not None:
-            return _failure(Status.GOAL_IN_COLLISION, f'The goal is not free: {problem}.', t0)
+        if goal_problem is not None:
+            return _failure(Status.GOAL_IN_COLLISION,
+                            f'The goal is not free: {goal_problem}.', t0)
         model = build_obstacle_model(scene, config)
         plan_starts(model)
         init, how = self._initial_path(scene, model, checker, warm_start)

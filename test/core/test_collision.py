@@ -466,3 +466,38 @@ def test_a_path_of_one_repeated_point_and_a_long_one_blocked_at_its_end():
     through = [[0.5, 5.0], [0.5, 6.0]] * 8 + [[0.5, 3.0], [5.0, 3.0]]   # the box, at the end
     problem = checker.first_collision(through)
     assert problem.startswith(f'segment {len(through) - 2} ') and 'obstacle 1' in problem
+
+
+@pytest.mark.parametrize('radius', [0.0, 0.3])
+def test_points_asked_together_get_the_answers_shapely_gives_each(radius):
+    # Overlapping obstacles: a point in both must name the first of them.
+    sc = scene(radius=radius, obstacles=((1, BOX), (2, [(3, 3), (6, 3), (6, 6), (3, 6)]),
+                                         (3, [(7, 1), (9, 2), (8, 4)])))
+    rng = np.random.default_rng(11)
+    points = [tuple(p) for p in rng.uniform(-0.5, 10.5, (150, 2))]
+    points += [(3.5, 3.5), (2.0, 3.0), (4.0, 4.1), (5.0, 6.2), (np.nan, 1.0), (1.0, np.inf)]
+    points += points[:20] + points[150:154]                 # asked twice in one call
+    checker = CollisionChecker(sc)
+    together = checker.points_collision([np.array(p) for p in points])
+    inner = shapely.box(radius, radius, 10 - radius, 10 - radius).buffer(1e-10)
+    for p, problem in zip(points, together):
+        if not np.all(np.isfinite(p)):
+            assert 'not a finite [x, y]' in problem
+            continue
+        point = shapely.Point(p)
+        if not inner.covers(point):
+            assert 'bounds' in problem, (p, problem)
+            continue
+        met = [ob.id for ob in sc.obstacles
+               if (point.distance(ob.polygon) < radius - 1e-9 if radius
+                   else ob.polygon.buffer(-1e-9).intersects(point))]
+        if not met:
+            assert problem is None, (p, problem)
+        else:
+            assert problem is not None and f'obstacle {met[0]}' in problem, (p, problem)
+            assert ('inside' in problem) == (point.distance(
+                sc.obstacles[met[0] - 1].polygon) <= 1e-9), (p, problem)
+    # One at a time, on a new checker and again on this one: the same answers.
+    fresh = CollisionChecker(sc)
+    assert [fresh.point_collision(np.array(p)) for p in points] == together
+    assert [checker.point_collision(p) for p in points] == together
