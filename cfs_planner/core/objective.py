@@ -72,10 +72,20 @@ def _hessian_pattern(n: int):
     return indptr, indices, band, point
 
 
+@lru_cache(maxsize=32)
+def _hessian_sources(n: int) -> np.ndarray:
+    """Return where each value of :func:`upper_hessian` comes from in the flat bands."""
+    _, _, band, point = _hessian_pattern(n)
+    flat = band * (n + 2) + point + 1
+    flat.setflags(write=False)
+    return flat
+
+
 def hessian_values(bands: np.ndarray) -> np.ndarray:
     """Return the values of :func:`upper_hessian` (its fixed order) without the matrix."""
-    _, _, band, point = _hessian_pattern(bands.shape[1] - 2)
-    return 2.0 * bands[band, point + 1]
+    values = bands.reshape(-1).take(_hessian_sources(bands.shape[1] - 2))
+    values *= 2.0
+    return values
 
 
 def hessian_pattern(num_points: int):

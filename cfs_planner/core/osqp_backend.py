@@ -11,6 +11,8 @@ import osqp
 import scipy.sparse as sp
 
 OSQP_INFTY = float(osqp.constant('OSQP_INFTY'))
+# The public solve method, to tell it from a replaced one.
+_PUBLIC_SOLVE = osqp.OSQP.solve
 
 
 class Csc:
@@ -72,8 +74,28 @@ def update(solver, q, lower, upper, ax, px=None, finite=False):
         return
     if not finite:
         lower, upper = np.maximum(lower, -OSQP_INFTY), np.minimum(upper, OSQP_INFTY)
-    ext.update_data_vec(q=q, l=lower, u=upper)
-    ext.update_data_mat(P_x=px, P_i=None, A_x=ax, A_i=None)
+    ext.update_data_vec(q, lower, upper)           # (q, l, u, P_x, P_i, A_x, A_i)
+    ext.update_data_mat(px, None, ax, None)
+
+
+def solve_once(solver) -> tuple:
+    """
+    Solve once; return ``(status_val, status, iterations, x, y)``.
+
+    ``OSQP.solve`` gathers every field of the solver's info and both infeasibility
+    certificates into new namespaces on every call (7 us; a map's later plan solves once).
+    With the pinned osqp 1.1.3 and its own method the extension solves directly and only
+    what the planner reads is read; otherwise (another osqp, or a method replaced, as the
+    tests replace it to make OSQP fail) the public way.
+    """
+    ext = getattr(solver, '_solver', None)
+    if type(solver).solve is _PUBLIC_SOLVE and hasattr(ext, 'solution'):
+        ext.solve()
+        info, solution = ext.info, ext.solution
+        return info.status_val, str(info.status), int(info.iter), solution.x, solution.y
+    res = solver.solve(raise_error=False)
+    info = res.info
+    return info.status_val, str(info.status), int(info.iter), res.x, res.y
 
 
 def setup(P, q, A, lower, upper, settings) -> osqp.OSQP:

@@ -27,7 +27,7 @@ from typing import Optional
 
 from cfs_planner.core.objective import banded_form, hessian_pattern, hessian_values, \
     quadratic_bands
-from cfs_planner.core.osqp_backend import Csc, OSQP_INFTY, setup, update
+from cfs_planner.core.osqp_backend import Csc, OSQP_INFTY, setup, solve_once, update
 from cfs_planner.core.qp_pool import QPPool
 from cfs_planner.core.qp_rows import rows_for
 import numpy as np
@@ -238,12 +238,14 @@ class PathQP:
         start, goal = self.start, self.goal
         if n >= 4:
             # Each end reaches its two neighbours only (the general case below, row by row:
-            # the same numbers, without its arrays of zeros).
+            # the same numbers, in Python floats, without its arrays of zeros).
             fixed = np.zeros((n, 2))
-            fixed[0] = 2.0 * (bands[1, 0] * start)
-            fixed[1] = 2.0 * (bands[2, 0] * start)
-            fixed[n - 2] = 2.0 * (bands[2, n - 1] * goal)
-            fixed[n - 1] = 2.0 * (bands[1, n] * goal)
+            (sx, sy), (gx, gy) = start.tolist(), goal.tolist()
+            s1, s2 = float(bands[1, 0]), float(bands[2, 0])
+            g2, g1 = float(bands[2, n - 1]), float(bands[1, n])
+            fixed[[0, 1, n - 2, n - 1]] = (
+                (2.0 * (s1 * sx), 2.0 * (s1 * sy)), (2.0 * (s2 * sx), 2.0 * (s2 * sy)),
+                (2.0 * (g2 * gx), 2.0 * (g2 * gy)), (2.0 * (g1 * gx), 2.0 * (g1 * gy)))
         else:
             # Q[i, 0] for interior i = 1, 2 and Q[i, N + 1] for i = N, N - 1.
             q_xs = np.zeros(n)
@@ -308,12 +310,23 @@ class PathQP:
         ``delta`` is a scalar or (N,) half-width. Where the reference lies outside the
         bounds the box is the nearest bound (the point must come back inside).
         """
+        lo, hi = np.empty(ref.shape), np.empty(ref.shape)
+        self._limits(ref, delta, lo, hi)
+        return lo, hi
+
+    def _limits(self, ref, delta, lo, hi) -> None:
+        """Write :meth:`move_limits` into ``lo`` and ``hi`` (N, 2)."""
         delta = np.asarray(delta, dtype=float)
         if delta.ndim == 1:
             delta = delta[:, None]
-        lo = np.clip(ref - delta, self.lower, self.upper)
-        hi = np.clip(ref + delta, self.lower, self.upper)
-        return lo, hi
+        # np.clip's own steps (the maximum, then the minimum: the same numbers) without
+        # its checks, into the arrays given.
+        np.subtract(ref, delta, out=lo)
+        np.maximum(lo, self.lower, out=lo)
+        np.minimum(lo, self.upper, out=lo)
+        np.add(ref, delta, out=hi)
+        np.maximum(hi, self.lower, out=hi)
+        np.minimum(hi, self.upper, out=hi)
 
     def objective(self, x: np.ndarray, ref: np.ndarray) -> float:
         """Return the path objective at interior points ``x`` (N, 2) for ``ref`` (N, 2)."""
@@ -341,8 +354,11 @@ class PathQP:
         else:
             point = which = rank = np.zeros(0, dtype=np.int64)
             need = np.zeros(n, dtype=np.int64)
-        limit = SHRINK_FACTOR * max(need.sum(), 2 * n)
-        if self._broken or np.any(need > self.capacity) or self.capacity.sum() > limit:
+        # (Every incidence is one row: their count is the rows needed; the rows laid out
+        # are the bound rows less the boxes and the one slack row.)
+        limit = SHRINK_FACTOR * max(point.shape[0], 2 * n)
+        if self._broken or (need > self.capacity).any() \
+                or self._rows.hard_rows - 1 - 2 * n > limit:
             want = need + np.maximum(2, need // 2)
             # A pooled problem serves plan after plan: keep the room the earlier ones
             # needed elsewhere on the path (where it is not too much for this one), or
@@ -356,23 +372,23 @@ class PathQP:
         # Rows of OSQP's own infinity (update takes them as they are).
         row_lo = self._row_lo_base.copy()
         row_hi = self._row_hi_base.copy()
-        lo, hi = self.move_limits(ref, delta)
-        row_lo[:2 * n] = lo.reshape(-1)
-        row_hi[:2 * n] = hi.reshape(-1)
-        soft = np.zeros(n, dtype=bool)
+        self._limits(ref, delta, row_lo[:2 * n].reshape(n, 2), row_hi[:2 * n].reshape(n, 2))
+        is_soft = False
         if num:
             normal = halfplanes.normal[which]
             offset = halfplanes.offset[which]
             data[rows.xptr[point] + rank] = normal[:, 0]
             data[rows.yptr[point] + rank] = normal[:, 1]
             row_lo[rows.first_row[point] + rank] = offset
-            gap = offset - np.einsum('kd,kd->k', normal, ref[point])
-            soft[point[gap > soft_above]] = True
-            row_hi[hard_rows - 1:] = np.where(soft, OSQP_INFTY, 0.0)
+            freed = offset - np.einsum('kd,kd->k', normal, ref[point]) > soft_above
+            if freed.any():
+                is_soft = True
+                soft = np.zeros(n, dtype=bool)
+                soft[point[freed]] = True
+                row_hi[hard_rows - 1:] = np.where(soft, OSQP_INFTY, 0.0)
         q = self._q
         # (The end terms make the bands, and P's values, when the weights have changed.)
         np.subtract(self._end_terms(), (2.0 * self.b) * ref, out=q[:2 * n].reshape(n, 2))
-        is_soft = bool(soft.any())
         # Without a free slack the slacks are all zero: the hard form, without them but
         # the first (a third fewer variables and rows for ADMM: a map's step from the
         # search's path 15 % faster), takes the step, until a plan needs a slack: the soft
@@ -418,14 +434,12 @@ class PathQP:
                 x, y = last[1][:2 * n + 1], last[2][:hard_rows]
                 solver.warm_start(x=np.concatenate([x, np.zeros(cols - 2 * n - 1)]),
                                   y=np.concatenate([y, np.zeros(m - hard_rows)]))
-            res = solver.solve(raise_error=False)
+            status_val, status, iterations, z, y = solve_once(solver)
         except Exception as exc:  # OSQP raising is a solver failure, not a crash
             self._broken = True
             return QPSolution(np.full((n, 2), np.nan), f'OSQP raised {type(exc).__name__}: '
                               f'{exc}', False, float('nan'), 0, is_soft, False)
-        info = res.info
-        status_val, status, iterations = info.status_val, str(info.status), int(info.iter)
-        z = np.array(res.x, dtype=float)
+        z = np.array(z, dtype=float)
         finite = z.shape == (cols,) and bool(np.isfinite(z).all())
         ok = finite and status_val == osqp.SolverStatus.OSQP_SOLVED
         # An approximate answer is a usable next reference (every path is checked exactly
@@ -437,7 +451,7 @@ class PathQP:
         if z.shape == (cols,):
             x = z[:2 * n].reshape(n, 2)
             self.slack = np.maximum(z[2 * n:], 0.0) if form else np.zeros(n)
-            self._last = (form, z, np.array(res.y, dtype=float))
+            self._last = (form, z, np.array(y, dtype=float))
         else:
             x = np.full((n, 2), np.nan)
             self.slack = np.zeros(n)

@@ -418,3 +418,63 @@ def test_the_hard_form_is_the_soft_form_with_its_slacks_at_zero():
         assert step.ok and full._solvers[True] is not None and full._last[0]   # soft
         np.testing.assert_allclose(step.x, first.x, atol=1e-6)
         full.set_ends(start, goal)
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(1, 12), st.booleans(), st.integers(0, 2**31 - 1))
+def test_move_limits_are_the_reference_clipped_bit_for_bit(n, per_point, seed):
+    # np.clip's numbers, signed zeros and NaN included (the limits are written without it).
+    rng = np.random.default_rng(seed)
+    lower, upper = np.array([-1.0, 0.0]), np.array([1.0, 0.0])
+    qp = PathQP(np.zeros(2), np.ones(2), n, 1.0, 0.1, 0.0, lower, upper)
+    ref = rng.choice([-2.0, -1.0, -0.0, 0.0, 0.3, 1.0, 2.5, np.nan], size=(n, 2))
+    ref += rng.normal(0.0, 0.5, size=(n, 2)) * rng.integers(0, 2, size=(n, 2))
+    delta = rng.choice([0.0, 0.25, 1.0], size=n) if per_point else 0.5
+    lo, hi = qp.move_limits(ref, delta)
+    d = np.asarray(delta)[:, None] if per_point else delta
+    for got, want in ((lo, np.clip(ref - d, lower, upper)), (hi, np.clip(ref + d, lower, upper))):
+        assert got.shape == (n, 2)
+        np.testing.assert_array_equal(got.view(np.int64), want.view(np.int64))
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(1, 9), st.floats(0.1, 3.0), st.floats(0.0, 2.0), st.floats(0.0, 2.0),
+       st.integers(0, 2**31 - 1))
+def test_hessian_values_are_twice_the_bands_they_come_from(n, a, b, c, seed):
+    from cfs_planner.core.objective import hessian_values, quadratic_bands, upper_hessian
+    rng = np.random.default_rng(seed)
+    bands = quadratic_bands(n, a, b, c, rng.uniform(0.05, 20.0, size=n + 1))
+    # Q per coordinate from the bands, spread over the interleaved points: P = 2 Q.
+    q = np.zeros((n, n))
+    for i in range(n):
+        for o in range(3):
+            if i + o < n:
+                q[i, i + o] = q[i + o, i] = bands[o, i + 1]
+    full = np.kron(q, np.eye(2))
+    np.testing.assert_array_equal(upper_hessian(bands).toarray(), np.triu(2.0 * full))
+    assert hessian_values(bands).tolist() == upper_hessian(bands).data.tolist()
+
+
+def test_the_direct_solve_reads_what_the_public_solve_gives():
+    from cfs_planner.core.osqp_backend import setup, solve_once
+    import scipy.sparse as sp
+    P = sp.triu(sp.csc_matrix(np.array([[4.0, 1.0], [1.0, 2.0]])), format='csc')
+    q = np.array([1.0, 1.0])
+    A = sp.csc_matrix(np.array([[1.0, 1.0], [1.0, 0.0], [0.0, 1.0]]))
+    lower, upper = np.array([1.0, 0.0, -np.inf]), np.array([1.0, 0.7, 0.7])
+    settings = {'verbose': False, 'eps_abs': 1e-9, 'eps_rel': 1e-9, 'polishing': True}
+    for capped in (False, True):        # solved, and stopped at its iteration limit
+        extra = {'max_iter': 1, 'polishing': False} if capped else {}
+        direct, public = (setup(P, q, A, lower, upper, dict(settings, **extra))
+                          for _ in range(2))
+        status_val, status, iterations, x, y = solve_once(direct)
+        res = public.solve(raise_error=False)
+        assert (status_val, status, iterations) == (
+            res.info.status_val, res.info.status, res.info.iter)
+        assert status_val == (osqp.SolverStatus.OSQP_MAX_ITER_REACHED if capped
+                              else osqp.SolverStatus.OSQP_SOLVED)
+        assert x.tolist() == res.x.tolist() and y.tolist() == res.y.tolist()
+    # A solve method replaced (as the tests replace it to make OSQP fail) is the one called.
+    replaced = type('Replaced', (osqp.OSQP,), {'solve': lambda self, raise_error=None: res})
+    other = replaced(algebra='builtin')
+    assert solve_once(other)[3] is res.x
