@@ -60,11 +60,13 @@ class CfsLoop:
         self.radius = r
         self.inflation = r + float(config.safety_margin)
         b = scene.bounds
-        self.lower = np.array([b.min_x, b.min_y]) + self.inflation
-        self.upper = np.array([b.max_x, b.max_y]) - self.inflation
         # A start or goal closer than the margin to the bounds: let the points use that room.
-        self.lower = np.minimum(self.lower, np.minimum(init[0], init[-1]))
-        self.upper = np.maximum(self.upper, np.maximum(init[0], init[-1]))
+        # (In Python floats: the ends are finite, the same minima and maxima as numpy's.)
+        (sx, sy), (gx, gy) = init[0].tolist(), init[-1].tolist()
+        self.lower = np.array([min(b.min_x + self.inflation, min(sx, gx)),
+                               min(b.min_y + self.inflation, min(sy, gy))])
+        self.upper = np.array([max(b.max_x - self.inflation, max(sx, gx)),
+                               max(b.max_y - self.inflation, max(sy, gy))])
         self.box = (self.lower, self.upper)
         self.scale = max(b.max_x - b.min_x, b.max_y - b.min_y)
         n = init.shape[0] - 2
@@ -112,11 +114,15 @@ class CfsLoop:
 
     def _reach(self, lo, hi, ref):
         """Per segment: how far the next segment may be from the reference segment."""
-        move = np.maximum(np.abs(lo - ref[1:-1]), np.abs(hi - ref[1:-1]))
-        radius = np.sqrt(np.sum(move * move, axis=1))
-        radius = np.concatenate([[0.0], radius, [0.0]])
+        inner = ref[1:-1]
+        move = np.abs(lo - inner)
+        np.maximum(move, np.abs(hi - inner), out=move)
+        radius = np.zeros(inner.shape[0] + 2)      # the fixed ends do not move
+        np.sqrt((move * move).sum(axis=1), out=radius[1:-1])
         reach = np.maximum(radius[:-1], radius[1:])
-        return reach * (1.0 + REACH_SLACK) + REACH_SLACK * self.scale
+        reach *= 1.0 + REACH_SLACK
+        reach += REACH_SLACK * self.scale
+        return reach
 
     def _relax_ends(self, hp, ref):
         """
@@ -207,7 +213,7 @@ class CfsLoop:
         config = self.config
         start, goal = self.init[0], self.init[-1]
         n = self.n
-        ref = self.init.copy()
+        ref = self.init       # never written: each step makes a new path
         costs = []
         candidates = [(self._cost(ref), 0, ref)]  # (cost, iteration, path)
         base = np.full(n, self.delta)

@@ -645,3 +645,33 @@ def test_the_seed_configuration_keeps_its_loop_on_a_free_line():
                               objective='squared')
     result = plan(_beside_the_line(0.05), seed_like)
     assert result.ok and result.iterations >= 1, result.reason
+
+
+def test_the_reach_bounds_every_move_the_trust_region_allows():
+    # Every point of a next segment whose ends stay in their boxes lies within the reach
+    # of the reference segment (the pieces beyond it are left out of the QP).
+    scene = load_scene(SCENES / 'seed.yaml')
+    config = PlannerConfig(num_waypoints=12)
+    checker = CollisionChecker(scene)
+    model = planner.build_obstacle_model(scene, config)
+    rng = np.random.default_rng(5)
+    for _ in range(20):
+        ref = np.vstack([scene.start, rng.uniform(0.0, 10.0, (12, 2)), scene.goal])
+        loop = CfsLoop(scene, config, model, checker, ref, 'global search', None, None)
+        qp_ = qp.PathQP(ref[0], ref[-1], 12, 1.0, 0.01, 0.0, loop.lower, loop.upper)
+        delta = rng.uniform(0.0, 2.0, 12)
+        lo, hi = qp_.move_limits(ref[1:-1], delta)
+        reach = loop._reach(lo, hi, ref)
+        assert reach.shape == (13,)
+        for _ in range(30):
+            new = ref.copy()
+            new[1:-1] = lo + rng.uniform(0.0, 1.0, (12, 2)) * (hi - lo)
+            t = rng.uniform(0.0, 1.0, (13, 1))
+            moved = (1 - t) * new[:-1] + t * new[1:] - ((1 - t) * ref[:-1] + t * ref[1:])
+            assert np.all(np.hypot(moved[:, 0], moved[:, 1]) <= reach)
+        # Where the box is all the room there is, a corner of it is as far as it goes.
+        corner = np.hypot(np.maximum(abs(lo - ref[1:-1]), abs(hi - ref[1:-1]))[:, 0],
+                          np.maximum(abs(lo - ref[1:-1]), abs(hi - ref[1:-1]))[:, 1])
+        radius = np.concatenate([[0.0], corner, [0.0]])
+        np.testing.assert_allclose(reach, np.maximum(radius[:-1], radius[1:]), rtol=1e-5,
+                                   atol=1e-5 * loop.scale)
