@@ -125,7 +125,7 @@ def test_an_invalid_ros_domain_id_gets_one_clear_line_and_exit_2(name, domain):
 
 
 def printed_plans(stdout, scenario, cwd):
-    """Return the plans the publisher reported in ``scenario`` (read from its files) and squares."""
+    """Return the plans the publisher reported in ``scenario`` (from its files), its squares."""
     part = stdout.split(f'[scenario_publisher] scenario: {scenario},')[1]
     part = part.split('[scenario_publisher] scenario: ')[0]
     plans = []
