@@ -75,19 +75,22 @@ def turns_array(ring: np.ndarray) -> np.ndarray:
 
 def turn_signs(prev, cur, nxt) -> np.ndarray:
     """Turn (+1, -1, 0 as :func:`turn`) at each vertex ``cur[i]``, ``prev[i]`` to ``nxt[i]``."""
-    o = np.asarray(prev, dtype=float).reshape(-1, 2)
-    a = np.asarray(cur, dtype=float).reshape(-1, 2)
-    b = np.asarray(nxt, dtype=float).reshape(-1, 2)
-    c, bound = _cross(o[:, 0], o[:, 1], a[:, 0], a[:, 1], b[:, 0], b[:, 1])
+    c, bound = _cross(np.asarray(prev, dtype=float).reshape(-1, 2),
+                      np.asarray(cur, dtype=float).reshape(-1, 2),
+                      np.asarray(nxt, dtype=float).reshape(-1, 2))
     return np.where(np.abs(c) <= bound, 0, np.where(c > 0, 1, -1))
 
 
-def _cross(ox, oy, ax, ay, bx, by):
-    """Return the turn's cross product at a and its collinearity bound (arrays, by axis)."""
-    c = (ax - ox) * (by - oy) - (ay - oy) * (bx - ox)
-    bound = COLLINEAR_TOL * (np.abs(ax - ox) + np.abs(ay - oy)) * (np.abs(bx - ax)
-                                                                   + np.abs(by - ay))
-    return c, bound
+def _cross(o, a, b):
+    """
+    Return the turns' cross products at ``a`` and their collinearity bounds ((n, 2) arrays).
+
+    :func:`turn`'s operations element by element, on the differences by rows.
+    """
+    d1, d2, d3 = a - o, b - o, b - a
+    c = d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]
+    d1, d3 = np.abs(d1), np.abs(d3)
+    return c, COLLINEAR_TOL * (d1[:, 0] + d1[:, 1]) * (d3[:, 0] + d3[:, 1])
 
 
 def turning_angles(prev, cur, nxt) -> np.ndarray:
@@ -241,26 +244,38 @@ def right_turns(rings):
 
 
 def _right_turns_numpy(coords, ring_id):
-    """Do :func:`right_turns` on closed rings' coordinates in numpy."""
+    """
+    Do :func:`right_turns` on closed rings' coordinates in numpy.
+
+    ``nonzero`` and ``take`` rather than ``flatnonzero`` and fancy indexing, whose wrappers
+    cost several times more on a map's few hundred vertices (a replan on a map makes its new
+    free space's nodes each time).
+    """
     n = len(coords)
     if n == 0:
         empty = np.zeros((0, 2))
         return empty, empty.copy(), empty.copy()
-    close = np.flatnonzero(np.diff(ring_id, append=-1))     # each ring's closing point
-    start = np.empty_like(close)
+    last = (ring_id[1:] != ring_id[:-1]).nonzero()[0]   # closing points but the last ring's
+    start = np.empty(len(last) + 1, dtype=np.int64)
     start[0] = 0
-    start[1:] = close[:-1] + 1
-    before = np.arange(-1, n - 1)
-    before[start] = close - 1
-    keep = np.ones(n, dtype=bool)
-    keep[close] = False
-    sizes = close - start
-    if sizes.min() < 3:
-        keep &= np.repeat(sizes >= 3, sizes + 1)
+    start[1:] = last + 1
+    close = np.empty_like(start)
+    close[:-1] = last
+    close[-1] = n - 1
+    # Each coordinate's previous vertex: the one before it, a ring's first one's its last.
+    prev = np.empty_like(coords)
+    prev[1:] = coords[:-1]
+    prev[start] = coords.take(close - 1, axis=0)
     # Vertex k's next is k + 1 (the closing point after a ring's last vertex): the turns
     # of every coordinate but the last at once, those of closing points left out after.
-    x, y = coords[:, 0], coords[:, 1]
-    c, bound = _cross(x[before[:-1]], y[before[:-1]], x[:-1], y[:-1], x[1:], y[1:])
+    c, bound = _cross(prev[:-1], coords[:-1], coords[1:])
     # turn_signs' -1: not collinear, not left (NaN alike).
-    at = np.flatnonzero(~((np.abs(c) <= bound) | (c > 0)) & keep[:-1])
-    return coords[at], coords[before[at]], coords[at + 1]
+    right = np.abs(c) <= bound
+    right |= c > 0
+    np.logical_not(right, out=right)
+    right[last] = False
+    sizes = close - start
+    if sizes.min() < 3:
+        right &= np.repeat(sizes >= 3, sizes + 1)[:-1]
+    at = right.nonzero()[0]
+    return coords.take(at, axis=0), prev.take(at, axis=0), coords.take(at + 1, axis=0)
