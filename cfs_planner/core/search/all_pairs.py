@@ -16,7 +16,8 @@ them, the straight lines between the ends where clear; so the answer is the same
 import math
 
 from cfs_planner.core.search.endpoints import batch_legs, confirm
-from cfs_planner.core.search.graph_search import GraphSearch, shortest_direct, tested_edges
+from cfs_planner.core.search.graph_search import GraphSearch, shortest_direct, straight, \
+    tested_edges
 from cfs_planner.core.search.inherited_graph import fresh_pairs, TableGraph
 from cfs_planner.core.search.table_legs import cheapest_clear, tangents
 import numpy as np
@@ -87,12 +88,12 @@ class NodeTable:
             found = cheapest_clear(rm, sources[s], targets[t], si, ti, total, best_cost,
                                    direct)
             if w == 0 and direct.clear(0, 0):   # tested with those legs, unless known
-                return _straight(sources[0], targets[0])
+                return straight(sources[0], targets[0])
             if found is not None:
                 best_cost, best = found[1], (s, t, int(si[found[0] // ti.size]),
                                              int(ti[found[0] % ti.size]))
         if not ways and direct.clear(0, 0):
-            return _straight(sources[0], targets[0])
+            return straight(sources[0], targets[0])
         # The straight lines between the ends, shortest first, where they beat the nodes.
         found = shortest_direct(sources, targets, best_cost, direct)
         if found is not None:
@@ -108,11 +109,6 @@ class NodeTable:
         for k, p in enumerate(tail, len(head) + len(way)):
             chain[k] = p
         return chain, best_cost
-
-
-def _straight(src, tgt):
-    """Return ``(path, cost)`` of the straight line between two ends (the start and goal)."""
-    return np.vstack([src.point, tgt.point]), float(np.hypot(*(tgt.point - src.point)))
 
 
 def visible_edges(rm):

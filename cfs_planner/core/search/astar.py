@@ -157,19 +157,20 @@ def astar(rm: Roadmap, start, goal, checker, margin):
         lines = DirectLines(sources, targets, checker)
         exact_first(rm, sources, targets, lines)
     inside = sources[0].legs.inside and targets[0].legs.inside
-    # A built table's search tests the straight line in its one call with the legs, after
-    # the parts are compared (a clear line lies in one part: the same answer either way).
-    # (table_for only hands a built table back: nothing counted or built here.)
-    table = table_for(rm) if inside and rm.table is not None else None
-    if table is None and lines.clear(0, 0):
+    # A search through the table or the whole graph tests the straight line in its one call
+    # with the legs when both ends are inside, after the parts are compared (a clear line
+    # lies in one part: the same answer either way); else the line is tested first.
+    if not (inside and whole) and lines.clear(0, 0):
         return np.vstack([start, goal])
     if inside:
         # Both in the search free space (so no exit points): a path needs them in one part.
         part = rm.component_of(start)
         if part is None or part != rm.component_of(goal):
             return None
-    if table is None:
-        table = table_for(rm)
+    table = table_for(rm)
+    # (Known by now unless a whole search was foreseen and table_for gave none.)
+    if table is None and lines.clear(0, 0):
+        return np.vstack([start, goal])
     if table is not None:
         # A small roadmap searched before: every node pair's shortest way is known.
         found = table.search(sources, targets, lines)

@@ -122,6 +122,8 @@ class GraphSearch:
             src_legs, tgt_legs = _all_legs(rm, sources, targets, direct, pairs)
             if pairs is not None:
                 self._graph(*tested_edges(rm, *pairs))      # known now
+        if direct.clear(0, 0):      # tested with the legs (astar leaves it to this search)
+            return straight(sources[0], targets[0])
         start_at, start_end = _best_legs(sources, src_legs, n)
         goal_at, goal_end = _best_legs(targets, tgt_legs, n)
         a = np.flatnonzero(np.isfinite(start_at))
@@ -209,13 +211,18 @@ def _best_legs(ends, legs, n):
     return cost, which
 
 
+def straight(src, tgt):
+    """Return ``(path, cost)`` of the straight line between two ends (the start and goal)."""
+    return np.vstack([src.point, tgt.point]), float(np.hypot(*(tgt.point - src.point)))
+
+
 def shortest_direct(sources, targets, best_cost, direct):
     """
     Return the shortest clear straight line between two ends cheaper than ``best_cost``.
 
     The line between the first of each (the start and the goal themselves) is not tested:
     the caller found it blocked (:func:`~cfs_planner.core.search.astar.astar`, or
-    ``all_pairs.NodeTable.search`` with the legs). ``direct``
+    ``all_pairs.NodeTable.search`` and :meth:`GraphSearch.search` with the legs). ``direct``
     is the search's :class:`~cfs_planner.core.search.endpoints.DirectLines`.
     """
     lines = sorted((src.cost + tgt.cost + float(np.hypot(*(src.point - tgt.point))), s, t)
