@@ -63,8 +63,12 @@ def inflate(polygons, distance: float, max_excess: float):
         if bad.any():
             out[bad] = _round_inflate(polys[bad], distance, mitre_excess)
         return out
+    counts = shapely.get_num_coordinates(polys)
+    if not (counts > GENTLE_CORNERS).any():
+        # None has the corners to be mitred where gentle (a box dropped on a map): all round.
+        return _round_inflate(polys, distance, max_excess)
     out = np.empty(len(polys), dtype=object)
-    rest = ~_mitre_gentle_corners(polys, out, distance, max_excess)
+    rest = ~_mitre_gentle_corners(polys, out, distance, max_excess, counts)
     if rest.any():
         out[rest] = _round_inflate(polys[rest], distance, max_excess)
     return out
@@ -82,7 +86,8 @@ def _corner_ratios(polys):
     return ratio, ring_owner[rid[convex]]
 
 
-def _mitre_gentle_corners(polys, out, distance: float, max_excess: float) -> np.ndarray:
+def _mitre_gentle_corners(polys, out, distance: float, max_excess: float,
+                          counts) -> np.ndarray:
     """
     Put in ``out`` the offsets of the polygons whose corners are mostly gentle; tell which.
 
@@ -93,10 +98,10 @@ def _mitre_gentle_corners(polys, out, distance: float, max_excess: float) -> np.
     intersection of its mitre and round offsets, which both contain the true offset, so
     it does too, within the round one's excess: mitre corners where they are close, the
     round chords elsewhere. The others (and any GEOS gives no finite polygon for) are
-    left to the round offset.
+    left to the round offset. ``counts``: the polygons' numbers of coordinates.
     """
     done = np.zeros(len(polys), dtype=bool)
-    many = np.flatnonzero(shapely.get_num_coordinates(polys) > GENTLE_CORNERS)
+    many = np.flatnonzero(counts > GENTLE_CORNERS)
     if len(many) == 0:
         return done
     ratio, owner = _corner_ratios(polys[many])

@@ -326,7 +326,7 @@ def batch_legs(rm, ends_, candidates, direct: DirectLines, exact_only: bool = Fa
     unknown = None
     if pairs is not None and not exact_only:
         with rm.lock:
-            unknown = np.flatnonzero(rm.vis[pairs[0], pairs[1]] == 0)
+            unknown = (rm.vis[pairs[0], pairs[1]] == 0).nonzero()[0]
         if not unknown.size:
             unknown = None
     if inside or unknown is not None:

@@ -45,7 +45,7 @@ def tested_edges(rm, i, j):
 
 def least_weight(nodes) -> float:
     """Return the least weight of an edge (scipy reads a zero weight as no edge)."""
-    return 1e-12 * max(float(np.ptp(nodes)) if len(nodes) else 0.0, 1.0)
+    return 1e-12 * max(float(nodes.max() - nodes.min()) if len(nodes) else 0.0, 1.0)
 
 
 class GraphSearch:
@@ -126,7 +126,7 @@ class GraphSearch:
             return straight(sources[0], targets[0])
         start_at, start_end = _best_legs(sources, src_legs, n)
         goal_at, goal_end = _best_legs(targets, tgt_legs, n)
-        a = np.flatnonzero(np.isfinite(start_at))
+        a = np.isfinite(start_at).nonzero()[0]
         best_cost, way = math.inf, None
         if a.size and np.isfinite(goal_at).any():
             # Node n is the start, joined to the nodes of its legs (plus the ends' costs).

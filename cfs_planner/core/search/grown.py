@@ -70,7 +70,7 @@ class GrownFree:
             return shapely.intersects(self.edge, lines)
         # The cut first (a few polygons): the lines it stops skip the larger boundary.
         hit = shapely.intersects(self.cut, lines)
-        rest = np.flatnonzero(~hit)
+        rest = (~hit).nonzero()[0]
         hit[rest] = shapely.intersects(self.edge, lines[rest])
         return hit
 

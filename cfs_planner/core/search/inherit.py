@@ -26,15 +26,17 @@ class Inheritance:
     """
 
     def __init__(self, base, rm, new_of: np.ndarray):
-        at = np.flatnonzero(new_of >= 0)
+        at = (new_of >= 0).nonzero()[0]
         old, new = base.directions, rm.directions
-        m = new_of[at]
-        moved = ~((old.ax[at] == new.ax[m]) & (old.ay[at] == new.ay[m])
-                  & (old.bx[at] == new.bx[m]) & (old.by[at] == new.by[m]))
+        m = new_of.take(at)
+        # (``take``: fancy indexing costs several times as much on a map's few hundred.)
+        moved = ~((old.ax.take(at) == new.ax.take(m)) & (old.ay.take(at) == new.ay.take(m))
+                  & (old.bx.take(at) == new.bx.take(m)) & (old.by.take(at) == new.by.take(m)))
         new_of[at[moved]] = -1
-        base_of = np.full(len(rm.nodes), -1, dtype=np.int64)
-        kept = np.flatnonzero(new_of >= 0)
-        base_of[new_of[kept]] = kept
+        base_of = np.empty(len(rm.nodes), dtype=np.int64)
+        base_of.fill(-1)
+        kept = (new_of >= 0).nonzero()[0]
+        base_of[new_of.take(kept)] = kept
         # What is needed of the base, not the base itself: a roadmap built from one built
         # from another must not keep the whole chain of roadmaps alive.
         self.base_cand = base.cand
@@ -45,7 +47,7 @@ class Inheritance:
         self.graph = None if base.table is None else base.table.graph
         self.directions = new
         self.new_of, self.base_of = new_of, base_of
-        self.fresh = np.flatnonzero(base_of < 0)
+        self.fresh = (base_of < 0).nonzero()[0]
         self._blocks = None
         self._fresh_dirs = None
 

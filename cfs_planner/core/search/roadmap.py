@@ -128,14 +128,14 @@ class Roadmap:
         if not u.size:
             return
         lo_x, hi_x, lo_y, hi_y = base.known_boxes(u, v)
-        nu, nv = new_of[u], new_of[v]
+        nu, nv = new_of.take(u), new_of.take(v)
         keep = (nu >= 0) & (nv >= 0)
         # A visible edge may cross the new obstacles only where its bounding box meets
         # theirs; only those are tested again (exactly). A kept node is where it was.
         x0, y0, x1, y1 = shapely.bounds(grown)
         near = keep & (values == 1) & (lo_x <= x1) & (hi_x >= x0) & (lo_y <= y1) & (hi_y >= y0)
         if near.any():
-            at = np.flatnonzero(near)
+            at = near.nonzero()[0]
             lines = base.known_lines(u, v, at)
             shapely.prepare(grown)
             values = values.copy()
@@ -183,7 +183,7 @@ class Roadmap:
             grown[:len(lines)] = lines
             lines = self._edge_lines = grown
         out = lines[at]
-        need = np.flatnonzero(np.equal(out, None))
+        need = np.equal(out, None).nonzero()[0]
         if need.size:
             k = at[need]
             out[need] = shapely.linestrings(
@@ -213,13 +213,14 @@ class Roadmap:
             order = np.argsort(keys, kind='stable')
             self._ranked = (order, keys[order])
         order, ranked = self._ranked
-        out = np.full(len(ranked), -1, dtype=np.int64)
+        out = np.empty(len(ranked), dtype=np.int64)
+        out.fill(-1)
         if not len(ranked):
             return out
         probe = among[:, 0] + 1j * among[:, 1]
-        at = np.minimum(np.searchsorted(ranked, probe), len(ranked) - 1)
-        hit = np.flatnonzero(ranked[at] == probe)
-        out[order[at[hit]]] = hit
+        at = np.minimum(ranked.searchsorted(probe), len(ranked) - 1)
+        hit = (ranked.take(at) == probe).nonzero()[0]
+        out[order.take(at.take(hit))] = hit
         return out
 
     def _finish(self):
@@ -303,7 +304,7 @@ class Roadmap:
         own = None if own < 0 else own
         rows = None if own is None else view.pairs.rows(view.directions.matrix)
         if rows is not None:
-            return view.index[np.flatnonzero(rows[own])]
+            return view.index[rows[own].nonzero()[0]]
         return view.index[view.directions.compatible(self.directions.node(u), own)]
 
     def remembered_candidates(self, u: int, every: bool = False) -> Optional[np.ndarray]:
@@ -322,7 +323,7 @@ class Roadmap:
                 self.cand[u] = cand
         if cand is None and (every or u in self.seen):
             rows = self.pairs.rows(self.directions.matrix)
-            cand = np.flatnonzero(rows[u]) if rows is not None else \
+            cand = rows[u].nonzero()[0] if rows is not None else \
                 self.directions.compatible(self.directions.node(u), u)
             self.cand[u] = cand
         if cand is None:
@@ -366,7 +367,7 @@ class Roadmap:
         if len(idx) >= OCCLUSION_LINES:
             # Most lines in a field of obstacles are blocked near u: those the sure test
             # finds need no GEOS call (the same answer, see occlusion.py).
-            unknown = np.flatnonzero(~self.occluders().blocked(self.nodes[u], self.nodes[idx]))
+            unknown = (~self.occluders().blocked(self.nodes[u], self.nodes[idx])).nonzero()[0]
             rest = idx[unknown]
         else:
             unknown = slice(None)

@@ -117,7 +117,7 @@ class NodeDirections:
         x, y = np.ascontiguousarray(nodes[:, 0]), np.ascontiguousarray(nodes[:, 1])
         ax, ay = _unit_columns(rel_a, size_a)
         bx, by = _unit_columns(rel_b, size_b)
-        span = float(np.ptp(nodes, axis=0).max()) if len(nodes) else 0.0
+        span = float((nodes.max(axis=0) - nodes.min(axis=0)).max()) if len(nodes) else 0.0
         return cls(x, y, ax, ay, bx, by, TANGENT_TOLERANCE * 2.0 * (2.0 * span) ** 2)
 
     def __len__(self) -> int:
@@ -177,7 +177,7 @@ class NodeDirections:
         ca = dx * uay - dy * uax
         cb = dx * uby - dy * ubx
         prod = ca * cb
-        pre = np.flatnonzero(prod >= -self.noise)
+        pre = (prod >= -self.noise).nonzero()[0]
         if own is not None:
             pre = pre[pre != own]
         # not_tangent, with its test at ``node`` only where that can fail (a negative
@@ -187,7 +187,7 @@ class NodeDirections:
         ca2 = dx * self.ay[pre] - dy * self.ax[pre]
         cb2 = dx * self.by[pre] - dy * self.bx[pre]
         bad = (ca2 * cb2 < 0) & (np.abs(ca2) > tol) & (np.abs(cb2) > tol)
-        neg = np.flatnonzero(prod[pre] < 0)
+        neg = (prod[pre] < 0).nonzero()[0]
         if neg.size:
             ca, cb = ca[pre[neg]], cb[pre[neg]]
             bad[neg] |= (np.abs(ca) > tol[neg]) & (np.abs(cb) > tol[neg])
