@@ -90,3 +90,23 @@ def test_sharp_corner_test_tells_a_spike_from_a_dent():
                                 + [shapely.Polygon(spike[::-1])])
     np.testing.assert_array_equal(offset._has_sharp_corner(polys, offset.MITRE_LIMIT * 0.98),
                                   [False, True, False, True])
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.lists(st.tuples(st.integers(3, 14), st.sampled_from([0.0, 0.3]), st.integers(0, 999)),
+                min_size=1, max_size=5),
+       st.sampled_from([(0.003, 0.003), (0.2, 0.01), (0.05, 0.2)]))
+def test_a_set_inflated_at_once_grows_each_polygon_as_among_others(shapes, setting):
+    # A set with nothing to mask (no sharp corner for the mitre, nothing mitred where
+    # gentle for the round offset) takes a shorter way; with a polygon that needs the masks
+    # beside it, each polygon must come out the same, vertex for vertex.
+    distance, excess = setting
+    polys = [shapely.affinity.translate(blob(n, w, seed), 6.0 * k, 0.0)
+             for k, (n, w, seed) in enumerate(shapes)]
+    spike = shapely.Polygon([(0, -40), (0.2, -40), (0.1, -30)])       # a sharp corner
+    gentle = shapely.affinity.translate(blob(40, 0.0, 1), 0.0, 40.0)   # many gentle ones
+    alone = inflate(polys, distance, excess)
+    for other in (spike, gentle):
+        among = inflate(polys + [other], distance, excess)[:len(polys)]
+        assert shapely.to_wkb(alone).tolist() == shapely.to_wkb(among).tolist()
+    assert inflate([], distance, excess).shape == (0,)

@@ -52,14 +52,19 @@ def inflate(polygons, distance: float, max_excess: float):
         # GEOS bevels corners sharper than the limit with a chord that can cut the true
         # offset, so polygons with such corners (or odd geometry) take the round way.
         sharp = _has_sharp_corner(polys, MITRE_LIMIT * 0.98)
-        out = np.empty(len(polys), dtype=object)
-        bad = sharp.copy()
-        if not sharp.all():
-            mitred = shapely.buffer(polys[~sharp], distance, join_style='mitre',
-                                    mitre_limit=MITRE_LIMIT)
-            out[~sharp] = mitred
+        # The usual case, no sharp corner, mitres them all without the masks.
+        some = ~sharp if sharp.any() else None
+        if some is None or some.any():
+            mitred = shapely.buffer(polys if some is None else polys[some], distance,
+                                    join_style='mitre', mitre_limit=MITRE_LIMIT)
             # An empty result has NaN bounds: one test for both.
-            bad[~sharp] = ~np.all(np.isfinite(shapely.bounds(mitred)), axis=1)
+            failed = ~np.isfinite(shapely.bounds(mitred)).all(axis=1)
+        if some is None:
+            out, bad = mitred, failed
+        else:
+            out, bad = np.empty(len(polys), dtype=object), sharp.copy()
+            if some.any():
+                out[some], bad[some] = mitred, failed
         if bad.any():
             out[bad] = _round_inflate(polys[bad], distance, mitre_excess)
         return out
