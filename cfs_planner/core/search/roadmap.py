@@ -229,6 +229,7 @@ class Roadmap:
         self._nodes()
         self._occluders = None
         self._covered = {}
+        self._one_part = None   # whether ``free`` is one polygon (see component_of)
         self.lock = threading.Lock()
 
     @property
@@ -383,7 +384,9 @@ class Roadmap:
 
     def component_of(self, p):
         """Return the index of the free-space part that covers ``p``, or None."""
-        if not self.grown.parts_known() and shapely.get_num_geometries(self.free) == 1:
+        if self._one_part is None:
+            self._one_part = bool(shapely.get_num_geometries(self.free) == 1)
+        if not self.grown.parts_known() and self._one_part:
             # One part of free space makes one part grown (growing can only join parts).
             return 0 if self.covers_point(p) else None
         parts = self.parts
