@@ -233,7 +233,7 @@ def test_node_directions_from_known_lengths_are_the_unit_vectors():
                                    np.hypot(b[:, 0], b[:, 1]))
     ua, ub = unit(a), unit(b)
     for got, want in ((made.ax, ua[:, 0]), (made.ay, ua[:, 1]), (made.bx, ub[:, 0]),
-                      (made.by, ub[:, 1])):
+                      (made.by, ub[:, 1]), (made.x, nodes[:, 0]), (made.y, nodes[:, 1])):
         assert np.array_equal(got, want) and got.flags.c_contiguous
     assert made.ax[3] == 0.0 and made.ay[3] == 0.0
 

@@ -84,10 +84,9 @@ def _unit_columns(v, size=None):
     if size is None:
         v = unit(v)
         return np.ascontiguousarray(v[:, 0]), np.ascontiguousarray(v[:, 1])
-    # Each column divided on its own: the same divisions, contiguous results.
-    v = np.asarray(v, dtype=float).reshape(-1, 2)
-    size = np.where(size > 0, size, 1.0)
-    return v[:, 0] / size, v[:, 1] / size
+    # Both columns divided at once, by rows (the same divisions, contiguous results).
+    return np.divide(np.asarray(v, dtype=float).reshape(-1, 2).T,
+                     np.where(size > 0, size, 1.0), order='C')
 
 
 class NodeDirections:
@@ -113,11 +112,11 @@ class NodeDirections:
         ``size_a`` / ``size_b``: the neighbours' distances when known (as :func:`unit`
         computes them, so the same directions).
         """
-        nodes = np.asarray(nodes, dtype=float)
-        x, y = np.ascontiguousarray(nodes[:, 0]), np.ascontiguousarray(nodes[:, 1])
+        xy = np.asarray(nodes, dtype=float).reshape(-1, 2).T.copy()   # (rows contiguous)
+        x, y = xy
         ax, ay = _unit_columns(rel_a, size_a)
         bx, by = _unit_columns(rel_b, size_b)
-        span = float((nodes.max(axis=0) - nodes.min(axis=0)).max()) if len(nodes) else 0.0
+        span = float((xy.max(axis=1) - xy.min(axis=1)).max()) if len(x) else 0.0
         return cls(x, y, ax, ay, bx, by, TANGENT_TOLERANCE * 2.0 * (2.0 * span) ** 2)
 
     def __len__(self) -> int:
