@@ -23,8 +23,8 @@ from dataclasses import dataclass
 from typing import Optional
 
 from cfs_planner.core.obstacles.model import pieces_near
-from cfs_planner.core.separation import (candidate_pairs, MIN_SQUARE, pair_geometry_of,
-                                         piece_arrays)
+from cfs_planner.core.separation import (candidate_pairs, gather, MIN_SQUARE,
+                                         pair_geometry_of, piece_arrays)
 import numpy as np
 
 
@@ -120,8 +120,9 @@ def segment_halfplanes(path: np.ndarray, model, inflation: float, reach=np.inf,
     if seg.size == 0:
         return _empty()
     scale = 1.0 + max(arrays.scale, float(np.abs(path).max()))
+    data = gather(arrays, piece)
     distance, normal, support, penetrating = pair_geometry_of(
-        path[seg], path[seg + 1], arrays.data[piece], arrays.polygon[piece], scale)
+        path[seg], path[seg + 1], data, arrays.polygon[piece], scale)
     radii = model.radii[piece]
     keep = distance <= radii + float(inflation) + reach[seg]
     seg, piece, normal, support, distance, penetrating, radii = (
@@ -131,7 +132,7 @@ def segment_halfplanes(path: np.ndarray, model, inflation: float, reach=np.inf,
     violated = penetrating | (distance < grow - tolerance)
     if violated.any():
         # (A reference clear of its pieces, as the search's path is, needs neither.)
-        data = arrays.data[piece]
+        data = data[:, keep]
         _one_side(path, seg, data, grow, normal, support, violated)
         if box is not None:
             _inside_box(path, seg, data, grow, normal, support, violated, box)
@@ -169,14 +170,14 @@ def point_halfplanes(path: np.ndarray, model, inflation: float, reach=np.inf,
         return _empty()
     scale = 1.0 + max(arrays.scale, float(np.abs(path).max()))
     distance, normal, support, penetrating = pair_geometry_of(
-        pts[idx], pts[idx], arrays.data[piece], arrays.polygon[piece], scale)
+        pts[idx], pts[idx], gather(arrays, piece), arrays.polygon[piece], scale)
     radii = model.radii[piece]
     keep = distance <= radii + float(inflation) + reach[idx]
     idx, piece, normal, support, distance, penetrating, radii = (
         idx[keep], piece[keep], normal[keep], support[keep], distance[keep],
         penetrating[keep], radii[keep])
     if box is not None and idx.size:
-        _inside_box(path, idx + 1, arrays.data[piece], radii + float(inflation), normal,
+        _inside_box(path, idx + 1, gather(arrays, piece), radii + float(inflation), normal,
                     support, penetrating | (distance < radii + float(inflation) - tolerance), box,
                     points=True)
     offset = support + radii + float(inflation)
@@ -224,7 +225,7 @@ def _one_side(path, seg, data, grow, normal, support, violated):
         return
     cand = (left | right) & (run_of >= 0)
     cand[cand] = mixed[run_of[cand]]
-    proj = sk[cand, 0:1] * data[cand, 0] + sk[cand, 1:2] * data[cand, 1]   # (K, V)
+    proj = sk[cand, 0:1] * data[0, cand] + sk[cand, 1:2] * data[1, cand]   # (K, V)
     hi, lo = proj.max(axis=1), proj.min(axis=1)
     base = np.einsum('kd,kd->k', sk[cand], path[seg[cand]])
     idx = run_of[cand]
@@ -266,7 +267,7 @@ def _inside_box(path, seg, data, grow, normal, support, violated, box, points=Fa
     usable = length * length > MIN_SQUARE
     inv = np.where(usable, 1.0 / np.where(usable, length, 1.0), 0.0)
     sx, sy = -d[:, 1] * inv, d[:, 0] * inv
-    vx, vy, ex, ey, _, inv_len, no_axis = (data[rows, j] for j in range(7))
+    vx, vy, ex, ey, _, inv_len, no_axis = data[:, rows]
     k = len(rows)
     cand_x = [sx, -sx, np.ones(k), -np.ones(k), np.zeros(k), np.zeros(k)]
     cand_y = [sy, -sy, np.zeros(k), np.zeros(k), np.ones(k), -np.ones(k)]

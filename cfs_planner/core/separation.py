@@ -53,22 +53,31 @@ def candidate_pairs(path: np.ndarray, bbox: np.ndarray, reach, tree=None) -> tup
         seg, piece = seg[keep], piece[keep]
         order = np.lexsort((piece, seg))          # the order of the full test below
         return seg[order], piece[order]
-    gx = np.maximum(0.0, np.maximum(bbox[None, :, 0] - hi[:, None, 0],
-                                    lo[:, None, 0] - bbox[None, :, 2]))
-    gy = np.maximum(0.0, np.maximum(bbox[None, :, 1] - hi[:, None, 1],
-                                    lo[:, None, 1] - bbox[None, :, 3]))
-    seg, piece = np.nonzero(gx * gx + gy * gy <= (r * r)[:, None])
-    return seg, piece
+    # The boxes' columns contiguous, the gaps made in place, the pairs as flat indices
+    # (np.nonzero of a 2-D mask costs three times as much): the same gaps, the same order.
+    box = np.ascontiguousarray(bbox.T)
+    gx = np.subtract(box[0], hi[:, 0:1])
+    np.maximum(gx, np.subtract(lo[:, 0:1], box[2]), out=gx)
+    np.maximum(gx, 0.0, out=gx)
+    gy = np.subtract(box[1], hi[:, 1:2])
+    np.maximum(gy, np.subtract(lo[:, 1:2], box[3]), out=gy)
+    np.maximum(gy, 0.0, out=gy)
+    gx *= gx
+    gy *= gy
+    gx += gy
+    return np.divmod(np.flatnonzero(gx <= (r * r)[:, None]), bbox.shape[0])
 
 
 class PieceArrays:
     """
     Per-piece arrays of a model that every iteration needs (computed once per model).
 
-    ``data`` (P, 7, V): vertex x, vertex y, edge x, edge y (edge j runs from vertex j to
+    ``data`` (7, P, V): vertex x, vertex y, edge x, edge y (edge j runs from vertex j to
     vertex j + 1), ``1 / |e|^2`` and ``1 / |e|`` (both 0 for the zero-length edges of
     padding and of point pieces, and for edges shorter than ``MIN_SQUARE`` allows), and
-    0 or -inf (a zero-length edge is no separating axis); ``polygon`` (P,) True for pieces
+    0 or -inf (a zero-length edge is no separating axis), each quantity a (P, V) block so
+    that the pairs' rows, gathered along axis 1, are flat arrays (see
+    :func:`pair_geometry_of`); ``polygon`` (P,) True for pieces
     with area (3 or more vertices); ``scale`` the largest coordinate magnitude (for the
     touching tolerance).
     """
@@ -82,10 +91,10 @@ class PieceArrays:
             # ``known = (data, source)``: row p is row source[p] of data when that is >= 0
             # (every row is computed on its own: the same numbers).
             old, source = known
-            self.data = old[np.maximum(source, 0)]
+            self.data = old[:, np.maximum(source, 0)]
             new = np.flatnonzero(source < 0)
             if new.size:
-                self.data[new] = _piece_data(verts[new])
+                self.data[:, new] = _piece_data(verts[new])
         self.polygon = np.asarray(counts) >= 3
         if scale is None:
             scale = float(np.abs(verts).max()) if verts.size else 0.0
@@ -100,11 +109,10 @@ class PieceArrays:
 def _piece_data(verts: np.ndarray) -> np.ndarray:
     """Return the ``data`` rows of :class:`PieceArrays` for (P, V, 2) ``verts``."""
     p, v = verts.shape[0], verts.shape[1]
-    data = np.empty((p, 7, v))
+    data = np.empty((7, p, v))
     # Written in place (no roll, no stack): the same numbers.
-    data[:, 0] = verts[:, :, 0]
-    data[:, 1] = verts[:, :, 1]
-    vx, vy, ex, ey = data[:, 0], data[:, 1], data[:, 2], data[:, 3]
+    np.copyto(data[0:2], verts.transpose(2, 0, 1))
+    vx, vy, ex, ey = data[0], data[1], data[2], data[3]
     np.subtract(vx[:, 1:], vx[:, :-1], out=ex[:, :-1])
     np.subtract(vx[:, :1], vx[:, -1:], out=ex[:, -1:])
     np.subtract(vy[:, 1:], vy[:, :-1], out=ey[:, :-1])
@@ -112,12 +120,13 @@ def _piece_data(verts: np.ndarray) -> np.ndarray:
     ee = ex * ex + ey * ey
     ok = ee > MIN_SQUARE
     safe = np.where(ok, ee, 1.0)
-    np.divide(1.0, safe, out=data[:, 4])
-    data[:, 4][~ok] = 0.0
-    np.sqrt(safe, out=data[:, 5])
-    np.divide(1.0, data[:, 5], out=data[:, 5])
-    data[:, 5][~ok] = 0.0
-    data[:, 6] = np.where(ok, 0.0, -np.inf)
+    bad = ~ok
+    np.divide(1.0, safe, out=data[4])
+    data[4][bad] = 0.0
+    np.sqrt(safe, out=data[5])
+    np.divide(1.0, data[5], out=data[5])
+    data[5][bad] = 0.0
+    data[6] = np.where(ok, 0.0, -np.inf)
     return data
 
 
@@ -170,57 +179,89 @@ def pair_geometry(a: np.ndarray, b: np.ndarray, verts: np.ndarray, counts: np.nd
 
 
 def _unit_clip(x):
-    return np.minimum(np.maximum(x, 0.0), 1.0, out=x)
+    np.maximum(x, 0.0, out=x)
+    return np.minimum(x, 1.0, out=x)
+
+
+def gather(arrays: PieceArrays, piece: np.ndarray) -> np.ndarray:
+    """Return the (7, K, V) ``data`` of pieces ``piece`` (contiguous: flat per quantity)."""
+    return np.take(arrays.data, piece, axis=1)
 
 
 def pair_geometry_of(a, b, data, polygon, scale):
-    """Kernel of :func:`pair_geometry` on gathered :class:`PieceArrays` rows."""
+    """
+    Kernel of :func:`pair_geometry` on gathered (7, K, V) :class:`PieceArrays` data.
+
+    Worked on flat (rows, K * V) arrays, each pair's values repeated per vertex and the x
+    and y parts (and the segment's two ends) stacked as rows: a plan's few dozen pairs
+    cost mostly per numpy call, and calls on same-shaped contiguous arrays cost least.
+    Every element gets the float operations of the formulas as written per axis, and the
+    candidates keep their order (so the same ties).
+    """
     k = a.shape[0]
+    v = data.shape[2]
+    n = k * v
     rows = np.arange(k)
-    vx, vy, ex, ey, inv_ee, inv_len, no_axis = (data[:, j] for j in range(7))  # (K, V)
-    ax, ay = a[:, 0:1], a[:, 1:2]
-    dx, dy = b[:, 0:1] - ax, b[:, 1:2] - ay                  # (K, 1)
-    avx, avy = vx - ax, vy - ay                              # vertex - a
-    bvx, bvy = avx - dx, avy - dy                            # vertex - b
-    dd = dx * dx + dy * dy                                   # (K, 1)
+    g = data.reshape(7, n)
+    # Per pair: a, d = b - a, 1 / |d|^2, 1 / |d|; then repeated per vertex.
+    pair = np.empty((6, k))
+    pair[0:2] = a.T
+    np.subtract(b.T, a.T, out=pair[2:4])
+    dx, dy = pair[2], pair[3]
+    dd = dx * dx + dy * dy
     seg_ok = dd > MIN_SQUARE
-    inv_dd = 1.0 / np.where(seg_ok, dd, 1.0)
-    v = vx.shape[1]
-    # Candidate gap vectors (segment point minus polygon point), (K, 3V) each.
-    gx = np.empty((k, 3 * v))
-    gy = np.empty((k, 3 * v))
-    # Vertices against the segment.
-    t = _unit_clip((avx * dx + avy * dy) * inv_dd)
-    np.subtract(t * dx, avx, out=gx[:, :v])
-    np.subtract(t * dy, avy, out=gy[:, :v])
-    # Segment ends against the edges.
-    for j, (px, py) in enumerate(((avx, avy), (bvx, bvy)), start=1):
-        s = _unit_clip(-(px * ex + py * ey) * inv_ee)
-        np.subtract(-px, s * ex, out=gx[:, j * v:(j + 1) * v])
-        np.subtract(-py, s * ey, out=gy[:, j * v:(j + 1) * v])
-    dist2 = gx * gx + gy * gy
+    np.divide(1.0, np.where(seg_ok, dd, 1.0), out=pair[4])
+    inv_d = np.sqrt(pair[4], out=pair[5])
+    rep = np.repeat(pair, v, axis=1)                        # (6, N)
+    rel = np.empty((4, n))             # vertex - a (x, y), vertex - b (x, y)
+    np.subtract(g[0:2], rep[0:2], out=rel[0:2])
+    np.subtract(rel[0:2], rep[2:4], out=rel[2:4])
+    # Candidate gap vectors (segment point minus polygon point), x and y of each: the
+    # vertices against the segment, then the ends a and b against the edges.
+    gap = np.empty((6, n))
+    prod = rel[0:2] * rep[2:4]
+    t = np.add(prod[0], prod[1], out=prod[0])
+    t *= rep[4]
+    _unit_clip(t)
+    np.multiply(t, rep[2:4], out=gap[0:2])
+    gap[0:2] -= rel[0:2]
+    ends = rel.reshape(2, 2, n)                              # (end, axis, N)
+    prod = ends * g[2:4]
+    s = np.add(prod[:, 0], prod[:, 1])
+    np.negative(s, out=s)
+    s *= g[4]
+    _unit_clip(s)
+    edge_gap = gap[2:6].reshape(2, 2, n)
+    np.multiply(s[:, None], g[2:4], out=edge_gap)
+    np.subtract(np.negative(ends), edge_gap, out=edge_gap)
+    sq = gap * gap
+    # (K, 3V) in the order vertices, end a, end b, as argmin's ties need.
+    dist2 = np.add(sq[0::2], sq[1::2]).reshape(3, k, v).transpose(1, 0, 2).reshape(k, 3 * v)
     best = dist2.argmin(axis=1)
     distance = np.sqrt(dist2[rows, best])
     touch = distance <= _TOUCH * scale
     inv = 1.0 / np.where(touch, 1.0, distance)
-    nx = gx[rows, best] * inv
-    ny = gy[rows, best] * inv
+    group, at = np.divmod(best, v)
+    normal = gap.reshape(3, 2, k, v)[group, :, rows, at]      # (K, 2)
+    normal *= inv[:, None]
 
     # Separating-axis test. Edge j's outward normal (ey, -ex)/|e| has the edge as its
     # supporting line, so its separation is min over the ends of n.(end - v_j); padding
     # edges have inv_len 0 and are masked out.
     sep = np.empty((k, v + 2))
-    sep_e = sep[:, :v]
-    np.minimum((ex * avy - ey * avx) * inv_len, (ex * bvy - ey * bvx) * inv_len, out=sep_e)
-    sep_e += no_axis
+    cross = g[2] * ends[:, 1] - g[3] * ends[:, 0]
+    cross *= g[5]
+    np.minimum(cross[0].reshape(k, v), cross[1].reshape(k, v), out=sep[:, :v])
+    sep[:, :v] += data[6]
     # Segment normal s = (-dy, dx)/|d|: w = s.(v - a); separation along +s is -max w,
     # along -s is min w.
-    inv_d = np.sqrt(inv_dd)
-    w = (avy * dx - avx * dy) * inv_d
-    sep[:, v] = -w.max(axis=1)
-    sep[:, v + 1] = w.min(axis=1)
+    w = rel[1] * rep[2] - rel[0] * rep[3]
+    w *= rep[5]
+    w = w.reshape(k, v)
+    np.negative(np.maximum.reduce(w, axis=1), out=sep[:, v])
+    np.minimum.reduce(w, axis=1, out=sep[:, v + 1])
     if not seg_ok.all():
-        sep[~seg_ok[:, 0], v:] = -np.inf
+        sep[~seg_ok, v:] = -np.inf
     best_axis = sep.argmax(axis=1)
     best_sep = sep[rows, best_axis]
     penetrating = touch | (polygon & (best_sep <= 0.0))
@@ -228,17 +269,16 @@ def pair_geometry_of(a, b, data, polygon, scale):
         on_edge = best_axis < v
         j = np.minimum(best_axis, v - 1)
         sign = np.where(best_axis == v + 1, -1.0, 1.0)
-        il = inv_len[rows, j]
-        snx = np.where(on_edge, ey[rows, j] * il, -dy[:, 0] * inv_d[:, 0] * sign)
-        sny = np.where(on_edge, -ex[rows, j] * il, dx[:, 0] * inv_d[:, 0] * sign)
+        il = data[5][rows, j]
+        snx = np.where(on_edge, data[3][rows, j] * il, -dy * inv_d * sign)
+        sny = np.where(on_edge, -data[2][rows, j] * il, dx * inv_d * sign)
         none_valid = ~np.isfinite(best_sep)      # a zero-length segment on a point piece
         snx[none_valid] = 0.0
         sny[none_valid] = 1.0
-        nx = np.where(penetrating, snx, nx)
-        ny = np.where(penetrating, sny, ny)
+        normal[:, 0] = np.where(penetrating, snx, normal[:, 0])
+        normal[:, 1] = np.where(penetrating, sny, normal[:, 1])
         distance = np.where(penetrating, 0.0, distance)
-    support = (nx[:, None] * vx + ny[:, None] * vy).max(axis=1)
-    normal = np.empty((k, 2))
-    normal[:, 0] = nx
-    normal[:, 1] = ny
+    proj = np.repeat(normal.T, v, axis=1)
+    proj *= g[0:2]
+    support = np.maximum.reduce(np.add(proj[0], proj[1]).reshape(k, v), axis=1)
     return distance, normal, support, penetrating
