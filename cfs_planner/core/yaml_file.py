@@ -3,12 +3,15 @@ Reading the project's YAML files (scene files, map_server map files) with one sa
 
 The loader is PyYAML's safe loader (libyaml's parser where PyYAML has it) with two fixes:
 ``1e3`` is a float (YAML 1.1 reads it as a string, which no user means), and a repeated key
-is an error (usually a typo). Every
+is an error (usually a typo). A document of plain ``key: value`` lines and ``- item`` lists,
+the form scene files take, is read line by line as JSON with the same result
+(:func:`_line_document`); anything else goes to the loader. Every
 problem raises :class:`~cfs_planner.core.scene.SceneError` with one line naming the file.
 No ROS here.
 """
+import json
 import re
-from typing import Any
+from typing import Any, Optional
 
 from cfs_planner.core.scene import SceneError
 import yaml
@@ -137,8 +140,125 @@ def _plain(node, loader, depth=0):
     raise _Unusual
 
 
+# The line form of a scene or map file that :func:`_line_document` reads as JSON.
+_KEY_LINE = re.compile(r'([A-Za-z_][A-Za-z0-9_]*):(?: +(.*))?$')
+_ITEM_LINE = re.compile(r'( *)- +(.*)')
+# The characters such a line's value may have (no quotes, tags, anchors, escapes, tabs),
+# a colon only before a space (YAML reads ``a:1`` in a flow as one scalar), and its words:
+# the plain scalars that are strings (or YAML 1.1's booleans and nulls), never numbers: a
+# word begins with a letter, ``_`` or ``/`` where no digit, ``.`` or ``_`` comes before it
+# (``1e3`` stays a number, ``0x10`` or ``.5`` stay bad JSON and go to the loader).
+_FLOW_TEXT = re.compile(r'[A-Za-z0-9_.+\-\[\]{},: /]*')
+_BAD_COLON = re.compile(r':(?! )')
+_WORD = re.compile(r'[A-Za-z_/][A-Za-z0-9_./-]*')
+# YAML 1.1's plain booleans and nulls (PyYAML's resolver), as JSON's literals.
+_LITERALS = dict.fromkeys(('yes', 'Yes', 'YES', 'true', 'True', 'TRUE', 'on', 'On', 'ON'),
+                          'true')
+_LITERALS.update(dict.fromkeys(('no', 'No', 'NO', 'false', 'False', 'FALSE', 'off', 'Off',
+                                'OFF'), 'false'))
+_LITERALS.update(dict.fromkeys(('null', 'Null', 'NULL'), 'null'))
+_UNPRINTABLE = re.compile(r'[\x00-\x09\x0b-\x1f\x7f]')
+
+
+def _word(match) -> str:
+    word = match.group()
+    at = match.start()
+    if at and match.string[at - 1] in '0123456789._':
+        return word                # inside a number or a word that is not one
+    if len(word) > 1000:           # (YAML's simple keys end within 1024 characters)
+        raise _Unusual
+    return _LITERALS.get(word) or '"' + word + '"'
+
+
+def _mapping(pairs):
+    out = dict(pairs)
+    if len(out) != len(pairs):
+        raise _Unusual           # a repeated key: PyYAML's error names it
+    return out
+
+
+def _constant(name):
+    raise _Unusual               # JSON's NaN and Infinity are no YAML numbers
+
+
+_JSON = json.JSONDecoder(object_pairs_hook=_mapping, parse_constant=_constant)
+
+
+def _value(text: str) -> Any:
+    """Return one line's flow value or plain word or number, read as JSON."""
+    if not _FLOW_TEXT.fullmatch(text) or _BAD_COLON.search(text):
+        raise _Unusual
+    try:
+        return _JSON.decode(_WORD.sub(_word, text))
+    except ValueError:
+        raise _Unusual from None
+
+
+def _line_document(text: str) -> Optional[dict]:
+    """
+    Read a document of ``key: value`` lines and ``- item`` lists the way YAML does, or None.
+
+    A scene file is mostly such lines, each value a flow list or mapping of plain numbers
+    and words, one per line: read as JSON (in C) they cost a fraction of PyYAML's nodes,
+    marks and resolver calls, which were most of a cold command-line plan's file read.
+    Only text whose every value YAML and JSON read alike is taken (the characters, words
+    and numbers above, ASCII, no tabs, no quotes, no multi-line values, no repeated
+    keys); anything else returns None and goes to the loader, errors included.
+    """
+    if not text.isascii() or _UNPRINTABLE.search(text):
+        return None
+    out = {}
+    items = None         # the list the current key's ``- item`` lines go to
+    indent = None
+    try:
+        for line in text.split('\n'):
+            at = line.find('#')
+            if at >= 0:
+                if at and line[at - 1] != ' ':
+                    return None
+                line = line[:at]
+            if not line.strip():
+                continue
+            match = _KEY_LINE.match(line)
+            if match is not None:
+                if items == []:
+                    return None          # a key with no value (null) or a nested mapping
+                key, value = match.groups()
+                value = value and value.rstrip(' ')
+                if key in out or key in _LITERALS:
+                    return None
+                if value:
+                    out[key] = _value(value)
+                    items = None
+                else:
+                    out[key] = items = []
+                    indent = None
+                continue
+            match = _ITEM_LINE.match(line)
+            if match is None or items is None:
+                return None
+            if indent is None:
+                indent = match.group(1)
+            elif match.group(1) != indent:
+                return None
+            items.append(_value(match.group(2).rstrip(' ')))
+    except _Unusual:
+        return None
+    if not out or items == []:
+        return None
+    return out
+
+
 def load_yaml_text(text: str) -> Any:
     """Parse YAML text with :class:`SafeLoader` (raises yaml.YAMLError)."""
+    data = _line_document(text)
+    if data is not None:
+        return data
+    return _load(text)
+
+
+def _load(text: str) -> Any:
+    """Parse YAML text with :class:`SafeLoader` itself (the general form)."""
     loader = SafeLoader(text)
     try:
         node = loader.get_single_node()

@@ -5,6 +5,7 @@ import os
 
 from cfs_planner.core import yaml_file
 from cfs_planner.core.scene import SceneError
+import numpy as np
 import pytest
 import yaml
 
@@ -127,3 +128,80 @@ def test_a_file_not_in_utf8_is_refused_at_its_byte(tmp_path):
     path.write_bytes(b'a: 1\nb: caf\xe9\n')
     with pytest.raises(SceneError, match=r'latin.yaml: not a text file \(not UTF-8 at byte 11\)'):
         yaml_file.read_yaml(path, 'a mapping')
+
+
+# Pieces of documents for the line reader: scalars YAML reads as numbers, strings, booleans,
+# nulls or not at all, keys (repeated, special), and characters that break the line form.
+LINE_SCALARS = ['1', '-0', '0', '17', '-3', '1.5', '-0.0', '0.000000', '1e3', '1E-3', '2e+2',
+                '1.5e3', 'true', 'True', 'yes', 'Off', 'ON', 'no', 'y', 'n', 'null', 'Null',
+                'map', 'a-b', 'a.b', 'x_1', '_x', 'e3', '/x/y.pgm', '1e400']
+ODD_SCALARS = ['.5', '1.', '0x10', '012', '1_000', '+1', '1:30', '2001-12-14', 'NaN',
+               'Infinity', '-Infinity', 'inf', '.inf', '-.inf', '.nan', '~', '../m.yaml',
+               'a b', 'a:b', 'a#b', '<<', '=', "'q'", '"q"', '!!str 1', '&a 1', '*a', '-',
+               '- 1', 'é', 'a' * 1030]
+LINE_KEYS = ['a', 'b', 'points', 'id', 'x_y', 'bounds', 'obstacles', 'c', 'd', 'e']
+ODD_KEYS = ['yes', 'on', '1', 'a b', '<<', 'null', 'a:']
+NOISE = list('[]{},: #\t-"\'&*!?|>%@`\\') + ['\n', '  ', ': ', ' #', '\x07', '\ufeff']
+
+
+def _pick(rng, usual, odd):
+    return str(rng.choice(odd if rng.random() < 0.05 else usual))
+
+
+def _flow(rng, depth=0):
+    roll = rng.random()
+    if depth < 3 and roll < 0.25:
+        return '[' + ', '.join(_flow(rng, depth + 1) for _ in range(rng.integers(0, 4))) + ']'
+    if depth < 3 and roll < 0.4:
+        colon = ':' if rng.random() < 0.1 else ': '      # ``a:1`` is one scalar in YAML
+        pairs = [f'{_pick(rng, LINE_KEYS, ODD_KEYS)}{colon}{_flow(rng, depth + 1)}'
+                 for _ in range(rng.integers(0, 3))]
+        return '{' + ', '.join(pairs) + '}'
+    return _pick(rng, LINE_SCALARS, ODD_SCALARS)
+
+
+def _document(rng):
+    lines = []
+    for _ in range(rng.integers(1, 6)):
+        roll = rng.random()
+        if roll < 0.1:
+            lines.append(rng.choice(['# a comment', '', '   ', '---', '...', '%YAML 1.1']))
+        elif roll < 0.3:
+            indent = ' ' * int(rng.choice([0, 2, 4]))
+            lines.append(f'{_pick(rng, LINE_KEYS, ODD_KEYS)}:')
+            lines += [f'{indent}- {_flow(rng)}' for _ in range(rng.integers(0, 3))]
+        else:
+            comment = ' # why' if rng.random() < 0.2 else ''
+            lines.append(f'{_pick(rng, LINE_KEYS, ODD_KEYS)}: {_flow(rng)}{comment}')
+    text = '\n'.join(lines) + '\n'
+    if rng.random() < 0.2:              # break it somewhere
+        at = int(rng.integers(0, len(text) + 1))
+        text = text[:at] + str(rng.choice(NOISE)) + text[at:]
+    return text
+
+
+def test_the_line_reader_reads_what_the_loader_reads_or_leaves_it_to_the_loader():
+    rng = np.random.default_rng(12)
+    taken = refused = 0
+    for _ in range(3000):
+        text = _document(rng)
+        fast = yaml_file._line_document(text)
+        try:
+            expected = yaml_file._load(text)
+        except yaml.YAMLError:
+            assert fast is None, text
+            refused += 1
+            continue
+        if fast is not None:
+            assert _same(fast, expected), text
+            taken += 1
+    assert taken > 300 and refused > 300, (taken, refused)
+
+
+def test_the_shipped_scene_files_are_read_by_the_line_reader():
+    scenes = sorted(glob.glob(os.path.join(ROOT, 'config/scenes/*.yaml')))
+    assert scenes
+    for path in scenes:
+        with open(path) as handle:
+            text = handle.read()
+        assert _same(yaml_file._line_document(text), yaml_file._load(text)), path
