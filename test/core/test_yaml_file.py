@@ -2,8 +2,10 @@
 import glob
 import math
 import os
+import subprocess
+import sys
 
-from cfs_planner.core import yaml_file
+from cfs_planner.core import yaml_file, yaml_loader
 from cfs_planner.core.scene import SceneError
 import numpy as np
 import pytest
@@ -44,7 +46,7 @@ def _shipped():
 
 @pytest.mark.parametrize('text', DOCUMENTS + [open(p).read() for p in _shipped()])
 def test_values_equal_pyyaml_constructor(text):
-    expected = yaml.load(text, Loader=yaml_file.SafeLoader)  # noqa: S506
+    expected = yaml.load(text, Loader=yaml_loader.SafeLoader)  # noqa: S506
     assert _same(yaml_file.load_yaml_text(text), expected)
 
 
@@ -78,7 +80,7 @@ SCALARS = ['1', '1.5', '1e3', '-2E-3', '0x10', '012', 'yes', 'Off', 'null', '~',
 @pytest.mark.parametrize('implicit', [(True, False), (False, True), (False, False)])
 def test_scalar_tags_are_pyyamls_from_the_first_text_to_the_repeat(implicit):
     # The tags are remembered per text: asked twice, each is what PyYAML's resolver gives.
-    loader = yaml_file.SafeLoader('')
+    loader = yaml_loader.SafeLoader('')
     try:
         for _ in range(2):
             for text in SCALARS:
@@ -90,7 +92,7 @@ def test_scalar_tags_are_pyyamls_from_the_first_text_to_the_repeat(implicit):
 
 
 def test_collection_tags_are_pyyamls():
-    loader = yaml_file.SafeLoader('')
+    loader = yaml_loader.SafeLoader('')
     try:
         for kind in (yaml.SequenceNode, yaml.MappingNode):
             for implicit in (True, False):
@@ -102,9 +104,9 @@ def test_collection_tags_are_pyyamls():
 
 def test_each_document_resolves_its_scalars_afresh():
     # Tags are remembered per loader: a second document starts with none of the first's.
-    first = yaml_file.SafeLoader('')
+    first = yaml_loader.SafeLoader('')
     first.resolve(yaml.ScalarNode, '12', (True, False))
-    second = yaml_file.SafeLoader('')
+    second = yaml_loader.SafeLoader('')
     try:
         assert '12' in first._plain_tags and not second._plain_tags
     finally:
@@ -187,7 +189,7 @@ def test_the_line_reader_reads_what_the_loader_reads_or_leaves_it_to_the_loader(
         text = _document(rng)
         fast = yaml_file._line_document(text)
         try:
-            expected = yaml_file._load(text)
+            expected = yaml_loader.load(text)
         except yaml.YAMLError:
             assert fast is None, text
             refused += 1
@@ -204,4 +206,15 @@ def test_the_shipped_scene_files_are_read_by_the_line_reader():
     for path in scenes:
         with open(path) as handle:
             text = handle.read()
-        assert _same(yaml_file._line_document(text), yaml_file._load(text)), path
+        assert _same(yaml_file._line_document(text), yaml_loader.load(text)), path
+
+
+def test_a_plain_scene_file_is_read_without_importing_pyyaml():
+    # PyYAML's import costs a new process about 10 ms: a command line that reads only
+    # plain files should not pay it. (A new interpreter: this one has imported it.)
+    code = ('import sys; from cfs_planner.core.scene_file import load_scene; '
+            f'load_scene({os.path.join(ROOT, "config/scenes/seed.yaml")!r}); '
+            "print('yaml' in sys.modules)")
+    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                         check=True, env={**os.environ, 'PYTHONPATH': ROOT})
+    assert out.stdout.strip() == 'False'
