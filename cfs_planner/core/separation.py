@@ -110,23 +110,19 @@ def _piece_data(verts: np.ndarray) -> np.ndarray:
     """Return the ``data`` rows of :class:`PieceArrays` for (P, V, 2) ``verts``."""
     p, v = verts.shape[0], verts.shape[1]
     data = np.empty((7, p, v))
-    # Written in place (no roll, no stack): the same numbers.
-    np.copyto(data[0:2], verts.transpose(2, 0, 1))
-    vx, vy, ex, ey = data[0], data[1], data[2], data[3]
-    np.subtract(vx[:, 1:], vx[:, :-1], out=ex[:, :-1])
-    np.subtract(vx[:, :1], vx[:, -1:], out=ex[:, -1:])
-    np.subtract(vy[:, 1:], vy[:, :-1], out=ey[:, :-1])
-    np.subtract(vy[:, :1], vy[:, -1:], out=ey[:, -1:])
-    ee = ex * ex + ey * ey
+    # Written in place, x and y together (no roll, no stack): the same numbers.
+    vert, edge = data[0:2], data[2:4]
+    np.copyto(vert, verts.transpose(2, 0, 1))
+    np.subtract(vert[:, :, 1:], vert[:, :, :-1], out=edge[:, :, :-1])
+    np.subtract(vert[:, :, :1], vert[:, :, -1:], out=edge[:, :, -1:])
+    square = edge * edge
+    ee = np.add(square[0], square[1], out=square[0])
     ok = ee > MIN_SQUARE
-    safe = np.where(ok, ee, 1.0)
-    bad = ~ok
-    np.divide(1.0, safe, out=data[4])
-    data[4][bad] = 0.0
-    np.sqrt(safe, out=data[5])
-    np.divide(1.0, data[5], out=data[5])
-    data[5][bad] = 0.0
-    data[6] = np.where(ok, 0.0, -np.inf)
+    data[4:7] = 0.0
+    np.divide(1.0, ee, out=data[4], where=ok)
+    np.sqrt(ee, out=data[5], where=ok)
+    np.divide(1.0, data[5], out=data[5], where=ok)
+    data[6][~ok] = -np.inf
     return data
 
 

@@ -73,22 +73,23 @@ def assemble(kind: str, pieces: Sequence[np.ndarray], radii: Sequence[float],
     if kind not in KINDS:
         raise ValueError(f'kind: must be one of {", ".join(KINDS)}, got {kind!r}')
     n = len(pieces)
-    counts = np.array([len(p) for p in pieces], dtype=np.int64).reshape(n)
-    width = int(counts.max()) if n else 1
+    sizes = [len(p) for p in pieces]
+    counts = np.array(sizes, dtype=np.int64).reshape(n)
+    width = max(sizes) if n else 1
+    radii = np.asarray(radii, dtype=float).reshape(n)
+    owner = np.asarray(owners, dtype=np.int64).reshape(n)
     if n:
         # All pieces in one array; row p takes its own vertices, then repeats its last.
         flat = np.concatenate([np.asarray(p, dtype=float).reshape(-1, 2) for p in pieces])
         first = np.cumsum(counts) - counts
         vertices = flat[first[:, None] + np.minimum(np.arange(width), counts[:, None] - 1)]
+        # Written in place (no hstack): the same boxes.
+        bbox = np.empty((n, 4))
+        grow = radii[:, None]
+        np.subtract(np.minimum.reduce(vertices, axis=1), grow, out=bbox[:, 0:2])
+        np.add(np.maximum.reduce(vertices, axis=1), grow, out=bbox[:, 2:4])
     else:
         vertices = np.empty((0, width, 2), dtype=float)
-    radii = np.asarray(radii, dtype=float).reshape(n)
-    owner = np.asarray(owners, dtype=np.int64).reshape(n)
-    if n:
-        lo = vertices.min(axis=1) - radii[:, None]
-        hi = vertices.max(axis=1) + radii[:, None]
-        bbox = np.hstack([lo, hi])
-    else:
         bbox = np.zeros((0, 4))
     return ObstacleModel(kind, readonly(vertices), readonly(counts), readonly(radii),
                          readonly(owner), readonly(bbox), scale)
