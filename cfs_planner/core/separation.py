@@ -13,6 +13,10 @@ import shapely
 
 # Models with more pieces than this find the pieces near a segment through an STRtree.
 TREE_PIECES = 256
+# Up to this many (pair, vertex) elements the pair geometry repeats each pair's values per
+# vertex (see pair_geometry_of; tb3_sandbox's 64 pairs of 11 are 704): 20 % faster there,
+# 10-15 % slower from about 4000 on (200 pairs of 11: 15 % faster).
+REPEAT_ELEMENTS = 2500
 
 # Below this distance (relative to the scene scale) the closest-point normal is unreliable
 # and the separating-axis normal is used instead.
@@ -188,51 +192,56 @@ def pair_geometry_of(a, b, data, polygon, scale):
     """
     Kernel of :func:`pair_geometry` on gathered (7, K, V) :class:`PieceArrays` data.
 
-    Worked on flat (rows, K * V) arrays, each pair's values repeated per vertex and the x
-    and y parts (and the segment's two ends) stacked as rows: a plan's few dozen pairs
-    cost mostly per numpy call, and calls on same-shaped contiguous arrays cost least.
-    Every element gets the float operations of the formulas as written per axis, and the
-    candidates keep their order (so the same ties).
+    Up to ``REPEAT_ELEMENTS`` (K * V) on (rows, K, V) arrays, the x and y parts (and the
+    segment's two ends) stacked as rows and each pair's own values repeated per vertex:
+    a plan's few dozen pairs cost mostly per numpy call, and calls on same-shaped
+    contiguous arrays cost least. Beyond, the formulas per axis with the pairs' values
+    broadcast (:func:`_broadcast_geometry`: less memory). Either way every element gets
+    the float operations of the formulas as written per axis, and the candidates keep
+    their order (so the same ties): the same numbers.
     """
     k = a.shape[0]
     v = data.shape[2]
-    n = k * v
+    if k * v > REPEAT_ELEMENTS:
+        return _broadcast_geometry(a, b, data, polygon, scale)
     rows = np.arange(k)
-    g = data.reshape(7, n)
-    # Per pair: a, d = b - a, 1 / |d|^2, 1 / |d|; then repeated per vertex.
+    g = data
+    # Per pair: a, d = b - a, 1 / |d|^2, 1 / |d|.
     pair = np.empty((6, k))
     pair[0:2] = a.T
     np.subtract(b.T, a.T, out=pair[2:4])
     dx, dy = pair[2], pair[3]
-    dd = dx * dx + dy * dy
+    d2 = pair[2:4] * pair[2:4]
+    dd = np.add(d2[0], d2[1], out=d2[0])
     seg_ok = dd > MIN_SQUARE
-    np.divide(1.0, np.where(seg_ok, dd, 1.0), out=pair[4])
+    all_ok = seg_ok.all()
+    np.divide(1.0, dd if all_ok else np.where(seg_ok, dd, 1.0), out=pair[4])
     inv_d = np.sqrt(pair[4], out=pair[5])
-    rep = np.repeat(pair, v, axis=1)                        # (6, N)
-    rel = np.empty((4, n))             # vertex - a (x, y), vertex - b (x, y)
+    rep = np.repeat(pair, v, axis=1).reshape(6, k, v)
+    rel = np.empty((4, k, v))          # vertex - a (x, y), vertex - b (x, y)
     np.subtract(g[0:2], rep[0:2], out=rel[0:2])
     np.subtract(rel[0:2], rep[2:4], out=rel[2:4])
     # Candidate gap vectors (segment point minus polygon point), x and y of each: the
     # vertices against the segment, then the ends a and b against the edges.
-    gap = np.empty((6, n))
+    gap = np.empty((6, k, v))
     prod = rel[0:2] * rep[2:4]
     t = np.add(prod[0], prod[1], out=prod[0])
     t *= rep[4]
     _unit_clip(t)
     np.multiply(t, rep[2:4], out=gap[0:2])
     gap[0:2] -= rel[0:2]
-    ends = rel.reshape(2, 2, n)                              # (end, axis, N)
+    ends = rel.reshape(2, 2, k, v)                           # (end, axis, K, V)
     prod = ends * g[2:4]
     s = np.add(prod[:, 0], prod[:, 1])
     np.negative(s, out=s)
     s *= g[4]
     _unit_clip(s)
-    edge_gap = gap[2:6].reshape(2, 2, n)
+    edge_gap = gap[2:6].reshape(2, 2, k, v)
     np.multiply(s[:, None], g[2:4], out=edge_gap)
     np.subtract(np.negative(ends), edge_gap, out=edge_gap)
     sq = gap * gap
     # (K, 3V) in the order vertices, end a, end b, as argmin's ties need.
-    dist2 = np.add(sq[0::2], sq[1::2]).reshape(3, k, v).transpose(1, 0, 2).reshape(k, 3 * v)
+    dist2 = np.add(sq[0::2], sq[1::2]).transpose(1, 0, 2).reshape(k, 3 * v)
     best = dist2.argmin(axis=1)
     distance = np.sqrt(dist2[rows, best])
     touch = distance <= _TOUCH * scale
@@ -247,16 +256,15 @@ def pair_geometry_of(a, b, data, polygon, scale):
     sep = np.empty((k, v + 2))
     cross = g[2] * ends[:, 1] - g[3] * ends[:, 0]
     cross *= g[5]
-    np.minimum(cross[0].reshape(k, v), cross[1].reshape(k, v), out=sep[:, :v])
-    sep[:, :v] += data[6]
+    np.minimum(cross[0], cross[1], out=sep[:, :v])
+    sep[:, :v] += g[6]
     # Segment normal s = (-dy, dx)/|d|: w = s.(v - a); separation along +s is -max w,
     # along -s is min w.
     w = rel[1] * rep[2] - rel[0] * rep[3]
     w *= rep[5]
-    w = w.reshape(k, v)
     np.negative(np.maximum.reduce(w, axis=1), out=sep[:, v])
     np.minimum.reduce(w, axis=1, out=sep[:, v + 1])
-    if not seg_ok.all():
+    if not all_ok:
         sep[~seg_ok, v:] = -np.inf
     best_axis = sep.argmax(axis=1)
     best_sep = sep[rows, best_axis]
@@ -274,7 +282,77 @@ def pair_geometry_of(a, b, data, polygon, scale):
         normal[:, 0] = np.where(penetrating, snx, normal[:, 0])
         normal[:, 1] = np.where(penetrating, sny, normal[:, 1])
         distance = np.where(penetrating, 0.0, distance)
-    proj = np.repeat(normal.T, v, axis=1)
-    proj *= g[0:2]
-    support = np.maximum.reduce(np.add(proj[0], proj[1]).reshape(k, v), axis=1)
+    proj = normal.T[:, :, None] * g[0:2]
+    support = np.maximum.reduce(np.add(proj[0], proj[1]), axis=1)
+    return distance, normal, support, penetrating
+
+
+def _broadcast_geometry(a, b, data, polygon, scale):
+    """:func:`pair_geometry_of` of many pairs: per axis, the pairs' values broadcast."""
+    k = a.shape[0]
+    rows = np.arange(k)
+    vx, vy, ex, ey, inv_ee, inv_len, no_axis = data                     # (K, V) each
+    ax, ay = a[:, 0:1], a[:, 1:2]
+    dx, dy = b[:, 0:1] - ax, b[:, 1:2] - ay                  # (K, 1)
+    avx, avy = vx - ax, vy - ay                              # vertex - a
+    bvx, bvy = avx - dx, avy - dy                            # vertex - b
+    dd = dx * dx + dy * dy                                   # (K, 1)
+    seg_ok = dd > MIN_SQUARE
+    inv_dd = 1.0 / np.where(seg_ok, dd, 1.0)
+    v = vx.shape[1]
+    # Candidate gap vectors (segment point minus polygon point), (K, 3V) each.
+    gx = np.empty((k, 3 * v))
+    gy = np.empty((k, 3 * v))
+    # Vertices against the segment.
+    t = _unit_clip((avx * dx + avy * dy) * inv_dd)
+    np.subtract(t * dx, avx, out=gx[:, :v])
+    np.subtract(t * dy, avy, out=gy[:, :v])
+    # Segment ends against the edges.
+    for j, (px, py) in enumerate(((avx, avy), (bvx, bvy)), start=1):
+        s = _unit_clip(-(px * ex + py * ey) * inv_ee)
+        np.subtract(-px, s * ex, out=gx[:, j * v:(j + 1) * v])
+        np.subtract(-py, s * ey, out=gy[:, j * v:(j + 1) * v])
+    dist2 = gx * gx + gy * gy
+    best = dist2.argmin(axis=1)
+    distance = np.sqrt(dist2[rows, best])
+    touch = distance <= _TOUCH * scale
+    inv = 1.0 / np.where(touch, 1.0, distance)
+    nx = gx[rows, best] * inv
+    ny = gy[rows, best] * inv
+
+    # Separating-axis test. Edge j's outward normal (ey, -ex)/|e| has the edge as its
+    # supporting line, so its separation is min over the ends of n.(end - v_j); padding
+    # edges have inv_len 0 and are masked out.
+    sep = np.empty((k, v + 2))
+    sep_e = sep[:, :v]
+    np.minimum((ex * avy - ey * avx) * inv_len, (ex * bvy - ey * bvx) * inv_len, out=sep_e)
+    sep_e += no_axis
+    # Segment normal s = (-dy, dx)/|d|: w = s.(v - a); separation along +s is -max w,
+    # along -s is min w.
+    inv_d = np.sqrt(inv_dd)
+    w = (avy * dx - avx * dy) * inv_d
+    sep[:, v] = -w.max(axis=1)
+    sep[:, v + 1] = w.min(axis=1)
+    if not seg_ok.all():
+        sep[~seg_ok[:, 0], v:] = -np.inf
+    best_axis = sep.argmax(axis=1)
+    best_sep = sep[rows, best_axis]
+    penetrating = touch | (polygon & (best_sep <= 0.0))
+    if penetrating.any():
+        on_edge = best_axis < v
+        j = np.minimum(best_axis, v - 1)
+        sign = np.where(best_axis == v + 1, -1.0, 1.0)
+        il = inv_len[rows, j]
+        snx = np.where(on_edge, ey[rows, j] * il, -dy[:, 0] * inv_d[:, 0] * sign)
+        sny = np.where(on_edge, -ex[rows, j] * il, dx[:, 0] * inv_d[:, 0] * sign)
+        none_valid = ~np.isfinite(best_sep)      # a zero-length segment on a point piece
+        snx[none_valid] = 0.0
+        sny[none_valid] = 1.0
+        nx = np.where(penetrating, snx, nx)
+        ny = np.where(penetrating, sny, ny)
+        distance = np.where(penetrating, 0.0, distance)
+    support = (nx[:, None] * vx + ny[:, None] * vy).max(axis=1)
+    normal = np.empty((k, 2))
+    normal[:, 0] = nx
+    normal[:, 1] = ny
     return distance, normal, support, penetrating

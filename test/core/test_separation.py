@@ -85,10 +85,11 @@ def _pieces(rng, k, width):
     return verts, counts
 
 
-@pytest.mark.parametrize('seed', range(6))
-def test_the_kernel_gives_the_numbers_of_its_formulas_pair_by_pair(seed):
+@pytest.mark.parametrize('seed, k', [(seed, 40) for seed in range(6)] + [(6, 900)])
+def test_the_kernel_gives_the_numbers_of_its_formulas_pair_by_pair(seed, k):
+    # (900 pairs: beyond REPEAT_ELEMENTS, the pairs' values broadcast, not repeated.)
     rng = np.random.default_rng(seed)
-    k, width = 40, int(rng.integers(1, 9))
+    width = int(rng.integers(1, 9)) if k < 100 else 8
     verts, counts = _pieces(rng, k, width)
     a = rng.normal(0.0, 3.0, (k, 2))
     b = a + rng.normal(0.0, 2.0, (k, 2))
