@@ -77,7 +77,7 @@ class PieceArrays:
     Per-piece arrays of a model that every iteration needs (computed once per model).
 
     ``data`` (7, P, V): vertex x, vertex y, edge x, edge y (edge j runs from vertex j to
-    vertex j + 1), ``1 / |e|^2`` and ``1 / |e|`` (both 0 for the zero-length edges of
+    vertex j + 1), ``-1 / |e|^2`` and ``1 / |e|`` (-0 and 0 for the zero-length edges of
     padding and of point pieces, and for edges shorter than ``MIN_SQUARE`` allows), and
     0 or -inf (a zero-length edge is no separating axis), each quantity a (P, V) block so
     that the pairs' rows, gathered along axis 1, are flat arrays (see
@@ -122,8 +122,9 @@ def _piece_data(verts: np.ndarray) -> np.ndarray:
     square = edge * edge
     ee = np.add(square[0], square[1], out=square[0])
     ok = ee > MIN_SQUARE
-    data[4:7] = 0.0
-    np.divide(1.0, ee, out=data[4], where=ok)
+    data[4] = -0.0
+    data[5:7] = 0.0
+    np.divide(-1.0, ee, out=data[4], where=ok)
     np.sqrt(ee, out=data[5], where=ok)
     np.divide(1.0, data[5], out=data[5], where=ok)
     data[6][~ok] = -np.inf
@@ -224,18 +225,19 @@ def pair_geometry_of(a, b, data, polygon, scale):
     # Candidate gap vectors (segment point minus polygon point), x and y of each: the
     # vertices against the segment, then the ends a and b against the edges.
     gap = np.empty((6, k, v))
+    # The closest points' parameters: t along the segment per vertex, s along each edge
+    # per end (g[4] is -1 / |e|^2: the same numbers as -(p.e) / |e|^2), clipped at once.
+    params = np.empty((3, k, v))
     prod = rel[0:2] * rep[2:4]
-    t = np.add(prod[0], prod[1], out=prod[0])
+    t = np.add(prod[0], prod[1], out=params[0])
     t *= rep[4]
-    _unit_clip(t)
-    np.multiply(t, rep[2:4], out=gap[0:2])
-    gap[0:2] -= rel[0:2]
     ends = rel.reshape(2, 2, k, v)                           # (end, axis, K, V)
     prod = ends * g[2:4]
-    s = np.add(prod[:, 0], prod[:, 1])
-    np.negative(s, out=s)
+    s = np.add(prod[:, 0], prod[:, 1], out=params[1:3])
     s *= g[4]
-    _unit_clip(s)
+    _unit_clip(params)
+    np.multiply(t, rep[2:4], out=gap[0:2])
+    gap[0:2] -= rel[0:2]
     edge_gap = gap[2:6].reshape(2, 2, k, v)
     np.multiply(s[:, None], g[2:4], out=edge_gap)
     np.subtract(np.negative(ends), edge_gap, out=edge_gap)
@@ -291,7 +293,7 @@ def _broadcast_geometry(a, b, data, polygon, scale):
     """:func:`pair_geometry_of` of many pairs: per axis, the pairs' values broadcast."""
     k = a.shape[0]
     rows = np.arange(k)
-    vx, vy, ex, ey, inv_ee, inv_len, no_axis = data                     # (K, V) each
+    vx, vy, ex, ey, neg_inv_ee, inv_len, no_axis = data                 # (K, V) each
     ax, ay = a[:, 0:1], a[:, 1:2]
     dx, dy = b[:, 0:1] - ax, b[:, 1:2] - ay                  # (K, 1)
     avx, avy = vx - ax, vy - ay                              # vertex - a
@@ -309,7 +311,7 @@ def _broadcast_geometry(a, b, data, polygon, scale):
     np.subtract(t * dy, avy, out=gy[:, :v])
     # Segment ends against the edges.
     for j, (px, py) in enumerate(((avx, avy), (bvx, bvy)), start=1):
-        s = _unit_clip(-(px * ex + py * ey) * inv_ee)
+        s = _unit_clip((px * ex + py * ey) * neg_inv_ee)
         np.subtract(-px, s * ex, out=gx[:, j * v:(j + 1) * v])
         np.subtract(-py, s * ey, out=gy[:, j * v:(j + 1) * v])
     dist2 = gx * gx + gy * gy
