@@ -63,17 +63,24 @@ def _constant(name):
     raise _NotPlain              # JSON's NaN and Infinity are no YAML numbers
 
 
-_JSON = json.JSONDecoder(object_pairs_hook=_mapping, parse_constant=_constant)
+# The decoder's scanner itself: what JSONDecoder.decode does for text without surrounding
+# whitespace (the values come stripped of spaces, the only whitespace they may have),
+# without its two whitespace matches per value.
+_SCAN = json.JSONDecoder(object_pairs_hook=_mapping, parse_constant=_constant).scan_once
 
 
 def _value(text: str) -> Any:
     """Return one line's flow value or plain word or number, read as JSON."""
     if text.strip(_FLOW_CHARACTERS) or text.count(':') != text.count(': '):
         raise _NotPlain
+    text = _WORD.sub(_word, text)
     try:
-        return _JSON.decode(_WORD.sub(_word, text))
-    except ValueError:
+        value, end = _SCAN(text, 0)
+    except (StopIteration, ValueError):
         raise _NotPlain from None
+    if end != len(text):
+        raise _NotPlain          # more than one value
+    return value
 
 
 def _line_document(text: str) -> Optional[dict]:
