@@ -2,9 +2,12 @@
 import glob
 import math
 import os
+import subprocess
+import sys
 
-from cfs_planner.core import yaml_file
+from cfs_planner.core import yaml_file, yaml_loader
 from cfs_planner.core.scene import SceneError
+import numpy as np
 import pytest
 import yaml
 
@@ -43,7 +46,7 @@ def _shipped():
 
 @pytest.mark.parametrize('text', DOCUMENTS + [open(p).read() for p in _shipped()])
 def test_values_equal_pyyaml_constructor(text):
-    expected = yaml.load(text, Loader=yaml_file.SafeLoader)  # noqa: S506
+    expected = yaml.load(text, Loader=yaml_loader.SafeLoader)  # noqa: S506
     assert _same(yaml_file.load_yaml_text(text), expected)
 
 
@@ -77,7 +80,7 @@ SCALARS = ['1', '1.5', '1e3', '-2E-3', '0x10', '012', 'yes', 'Off', 'null', '~',
 @pytest.mark.parametrize('implicit', [(True, False), (False, True), (False, False)])
 def test_scalar_tags_are_pyyamls_from_the_first_text_to_the_repeat(implicit):
     # The tags are remembered per text: asked twice, each is what PyYAML's resolver gives.
-    loader = yaml_file.SafeLoader('')
+    loader = yaml_loader.SafeLoader('')
     try:
         for _ in range(2):
             for text in SCALARS:
@@ -89,7 +92,7 @@ def test_scalar_tags_are_pyyamls_from_the_first_text_to_the_repeat(implicit):
 
 
 def test_collection_tags_are_pyyamls():
-    loader = yaml_file.SafeLoader('')
+    loader = yaml_loader.SafeLoader('')
     try:
         for kind in (yaml.SequenceNode, yaml.MappingNode):
             for implicit in (True, False):
@@ -101,9 +104,9 @@ def test_collection_tags_are_pyyamls():
 
 def test_each_document_resolves_its_scalars_afresh():
     # Tags are remembered per loader: a second document starts with none of the first's.
-    first = yaml_file.SafeLoader('')
+    first = yaml_loader.SafeLoader('')
     first.resolve(yaml.ScalarNode, '12', (True, False))
-    second = yaml_file.SafeLoader('')
+    second = yaml_loader.SafeLoader('')
     try:
         assert '12' in first._plain_tags and not second._plain_tags
     finally:
@@ -127,3 +130,91 @@ def test_a_file_not_in_utf8_is_refused_at_its_byte(tmp_path):
     path.write_bytes(b'a: 1\nb: caf\xe9\n')
     with pytest.raises(SceneError, match=r'latin.yaml: not a text file \(not UTF-8 at byte 11\)'):
         yaml_file.read_yaml(path, 'a mapping')
+
+
+# Pieces of documents for the line reader: scalars YAML reads as numbers, strings, booleans,
+# nulls or not at all, keys (repeated, special), and characters that break the line form.
+LINE_SCALARS = ['1', '-0', '0', '17', '-3', '1.5', '-0.0', '0.000000', '1e3', '1E-3', '2e+2',
+                '1.5e3', 'true', 'True', 'yes', 'Off', 'ON', 'no', 'y', 'n', 'null', 'Null',
+                'map', 'a-b', 'a.b', 'x_1', '_x', 'e3', '/x/y.pgm', '1e400']
+ODD_SCALARS = ['.5', '1.', '0x10', '012', '1_000', '+1', '1:30', '2001-12-14', 'NaN',
+               'Infinity', '-Infinity', 'inf', '.inf', '-.inf', '.nan', '~', '../m.yaml',
+               'a b', 'a:b', 'a#b', '<<', '=', "'q'", '"q"', '!!str 1', '&a 1', '*a', '-',
+               '- 1', 'é', 'a' * 1030]
+LINE_KEYS = ['a', 'b', 'points', 'id', 'x_y', 'bounds', 'obstacles', 'c', 'd', 'e']
+ODD_KEYS = ['yes', 'on', '1', 'a b', '<<', 'null', 'a:']
+NOISE = list('[]{},: #\t-"\'&*!?|>%@`\\') + ['\n', '  ', ': ', ' #', '\x07', '\ufeff']
+
+
+def _pick(rng, usual, odd):
+    return str(rng.choice(odd if rng.random() < 0.05 else usual))
+
+
+def _flow(rng, depth=0):
+    roll = rng.random()
+    if depth < 3 and roll < 0.25:
+        return '[' + ', '.join(_flow(rng, depth + 1) for _ in range(rng.integers(0, 4))) + ']'
+    if depth < 3 and roll < 0.4:
+        colon = ':' if rng.random() < 0.1 else ': '      # ``a:1`` is one scalar in YAML
+        pairs = [f'{_pick(rng, LINE_KEYS, ODD_KEYS)}{colon}{_flow(rng, depth + 1)}'
+                 for _ in range(rng.integers(0, 3))]
+        return '{' + ', '.join(pairs) + '}'
+    return _pick(rng, LINE_SCALARS, ODD_SCALARS)
+
+
+def _document(rng):
+    lines = []
+    for _ in range(rng.integers(1, 6)):
+        roll = rng.random()
+        if roll < 0.1:
+            lines.append(rng.choice(['# a comment', '', '   ', '---', '...', '%YAML 1.1']))
+        elif roll < 0.3:
+            indent = ' ' * int(rng.choice([0, 2, 4]))
+            lines.append(f'{_pick(rng, LINE_KEYS, ODD_KEYS)}:')
+            lines += [f'{indent}- {_flow(rng)}' for _ in range(rng.integers(0, 3))]
+        else:
+            comment = ' # why' if rng.random() < 0.2 else ''
+            lines.append(f'{_pick(rng, LINE_KEYS, ODD_KEYS)}: {_flow(rng)}{comment}')
+    text = '\n'.join(lines) + '\n'
+    if rng.random() < 0.2:              # break it somewhere
+        at = int(rng.integers(0, len(text) + 1))
+        text = text[:at] + str(rng.choice(NOISE)) + text[at:]
+    return text
+
+
+def test_the_line_reader_reads_what_the_loader_reads_or_leaves_it_to_the_loader():
+    rng = np.random.default_rng(12)
+    taken = refused = 0
+    for _ in range(3000):
+        text = _document(rng)
+        fast = yaml_file._line_document(text)
+        try:
+            expected = yaml_loader.load(text)
+        except yaml.YAMLError:
+            assert fast is None, text
+            refused += 1
+            continue
+        if fast is not None:
+            assert _same(fast, expected), text
+            taken += 1
+    assert taken > 300 and refused > 300, (taken, refused)
+
+
+def test_the_shipped_scene_files_are_read_by_the_line_reader():
+    scenes = sorted(glob.glob(os.path.join(ROOT, 'config/scenes/*.yaml')))
+    assert scenes
+    for path in scenes:
+        with open(path) as handle:
+            text = handle.read()
+        assert _same(yaml_file._line_document(text), yaml_loader.load(text)), path
+
+
+def test_a_plain_scene_file_is_read_without_importing_pyyaml():
+    # PyYAML's import costs a new process about 10 ms: a command line that reads only
+    # plain files should not pay it. (A new interpreter: this one has imported it.)
+    code = ('import sys; from cfs_planner.core.scene_file import load_scene; '
+            f'load_scene({os.path.join(ROOT, "config/scenes/seed.yaml")!r}); '
+            "print('yaml' in sys.modules)")
+    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                         check=True, env={**os.environ, 'PYTHONPATH': ROOT})
+    assert out.stdout.strip() == 'False'
