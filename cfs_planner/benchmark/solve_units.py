@@ -61,7 +61,7 @@ def measure(scene_path: str, repeats: int = 30) -> Dict:
         plan(scene)
         replans.append(time.perf_counter() - t0)
     command_line = []
-    for _ in range(max(5, repeats // 3)):
+    for _ in range(repeats):
         clear_caches()
         qp.POOL.clear()
         t0 = time.perf_counter()
@@ -86,8 +86,13 @@ def _solve_time(problem, ref, halfplanes, delta, soft_above, repeats: int) -> fl
     return float(np.median(times))
 
 
-def measure_in_child(scene_path: str, repeats: int = 30, timeout: float = 300.0) -> Dict:
-    """Run :func:`measure` in a new Python process (imports done before any timing)."""
+def measure_in_child(scene_path: str, repeats: int = 100, timeout: float = 300.0) -> Dict:
+    """
+    Run :func:`measure` in a new Python process (imports done before any timing).
+
+    A hundred of each (about half a second): with ten cold plans, a loaded machine moved the
+    command line's median from 8.8 to 13.3 solves for the same code.
+    """
     units = fresh_process.call('cfs_planner.benchmark.solve_units', 'measure', scene_path,
                                repeats, timeout=timeout)
     units['process'] = 'fresh interpreter'
