@@ -478,3 +478,86 @@ def test_the_direct_solve_reads_what_the_public_solve_gives():
     replaced = type('Replaced', (osqp.OSQP,), {'solve': lambda self, raise_error=None: res})
     other = replaced(algebra='builtin')
     assert solve_once(other)[3] is res.x
+
+
+def test_a_step_meets_the_stated_tolerance_on_the_kkt_conditions(monkeypatch):
+    """Each answer is optimal to the planner's eps 1e-5 (OSQP's own residuals, recomputed)."""
+    import scipy.sparse as sp
+    from cfs_planner.core import qp as qp_module
+    patterns, seen = {}, {}
+    real_setup, real_update = qp_module.setup, qp_module.update
+
+    def record_setup(P, q, A, lower, upper, settings):
+        solver = real_setup(P, q, A, lower, upper, settings)
+        patterns[id(solver)] = (P.tocsc(), A.tocsc())
+        seen.update(P=patterns[id(solver)][0], A=patterns[id(solver)][1], q=q.copy(),
+                    l=lower.copy(), u=upper.copy())
+        return solver
+
+    def record_update(solver, q, lower, upper, ax, px=None, finite=False):
+        P, A = (m.copy() for m in patterns[id(solver)])
+        A.data = np.array(ax, dtype=float)
+        if px is not None:
+            P.data = np.array(px, dtype=float)
+        seen.update(P=P, A=A, q=q.copy(), l=lower.copy(), u=upper.copy())
+        return real_update(solver, q, lower, upper, ax, px, finite)
+
+    monkeypatch.setattr(qp_module, 'setup', record_setup)
+    monkeypatch.setattr(qp_module, 'update', record_update)
+    rng = np.random.default_rng(3)
+    n, forms = 12, set()
+    for plan in range(4):
+        problem = PathQP(np.zeros(2), np.array([13.0, 0.0]), n, 1.0, 0.05, 0.1, [-5, -5],
+                         [20, 20])
+        assert (problem.settings['eps_abs'], problem.settings['eps_rel']) == (1e-5, 1e-5)
+        for step in range(3):
+            ref = np.column_stack([np.arange(1.0, n + 1), 1.0 + 0.3 * rng.random(n)])
+            # Tilted floors near the reference's segments: some met, some violated.
+            segments = rng.choice(n + 1, size=5, replace=False)
+            tilt = rng.uniform(-0.5, 0.5, 5)
+            normals = np.column_stack([np.sin(tilt), np.cos(tilt)])
+            near = ref[np.clip(segments - 1, 0, n - 1)]
+            offsets = np.einsum('kd,kd->k', normals, near) - 0.3 * (plan % 2)
+            sol = problem.solve(ref, halfplanes(segments, normals, offsets), 1.5)
+            assert sol.ok
+            forms.add(sol.soft)
+            form, z, y = problem._last
+            P, A, q, lo, hi = (seen[k] for k in 'PAqlu')
+            assert A.shape == (y.shape[0], z.shape[0])
+            ax = A @ z
+            proj = np.clip(ax, lo, hi)
+            eps = 1e-5
+            prim = np.abs(ax - proj).max()
+            assert prim <= eps + eps * max(np.abs(ax).max(), np.abs(proj).max())
+            px, aty = (P + sp.triu(P, 1).T) @ z, A.T @ y
+            dual = np.abs(px + q + aty).max()
+            assert dual <= eps + eps * max(np.abs(px).max(), np.abs(aty).max(),
+                                           np.abs(q).max())
+            # A multiplier pushes only on a bound its row meets, from the right side.
+            big = 1e-6 * max(1.0, np.abs(y).max())
+            gap = 1e-4 * max(1.0, np.abs(ax).max())
+            assert np.all((y > big) <= (hi - ax <= gap))
+            assert np.all((y < -big) <= (ax - lo <= gap))
+    assert forms == {False, True}       # hard steps and soft ones
+
+
+def test_osqp_runs_with_the_settings_the_planner_states():
+    """Step size 1, a fixed adaptive-rho interval, termination checked every 25 iterations."""
+    start, goal = np.zeros(2), np.array([8.0, 0.0])
+    ref = np.column_stack([np.arange(1.0, 8.0), np.full(7, 0.4)])
+    problem = PathQP(start, goal, 7, 1.0, 0.05, 0.1, [-9, -9], [9, 9])
+    hp = halfplanes([2, 3, 4], [[0.0, 1.0], [0.02, 1.0], [-0.02, 1.0]], [0.2, 0.2, 0.2])
+    iterations = []
+    for shift in (0.0, 0.05, 0.1):
+        sol = problem.solve(ref + [0.0, shift], hp, 1.0)
+        assert sol.ok and not sol.soft
+        iterations.append(sol.iterations)
+    # The C solver's own settings (osqp 1.1.3 keeps its default interval of 50: the
+    # interval is tied to check_termination only when set to 0).
+    own = problem._solver._solver.get_settings()
+    assert own.rho == 1.0 and own.check_termination == 25
+    assert own.adaptive_rho and own.adaptive_rho_interval == 50
+    assert own.eps_abs == own.eps_rel == 1e-5
+    assert own.polishing and own.warm_starting and own.scaling == 0
+    # ADMM stops only where it checks.
+    assert all(k % 25 == 0 for k in iterations)
