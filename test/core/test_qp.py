@@ -499,6 +499,7 @@ def test_a_step_meets_the_stated_tolerance_on_the_kkt_conditions(monkeypatch):
         A.data = np.array(ax, dtype=float)
         if px is not None:
             P.data = np.array(px, dtype=float)
+            patterns[id(solver)] = (P, patterns[id(solver)][1])   # P's values stay
         seen.update(P=P, A=A, q=q.copy(), l=lower.copy(), u=upper.copy())
         return real_update(solver, q, lower, upper, ax, px, finite)
 
