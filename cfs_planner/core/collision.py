@@ -19,6 +19,12 @@ from shapely.geometry import Polygon
 
 # Float-noise tolerance of every test, in metres.
 TOLERANCE = 1e-9
+# The C tree's number of the intersects predicate (shapely 2.2, pinned), None elsewhere.
+try:
+    from shapely.strtree import BinaryPredicate
+    _INTERSECTS = BinaryPredicate.intersects.value
+except (ImportError, AttributeError):    # pragma: no cover (another shapely)
+    _INTERSECTS = None
 
 
 def _fmt(p) -> str:
@@ -202,15 +208,18 @@ class CollisionChecker:
         if len(self.polygons) == 0 or len(geoms) == 0:
             return np.zeros((2, 0), dtype=np.int64)
         if self._predicate == 'dwithin':
-            pairs = self.tree.query(geoms, predicate='dwithin', distance=self._distance)
+            pairs = self._within_pairs(geoms, self._distance)
         else:
-            pairs = self.tree.query(geoms, predicate='intersects')
+            pairs = self._intersecting_pairs(geoms)
             if pairs.shape[1]:
                 shrunk = self._shrunk_targets(np.unique(pairs[1]))
                 hit = shapely.intersects(np.asarray(geoms, dtype=object)[pairs[0]],
                                          shrunk[pairs[1]])
                 pairs = pairs[:, hit]
-        return np.stack([pairs[0], self.owner[pairs[1]]])
+        # The pairs are the query's own new array: the parts become their obstacles in
+        # place (np.stack of the two rows cost more than the query of a path's line).
+        pairs[1] = self.owner[pairs[1]]
+        return pairs
 
     def _shrunk_targets(self, needed) -> np.ndarray:
         """Shrink the obstacles ``needed`` that are not yet (cached); return them all."""
@@ -321,18 +330,25 @@ class CollisionChecker:
         d = self.radius + max(float(extra), 0.0) - TOLERANCE
         if len(a) == 1 and len(self.polygons):  # the common single leg, without overhead
             return np.array([self.segment_clear(a[0], b[0], extra)])
-        out = np.all(np.isfinite(a), axis=1) & np.all(np.isfinite(b), axis=1)
+        # Row k is [a_k, b_k]: as (K, 2, 2) the lines' coordinates.
+        ends = np.concatenate((a, b), axis=1)
+        out = np.isfinite(ends).all(axis=1)
         if not len(self.polygons) or not out.any():
             return out
-        same = np.all(a == b, axis=1) & out
-        line = ~same & out
-        geoms = np.full(len(a), None, dtype=object)
-        if same.any():
-            geoms[same] = shapely.points(a[same])
-        if line.any():
-            geoms[line] = shapely.linestrings(np.stack([a[line], b[line]], axis=1))
+        same = (ends[:, :2] == ends[:, 2:]).all(axis=1)
+        if not same.any() and out.all():
+            # Every one a finite line (the search's legs): one call makes them all.
+            geoms = shapely.linestrings(ends.reshape(-1, 2, 2))
+        else:
+            same &= out
+            line = ~same & out
+            geoms = np.full(len(a), None, dtype=object)
+            if same.any():
+                geoms[same] = shapely.points(a[same])
+            if line.any():
+                geoms[line] = shapely.linestrings(ends[line].reshape(-1, 2, 2))
         if d > 0:
-            hits = self.tree.query(geoms, predicate='dwithin', distance=d)[0]
+            hits = self._within_pairs(geoms, d)[0]
         else:
             hits = self._query(geoms)[0]
         out[hits] = False
@@ -358,6 +374,14 @@ class CollisionChecker:
     def _within(self, geoms, distance: float) -> np.ndarray:
         """Return the tree indices of the parts within ``distance`` of one geometry."""
         return self._within_pairs(geoms, distance)[1]
+
+    def _intersecting_pairs(self, geoms) -> np.ndarray:
+        """Return the (geometry, part) index pairs that intersect, shape (2, K)."""
+        # As _within_pairs: the C tree's query with the predicate's number, when it has it.
+        tree = getattr(self.tree, '_tree', None)
+        if _INTERSECTS is not None and hasattr(tree, 'query'):
+            return tree.query(geoms, _INTERSECTS)
+        return self.tree.query(geoms, predicate='intersects')
 
     def _within_pairs(self, geoms, distance: float) -> np.ndarray:
         """Return the (geometry, part) index pairs within ``distance``, shape (2, K)."""

@@ -251,6 +251,32 @@ def test_segments_clear_agrees_with_shapely_in_batches_and_alone(rows, radius, e
         assert checker.segments_clear(a[k], b[k], extra).tolist() == [expect[k]]
 
 
+@settings(max_examples=40, deadline=None)
+@given(st.lists(st.tuples(_xy, _xy, _xy, _xy), min_size=2, max_size=30),
+       st.sampled_from([0.0, 0.3]), st.sampled_from([0.0, 0.2]))
+def test_segments_clear_of_lines_only_agrees_with_each_line_alone(rows, radius, extra):
+    """Batches of finite lines only (the search's legs, made in one call) vs plain shapely."""
+    sc = scene(radius=radius, obstacles=((1, BOX), (2, TRIANGLE)))
+    checker = CollisionChecker(sc)
+    a = np.array([[x0, y0] for x0, y0, _, _ in rows])
+    b = np.array([[x1, y1] for _, _, x1, y1 in rows])
+    b[(a == b).all(axis=1)] += 0.5          # no repeated point: lines only
+    keep = radius + extra
+    got = checker.segments_clear(a, b, extra)
+    assert got.dtype == bool and got.shape == (len(rows),)
+    for k, (p, q) in enumerate(zip(a, b)):
+        seg = shapely.LineString([p, q])
+        if keep > 0:
+            d = min(seg.distance(ob.polygon) for ob in sc.obstacles)
+            if abs(d - keep) > 1e-6:
+                assert got[k] == (d > keep), k
+        else:
+            deep = any(seg.intersects(ob.polygon.buffer(-1e-6)) for ob in sc.obstacles)
+            touch = any(seg.intersects(ob.polygon.buffer(1e-6)) for ob in sc.obstacles)
+            if deep or not touch:
+                assert got[k] == (not deep), k
+
+
 def test_segments_clear_without_obstacles_and_with_a_negative_extra():
     empty = CollisionChecker(scene(obstacles=()))
     assert empty.segments_clear([[1, 1], [np.nan, 1]], [[2, 2], [3, 3]]).tolist() == [True, False]
