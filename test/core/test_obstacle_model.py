@@ -385,3 +385,25 @@ def test_a_unit_whose_box_alone_is_in_reach_is_not_decomposed():
     ref = segment_halfplanes(path, whole, 0.1, 0.4)
     assert pieces_by_owner(part, hp.piece) == pieces_by_owner(whole, ref.piece)
     np.testing.assert_array_equal(hp.offset, ref.offset)
+
+
+@pytest.mark.parametrize('seed', range(6))
+def test_a_few_pieces_are_padded_as_the_general_form_pads_them(seed, monkeypatch):
+    """The row-by-row form of assemble (a few pieces) against its index-array form, exactly."""
+    from cfs_planner.core.obstacles import model as model_mod
+    rng = np.random.default_rng(seed)
+    for count in (1, 2, 5, model_mod.FEW_PIECES):
+        pieces = [rng.normal(size=(int(rng.integers(1, 9)), 2)) * 10.0 ** rng.integers(-3, 4)
+                  for _ in range(count)]
+        pieces[0] = pieces[0].tolist()           # a list of pairs is taken as well
+        radii = rng.uniform(0, 1, count).tolist()
+        owners = rng.integers(0, 9, count).tolist()
+        few = model_mod.assemble('polygon', pieces, radii, owners, 3.0)
+        monkeypatch.setattr(model_mod, 'FEW_PIECES', 0)
+        general = model_mod.assemble('polygon', pieces, radii, owners, 3.0)
+        monkeypatch.undo()
+        for name in ('vertices', 'counts', 'radii', 'owner', 'bbox'):
+            a, b = getattr(few, name), getattr(general, name)
+            assert a.dtype == b.dtype and a.shape == b.shape and a.tobytes() == b.tobytes(), name
+            assert not a.flags.writeable
+        assert few.scale == general.scale == 3.0

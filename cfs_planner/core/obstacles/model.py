@@ -28,6 +28,8 @@ PIECE_CACHE_SIZE = 4096
 MODEL_CACHE_SIZE = 64
 # A polygon model of a cached one's obstacles plus at most this many more is built on it.
 MAX_ADDED = 8
+# Up to this many pieces a model's padded vertices are written row by row (assemble).
+FEW_PIECES = 16
 
 
 @dataclass(frozen=True, eq=False)
@@ -78,11 +80,19 @@ def assemble(kind: str, pieces: Sequence[np.ndarray], radii: Sequence[float],
     width = max(sizes) if n else 1
     radii = np.asarray(radii, dtype=float).reshape(n)
     owner = np.asarray(owners, dtype=np.int64).reshape(n)
-    if n:
+    if n and n <= FEW_PIECES:
+        # A few pieces: each row written in place (its vertices, then its last repeated);
+        # the general form's index arrays cost a cold plan more than these rows.
+        vertices = np.empty((n, width, 2))
+        for row, p, k in zip(vertices, pieces, sizes):
+            row[:k] = p
+            row[k:] = row[k - 1]
+    elif n:
         # All pieces in one array; row p takes its own vertices, then repeats its last.
         flat = np.concatenate([np.asarray(p, dtype=float).reshape(-1, 2) for p in pieces])
         first = np.cumsum(counts) - counts
         vertices = flat[first[:, None] + np.minimum(np.arange(width), counts[:, None] - 1)]
+    if n:
         # Written in place (no hstack): the same boxes.
         bbox = np.empty((n, 4))
         grow = radii[:, None]
