@@ -263,8 +263,7 @@ class CollisionChecker:
             # obstacle exactly when one of its segments is, and one query of one line costs
             # a quarter of one per segment; the segments are only needed to name a problem.
             # (A line of one repeated point has no extent for the tree: not this way.)
-            line = np.empty(1, dtype=object)
-            line[0] = shapely.linestrings(path)
+            line = shapely.linestrings(path[None])       # a one-element array
             if self._predicate == 'dwithin':
                 free = not len(self.polygons) or not self._within(line, self._distance).size
             else:
@@ -305,13 +304,13 @@ class CollisionChecker:
         """
         if not len(self.polygons):
             return math.inf
-        point = shapely.Point(float(p[0]), float(p[1]))
+        # The point as the one-element array the tree takes (shapely.Point costs more).
+        geoms = shapely.points(np.array(((float(p[0]), float(p[1])),)))
+        point = geoms[0]
         polygons = self.polygons
         if at_most is not None:
             # A little beyond: a polygon at the limit, measured by its tiles, is found.
             reach = (self.radius + max(float(at_most), 0.0)) * (1.0 + 1e-9) + TOLERANCE
-            geoms = np.empty(1, dtype=object)
-            geoms[0] = point
             near = self._within(geoms, reach)
             if not near.size:
                 return math.inf
@@ -362,11 +361,10 @@ class CollisionChecker:
         if not len(self.polygons):
             return True
         d = self.radius + max(float(extra), 0.0) - TOLERANCE
-        # (linestrings makes the same line in half the time of LineString.)
-        geom = shapely.points(x0, y0) if x0 == x1 and y0 == y1 else shapely.linestrings(
-            np.array(((x0, y0), (x1, y1))))
-        geoms = np.empty(1, dtype=object)
-        geoms[0] = geom
+        # (linestrings makes the same line in half the time of LineString; of a (1, 2, 2)
+        # array, as the one-element array the tree takes.)
+        geoms = shapely.points(np.array(((x0, y0),))) if x0 == x1 and y0 == y1 else \
+            shapely.linestrings(np.array((((x0, y0), (x1, y1)),)))
         if d > 0:
             return not self._within(geoms, d).size
         return not self._query(geoms)[1].size
