@@ -187,7 +187,7 @@ class PathQP:
         # OSQP is set up by the first solve, with that solve's values: set up here (with
         # no half-plane yet) it would factorise once more when they arrive, and a plan whose
         # first step takes the soft form never uses the hard one.
-        self._build(np.full(self.n, 2 * max(1, int(slots))))
+        self._build(2 * max(1, int(slots)))         # the same rows for every point
 
     @property
     def _solver(self):
@@ -261,6 +261,8 @@ class PathQP:
     def _build(self, capacity):
         """
         Lay out ``capacity[i]`` half-plane rows for interior point ``i`` (see qp_rows).
+
+        ``capacity`` may be one int, the same for every point.
 
         The pattern is fixed while no point needs more rows; unused rows are inactive
         (``l = -inf``). Each form's OSQP solver is set up when a solve first needs it.

@@ -64,7 +64,13 @@ class Rows:
 
 
 def rows_for(n: int, capacity) -> Rows:
-    """Return the :class:`Rows` of ``n`` points with ``capacity`` (N,) rows each (at least 1)."""
+    """
+    Return the :class:`Rows` of ``n`` points with ``capacity`` (N,) rows each (at least 1).
+
+    ``capacity`` may be one int, the same for every point (a new problem's layout).
+    """
+    if isinstance(capacity, int) and n > 0:
+        return _uniform_rows(n, max(capacity, 1))
     cap = np.maximum(np.asarray(capacity, dtype=np.int64).reshape(n), 1)
     ends = np.cumsum(cap)
     first = 2 * n + ends - cap
@@ -91,3 +97,31 @@ def rows_for(n: int, capacity) -> Rows:
                 rows=slots + n, indptr=indptr, indices=indices,
                 xptr=indptr[0:2 * n:2] + 1, yptr=indptr[1:2 * n:2] + 1, data=data,
                 hard_entries=int(indptr[2 * n + 1]))
+
+
+def _uniform_rows(n: int, c: int) -> Rows:
+    """
+    Return :func:`rows_for` of ``c`` rows for every point, in closed form.
+
+    Every column has ``c + 1`` entries: a coordinate's box row, then its point's rows; a
+    slack's point's rows, then its bound row. The same arrays as the general form (its
+    sums and repeats cost a new problem's set-up more than these rows).
+    """
+    per = c + 1
+    slots = 2 * n + c * n
+    indptr = np.arange(0, 3 * n * per + 1, per, dtype=np.int64)
+    own = np.arange(2 * n, slots, dtype=np.int64).reshape(n, c)    # point i's rows
+    block = np.empty((3 * n, per), dtype=np.int64)
+    block[:2 * n, 0] = np.arange(2 * n)
+    block[0:2 * n:2, 1:] = own
+    block[1:2 * n:2, 1:] = own
+    block[2 * n:, :c] = own
+    block[2 * n:, c] = np.arange(slots, slots + n)
+    data = np.zeros(3 * n * per)
+    ones = data.reshape(3 * n, per)
+    ones[:2 * n, 0] = 1.0              # the boxes
+    ones[2 * n:] = 1.0                 # a slack enters its point's rows and its bound
+    return Rows(n=n, capacity=np.full(n, c, dtype=np.int64),
+                first_row=own[:, 0].copy(), hard_rows=slots + 1, rows=slots + n,
+                indptr=indptr, indices=block.reshape(-1), xptr=indptr[0:2 * n:2] + 1,
+                yptr=indptr[1:2 * n:2] + 1, data=data, hard_entries=(2 * n + 1) * per)

@@ -381,6 +381,21 @@ def test_the_row_layout_is_the_one_its_docstring_describes(capacity):
                 assert rows.indices[ptr[i] + r] == rows.first_row[i] + r
 
 
+@pytest.mark.parametrize('n', [1, 2, 3, 8, 50])
+@pytest.mark.parametrize('capacity', [0, 1, 2, 3, 7])
+def test_one_capacity_for_all_points_lays_out_the_rows_of_the_general_form(n, capacity):
+    """A new problem's layout (one int) against the same capacity given per point."""
+    from cfs_planner.core.qp_rows import rows_for
+    one = rows_for(n, capacity)
+    general = rows_for(n, np.full(n, capacity))
+    for name in ('capacity', 'first_row', 'indptr', 'indices', 'xptr', 'yptr', 'data'):
+        a, b = getattr(one, name), getattr(general, name)
+        assert a.dtype == b.dtype and a.shape == b.shape, name
+        np.testing.assert_array_equal(a, b, err_msg=name)
+    for name in ('n', 'hard_rows', 'rows', 'hard_entries'):
+        assert getattr(one, name) == getattr(general, name), name
+
+
 def test_the_hard_form_is_the_soft_form_with_its_slacks_at_zero():
     """A step without slacks gives the answer of the soft form with every slack fixed."""
     from cfs_planner.core.qp_rows import rows_for
