@@ -243,9 +243,12 @@ class PathQP:
             (sx, sy), (gx, gy) = start.tolist(), goal.tolist()
             s1, s2 = float(bands[1, 0]), float(bands[2, 0])
             g2, g1 = float(bands[2, n - 1]), float(bands[1, n])
-            fixed[[0, 1, n - 2, n - 1]] = (
-                (2.0 * (s1 * sx), 2.0 * (s1 * sy)), (2.0 * (s2 * sx), 2.0 * (s2 * sy)),
-                (2.0 * (g2 * gx), 2.0 * (g2 * gy)), (2.0 * (g1 * gx), 2.0 * (g1 * gy)))
+            # (Element by element: a fancy assignment of the rows converts them first.)
+            row = fixed.reshape(-1)
+            row[0], row[1] = 2.0 * (s1 * sx), 2.0 * (s1 * sy)
+            row[2], row[3] = 2.0 * (s2 * sx), 2.0 * (s2 * sy)
+            row[2 * n - 4], row[2 * n - 3] = 2.0 * (g2 * gx), 2.0 * (g2 * gy)
+            row[2 * n - 2], row[2 * n - 1] = 2.0 * (g1 * gx), 2.0 * (g1 * gy)
         else:
             # Q[i, 0] for interior i = 1, 2 and Q[i, N + 1] for i = N, N - 1.
             q_xs = np.zeros(n)

@@ -577,3 +577,19 @@ def test_osqp_runs_with_the_settings_the_planner_states():
     assert own.polishing and own.warm_starting and own.scaling == 0
     # ADMM stops only where it checks.
     assert all(k % 25 == 0 for k in iterations)
+
+
+@pytest.mark.parametrize('n', [4, 5, 9])
+def test_the_fixed_ends_linear_terms_are_the_bands_times_the_ends(n):
+    """The ends' terms 2 Q[i, 0] start + 2 Q[i, N + 1] goal, from the bands as written."""
+    rng = np.random.default_rng(n)
+    start, goal = rng.normal(size=2), rng.normal(size=2)
+    qp = PathQP(start, goal, n, 1.3, 0.2, 0.7, [-10, -10], [10, 10])
+    qp.set_length_weights(rng.uniform(0.5, 2.0, n + 1))
+    bands = qp._quadratic()
+    expected = np.zeros((n, 2))
+    for i in range(1, n + 1):                       # path index of interior point i - 1
+        to_start = bands[i, 0] if i <= 2 else 0.0    # Q[i, 0] = bands[i, 0]
+        to_goal = bands[n + 1 - i, i] if n + 1 - i <= 2 else 0.0
+        expected[i - 1] = 2.0 * (to_start * start + to_goal * goal)
+    np.testing.assert_array_equal(qp._end_terms(), expected)
