@@ -94,3 +94,14 @@ def test_wkb_keys_of_a_list_seen_before_follow_its_objects():
     keys = cache.wkb_keys([a, b])
     keys.append(b'changed by the caller')
     assert cache.wkb_keys([a, b]) == first                     # a copy was handed out
+
+
+def test_the_keys_are_shapely_to_wkb_for_every_kind_of_obstacle_geometry():
+    """The option-free writer gives the bytes of shapely.to_wkb's defaults, kind by kind."""
+    ring = shapely.box(0, 0, 4, 4).difference(shapely.box(1, 1, 2, 2))      # with a hole
+    parts = shapely.MultiPolygon([shapely.box(0, 0, 1, 1), shapely.box(2, 2, 3, 4)])
+    odd = shapely.Polygon([(0.1, -0.0), (1e6, 3.5), (-2.25, 7e-9)])
+    geoms = [ring, parts, odd, shapely.Point(1.5, 2), shapely.LineString([(0, 0), (1, 2)])]
+    cache.clear_caches()
+    assert cache.wkb_keys(geoms) == [bytes(w) for w in shapely.to_wkb(geoms)]
+    assert cache._to_wkb is not shapely.to_wkb          # the direct writer is in use
