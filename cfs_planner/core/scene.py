@@ -24,6 +24,30 @@ MAX_COORDINATE = 1e6
 Point = Tuple[float, float]
 Geometry = Union[Polygon, MultiPolygon]
 
+# shapely's vectorised functions without their Python wrappers (each checks its arguments
+# and guards its arrays, is_valid opens a warnings context: together most of a cold scene
+# file's few obstacles), for try_make_obstacles; with the pinned shapely 2.2 the functions
+# they call (GEOS 3.12 and later emits no warning for an invalid polygon), else the public
+# functions.
+try:
+    from shapely import lib as _lib
+    from shapely._geometry_helpers import _from_ragged_array_multi_linear
+
+    def _polygons_of(xy, ends, rings):
+        return _from_ragged_array_multi_linear(xy, ends, rings,
+                                               geometry_type=shapely.GeometryType.POLYGON)
+
+    _bounds, _area, _is_valid, _normalize = _lib.bounds, _lib.area, _lib.is_valid, \
+        _lib.normalize
+    if shapely.geos_version < (3, 12, 0):     # pragma: no cover (GEOS may warn)
+        raise ImportError('GEOS before 3.12')
+except (ImportError, AttributeError):         # pragma: no cover (another shapely)
+    def _polygons_of(xy, ends, rings):
+        return shapely.from_ragged_array(shapely.GeometryType.POLYGON, xy, (ends, rings))
+
+    _bounds, _area, _is_valid, _normalize = shapely.bounds, shapely.area, \
+        shapely.is_valid, shapely.normalize
+
 # Obstacle tuples that passed a scene's checks (BoundedCache.check_once: by identity): a
 # map's later plans pass the same tuple, and checking its obstacles again took 5 of the 8 us
 # of a warehouse scene (108 obstacles). An Obstacle is frozen and holds an int id and an
@@ -176,18 +200,17 @@ def try_make_obstacles(items) -> list:
         return out
     ends = np.fromiter(itertools.accumulate((len(r) + 1 for r in rings), initial=0),
                        dtype=np.int64, count=len(rings) + 1)
-    polys = shapely.from_ragged_array(shapely.GeometryType.POLYGON, xy,
-                                      (ends, np.arange(len(rings) + 1)))
-    noise = _area_noise(shapely.bounds(polys))
-    area = shapely.area(polys)
-    ok = shapely.is_valid(polys) & (area > noise) & (area < math.inf)
+    polys = _polygons_of(xy, ends, np.arange(len(rings) + 1))
+    noise = _area_noise(_bounds(polys))
+    area = _area(polys)
+    ok = _is_valid(polys) & (area > noise) & (area < math.inf)
     # A valid polygon lies in its convex hull: the hull's area (make_obstacle's test) is
     # above the noise where the polygon's is well above; it is computed for the rest only.
     near = ok & (area <= 2.0 * noise)
     if near.any():
         ok[near] = shapely.area(shapely.convex_hull(polys[near])) > noise[near]
     for k, poly in zip([keep[i] for i in np.flatnonzero(ok).tolist()],
-                       shapely.normalize(polys[ok]).tolist()):
+                       _normalize(polys[ok]).tolist()):
         out[k] = Obstacle.of_valid(items[k][0], poly)   # valid, area > noise >= 0
     return out
 

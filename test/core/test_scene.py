@@ -236,3 +236,13 @@ def test_slivers_near_the_area_noise_are_judged_at_once_as_one_by_one():
         items.append((100 + k, [(0.0, 0.0), (1.0, 0.0), (1.0, float(height)),
                                 (0.0, float(height) / 3)]))
     assert 10 < _refused_as_one_by_one(items) < 70
+
+
+def test_obstacles_made_at_once_warn_of_nothing_for_a_polygon_that_is_not_simple():
+    """The validity test without shapely's warnings guard: GEOS still says nothing."""
+    import warnings
+    bowtie = [(0.0, 0.0), (2.0, 2.0), (2.0, 0.0), (0.0, 2.0)]
+    with warnings.catch_warnings():
+        warnings.simplefilter('error')
+        made = try_make_obstacles([(1, bowtie), (2, [(0.0, 0.0), (1.0, 0.0), (0.0, 1.0)])])
+    assert made[0] is None and made[1] is not None and made[1].id == 2
