@@ -19,6 +19,24 @@ from shapely.geometry import Polygon
 
 # Float-noise tolerance of every test, in metres.
 TOLERANCE = 1e-9
+# Points and lines from coordinate arrays through shapely's ufuncs (NaN coordinates
+# allowed, as the public functions' default): shapely.points and shapely.linestrings add
+# a deprecation check, a coordinate helper and an option conversion to every call (a plan
+# makes a few from small arrays). The public functions with another shapely.
+try:
+    from shapely import lib as _lib
+    from shapely.creation import HandleNaN
+    _NAN_ALLOWED = np.intc(HandleNaN.get_value('allow'))
+    if not (callable(_lib.points) and callable(_lib.linestrings)):
+        raise AttributeError('points')
+
+    def _points(coords):
+        return _lib.points(coords, _NAN_ALLOWED)
+
+    def _lines(coords):
+        return _lib.linestrings(coords, _NAN_ALLOWED)
+except (ImportError, AttributeError):    # pragma: no cover (another shapely)
+    _points, _lines = shapely.points, shapely.linestrings
 # The C tree's number of the intersects predicate (shapely 2.2, pinned), None elsewhere.
 try:
     from shapely.strtree import BinaryPredicate
@@ -173,7 +191,7 @@ class CollisionChecker:
                         todo.append(key)
                 answers[key] = known
         if todo:
-            geoms = shapely.points(np.array(todo))
+            geoms = _points(np.array(todo))
             if self._predicate == 'dwithin':
                 which, hit = self._within_pairs(geoms, self._distance)
                 hit = self.owner[hit] if which.size else hit
@@ -263,7 +281,7 @@ class CollisionChecker:
             # obstacle exactly when one of its segments is, and one query of one line costs
             # a quarter of one per segment; the segments are only needed to name a problem.
             # (A line of one repeated point has no extent for the tree: not this way.)
-            line = shapely.linestrings(path[None])       # a one-element array
+            line = _lines(path[None])       # a one-element array
             if self._predicate == 'dwithin':
                 free = not len(self.polygons) or not self._within(line, self._distance).size
             else:
@@ -274,9 +292,9 @@ class CollisionChecker:
         degenerate = np.all(seg[:, 0] == seg[:, 1], axis=1)
         geoms = np.empty(len(seg), dtype=object)
         if (~degenerate).any():
-            geoms[~degenerate] = shapely.linestrings(seg[~degenerate])
+            geoms[~degenerate] = _lines(seg[~degenerate])
         if degenerate.any():
-            geoms[degenerate] = shapely.points(seg[degenerate, 0])
+            geoms[degenerate] = _points(seg[degenerate, 0])
         seg_idx, ob_idx = self._query(geoms)
         if seg_idx.size == 0:
             return None
@@ -305,7 +323,7 @@ class CollisionChecker:
         if not len(self.polygons):
             return math.inf
         # The point as the one-element array the tree takes (shapely.Point costs more).
-        geoms = shapely.points(np.array(((float(p[0]), float(p[1])),)))
+        geoms = _points(np.array(((float(p[0]), float(p[1])),)))
         point = geoms[0]
         polygons = self.polygons
         if at_most is not None:
@@ -337,15 +355,15 @@ class CollisionChecker:
         same = (ends[:, :2] == ends[:, 2:]).all(axis=1)
         if not same.any() and out.all():
             # Every one a finite line (the search's legs): one call makes them all.
-            geoms = shapely.linestrings(ends.reshape(-1, 2, 2))
+            geoms = _lines(ends.reshape(-1, 2, 2))
         else:
             same &= out
             line = ~same & out
             geoms = np.full(len(a), None, dtype=object)
             if same.any():
-                geoms[same] = shapely.points(a[same])
+                geoms[same] = _points(a[same])
             if line.any():
-                geoms[line] = shapely.linestrings(ends[line].reshape(-1, 2, 2))
+                geoms[line] = _lines(ends[line].reshape(-1, 2, 2))
         if d > 0:
             hits = self._within_pairs(geoms, d)[0]
         else:
@@ -363,8 +381,8 @@ class CollisionChecker:
         d = self.radius + max(float(extra), 0.0) - TOLERANCE
         # (linestrings makes the same line in half the time of LineString; of a (1, 2, 2)
         # array, as the one-element array the tree takes.)
-        geoms = shapely.points(np.array(((x0, y0),))) if x0 == x1 and y0 == y1 else \
-            shapely.linestrings(np.array((((x0, y0), (x1, y1)),)))
+        geoms = _points(np.array(((x0, y0),))) if x0 == x1 and y0 == y1 else \
+            _lines(np.array((((x0, y0), (x1, y1)),)))
         if d > 0:
             return not self._within(geoms, d).size
         return not self._query(geoms)[1].size
