@@ -9,6 +9,7 @@ anything else goes to the loader, imported only then. Every problem raises
 No ROS here.
 """
 import json
+import os
 import re
 from typing import Any, Optional
 
@@ -145,6 +146,20 @@ def load_yaml_text(text: str) -> Any:
     return load(text)
 
 
+def _read_bytes(path) -> bytes:
+    """Return the whole content of the file ``path`` (raises OSError as open does)."""
+    fd = os.open(path, os.O_RDONLY | getattr(os, 'O_CLOEXEC', 0))
+    try:
+        chunks = []
+        while True:
+            chunk = os.read(fd, 1 << 16)
+            if not chunk:
+                return b''.join(chunks)
+            chunks.append(chunk)
+    finally:
+        os.close(fd)
+
+
 def read_yaml(path, expected: str) -> Any:
     """
     Read and parse one YAML file; raise SceneError naming the file.
@@ -154,9 +169,10 @@ def read_yaml(path, expected: str) -> Any:
     source = str(path)
     try:
         # Bytes, decoded at once (a text-mode file's layers cost more than reading a small
-        # scene file); its newlines translated as text mode does.
-        with open(path, 'rb', buffering=0) as handle:
-            text = handle.readall().decode('utf-8')
+        # scene file); its newlines translated as text mode does. Through the descriptor:
+        # a file object asks the system three more times (two fstat, one lseek) than these
+        # reads, about a third of a cold plan's file read.
+        text = _read_bytes(path).decode('utf-8')
     except OSError as err:
         raise SceneError(f'{source}: cannot read the file ({err.strerror or err})') from None
     except UnicodeDecodeError as err:

@@ -218,3 +218,15 @@ def test_a_plain_scene_file_is_read_without_importing_pyyaml():
     out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
                          check=True, env={**os.environ, 'PYTHONPATH': ROOT})
     assert out.stdout.strip() == 'False'
+
+
+def test_a_file_longer_than_one_read_is_read_whole(tmp_path):
+    """Several reads of the descriptor (64 KiB each) make the whole text, in order."""
+    from cfs_planner.core.yaml_file import read_yaml
+    rows = [f'  - {{id: {k}, points: [[{k}, 0], [{k}.5, 1], [{k}, 1]]}}' for k in range(6000)]
+    path = tmp_path / 'long.yaml'
+    path.write_text('bounds: {min: [0, 0], max: [6000, 2]}\nobstacles:\n' + '\n'.join(rows))
+    assert path.stat().st_size > 3 * (1 << 16)
+    data = read_yaml(path, 'a mapping')
+    assert len(data['obstacles']) == 6000
+    assert data['obstacles'][-1] == {'id': 5999, 'points': [[5999, 0], [5999.5, 1], [5999, 1]]}
