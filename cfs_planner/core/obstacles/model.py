@@ -110,6 +110,7 @@ def empty_model(kind: str = 'polygon') -> ObstacleModel:
     return assemble(kind, [], [], [])
 
 
+_lazy = None    # cfs_planner.core.obstacles.lazy, once a polygon model needs it
 _pieces_cache = bounded_cache('obstacle pieces', PIECE_CACHE_SIZE)
 _model_cache = bounded_cache('obstacle models', MODEL_CACHE_SIZE)
 # The recent polygon models that a model of a few more obstacles may build on.
@@ -120,7 +121,9 @@ def obstacle_pieces(geometry, kind: str, circle_max_edge: float
                     ) -> Tuple[Tuple[np.ndarray, ...], Tuple[float, ...]]:
     """Return the pieces and radii of one obstacle geometry under ``kind`` (uncached)."""
     if kind == 'polygon':
-        pieces = tuple(readonly(np.ascontiguousarray(p))
+        # (Most pieces are contiguous already: the flag read costs less than the call.)
+        pieces = tuple(readonly(p if type(p) is np.ndarray and p.flags.c_contiguous
+                                else np.ascontiguousarray(p))
                        for p in convex_decomposition(geometry))
         return pieces, (0.0,) * len(pieces)
     if kind == 'circle':
@@ -168,19 +171,21 @@ def build_obstacle_model(scene, config):
     if model is not None:
         return model
     if kind == 'polygon':
-        # (lazy.py builds on this module: imported here.)
-        from cfs_planner.core.obstacles.lazy import LAZY_UNITS, LazyObstacleModel
+        # (lazy.py builds on this module: imported at the first polygon model, and kept.)
+        global _lazy
+        if _lazy is None:
+            from cfs_planner.core.obstacles import lazy as _lazy
         base = _base_model(model_key)
         polygons = object_array([ob.polygon for ob in obstacles])
-        if base is None and len(obstacles) <= LAZY_UNITS \
+        if base is None and len(obstacles) <= _lazy.LAZY_UNITS \
                 and shapely.get_num_coordinates(polygons).max() <= TILE_VERTICES:
             # A few obstacles, none tiled: the lazy model would decompose them all at the
             # first request, into this same model (its units are the obstacles, in order).
             model = _whole(obstacles, keys, kind, edge,
                            float(np.abs(shapely.bounds(polygons)).max()))
         else:
-            model = (LazyObstacleModel(obstacles, keys) if base is None
-                     else LazyObstacleModel.with_added(base, obstacles, keys))
+            model = (_lazy.LazyObstacleModel(obstacles, keys) if base is None
+                     else _lazy.LazyObstacleModel.with_added(base, obstacles, keys))
             _bases.put(model_key[2], model)
     else:
         model = _whole(obstacles, keys, kind, edge)
