@@ -7,7 +7,6 @@ No ROS here; the node, the command line and the scene files all build scenes thr
 :func:`make_obstacle` and :class:`Scene`.
 """
 from dataclasses import dataclass, field, replace
-import itertools
 import math
 from typing import Iterable, Optional, Sequence, Tuple, Union
 
@@ -47,6 +46,9 @@ except (ImportError, AttributeError):         # pragma: no cover (another shapel
 
     _bounds, _area, _is_valid, _normalize = shapely.bounds, shapely.area, \
         shapely.is_valid, shapely.normalize
+
+# Up to this many polygons' bounds, their area noise is computed in Python (_area_noise).
+FEW_BOUNDS = 32
 
 # Obstacle tuples that passed a scene's checks (BoundedCache.check_once: by identity): a
 # map's later plans pass the same tuple, and checking its obstacles again took 5 of the 8 us
@@ -156,6 +158,20 @@ def _area_noise(bounds):
 
     An area this small next to the polygon's extent is rounding noise of collinear points.
     """
+    if type(bounds) is np.ndarray and bounds.ndim == 2 and len(bounds) <= FEW_BOUNDS:
+        # A few polygons' bounds (a scene file's obstacles), in Python floats: the same
+        # differences, larger one, floor and square as the numpy form below (bounds of
+        # polygons are finite, each difference >= +0).
+        noise = []
+        for x0, y0, x1, y1 in bounds.tolist():
+            w, h = x1 - x0, y1 - y0
+            if not (w >= 0.0 and h >= 0.0):     # NaN (an empty polygon's): the numpy form
+                break
+            e = w if w >= h else h
+            e = e if e > 1e-300 else 1e-300
+            noise.append(1e-12 * (e * e))
+        else:
+            return np.array(noise)
     b = np.asarray(bounds, dtype=float)
     extent = np.maximum(np.maximum(b[..., 2] - b[..., 0], b[..., 3] - b[..., 1]), 1e-300)
     return 1e-12 * extent ** 2
@@ -184,6 +200,7 @@ def try_make_obstacles(items) -> list:
     """
     out = [None] * len(items)
     keep, rings = [], []
+    ends = [0]            # where each closed ring begins in the coordinates, and the end
     for k, (oid, points) in enumerate(items):
         if type(oid) is not int:
             continue
@@ -191,6 +208,7 @@ def try_make_obstacles(items) -> list:
         if len(distinct) >= 3 and len(set(distinct)) >= 3:
             keep.append(k)
             rings.append(distinct)
+            ends.append(ends[-1] + len(distinct) + 1)
     if not keep:
         return out
     # The rings closed, as one coordinate array and its offsets: one shapely call makes all
@@ -198,9 +216,7 @@ def try_make_obstacles(items) -> list:
     xy = np.array([p for r in rings for p in r + r[:1]], dtype=float).reshape(-1, 2)
     if not np.abs(xy).max() <= MAX_COORDINATE:      # also False for NaN
         return out
-    ends = np.fromiter(itertools.accumulate((len(r) + 1 for r in rings), initial=0),
-                       dtype=np.int64, count=len(rings) + 1)
-    polys = _polygons_of(xy, ends, np.arange(len(rings) + 1))
+    polys = _polygons_of(xy, np.array(ends, dtype=np.int64), np.arange(len(rings) + 1))
     noise = _area_noise(_bounds(polys))
     area = _area(polys)
     ok = _is_valid(polys) & (area > noise) & (area < math.inf)

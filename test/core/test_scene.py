@@ -246,3 +246,23 @@ def test_obstacles_made_at_once_warn_of_nothing_for_a_polygon_that_is_not_simple
         warnings.simplefilter('error')
         made = try_make_obstacles([(1, bowtie), (2, [(0.0, 0.0), (1.0, 0.0), (0.0, 1.0)])])
     assert made[0] is None and made[1] is not None and made[1].id == 2
+
+
+def test_the_area_noise_of_a_few_bounds_is_the_numpy_forms(monkeypatch):
+    """The Python floats' form (a few polygons) against the numpy form, bit for bit."""
+    from cfs_planner.core import scene as scene_mod
+    rng = np.random.default_rng(5)
+    lo = rng.normal(size=(20, 2)) * 10.0 ** rng.integers(-6, 7, (20, 1))
+    size = rng.uniform(0, 3, (20, 2)) * 10.0 ** rng.integers(-320, 7, (20, 1))
+    size[3] = 0.0                                   # a point: the floor 1e-300
+    size[4, 0] = size[4, 1]                         # a square: both the larger
+    bounds = np.hstack([lo, lo + size])
+    few = scene_mod._area_noise(bounds)
+    monkeypatch.setattr(scene_mod, 'FEW_BOUNDS', -1)
+    general = scene_mod._area_noise(bounds)
+    assert few.dtype == general.dtype and few.tobytes() == general.tobytes()
+    with_nan = bounds.copy()
+    with_nan[7] = np.nan                            # an empty polygon's bounds
+    monkeypatch.undo()
+    assert np.isnan(scene_mod._area_noise(with_nan)[7])
+    assert scene_mod._area_noise(with_nan)[:7].tobytes() == general[:7].tobytes()
