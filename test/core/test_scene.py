@@ -252,11 +252,14 @@ def test_the_area_noise_of_a_few_bounds_is_the_numpy_forms(monkeypatch):
     """The Python floats' form (a few polygons) against the numpy form, bit for bit."""
     from cfs_planner.core import scene as scene_mod
     rng = np.random.default_rng(5)
-    lo = rng.normal(size=(20, 2)) * 10.0 ** rng.integers(-6, 7, (20, 1))
-    size = rng.uniform(0, 3, (20, 2)) * 10.0 ** rng.integers(-320, 7, (20, 1))
+    lo = rng.normal(size=(20, 2)) * 10.0 ** rng.integers(-3, 4, (20, 1))
+    size = rng.uniform(0, 3, (20, 2)) * 10.0 ** rng.integers(-6, 4, (20, 1))
+    lo[:3], size[:3] = 0.0, [[1e-160, 0.0], [0.0, 3e-155], [1e-300, 2e-300]]  # tiny ones
     size[3] = 0.0                                   # a point: the floor 1e-300
     size[4, 0] = size[4, 1]                         # a square: both the larger
     bounds = np.hstack([lo, lo + size])
+    width, height = bounds[:, 2] - bounds[:, 0], bounds[:, 3] - bounds[:, 1]
+    assert (width > height).sum() > 3 and (height > width).sum() > 3
     few = scene_mod._area_noise(bounds)
     monkeypatch.setattr(scene_mod, 'FEW_BOUNDS', -1)
     general = scene_mod._area_noise(bounds)
