@@ -225,8 +225,9 @@ def try_make_obstacles(items) -> list:
     near = ok & (area <= 2.0 * noise)
     if near.any():
         ok[near] = shapely.area(shapely.convex_hull(polys[near])) > noise[near]
-    for k, poly in zip([keep[i] for i in np.flatnonzero(ok).tolist()],
-                       _normalize(polys[ok]).tolist()):
+    if not ok.all():
+        keep, polys = [keep[i] for i in np.flatnonzero(ok).tolist()], polys[ok]
+    for k, poly in zip(keep, _normalize(polys).tolist()):
         out[k] = Obstacle.of_valid(items[k][0], poly)   # valid, area > noise >= 0
     return out
 
