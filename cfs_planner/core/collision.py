@@ -19,6 +19,30 @@ from shapely.geometry import Polygon
 
 # Float-noise tolerance of every test, in metres.
 TOLERANCE = 1e-9
+# Points and lines from coordinate arrays through shapely's ufuncs (NaN coordinates
+# allowed, as the public functions' default): shapely.points and shapely.linestrings add
+# a deprecation check, a coordinate helper and an option conversion to every call (a plan
+# makes a few from small arrays). The public functions with another shapely.
+try:
+    from shapely import lib as _lib
+    from shapely.creation import HandleNaN
+    _NAN_ALLOWED = np.intc(HandleNaN.get_value('allow'))
+    if not (callable(_lib.points) and callable(_lib.linestrings)):
+        raise AttributeError('points')
+
+    def _points(coords):
+        return _lib.points(coords, _NAN_ALLOWED)
+
+    def _lines(coords):
+        return _lib.linestrings(coords, _NAN_ALLOWED)
+except (ImportError, AttributeError):    # pragma: no cover (another shapely)
+    _points, _lines = shapely.points, shapely.linestrings
+# The C tree's number of the intersects predicate (shapely 2.2, pinned), None elsewhere.
+try:
+    from shapely.strtree import BinaryPredicate
+    _INTERSECTS = BinaryPredicate.intersects.value
+except (ImportError, AttributeError):    # pragma: no cover (another shapely)
+    _INTERSECTS = None
 
 
 def _fmt(p) -> str:
@@ -167,7 +191,7 @@ class CollisionChecker:
                         todo.append(key)
                 answers[key] = known
         if todo:
-            geoms = shapely.points(np.array(todo))
+            geoms = _points(np.array(todo))
             if self._predicate == 'dwithin':
                 which, hit = self._within_pairs(geoms, self._distance)
                 hit = self.owner[hit] if which.size else hit
@@ -202,15 +226,18 @@ class CollisionChecker:
         if len(self.polygons) == 0 or len(geoms) == 0:
             return np.zeros((2, 0), dtype=np.int64)
         if self._predicate == 'dwithin':
-            pairs = self.tree.query(geoms, predicate='dwithin', distance=self._distance)
+            pairs = self._within_pairs(geoms, self._distance)
         else:
-            pairs = self.tree.query(geoms, predicate='intersects')
+            pairs = self._intersecting_pairs(geoms)
             if pairs.shape[1]:
                 shrunk = self._shrunk_targets(np.unique(pairs[1]))
                 hit = shapely.intersects(np.asarray(geoms, dtype=object)[pairs[0]],
                                          shrunk[pairs[1]])
                 pairs = pairs[:, hit]
-        return np.stack([pairs[0], self.owner[pairs[1]]])
+        # The pairs are the query's own new array: the parts become their obstacles in
+        # place (np.stack of the two rows cost more than the query of a path's line).
+        pairs[1] = self.owner[pairs[1]]
+        return pairs
 
     def _shrunk_targets(self, needed) -> np.ndarray:
         """Shrink the obstacles ``needed`` that are not yet (cached); return them all."""
@@ -254,8 +281,7 @@ class CollisionChecker:
             # obstacle exactly when one of its segments is, and one query of one line costs
             # a quarter of one per segment; the segments are only needed to name a problem.
             # (A line of one repeated point has no extent for the tree: not this way.)
-            line = np.empty(1, dtype=object)
-            line[0] = shapely.linestrings(path)
+            line = _lines(path[None])       # a one-element array
             if self._predicate == 'dwithin':
                 free = not len(self.polygons) or not self._within(line, self._distance).size
             else:
@@ -266,9 +292,9 @@ class CollisionChecker:
         degenerate = np.all(seg[:, 0] == seg[:, 1], axis=1)
         geoms = np.empty(len(seg), dtype=object)
         if (~degenerate).any():
-            geoms[~degenerate] = shapely.linestrings(seg[~degenerate])
+            geoms[~degenerate] = _lines(seg[~degenerate])
         if degenerate.any():
-            geoms[degenerate] = shapely.points(seg[degenerate, 0])
+            geoms[degenerate] = _points(seg[degenerate, 0])
         seg_idx, ob_idx = self._query(geoms)
         if seg_idx.size == 0:
             return None
@@ -296,13 +322,13 @@ class CollisionChecker:
         """
         if not len(self.polygons):
             return math.inf
-        point = shapely.Point(float(p[0]), float(p[1]))
+        # The point as the one-element array the tree takes (shapely.Point costs more).
+        geoms = _points(np.array(((float(p[0]), float(p[1])),)))
+        point = geoms[0]
         polygons = self.polygons
         if at_most is not None:
             # A little beyond: a polygon at the limit, measured by its tiles, is found.
             reach = (self.radius + max(float(at_most), 0.0)) * (1.0 + 1e-9) + TOLERANCE
-            geoms = np.empty(1, dtype=object)
-            geoms[0] = point
             near = self._within(geoms, reach)
             if not near.size:
                 return math.inf
@@ -321,18 +347,25 @@ class CollisionChecker:
         d = self.radius + max(float(extra), 0.0) - TOLERANCE
         if len(a) == 1 and len(self.polygons):  # the common single leg, without overhead
             return np.array([self.segment_clear(a[0], b[0], extra)])
-        out = np.all(np.isfinite(a), axis=1) & np.all(np.isfinite(b), axis=1)
+        # Row k is [a_k, b_k]: as (K, 2, 2) the lines' coordinates.
+        ends = np.concatenate((a, b), axis=1)
+        out = np.isfinite(ends).all(axis=1)
         if not len(self.polygons) or not out.any():
             return out
-        same = np.all(a == b, axis=1) & out
-        line = ~same & out
-        geoms = np.full(len(a), None, dtype=object)
-        if same.any():
-            geoms[same] = shapely.points(a[same])
-        if line.any():
-            geoms[line] = shapely.linestrings(np.stack([a[line], b[line]], axis=1))
+        same = (ends[:, :2] == ends[:, 2:]).all(axis=1)
+        if not same.any() and out.all():
+            # Every one a finite line (the search's legs): one call makes them all.
+            geoms = _lines(ends.reshape(-1, 2, 2))
+        else:
+            same &= out
+            line = ~same & out
+            geoms = np.full(len(a), None, dtype=object)
+            if same.any():
+                geoms[same] = _points(a[same])
+            if line.any():
+                geoms[line] = _lines(ends[line].reshape(-1, 2, 2))
         if d > 0:
-            hits = self.tree.query(geoms, predicate='dwithin', distance=d)[0]
+            hits = self._within_pairs(geoms, d)[0]
         else:
             hits = self._query(geoms)[0]
         out[hits] = False
@@ -346,11 +379,10 @@ class CollisionChecker:
         if not len(self.polygons):
             return True
         d = self.radius + max(float(extra), 0.0) - TOLERANCE
-        # (linestrings makes the same line in half the time of LineString.)
-        geom = shapely.points(x0, y0) if x0 == x1 and y0 == y1 else shapely.linestrings(
-            np.array(((x0, y0), (x1, y1))))
-        geoms = np.empty(1, dtype=object)
-        geoms[0] = geom
+        # (linestrings makes the same line in half the time of LineString; of a (1, 2, 2)
+        # array, as the one-element array the tree takes.)
+        geoms = _points(np.array(((x0, y0),))) if x0 == x1 and y0 == y1 else \
+            _lines(np.array((((x0, y0), (x1, y1)),)))
         if d > 0:
             return not self._within(geoms, d).size
         return not self._query(geoms)[1].size
@@ -358,6 +390,14 @@ class CollisionChecker:
     def _within(self, geoms, distance: float) -> np.ndarray:
         """Return the tree indices of the parts within ``distance`` of one geometry."""
         return self._within_pairs(geoms, distance)[1]
+
+    def _intersecting_pairs(self, geoms) -> np.ndarray:
+        """Return the (geometry, part) index pairs that intersect, shape (2, K)."""
+        # As _within_pairs: the C tree's query with the predicate's number, when it has it.
+        tree = getattr(self.tree, '_tree', None)
+        if _INTERSECTS is not None and hasattr(tree, 'query'):
+            return tree.query(geoms, _INTERSECTS)
+        return self.tree.query(geoms, predicate='intersects')
 
     def _within_pairs(self, geoms, distance: float) -> np.ndarray:
         """Return the (geometry, part) index pairs within ``distance``, shape (2, K)."""

@@ -187,7 +187,7 @@ class PathQP:
         # OSQP is set up by the first solve, with that solve's values: set up here (with
         # no half-plane yet) it would factorise once more when they arrive, and a plan whose
         # first step takes the soft form never uses the hard one.
-        self._build(np.full(self.n, 2 * max(1, int(slots))))
+        self._build(2 * max(1, int(slots)))         # the same rows for every point
 
     @property
     def _solver(self):
@@ -243,9 +243,12 @@ class PathQP:
             (sx, sy), (gx, gy) = start.tolist(), goal.tolist()
             s1, s2 = float(bands[1, 0]), float(bands[2, 0])
             g2, g1 = float(bands[2, n - 1]), float(bands[1, n])
-            fixed[[0, 1, n - 2, n - 1]] = (
-                (2.0 * (s1 * sx), 2.0 * (s1 * sy)), (2.0 * (s2 * sx), 2.0 * (s2 * sy)),
-                (2.0 * (g2 * gx), 2.0 * (g2 * gy)), (2.0 * (g1 * gx), 2.0 * (g1 * gy)))
+            # (Element by element: a fancy assignment of the rows converts them first.)
+            row = fixed.reshape(-1)
+            row[0], row[1] = 2.0 * (s1 * sx), 2.0 * (s1 * sy)
+            row[2], row[3] = 2.0 * (s2 * sx), 2.0 * (s2 * sy)
+            row[2 * n - 4], row[2 * n - 3] = 2.0 * (g2 * gx), 2.0 * (g2 * gy)
+            row[2 * n - 2], row[2 * n - 1] = 2.0 * (g1 * gx), 2.0 * (g1 * gy)
         else:
             # Q[i, 0] for interior i = 1, 2 and Q[i, N + 1] for i = N, N - 1.
             q_xs = np.zeros(n)
@@ -261,6 +264,8 @@ class PathQP:
     def _build(self, capacity):
         """
         Lay out ``capacity[i]`` half-plane rows for interior point ``i`` (see qp_rows).
+
+        ``capacity`` may be one int, the same for every point.
 
         The pattern is fixed while no point needs more rows; unused rows are inactive
         (``l = -inf``). Each form's OSQP solver is set up when a solve first needs it.

@@ -381,6 +381,21 @@ def test_the_row_layout_is_the_one_its_docstring_describes(capacity):
                 assert rows.indices[ptr[i] + r] == rows.first_row[i] + r
 
 
+@pytest.mark.parametrize('n', [1, 2, 3, 8, 50])
+@pytest.mark.parametrize('capacity', [0, 1, 2, 3, 7])
+def test_one_capacity_for_all_points_lays_out_the_rows_of_the_general_form(n, capacity):
+    """A new problem's layout (one int) against the same capacity given per point."""
+    from cfs_planner.core.qp_rows import rows_for
+    one = rows_for(n, capacity)
+    general = rows_for(n, np.full(n, capacity))
+    for name in ('capacity', 'first_row', 'indptr', 'indices', 'xptr', 'yptr', 'data'):
+        a, b = getattr(one, name), getattr(general, name)
+        assert a.dtype == b.dtype and a.shape == b.shape, name
+        np.testing.assert_array_equal(a, b, err_msg=name)
+    for name in ('n', 'hard_rows', 'rows', 'hard_entries'):
+        assert getattr(one, name) == getattr(general, name), name
+
+
 def test_the_hard_form_is_the_soft_form_with_its_slacks_at_zero():
     """A step without slacks gives the answer of the soft form with every slack fixed."""
     from cfs_planner.core.qp_rows import rows_for
@@ -562,3 +577,19 @@ def test_osqp_runs_with_the_settings_the_planner_states():
     assert own.polishing and own.warm_starting and own.scaling == 0
     # ADMM stops only where it checks.
     assert all(k % 25 == 0 for k in iterations)
+
+
+@pytest.mark.parametrize('n', [4, 5, 9])
+def test_the_fixed_ends_linear_terms_are_the_bands_times_the_ends(n):
+    """The ends' terms 2 Q[i, 0] start + 2 Q[i, N + 1] goal, from the bands as written."""
+    rng = np.random.default_rng(n)
+    start, goal = rng.normal(size=2), rng.normal(size=2)
+    qp = PathQP(start, goal, n, 1.3, 0.2, 0.7, [-10, -10], [10, 10])
+    qp.set_length_weights(rng.uniform(0.5, 2.0, n + 1))
+    bands = qp._quadratic()
+    expected = np.zeros((n, 2))
+    for i in range(1, n + 1):                       # path index of interior point i - 1
+        to_start = bands[i, 0] if i <= 2 else 0.0    # Q[i, 0] = bands[i, 0]
+        to_goal = bands[n + 1 - i, i] if n + 1 - i <= 2 else 0.0
+        expected[i - 1] = 2.0 * (to_start * start + to_goal * goal)
+    np.testing.assert_array_equal(qp._end_terms(), expected)

@@ -236,3 +236,36 @@ def test_slivers_near_the_area_noise_are_judged_at_once_as_one_by_one():
         items.append((100 + k, [(0.0, 0.0), (1.0, 0.0), (1.0, float(height)),
                                 (0.0, float(height) / 3)]))
     assert 10 < _refused_as_one_by_one(items) < 70
+
+
+def test_obstacles_made_at_once_warn_of_nothing_for_a_polygon_that_is_not_simple():
+    """The validity test without shapely's warnings guard: GEOS still says nothing."""
+    import warnings
+    bowtie = [(0.0, 0.0), (2.0, 2.0), (2.0, 0.0), (0.0, 2.0)]
+    with warnings.catch_warnings():
+        warnings.simplefilter('error')
+        made = try_make_obstacles([(1, bowtie), (2, [(0.0, 0.0), (1.0, 0.0), (0.0, 1.0)])])
+    assert made[0] is None and made[1] is not None and made[1].id == 2
+
+
+def test_the_area_noise_of_a_few_bounds_is_the_numpy_forms(monkeypatch):
+    """The Python floats' form (a few polygons) against the numpy form, bit for bit."""
+    from cfs_planner.core import scene as scene_mod
+    rng = np.random.default_rng(5)
+    lo = rng.normal(size=(20, 2)) * 10.0 ** rng.integers(-3, 4, (20, 1))
+    size = rng.uniform(0, 3, (20, 2)) * 10.0 ** rng.integers(-6, 4, (20, 1))
+    lo[:3], size[:3] = 0.0, [[1e-160, 0.0], [0.0, 3e-155], [1e-300, 2e-300]]  # tiny ones
+    size[3] = 0.0                                   # a point: the floor 1e-300
+    size[4, 0] = size[4, 1]                         # a square: both the larger
+    bounds = np.hstack([lo, lo + size])
+    width, height = bounds[:, 2] - bounds[:, 0], bounds[:, 3] - bounds[:, 1]
+    assert (width > height).sum() > 3 and (height > width).sum() > 3
+    few = scene_mod._area_noise(bounds)
+    monkeypatch.setattr(scene_mod, 'FEW_BOUNDS', -1)
+    general = scene_mod._area_noise(bounds)
+    assert few.dtype == general.dtype and few.tobytes() == general.tobytes()
+    with_nan = bounds.copy()
+    with_nan[7] = np.nan                            # an empty polygon's bounds
+    monkeypatch.undo()
+    assert np.isnan(scene_mod._area_noise(with_nan)[7])
+    assert scene_mod._area_noise(with_nan)[:7].tobytes() == general[:7].tobytes()
