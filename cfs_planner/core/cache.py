@@ -13,8 +13,7 @@ import threading
 from typing import Callable, Hashable, List, Optional, Sequence
 
 from cfs_planner.core.geometry.polygon import object_array
-import numpy as np
-import shapely
+from cfs_planner.core.shapely_calls import to_wkb as _to_wkb
 
 # Geometries whose WKB is remembered (by object identity, see wkb_keys): more than the
 # obstacles of the largest scenes (10,000), so each plan serialises them once.
@@ -185,29 +184,6 @@ def clear_caches() -> None:
     """
     for cache in registered():
         cache.clear()
-
-
-def _wkb_writer():
-    """
-    Return shapely.to_wkb with its defaults, as one function of the geometries.
-
-    ``shapely.to_wkb`` checks and converts its five options on every call (a cold plan's
-    obstacle keys spent a third of their time there); with the pinned shapely 2.2 its ufunc
-    takes them converted once (the same bytes, tested), else the public function.
-    """
-    lib = getattr(shapely, 'lib', None)
-    try:
-        from shapely.io import WKBFlavorOptions
-        options = (np.bool_(False), np.intc(3 if shapely.geos_version < (3, 12, 0) else 4),
-                   np.intc(-1), np.bool_(False), np.intc(WKBFlavorOptions.get_value('extended')))
-        if not callable(getattr(lib, 'to_wkb', None)):
-            raise AttributeError('to_wkb')
-    except (ImportError, AttributeError):  # pragma: no cover (another shapely)
-        return shapely.to_wkb
-    return lambda geometries: lib.to_wkb(geometries, *options)
-
-
-_to_wkb = _wkb_writer()
 
 
 # id(geometry) -> (geometry, its WKB); the entry holds the geometry, so its id is not reused

@@ -13,36 +13,14 @@ from typing import Optional
 from cfs_planner.core.cache import bounded_cache, RecentBases, wkb_keys
 from cfs_planner.core.geometry.polygon import object_array
 from cfs_planner.core.geometry.region import tiled_parts
+from cfs_planner.core.shapely_calls import linestrings as _lines, points as _points, \
+    tree_dwithin, tree_intersects
 import numpy as np
 import shapely
 from shapely.geometry import Polygon
 
 # Float-noise tolerance of every test, in metres.
 TOLERANCE = 1e-9
-# Points and lines from coordinate arrays through shapely's ufuncs (NaN coordinates
-# allowed, as the public functions' default): shapely.points and shapely.linestrings add
-# a deprecation check, a coordinate helper and an option conversion to every call (a plan
-# makes a few from small arrays). The public functions with another shapely.
-try:
-    from shapely import lib as _lib
-    from shapely.creation import HandleNaN
-    _NAN_ALLOWED = np.intc(HandleNaN.get_value('allow'))
-    if not (callable(_lib.points) and callable(_lib.linestrings)):
-        raise AttributeError('points')
-
-    def _points(coords):
-        return _lib.points(coords, _NAN_ALLOWED)
-
-    def _lines(coords):
-        return _lib.linestrings(coords, _NAN_ALLOWED)
-except (ImportError, AttributeError):    # pragma: no cover (another shapely)
-    _points, _lines = shapely.points, shapely.linestrings
-# The C tree's number of the intersects predicate (shapely 2.2, pinned), None elsewhere.
-try:
-    from shapely.strtree import BinaryPredicate
-    _INTERSECTS = BinaryPredicate.intersects.value
-except (ImportError, AttributeError):    # pragma: no cover (another shapely)
-    _INTERSECTS = None
 
 
 def _fmt(p) -> str:
@@ -393,21 +371,11 @@ class CollisionChecker:
 
     def _intersecting_pairs(self, geoms) -> np.ndarray:
         """Return the (geometry, part) index pairs that intersect, shape (2, K)."""
-        # As _within_pairs: the C tree's query with the predicate's number, when it has it.
-        tree = getattr(self.tree, '_tree', None)
-        if _INTERSECTS is not None and hasattr(tree, 'query'):
-            return tree.query(geoms, _INTERSECTS)
-        return self.tree.query(geoms, predicate='intersects')
+        return tree_intersects(self.tree, geoms)
 
     def _within_pairs(self, geoms, distance: float) -> np.ndarray:
         """Return the (geometry, part) index pairs within ``distance``, shape (2, K)."""
-        # STRtree.query spends 3 of its 5 us on its arguments (it broadcasts the one
-        # distance); the C tree's dwithin it ends in (shapely 2.2, pinned) takes the
-        # arrays as they are. The public query where that is missing.
-        tree = getattr(self.tree, '_tree', None)
-        if hasattr(tree, 'dwithin'):
-            return tree.dwithin(geoms, np.full(len(geoms), distance))
-        return self.tree.query(geoms, predicate='dwithin', distance=distance)
+        return tree_dwithin(self.tree, geoms, distance)
 
     def free_space(self) -> Polygon:
         """Return the region the robot centre may occupy (for pictures and tests)."""

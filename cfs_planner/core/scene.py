@@ -11,6 +11,8 @@ import math
 from typing import Iterable, Optional, Sequence, Tuple, Union
 
 from cfs_planner.core.cache import bounded_cache
+from cfs_planner.core.shapely_calls import area as _area, bounds as _bounds, \
+    is_valid as _is_valid, normalize as _normalize, polygons as _polygons_of
 import numpy as np
 import shapely
 from shapely.geometry import MultiPolygon, Polygon
@@ -22,30 +24,6 @@ MAX_COORDINATE = 1e6
 
 Point = Tuple[float, float]
 Geometry = Union[Polygon, MultiPolygon]
-
-# shapely's vectorised functions without their Python wrappers (each checks its arguments
-# and guards its arrays, is_valid opens a warnings context: together most of a cold scene
-# file's few obstacles), for try_make_obstacles; with the pinned shapely 2.2 the functions
-# they call (GEOS 3.12 and later emits no warning for an invalid polygon), else the public
-# functions.
-try:
-    from shapely import lib as _lib
-    from shapely._geometry_helpers import _from_ragged_array_multi_linear
-
-    def _polygons_of(xy, ends, rings):
-        return _from_ragged_array_multi_linear(xy, ends, rings,
-                                               geometry_type=shapely.GeometryType.POLYGON)
-
-    _bounds, _area, _is_valid, _normalize = _lib.bounds, _lib.area, _lib.is_valid, \
-        _lib.normalize
-    if shapely.geos_version < (3, 12, 0):     # pragma: no cover (GEOS may warn)
-        raise ImportError('GEOS before 3.12')
-except (ImportError, AttributeError):         # pragma: no cover (another shapely)
-    def _polygons_of(xy, ends, rings):
-        return shapely.from_ragged_array(shapely.GeometryType.POLYGON, xy, (ends, rings))
-
-    _bounds, _area, _is_valid, _normalize = shapely.bounds, shapely.area, \
-        shapely.is_valid, shapely.normalize
 
 # Up to this many polygons' bounds, their area noise is computed in Python (_area_noise).
 FEW_BOUNDS = 32
