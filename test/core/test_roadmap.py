@@ -411,3 +411,45 @@ def test_points_near_the_bounds_are_covered_as_geos_covers_them(seed):
             truth = shapely.covers(built.free_tol, shapely.points(edge))
             assert truth.any() and not truth.all()
             assert [built.covers_point(p) for p in edge] == truth.tolist()
+
+
+def _square(corner, side, key=900):
+    x, y = float(corner[0]), float(corner[1])
+    return make_obstacle(key, [(x, y), (x + side, y), (x + side, y + side), (x, y + side)])
+
+
+def _in_one_grown_part(rm, p, q) -> bool:
+    parts = shapely.get_parts(rm.free_tol)
+    a, b = (shapely.covers(parts, shapely.Point(*x)) for x in (p, q))
+    return bool((a & b).any())
+
+
+@pytest.mark.parametrize('seed', range(4))
+def test_same_part_after_a_box_is_whether_one_part_of_the_grown_free_space_holds_both(seed):
+    # A corridor between two walls, closed by a box across it or not, and points on either
+    # side, in it and in the box: the answer without the grown region is the region's, and
+    # a yes is given without making the grown region.
+    rng = np.random.default_rng(seed)
+    walls = (make_obstacle(1, [(0, 0), (20, 0), (20, 4), (0, 4)]),
+             make_obstacle(2, [(0, 6), (20, 6), (20, 10), (0, 10)]),
+             make_obstacle(3, [(5, 4.8), (5.4, 4.8), (5.4, 5.2), (5, 5.2)]))
+    scene = Scene(Bounds(0, -1, 20, 11), (1, 5), (19, 5), walls, 0.2)
+    clear_caches()
+    base = search_roadmap(scene)
+    answers = set()
+    for _ in range(6):
+        x = float(rng.uniform(3, 17))
+        side = float(rng.choice([0.3, 1.0, 2.4]))
+        box = _square((x, 5.0 - side / 2), side)
+        points = [(float(rng.uniform(0.5, 19.5)), float(rng.uniform(4.0, 6.0)))
+                  for _ in range(8)] + [(x + side / 2, 5.0), (1, 5), (19, 5)]
+        for k in range(0, len(points) - 1):
+            rm = roadmap.Roadmap.with_added(base, [box.polygon])
+            p, q = points[k], points[k + 1]
+            got = rm.same_part(p, q)
+            assert not rm.grown.parts_known() or not got
+            expected = rm.covers_point(p) and rm.covers_point(q) and \
+                _in_one_grown_part(rm, p, q)
+            assert got == expected
+            answers.add(got)
+    assert answers == {False, True}

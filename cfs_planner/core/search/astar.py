@@ -164,8 +164,7 @@ def astar(rm: Roadmap, start, goal, checker, margin):
         return np.vstack([start, goal])
     if inside:
         # Both in the search free space (so no exit points): a path needs them in one part.
-        part = rm.component_of(start)
-        if part is None or part != rm.component_of(goal):
+        if not rm.same_part(start, goal):
             return None
     table = table_for(rm)
     # (Known by now unless a whole search was foreseen and table_for gave none.)

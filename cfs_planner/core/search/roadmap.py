@@ -229,7 +229,8 @@ class Roadmap:
         self._nodes()
         self._occluders = None
         self._covered = {}
-        self._one_part = None   # whether ``free`` is one polygon (see component_of)
+        self._one_part = None   # whether ``free`` is one polygon (see same_part)
+        self._free_parts = None     # its parts, when asked (see same_part)
         self.lock = threading.Lock()
 
     @property
@@ -382,18 +383,28 @@ class Roadmap:
         # Nodes lie inside the grown free space: meeting its boundary is all to test.
         return ~self.meets_boundary(shapely.linestrings(lines))
 
-    def component_of(self, p):
-        """Return the index of the free-space part that covers ``p``, or None."""
+    def same_part(self, p, q) -> bool:
+        """Tell whether ``p`` and ``q`` lie in one part of the grown free space."""
+        if not (self.covers_point(p) and self.covers_point(q)):
+            return False
         if self._one_part is None:
             self._one_part = bool(shapely.get_num_geometries(self.free) == 1)
-        if not self.grown.parts_known() and self._one_part:
-            # One part of free space makes one part grown (growing can only join parts).
-            return 0 if self.covers_point(p) else None
+        known = self.grown.parts_known()
+        if not known and self._one_part:
+            return True     # one part of free space makes one part grown (growing only joins)
+        ends = shapely.points([(float(p[0]), float(p[1])), (float(q[0]), float(q[1]))])
+        if not known:
+            # A part of free space lies inside one part grown: two points in one need no
+            # grown region (a replan after a box would make it for this alone).
+            if self._free_parts is None:
+                self._free_parts = shapely.get_parts(self.free)
+            parts = self._free_parts
+            if (shapely.covers(parts, ends[0]) & shapely.covers(parts, ends[1])).any():
+                return True
         parts = self.parts
         if len(parts) == 1:
-            return 0 if self.covers_point(p) else None
-        hit = np.flatnonzero(shapely.covers(parts, shapely.Point(float(p[0]), float(p[1]))))
-        return int(hit[0]) if hit.size else None
+            return True
+        return bool((shapely.covers(parts, ends[0]) & shapely.covers(parts, ends[1])).any())
 
     def segments_visible(self, a, b) -> np.ndarray:
         """Tell for each segment a[i] -> b[i] whether it stays in free space."""
