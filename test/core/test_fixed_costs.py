@@ -1,7 +1,7 @@
 """What every plan pays: checks of a scene and config seen before, and the free straight line."""
 import math
 
-from cfs_planner.core import cache
+from cfs_planner.core import cache, collision, shapely_calls
 from cfs_planner.core.collision import CollisionChecker, TOLERANCE
 from cfs_planner.core.config import PlannerConfig
 from cfs_planner.core.init.straight import evenly_spaced
@@ -163,26 +163,22 @@ def test_a_line_inside_the_margin_goes_through_the_loop_and_is_densified():
     assert np.all(np.hypot(*np.diff(result.path, axis=0).T) <= 0.05 + 1e-9)
 
 
-class _PublicTree:
-    """The checker's tree behind STRtree's public query only."""
-
-    def __init__(self, tree):
-        self.tree = tree
-
-    def query(self, *args, **kwargs):
-        return self.tree.query(*args, **kwargs)
-
-
+@pytest.mark.parametrize('calls', ['direct', 'public'])
 @pytest.mark.parametrize('radius', [0.0, 0.2])
-def test_segment_clear_is_the_exact_distance_test(radius):
+def test_segment_clear_is_the_exact_distance_test(radius, calls, monkeypatch):
+    # Both forms of shapely_calls: the C tree's own queries (the pinned shapely) and
+    # STRtree's public query (any other).
+    chosen = shapely_calls.direct_calls() if calls == 'direct' else \
+        shapely_calls.public_calls()
+    for name, value in (('tree_dwithin', chosen.tree_dwithin), ('_lines', chosen.linestrings),
+                        ('tree_intersects', chosen.tree_intersects), ('_points', chosen.points)):
+        monkeypatch.setattr(collision, name, value)
     rng = np.random.default_rng(3)
     obstacles = tuple(Obstacle(i, shapely.buffer(shapely.Point(*rng.uniform(1, 9, 2)),
                                                  rng.uniform(0.1, 0.6), quad_segs=3))
                       for i in range(25))
     scene = Scene(Bounds(0, 0, 10, 10), (0.0, 0.0), (1.0, 1.0), obstacles, radius)
-    fast = CollisionChecker(scene)
-    public = CollisionChecker(scene)
-    public.tree = _PublicTree(public.tree)
+    checker = CollisionChecker(scene)
     polygons = shapely.union_all([ob.polygon for ob in obstacles])
     agree = 0
     for _ in range(300):
@@ -192,8 +188,7 @@ def test_segment_clear_is_the_exact_distance_test(radius):
         d = radius + extra - TOLERANCE
         truth = (not shapely.dwithin(polygons, line, d)) if d > 0 else \
             not shapely.intersects(shapely.buffer(polygons, -TOLERANCE), line)
-        assert fast.segment_clear(p, q, extra) == truth
-        assert public.segment_clear(p, q, extra) == truth
-        assert fast.segments_clear(p, q, extra).tolist() == [truth]
+        assert checker.segment_clear(p, q, extra) == truth
+        assert checker.segments_clear(p, q, extra).tolist() == [truth]
         agree += truth
     assert 30 < agree < 270      # both answers are asked about often
