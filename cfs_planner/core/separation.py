@@ -268,25 +268,45 @@ def pair_geometry_of(a, b, data, polygon, scale):
     np.minimum.reduce(w, axis=1, out=sep[:, v + 1])
     if not all_ok:
         sep[~seg_ok, v:] = -np.inf
-    best_axis = sep.argmax(axis=1)
-    best_sep = sep[rows, best_axis]
-    penetrating = touch | (polygon & (best_sep <= 0.0))
-    if penetrating.any():
-        on_edge = best_axis < v
-        j = np.minimum(best_axis, v - 1)
-        sign = np.where(best_axis == v + 1, -1.0, 1.0)
-        il = data[5][rows, j]
-        snx = np.where(on_edge, data[3][rows, j] * il, -dy * inv_d * sign)
-        sny = np.where(on_edge, -data[2][rows, j] * il, dx * inv_d * sign)
-        none_valid = ~np.isfinite(best_sep)      # a zero-length segment on a point piece
-        snx[none_valid] = 0.0
-        sny[none_valid] = 1.0
+    penetrating, snx, sny = _least_penetration(sep, rows, touch, polygon, data[2], data[3],
+                                               data[5], dx, dy, inv_d)
+    if snx is not None:
         normal[:, 0] = np.where(penetrating, snx, normal[:, 0])
         normal[:, 1] = np.where(penetrating, sny, normal[:, 1])
         distance = np.where(penetrating, 0.0, distance)
     proj = normal.T[:, :, None] * g[0:2]
     support = np.maximum.reduce(np.add(proj[0], proj[1]), axis=1)
     return distance, normal, support, penetrating
+
+
+def _least_penetration(sep, rows, touch, polygon, ex, ey, inv_len, dx, dy, inv_d):
+    """
+    Return which pairs penetrate and, for those, the axis of least penetration.
+
+    ``sep`` (K, V + 2) holds each pair's separation along its V edge normals, then along
+    the segment's normal s and -s (-inf where the segment has no length). A pair
+    penetrates when it touches, or when a polygon piece is separated along no axis; its
+    axis is the one of largest separation: an edge's outward normal (ey, -ex) / |e| from
+    ``ex``, ``ey``, ``inv_len`` (K, V), or +-s = +-(-dy, dx) / |d| from the segment's
+    ``dx``, ``dy``, ``inv_d`` (K,). Returns ``(penetrating, x, y)``, ``x`` and ``y``
+    None when no pair penetrates (both kernels, :func:`pair_geometry_of`).
+    """
+    v = sep.shape[1] - 2
+    best_axis = sep.argmax(axis=1)
+    best_sep = sep[rows, best_axis]
+    penetrating = touch | (polygon & (best_sep <= 0.0))
+    if not penetrating.any():
+        return penetrating, None, None
+    on_edge = best_axis < v
+    j = np.minimum(best_axis, v - 1)
+    sign = np.where(best_axis == v + 1, -1.0, 1.0)
+    il = inv_len[rows, j]
+    snx = np.where(on_edge, ey[rows, j] * il, -dy * inv_d * sign)
+    sny = np.where(on_edge, -ex[rows, j] * il, dx * inv_d * sign)
+    none_valid = ~np.isfinite(best_sep)      # a zero-length segment on a point piece
+    snx[none_valid] = 0.0
+    sny[none_valid] = 1.0
+    return penetrating, snx, sny
 
 
 def _broadcast_geometry(a, b, data, polygon, scale):
@@ -337,19 +357,9 @@ def _broadcast_geometry(a, b, data, polygon, scale):
     sep[:, v + 1] = w.min(axis=1)
     if not seg_ok.all():
         sep[~seg_ok[:, 0], v:] = -np.inf
-    best_axis = sep.argmax(axis=1)
-    best_sep = sep[rows, best_axis]
-    penetrating = touch | (polygon & (best_sep <= 0.0))
-    if penetrating.any():
-        on_edge = best_axis < v
-        j = np.minimum(best_axis, v - 1)
-        sign = np.where(best_axis == v + 1, -1.0, 1.0)
-        il = inv_len[rows, j]
-        snx = np.where(on_edge, ey[rows, j] * il, -dy[:, 0] * inv_d[:, 0] * sign)
-        sny = np.where(on_edge, -ex[rows, j] * il, dx[:, 0] * inv_d[:, 0] * sign)
-        none_valid = ~np.isfinite(best_sep)      # a zero-length segment on a point piece
-        snx[none_valid] = 0.0
-        sny[none_valid] = 1.0
+    penetrating, snx, sny = _least_penetration(sep, rows, touch, polygon, ex, ey, inv_len,
+                                               dx[:, 0], dy[:, 0], inv_d[:, 0])
+    if snx is not None:
         nx = np.where(penetrating, snx, nx)
         ny = np.where(penetrating, sny, ny)
         distance = np.where(penetrating, 0.0, distance)
