@@ -6,6 +6,8 @@ from cfs_planner.core.search.astar import shortest_polyline
 from cfs_planner.core.search.margins import search_excess, search_margin
 from cfs_planner.core.search.roadmap import roadmap_for
 import numpy as np
+from path_oracle import assert_path_free
+import pytest
 
 CFG = PlannerConfig()
 
@@ -13,6 +15,20 @@ CFG = PlannerConfig()
 def length(path) -> float:
     """Return the length of a polyline (M, 2)."""
     return float(np.sum(np.hypot(*np.diff(path, axis=0).T)))
+
+
+def assert_same_way(scene, found, reference):
+    """
+    Assert that ``found`` (a path or None) is what ``reference`` says, and free.
+
+    ``reference`` is a path, its length, or None for no path: both or neither are None,
+    and a found path is as long (to 1e-9) and passes the independent check.
+    """
+    assert (found is None) == (reference is None)
+    if found is not None:
+        want = reference if isinstance(reference, float) else length(reference)
+        assert length(found) == pytest.approx(want, rel=1e-9, abs=1e-9)
+        assert_path_free(scene, found)
 
 
 def search(scene):

@@ -15,8 +15,8 @@ from path_oracle import assert_path_free
 import pytest
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
-from search_helpers import free_points, length, pairs_of, random_boxes, search, \
-    search_roadmap
+from search_helpers import assert_same_way, free_points, length, pairs_of, random_boxes, \
+    search, search_roadmap
 SCENES = os.path.join(os.path.dirname(__file__), '..', '..', 'config', 'scenes')
 
 
@@ -63,11 +63,7 @@ def test_the_table_agrees_on_random_boxes_and_ends_near_obstacles(seed, radius, 
     for start, goal in pairs_of(scene, rng, 10):
         s = scene.replace(start=start, goal=goal)
         by_table = search(s)
-        by_a_star = a_star_only(s, monkeypatch)
-        assert (by_table is None) == (by_a_star is None)
-        if by_table is not None:
-            assert length(by_table) == pytest.approx(length(by_a_star), rel=1e-9, abs=1e-9)
-            assert_path_free(s, by_table)
+        assert_same_way(s, by_table, a_star_only(s, monkeypatch))
     assert search_roadmap(scene).table is not None
 
 
@@ -126,10 +122,7 @@ def _assert_as_a_fresh_search(scene, found, monkeypatch):
     with monkeypatch.context() as m:
         m.setattr(astar, 'roadmap_for', lambda sc, i, e: roadmap.Roadmap(sc, i, e))
         fresh = a_star_only(scene, monkeypatch)
-    assert (found is None) == (fresh is None)
-    if found is not None:
-        assert length(found) == pytest.approx(length(fresh), rel=1e-9, abs=1e-9)
-        assert_path_free(scene, found)
+    assert_same_way(scene, found, fresh)
 
 
 @pytest.mark.parametrize('seed', range(6))
@@ -326,11 +319,8 @@ def test_the_ellipse_rounds_join_ends_within_the_margin_as_the_whole_search(
         clear_caches()
         rounds = search(s)
         monkeypatch.setattr(astar, 'ELLIPSE_MIN_NODES', 10 ** 6)
-        assert (whole is None) == (rounds is None)
-        if whole is not None:
-            assert length(rounds) == pytest.approx(length(whole), rel=1e-9, abs=1e-9)
-            assert_path_free(s, rounds)
-            tried += 1
+        assert_same_way(s, rounds, whole)
+        tried += whole is not None
     assert tried
 
 

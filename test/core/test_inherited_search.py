@@ -7,7 +7,8 @@ from cfs_planner.core.search import all_pairs, astar, graph_search, inherit, inh
 import numpy as np
 from path_oracle import assert_path_free
 import pytest
-from search_helpers import length, pairs_of, random_boxes, search, search_roadmap
+from search_helpers import assert_same_way, length, pairs_of, random_boxes, search, \
+    search_roadmap
 import shapely
 
 
@@ -86,12 +87,7 @@ def test_inherited_edges_the_roadmap_holds_no_answer_for_are_tested_when_walked(
     rm.vis.dense[:] = 0                                   # every answer forgotten
     for start, goal in pairs_of(grown, rng, 4):
         s = grown.replace(start=start, goal=goal)
-        found = search(s)
-        fresh = _fresh_length(s, monkeypatch)
-        assert (found is None) == (fresh is None)
-        if found is not None:
-            assert length(found) == pytest.approx(fresh, rel=1e-9, abs=1e-9)
-            assert_path_free(s, found)
+        assert_same_way(s, search(s), _fresh_length(s, monkeypatch))
     u, v = np.nonzero(rm.vis.dense)
     assert u.size
     np.testing.assert_array_equal(rm.vis.dense[u, v] == 1, rm.node_pairs_visible(u, v))
