@@ -169,12 +169,7 @@ class CollisionChecker:
                         todo.append(key)
                 answers[key] = known
         if todo:
-            geoms = _points(np.array(todo))
-            if self._predicate == 'dwithin':
-                which, hit = self._within_pairs(geoms, self._distance)
-                hit = self.owner[hit] if which.size else hit
-            else:
-                which, hit = self._query(geoms)
+            which, hit = self._query(_points(np.array(todo)))
             for j in (np.unique(which).tolist() if which.size else ()):
                 answers[todo[j]] = self._obstacle_problem(todo[j], int(hit[which == j].min()))
         for key, problem in answers.items():
@@ -204,9 +199,9 @@ class CollisionChecker:
         if len(self.polygons) == 0 or len(geoms) == 0:
             return np.zeros((2, 0), dtype=np.int64)
         if self._predicate == 'dwithin':
-            pairs = self._within_pairs(geoms, self._distance)
+            pairs = tree_dwithin(self.tree, geoms, self._distance)
         else:
-            pairs = self._intersecting_pairs(geoms)
+            pairs = tree_intersects(self.tree, geoms)
             if pairs.shape[1]:
                 shrunk = self._shrunk_targets(np.unique(pairs[1]))
                 hit = shapely.intersects(np.asarray(geoms, dtype=object)[pairs[0]],
@@ -259,12 +254,7 @@ class CollisionChecker:
             # obstacle exactly when one of its segments is, and one query of one line costs
             # a quarter of one per segment; the segments are only needed to name a problem.
             # (A line of one repeated point has no extent for the tree: not this way.)
-            line = _lines(path[None])       # a one-element array
-            if self._predicate == 'dwithin':
-                free = not len(self.polygons) or not self._within(line, self._distance).size
-            else:
-                free = not self._query(line)[1].size
-            if free:
+            if not self._query(_lines(path[None]))[1].size:    # (a one-element array)
                 return None
         seg = np.stack([path[:-1], path[1:]], axis=1)
         degenerate = np.all(seg[:, 0] == seg[:, 1], axis=1)
@@ -343,7 +333,7 @@ class CollisionChecker:
             if line.any():
                 geoms[line] = _lines(ends[line].reshape(-1, 2, 2))
         if d > 0:
-            hits = self._within_pairs(geoms, d)[0]
+            hits = tree_dwithin(self.tree, geoms, d)[0]
         else:
             hits = self._query(geoms)[0]
         out[hits] = False
@@ -367,15 +357,7 @@ class CollisionChecker:
 
     def _within(self, geoms, distance: float) -> np.ndarray:
         """Return the tree indices of the parts within ``distance`` of one geometry."""
-        return self._within_pairs(geoms, distance)[1]
-
-    def _intersecting_pairs(self, geoms) -> np.ndarray:
-        """Return the (geometry, part) index pairs that intersect, shape (2, K)."""
-        return tree_intersects(self.tree, geoms)
-
-    def _within_pairs(self, geoms, distance: float) -> np.ndarray:
-        """Return the (geometry, part) index pairs within ``distance``, shape (2, K)."""
-        return tree_dwithin(self.tree, geoms, distance)
+        return tree_dwithin(self.tree, geoms, distance)[1]
 
     def free_space(self) -> Polygon:
         """Return the region the robot centre may occupy (for pictures and tests)."""
